@@ -1,0 +1,1 @@
+"""The study server: routes, models, learner workers, exports, analysis and command line."""

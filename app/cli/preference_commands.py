@@ -1,0 +1,3 @@
+"""Commands of the preference part (filled in by its issue)."""
+
+from app.cli._app import cli  # noqa: F401

@@ -1,0 +1,3 @@
+"""Commands of the sim part (filled in by its issue)."""
+
+from app.cli._app import cli  # noqa: F401

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine: installs what the project needs, then
+#   scripts/dev.sh serve  [serve options]  starts the study server with a demo study
+#   scripts/dev.sh test   [pytest options] runs the whole test suite
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode="${1:-}"
+[ -n "$mode" ] && shift || true
+case "$mode" in
+  serve|test|setup) ;;
+  *) echo "usage: scripts/dev.sh serve|test|setup [options]" >&2; exit 2 ;;
+esac
+
+# Debian packages: EGL/Mesa for MuJoCo's off-screen renderer, libGL for robosuite's
+# opencv import, Chromium for the browser tests.
+apt_pkgs=(libegl1 libgl1 libgles2 libegl-mesa0 libgl1-mesa-dri libglib2.0-0 fonts-dejavu-core)
+[ "$mode" = test ] && apt_pkgs+=(chromium)
+missing=()
+for p in "${apt_pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing Debian packages: ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+PY="${PYTHON:-python3.11}"
+command -v "$PY" >/dev/null || PY=python3
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv .venv
+fi
+stamp=.venv/.dualguide-installed
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+  .venv/bin/pip install -q --upgrade pip
+  .venv/bin/pip install -q -e ".[test]"
+  touch "$stamp"
+fi
+
+export MUJOCO_GL="${MUJOCO_GL:-egl}"
+export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
+case "$mode" in
+  setup) ;;
+  serve) exec .venv/bin/dualguide serve --demo "$@" ;;
+  test)
+    set +e
+    .venv/bin/python -m pytest "$@"
+    rc=$?
+    # pytest's exit 5 means no test ran: that is a failure here.
+    [ $rc -eq 5 ] && echo "no tests ran" >&2 && exit 1
+    exit $rc
+    ;;
+esac
