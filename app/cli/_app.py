@@ -8,3 +8,8 @@ cli = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+
+
+@cli.callback()
+def _root() -> None:
+    """Human-in-the-loop robot-learning studies with a dual representation."""
