@@ -1,0 +1,322 @@
+"""Shared machinery of the robosuite tasks: the tabletop task base, the arm, rendering, moments.
+
+Both Reaching-Sim and Placing-Sim are robosuite tasks of our own (``ManipulationEnv``
+subclasses, as robosuite's ``lift.py``) wrapped by a gymnasium env that owns the MDP of
+the appendix (state, action, boundary P, reward, horizon).
+
+The arm: a Panda under robosuite's operational-space position controller (OSC_POSITION,
+delta input), decisions at 5 Hz (``control_freq=5``), ``lite_physics=True``. The gym env
+keeps a *commanded* end-effector position (the goal); each decision moves the goal by the
+action times the task's step size (the appendix's ±0.1 cm is read as the normalised
+range [-1, 1], see each task), unless the boundary P rejects it, and sends the controller
+the delta from the measured end-effector position to the goal, so tracking errors never
+accumulate. The state is the *measured* end-effector position.
+
+Speed: the physics timestep is 4 ms instead of robosuite's 2 ms (50 substeps per 0.2 s
+decision instead of 100) and the controller's stiffness is raised (kp 600, critically
+damped) so the arm settles on the goal within one decision; robosuite's observables are
+switched off (the gym env reads the few numbers it needs itself).
+"""
+
+from __future__ import annotations
+
+import abc
+import atexit
+import os
+import weakref
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from robosuite.controllers import load_part_controller_config  # noqa: E402
+from robosuite.controllers.composite.composite_controller_factory import (  # noqa: E402
+    refactor_composite_controller_config,
+)
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv  # noqa: E402
+from robosuite.models.arenas import TableArena  # noqa: E402
+from robosuite.models.tasks import ManipulationTask  # noqa: E402
+
+from sim.base import TaskEnv, TaskError  # noqa: E402
+
+TABLE_TOP_Z = 0.8
+"""World height of the table surface (robosuite's TableArena with offset (0, 0, 0.8))."""
+PHYSICS_TIMESTEP = 0.004
+CONTROL_FREQ = 5
+OSC_KP = 600.0
+
+
+def panda_osc_position_config(kp: float = OSC_KP) -> dict[str, Any]:
+    """robosuite's composite controller config for a Panda's right arm under OSC_POSITION."""
+    part = load_part_controller_config(default_controller="OSC_POSITION")
+    part["kp"] = kp
+    part["kp_limits"] = [0, max(300.0, kp)]
+    return refactor_composite_controller_config(part, "Panda", ["right"])
+
+
+class TabletopTask(ManipulationEnv):
+    """A robosuite task: a Panda at a table, with task-specific things added by ``_add_scene``.
+
+    Parameters:
+        table_full_size: table extent (x, y, z) in metres
+        physics_timestep: MuJoCo timestep in seconds (robosuite's default is 0.002)
+        controller_kp: OSC stiffness
+        seed: robosuite's seed (initial joint noise)
+    """
+
+    def __init__(
+        self,
+        table_full_size: tuple[float, float, float] = (0.8, 0.8, 0.05),
+        physics_timestep: float = PHYSICS_TIMESTEP,
+        controller_kp: float = OSC_KP,
+        seed: int | None = None,
+    ) -> None:
+        self.table_full_size = table_full_size
+        self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
+        self._physics_timestep = physics_timestep
+        super().__init__(
+            robots="Panda",
+            controller_configs=panda_osc_position_config(controller_kp),
+            gripper_types="default",
+            initialization_noise=None,
+            use_camera_obs=False,
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            control_freq=CONTROL_FREQ,
+            lite_physics=True,
+            horizon=10**9,
+            ignore_done=True,
+            hard_reset=False,
+            seed=seed,
+        )
+
+    def initialize_time(self, control_freq: float) -> None:
+        super().initialize_time(control_freq)
+        self.model_timestep = self._physics_timestep
+
+    @abc.abstractmethod
+    def _add_scene(self, arena: TableArena) -> None:
+        """Add the task's visual marks and objects to the arena's XML."""
+
+    def _load_model(self) -> None:
+        super()._load_model()
+        robot = self.robots[0]
+        robot.robot_model.set_base_xpos(
+            robot.robot_model.base_xpos_offset["table"](self.table_full_size[0])
+        )
+        arena = TableArena(table_full_size=self.table_full_size, table_offset=self.table_offset)
+        arena.set_origin([0, 0, 0])
+        self._add_scene(arena)
+        self.model = ManipulationTask(
+            mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots]
+        )
+        self.model.root.find("option").set("timestep", str(self._physics_timestep))
+
+    def _setup_observables(self) -> OrderedDict:
+        return OrderedDict()  # the gym env reads what it needs from sim.data directly
+
+    def reward(self, action: Any = None) -> float:
+        return 0.0  # the MDP (and its reward) lives in the gym env
+
+
+@dataclass
+class RobotSnapshot:
+    """A moment of a robosuite task: the MuJoCo state plus the gym env's own bookkeeping."""
+
+    time: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    goal: np.ndarray
+    elapsed_steps: int
+    last_action: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FreeCamera:
+    """A fixed MuJoCo free camera (look-at point, distance, azimuth, elevation in degrees)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float
+    elevation: float
+
+
+_OPEN_FRAMES: weakref.WeakSet[MujocoFrames] = weakref.WeakSet()
+
+
+def _close_open_frames() -> None:
+    # Renderers left to interpreter teardown raise EGL errors from Renderer.__del__.
+    for frames in list(_OPEN_FRAMES):
+        frames.close()
+
+
+class MujocoFrames:
+    """One off-screen ``mujoco.Renderer`` kept open for the env's life, with a fixed camera."""
+
+    def __init__(
+        self, model: mujoco.MjModel, size: tuple[int, int], camera: FreeCamera, samples: int = 0
+    ) -> None:
+        width, height = size
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        model.vis.quality.offsamples = samples  # multisampling: 4 costs ~2.5x a frame on Mesa
+        self._renderer = mujoco.Renderer(model, height=height, width=width)
+        # Shadows and reflections cost most of a CPU (Mesa) frame and add little to a clip.
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[0] = 0  # robosuite's collision geoms; visuals are group 1
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._camera.lookat[:] = camera.lookat
+        self._camera.distance = camera.distance
+        self._camera.azimuth = camera.azimuth
+        self._camera.elevation = camera.elevation
+        if not _OPEN_FRAMES:
+            # Registered after mujoco.egl's own exit hook, so it runs before EGL shuts down.
+            atexit.unregister(_close_open_frames)
+            atexit.register(_close_open_frames)
+        _OPEN_FRAMES.add(self)
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        self._renderer.update_scene(data, camera=self._camera, scene_option=self._option)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class RobotTaskEnv(TaskEnv):
+    """Base of the robosuite-backed gym envs: goal tracking, teleporting, rendering, moments."""
+
+    decision_hz = CONTROL_FREQ
+    camera: FreeCamera
+
+    def __init__(
+        self, task: TabletopTask, max_episode_steps: int, render_size: tuple[int, int]
+    ) -> None:
+        super().__init__(max_episode_steps, render_size)
+        self.task = task
+        self.task.reset()
+        self._model: mujoco.MjModel = task.sim.model._model
+        self._data: mujoco.MjData = task.sim.data._data
+        robot = task.robots[0]
+        self._site_id = int(robot.eef_site_id["right"])
+        self._arm_qpos = np.array(robot._ref_arm_joint_pos_indexes)
+        self._arm_dof = np.array(
+            [task.sim.model.get_joint_qvel_addr(j) for j in robot.robot_arm_joints]
+        )
+        self._down_quat = self._site_quat()
+        self._home_qpos = self._data.qpos.copy()
+        self.goal = self.eef_pos()
+        self._frames: MujocoFrames | None = None
+        self._np_random_seeded = False
+
+    # -- reading the arm ----------------------------------------------------------------
+    def eef_pos(self) -> np.ndarray:
+        """Measured end-effector (grip site) position in world coordinates."""
+        return self._data.site_xpos[self._site_id].copy()
+
+    def _site_quat(self) -> np.ndarray:
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, self._data.site_xmat[self._site_id])
+        return q
+
+    # -- moving the arm -----------------------------------------------------------------
+    def _drive(self, gripper: float) -> None:
+        """One decision: send the controller the delta from the measured position to the goal."""
+        output_max = 0.05  # OSC_POSITION's default output range (m per decision)
+        delta = np.clip((self.goal - self.eef_pos()) / output_max, -1.0, 1.0)
+        self.task.step(np.concatenate([delta, [gripper]]))
+
+    def _teleport(self, position: np.ndarray, iterations: int = 200) -> None:
+        """Put the grip site at ``position`` (pointing down) by inverse kinematics, at rest."""
+        m, d = self._model, self._data
+        d.qpos[:] = self._home_qpos
+        jacp = np.zeros((3, m.nv))
+        jacr = np.zeros((3, m.nv))
+        for _ in range(iterations):
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err_p = position - d.site_xpos[self._site_id]
+            err_r = np.zeros(3)
+            mujoco.mju_subQuat(err_r, self._down_quat, self._site_quat())
+            err_r = d.site_xmat[self._site_id].reshape(3, 3) @ err_r  # local -> world frame
+            err = np.concatenate([err_p, err_r])
+            if np.linalg.norm(err_p) < 1e-5 and np.linalg.norm(err_r) < 1e-4:
+                break
+            mujoco.mj_jacSite(m, d, jacp, jacr, self._site_id)
+            jac = np.vstack([jacp, jacr])[:, self._arm_dof]
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), err)
+            d.qpos[self._arm_qpos] += dq
+        else:
+            raise TaskError(f"the arm cannot reach {np.round(position, 3)} (inverse kinematics)")
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        d.ctrl[:] = 0.0
+        self._after_teleport()
+        mujoco.mj_forward(m, d)
+        self._sync_controllers()
+        self.goal = np.asarray(position, dtype=np.float64).copy()
+
+    def _sync_controllers(self) -> None:
+        """Tell robosuite's controllers the arm moved (they cache its state and posture)."""
+        robot = self.task.robots[0]
+        for part in robot.composite_controller.part_controllers.values():
+            part.update(force=True)
+            part.reset_goal()
+        arm = robot.composite_controller.part_controllers["right"]
+        arm.update_initial_joints(self._data.qpos[self._arm_qpos].copy())
+
+    def _after_teleport(self) -> None:
+        """Hook: move what the arm carries along with it."""
+
+    # -- rendering ----------------------------------------------------------------------
+    def render(self) -> np.ndarray:
+        if self._frames is None:
+            self._frames = MujocoFrames(self._model, self.render_size, self.camera)
+        return self._frames.render(self._data)
+
+    def close(self) -> None:
+        if self._frames is not None:
+            self._frames.close()
+            self._frames = None
+        self.task.close()
+
+    # -- moments ------------------------------------------------------------------------
+    def _extra_snapshot(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_extra(self, extra: dict[str, Any]) -> None:
+        pass
+
+    def snapshot(self) -> RobotSnapshot:
+        return RobotSnapshot(
+            time=float(self._data.time),
+            qpos=self._data.qpos.copy(),
+            qvel=self._data.qvel.copy(),
+            goal=self.goal.copy(),
+            elapsed_steps=self.elapsed_steps,
+            last_action=self.last_action.copy(),
+            extra=self._extra_snapshot(),
+        )
+
+    def restore(self, snapshot: RobotSnapshot) -> None:
+        d = self._data
+        d.time = snapshot.time
+        d.qpos[:] = snapshot.qpos
+        d.qvel[:] = snapshot.qvel
+        d.qacc_warmstart[:] = 0.0
+        self._restore_extra(snapshot.extra)
+        mujoco.mj_forward(self._model, d)
+        self._sync_controllers()
+        self.goal = snapshot.goal.copy()
+        self.elapsed_steps = snapshot.elapsed_steps
+        self.last_action = snapshot.last_action.copy()

@@ -1,0 +1,90 @@
+"""The contract every task environment of ``sim`` implements (what ``sim.make`` returns).
+
+Learners, the study server and the clip maker code against these names only:
+
+- a ``gymnasium.Env`` with ``observation_space`` / ``action_space`` (``Box``, actions
+  normalised to ``[-1, 1]``), ``reset(seed=...)`` and ``step(action)``; the horizon is
+  handled inside and reported as ``truncated=True`` (never as a termination), and every
+  step's ``info`` carries ``info["is_success"]`` (bool);
+- ``scene_graph(state=None, action=None)``: the abstract state g, a pure function of a
+  low-level (state, action) pair (defaults: the current state and the last action), so a
+  learner can compute it for rows of its replay buffer; ``scene_graph_names`` names each
+  dimension (``left(gripper, redLine)`` ...);
+- ``render()``: an RGB frame ``(H, W, 3) uint8`` of ``render_size = (width, height)``,
+  drawn by one off-screen renderer kept for the life of the env;
+- ``snapshot()`` / ``restore(snapshot)``: a picklable capture of the present moment, and
+  its restoration, after which ``render()`` shows that moment (used to render clips of
+  past steps and of stored trajectory fragments);
+- ``decision_hz`` (decisions per second = the fps of a real-time clip) and
+  ``max_episode_steps`` (the horizon);
+- ``place(position)``: put the robot (gripper or lander) at a chosen position, for tests
+  and for demonstrations; returns the new observation.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+DEFAULT_RENDER_SIZE: tuple[int, int] = (320, 240)
+"""Default (width, height) of rendered frames: what clips are made of."""
+
+
+class TaskError(ValueError):
+    """A task was asked for something it cannot do (unknown name, bad position ...)."""
+
+
+class TaskEnv(gym.Env, abc.ABC):
+    """Base class of the three simulated tasks: the shared contract, see the module doc."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
+    name: ClassVar[str]
+    decision_hz: ClassVar[int]
+    scene_graph_names: list[str]
+
+    def __init__(self, max_episode_steps: int, render_size: tuple[int, int]) -> None:
+        width, height = (int(v) for v in render_size)
+        if width < 16 or height < 16:
+            raise TaskError(
+                f"render_size must be at least 16x16 (width, height), got {render_size}"
+            )
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_size = (width, height)
+        self.render_mode = "rgb_array"
+        self.metadata = {**self.metadata, "render_fps": self.decision_hz}
+        self.elapsed_steps = 0
+
+    @abc.abstractmethod
+    def scene_graph(
+        self, state: np.ndarray | None = None, action: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The abstract state g of (state, action) as a boolean vector."""
+
+    @abc.abstractmethod
+    def snapshot(self) -> Any:
+        """A picklable capture of the present moment (see ``restore``)."""
+
+    @abc.abstractmethod
+    def restore(self, snapshot: Any) -> None:
+        """Return to a moment captured by ``snapshot`` so that ``render()`` shows it."""
+
+    @abc.abstractmethod
+    def place(self, position: np.ndarray | list[float]) -> np.ndarray:
+        """Put the robot at ``position`` (task coordinates); returns the new observation."""
+
+    def _truncated(self, terminated: bool) -> bool:
+        """The horizon: truncated (never terminated) once ``max_episode_steps`` are taken."""
+        return (not terminated) and self.elapsed_steps >= self.max_episode_steps
+
+
+def check_action(space: gym.spaces.Box, action: Any) -> np.ndarray:
+    """The action as a float vector of the space's shape, clipped to [-1, 1]."""
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    if a.shape != space.shape:
+        raise TaskError(f"action must have shape {space.shape}, got {np.shape(action)}")
+    if not np.all(np.isfinite(a)):
+        raise TaskError(f"action must be finite, got {a}")
+    return np.clip(a, -1.0, 1.0)

@@ -1,0 +1,186 @@
+"""Reaching-Sim (appendix 1.2): move the gripper into the target area marked on the table.
+
+Coordinates are robosuite's world frame: the table centre is at (0, 0), the robot stands
+at x = -0.56 and faces +x. The scene is viewed (and its relations named) from a camera on
+the table's -y side looking towards +y, so *left* is -x and *in front of* is -y:
+
+- red line x = -5 cm, green line x = +5 cm, blue line y = -12.5 cm, black line
+  y = +12.5 cm; the four lines are the edges of the 10 cm x 25 cm target area at the
+  table centre (drawn as visual-only boxes on the table, in their colours);
+- scene graph (Table 2): ``left(gripper, redLine)`` = x < -0.05,
+  ``left(gripper, greenLine)`` = x < 0.05, ``inFront(gripper, blueLine)`` = y < -0.125,
+  ``inFront(gripper, blackLine)`` = y < 0.125, of the end-effector state (x, y).
+
+MDP choices where the appendix is silent or literal reading fails:
+
+- state: the measured end-effector (grip site) position (x, y); its height is held at
+  ``EEF_HEIGHT`` above the table by the controller;
+- action (dx, dy) in [-1, 1]: the appendix's ±0.1 cm per step is read as this normalised
+  range; one unit is ``STEP_SIZE`` = 2.5 cm per decision (12.5 cm/s at 5 Hz), so the arm
+  crosses the 60 cm workspace in 24 decisions;
+- s0: "in the area surrounded by the red, green and blue lines" is read as the strip
+  between the red and green lines on the far side of the blue line (the table edge,
+  here the workspace edge, closes it): x ~ U(-5, 5) cm, y ~ U(-30, -13.5) cm;
+- boundary P: the rectangle x in [-0.20, 0.15], y in [-0.30, 0.30] (inside the table and
+  the Panda's reach); an action whose commanded position would leave it is ignored;
+- reward +1 when the end effector is inside the target area, which completes the episode
+  (``terminated``, ``is_success``); otherwise 0. Horizon: 50 decisions (10 s), reported
+  as ``truncated``.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from robosuite.models.arenas import TableArena
+
+from sim._robosuite import TABLE_TOP_Z, FreeCamera, RobotTaskEnv, TabletopTask
+from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
+
+REACHING_SCENE_GRAPH_NAMES: list[str] = [
+    "left(gripper, redLine)",
+    "left(gripper, greenLine)",
+    "inFront(gripper, blueLine)",
+    "inFront(gripper, blackLine)",
+]
+STEP_SIZE = 0.025
+EEF_HEIGHT = 0.10
+
+
+@dataclass(frozen=True)
+class ReachingLayout:
+    """Where the lines, the target, the start strip and the boundary P lie (metres, world)."""
+
+    red_x: float = -0.05
+    green_x: float = 0.05
+    blue_y: float = -0.125
+    black_y: float = 0.125
+    workspace_low: tuple[float, float] = (-0.20, -0.30)
+    workspace_high: tuple[float, float] = (0.15, 0.30)
+    start_y: tuple[float, float] = (-0.30, -0.135)
+    line_width: float = 0.008
+
+    def in_target(self, xy: np.ndarray) -> bool:
+        x, y = xy[0], xy[1]
+        return bool(self.red_x <= x <= self.green_x and self.blue_y <= y <= self.black_y)
+
+    def in_workspace(self, xy: np.ndarray) -> bool:
+        lo, hi = np.asarray(self.workspace_low), np.asarray(self.workspace_high)
+        return bool(np.all(xy[:2] >= lo - 1e-9) and np.all(xy[:2] <= hi + 1e-9))
+
+
+REACHING_LAYOUT = ReachingLayout()
+
+
+class ReachingTask(TabletopTask):
+    """robosuite task of Reaching-Sim: the Panda, the table and its four coloured lines."""
+
+    layout = REACHING_LAYOUT
+
+    def _add_scene(self, arena: TableArena) -> None:
+        half = np.asarray(self.table_full_size) / 2
+        z = TABLE_TOP_Z + 0.0008
+        w = self.layout.line_width / 2
+        lines = {
+            "red_line": ((self.layout.red_x, 0.0), (w, half[1]), "0.9 0.1 0.1 1"),
+            "green_line": ((self.layout.green_x, 0.0), (w, half[1]), "0.1 0.75 0.2 1"),
+            "blue_line": ((0.0, self.layout.blue_y), (half[0], w), "0.1 0.3 0.95 1"),
+            "black_line": ((0.0, self.layout.black_y), (half[0], w), "0.02 0.02 0.02 1"),
+        }
+        for name, ((x, y), (sx, sy), rgba) in lines.items():
+            arena.worldbody.append(
+                ET.Element(
+                    "geom",
+                    name=name,
+                    type="box",
+                    pos=f"{x} {y} {z}",
+                    size=f"{sx} {sy} 0.0008",
+                    rgba=rgba,
+                    contype="0",
+                    conaffinity="0",
+                    group="1",
+                )
+            )
+
+
+class ReachingSimEnv(RobotTaskEnv):
+    """Reaching-Sim as a gymnasium env (see the module doc for the MDP).
+
+    Parameters:
+        max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
+        render_size: (width, height) of ``render()`` frames
+        step_size: metres per decision for a unit action
+    """
+
+    name = "reaching-sim"
+    camera = FreeCamera(lookat=(-0.08, 0.0, 0.86), distance=1.45, azimuth=90.0, elevation=-42.0)
+
+    def __init__(
+        self,
+        max_episode_steps: int = 50,
+        render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
+        step_size: float = STEP_SIZE,
+    ) -> None:
+        super().__init__(ReachingTask(), max_episode_steps, render_size)
+        self.layout = REACHING_LAYOUT
+        self.step_size = float(step_size)
+        self.height = TABLE_TOP_Z + EEF_HEIGHT
+        lo = np.asarray(self.layout.workspace_low) - 0.05
+        hi = np.asarray(self.layout.workspace_high) + 0.05
+        self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.scene_graph_names = list(REACHING_SCENE_GRAPH_NAMES)
+        self.last_action = np.zeros(2)
+
+    def state(self) -> np.ndarray:
+        """The low-level state: the measured end-effector (x, y)."""
+        return self.eef_pos()[:2].astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        x = self.np_random.uniform(self.layout.red_x, self.layout.green_x)
+        y = self.np_random.uniform(*self.layout.start_y)
+        self._teleport(np.array([x, y, self.height]))
+        self.elapsed_steps = 0
+        self.last_action = np.zeros(2)
+        return self.state(), {"is_success": False}
+
+    def step(self, action: Any):
+        a = check_action(self.action_space, action)
+        candidate = self.goal + np.array([a[0], a[1], 0.0]) * self.step_size
+        blocked = not self.layout.in_workspace(candidate)
+        if not blocked:
+            self.goal = candidate
+        self._drive(gripper=1.0)
+        self.last_action = a
+        self.elapsed_steps += 1
+        s = self.state()
+        success = self.layout.in_target(s)
+        info = {"is_success": success, "blocked": blocked}
+        return s, float(success), success, self._truncated(success), info
+
+    def scene_graph(
+        self, state: np.ndarray | None = None, action: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Table 2's 4 predicates of an end-effector state (x, y); the action plays no part."""
+        s = self.state() if state is None else np.asarray(state, dtype=np.float64)
+        lay = self.layout
+        return np.array(
+            [s[0] < lay.red_x, s[0] < lay.green_x, s[1] < lay.blue_y, s[1] < lay.black_y],
+            dtype=bool,
+        )
+
+    def place(self, position: np.ndarray | list[float]) -> np.ndarray:
+        """Put the gripper at (x, y) (world metres, inside the boundary P), at rest."""
+        p = np.asarray(position, dtype=np.float64).reshape(-1)
+        if p.shape[0] != 2 or not self.layout.in_workspace(p):
+            raise TaskError(
+                f"place() takes (x, y) inside the workspace {self.layout.workspace_low}"
+                f"..{self.layout.workspace_high}, got {p}"
+            )
+        self._teleport(np.array([p[0], p[1], self.height]))
+        return self.state()
