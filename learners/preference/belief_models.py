@@ -1,0 +1,96 @@
+"""The belief over theta: a sampled posterior (as APReL's ``SamplingBasedBelief``).
+
+Metropolis-Hastings with APReL's settings: ``num_samples`` samples kept (100) after a
+burn-in of ``burnin`` steps (200), one every ``thin`` steps (20); proposal theta +
+N(0, sigma^2 I) with sigma = 0.05, renormalised to the unit sphere; a uniform prior on the
+unit ball (so every proposal has the same prior). Each chain starts from the previous
+estimate. The likelihood of every answer so far is one matrix product per MH step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from learners.preference.data_types import Preference
+from learners.preference.user_models import SoftmaxUser
+
+
+def random_unit_vector(dim: int, rng: np.random.Generator) -> np.ndarray:
+    """A direction drawn uniformly on the unit sphere."""
+    v = rng.normal(size=dim)
+    return v / np.linalg.norm(v)
+
+
+class SamplingBasedBelief:
+    """Posterior samples of theta given the answers so far.
+
+    dim: number of reward features.
+    user_model: the likelihood of an answer given theta.
+    num_samples, burnin, thin, proposal_sigma: the MH sampler's settings.
+    rng: the random generator (owned by the learner, so that its state can be saved).
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        user_model: SoftmaxUser,
+        rng: np.random.Generator,
+        num_samples: int = 100,
+        burnin: int = 200,
+        thin: int = 20,
+        proposal_sigma: float = 0.05,
+    ) -> None:
+        self.dim = dim
+        self.user_model = user_model
+        self.rng = rng
+        self.num_samples, self.burnin, self.thin = num_samples, burnin, thin
+        self.proposal_sigma = proposal_sigma
+        self.dataset: list[Preference] = []
+        self._diffs = np.zeros((0, dim))
+        self.acceptance_rate = float("nan")
+        self.samples = self._prior_samples()
+
+    def _prior_samples(self) -> np.ndarray:
+        # Uniform on the unit ball: a direction times radius U^(1/d).
+        v = self.rng.normal(size=(self.num_samples, self.dim))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        return v * self.rng.random((self.num_samples, 1)) ** (1.0 / self.dim)
+
+    @property
+    def mean(self) -> np.ndarray:
+        """The posterior mean of theta, normalised to unit length: the estimate."""
+        m = self.samples.mean(axis=0)
+        n = np.linalg.norm(m)
+        return m / n if n > 0 else m
+
+    def update(self, data: Preference | list[Preference]) -> None:
+        """Add answers and resample the posterior."""
+        data = [data] if isinstance(data, Preference) else list(data)
+        self.dataset.extend(data)
+        self._diffs = np.array([p.signed_difference for p in self.dataset]).reshape(-1, self.dim)
+        start = (
+            self.mean if np.linalg.norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
+        )
+        self.samples = self.create_samples(start)
+
+    def create_samples(self, initial_point: np.ndarray) -> np.ndarray:
+        """Run one MH chain from ``initial_point`` and keep its thinned samples."""
+        steps = self.burnin + self.thin * self.num_samples
+        noise = self.rng.normal(scale=self.proposal_sigma, size=(steps, self.dim))
+        log_u = np.log(self.rng.random(steps))
+        cur = np.asarray(initial_point, float) / np.linalg.norm(initial_point)
+        cur_lp = self.user_model.loglikelihood(cur, self._diffs)
+        kept = np.empty((self.num_samples, self.dim))
+        accepted = 0
+        for t in range(steps):
+            nxt = cur + noise[t]
+            nxt /= np.linalg.norm(nxt)
+            nxt_lp = self.user_model.loglikelihood(nxt, self._diffs)
+            if log_u[t] < nxt_lp - cur_lp:
+                cur, cur_lp = nxt, nxt_lp
+                accepted += 1
+            k = t - self.burnin
+            if k >= 0 and (k + 1) % self.thin == 0:
+                kept[k // self.thin] = cur
+        self.acceptance_rate = accepted / steps
+        return kept

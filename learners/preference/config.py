@@ -1,0 +1,127 @@
+"""Configuration of the preference learners: Table 5's hyperparameters as named presets."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
+METHODS = ("drpl", "drpl-ss", "random_fragment", "full_trajectory")
+
+
+def default_cache_dir() -> Path:
+    """Where collected trajectory pools are cached (``DUALGUIDE_CACHE`` overrides it)."""
+    root = os.environ.get("DUALGUIDE_CACHE") or Path.home() / ".cache" / "dualguide"
+    return Path(root) / "preference_pools"
+
+
+@dataclass(frozen=True)
+class PreferenceConfig:
+    """Hyperparameters of one preference-learning run.
+
+    queries: the query budget (Table 5: 60 Lunar-Lander, 60 Reaching-Sim, 70 Placing-Sim).
+    queries_per_dimension: DRPL's queries on one feature dimension before the next (Table 5: 10).
+    pool_size: collected full trajectories the queries are drawn from (Table 5: 120).
+    pool_horizon: steps per pooled trajectory at most (the appendix gives no horizon).
+    pool_seed: seed of the pool collection, separate from the learner's seed so that
+        several learner seeds share one cached pool.
+    fragment_length: steps of a ``random_fragment`` fragment (and DRPL's candidates).
+    segment_min_length / segment_max_length: DRPL-SS scene-graph segments shorter than the
+        minimum are merged with the next one (a clip of one frame cannot be judged), longer
+        ones are split.
+    candidate_pairs: candidate pairs DRPL scores by expected information gain per query.
+    beta: rationality of the softmax (Bradley-Terry) user model of the belief.
+    num_samples, burnin, thin, proposal_sigma: the Metropolis-Hastings sampler of the
+        belief (APReL's defaults: 100, 200, 20, 0.05).
+    dimension_order: DRPL's order over feature dimensions: "index" (0, 1, 2, ... as in
+        the paper's "dimension by dimension") or "variance" (the dimension with the largest
+        posterior variance among those not yet visited in the current cycle).
+    cache_dir: where pools are cached; None uses :func:`default_cache_dir`.
+    """
+
+    queries: int = 60
+    queries_per_dimension: int = 10
+    pool_size: int = 120
+    pool_horizon: int = 200
+    pool_seed: int = 0
+    fragment_length: int = 10
+    segment_min_length: int = 3
+    segment_max_length: int = 40
+    candidate_pairs: int = 2000
+    beta: float = 1.0
+    num_samples: int = 100
+    burnin: int = 200
+    thin: int = 20
+    proposal_sigma: float = 0.05
+    dimension_order: str = "index"
+    cache_dir: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.queries < 0:
+            raise ValueError(f"queries must be >= 0, got {self.queries}")
+        if self.queries_per_dimension < 1:
+            raise ValueError("queries_per_dimension must be >= 1")
+        if self.dimension_order not in ("index", "variance"):
+            raise ValueError(
+                f"dimension_order must be 'index' or 'variance', got {self.dimension_order!r}"
+            )
+        if self.fragment_length < 1 or self.segment_min_length < 1:
+            raise ValueError("fragment_length and segment_min_length must be >= 1")
+
+    def with_(self, **changes: Any) -> PreferenceConfig:
+        """A copy with some fields changed (``PRESETS[task].with_(queries=10)``)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (for a learner's saved state)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PreferenceConfig:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**data)
+
+    def resolved_cache_dir(self) -> Path:
+        """The pool cache folder this config points at."""
+        return Path(self.cache_dir) if self.cache_dir else default_cache_dir()
+
+
+# Table 5. Horizons and fragment lengths are this project's choices (the appendix is
+# silent): Reaching/Placing decide at 5 Hz, so 50 steps = 10 s of robot time per episode.
+LUNAR_LANDER = PreferenceConfig(
+    queries=60,
+    pool_horizon=400,
+    fragment_length=25,
+    segment_min_length=5,
+    segment_max_length=60,
+)
+REACHING_SIM = PreferenceConfig(
+    queries=60,
+    pool_horizon=50,
+    fragment_length=10,
+    segment_min_length=3,
+    segment_max_length=25,
+)
+PLACING_SIM = PreferenceConfig(
+    queries=70,
+    pool_horizon=60,
+    fragment_length=12,
+    segment_min_length=3,
+    segment_max_length=25,
+)
+PRESETS: dict[str, PreferenceConfig] = {
+    "lunar-lander": LUNAR_LANDER,
+    "reaching-sim": REACHING_SIM,
+    "placing-sim": PLACING_SIM,
+}
+
+
+def preset(task: str) -> PreferenceConfig:
+    """The Table 5 preset of a task, with a clear error for an unknown name."""
+    try:
+        return PRESETS[task]
+    except KeyError:
+        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}") from None

@@ -1,0 +1,199 @@
+"""The preference learner: asks a teacher "which clip is better?" and updates its belief.
+
+One :class:`PreferenceLearner` is one run of one method on one task. The study server
+runs it in a worker process with the web teacher; the sweeps run it with the oracle. Its
+whole state (answers so far, belief samples, random generator, strategy state) is a JSON
+dictionary (:meth:`PreferenceLearner.state_dict`), saved after every answer, from which a
+restarted worker resumes exactly (:meth:`PreferenceLearner.from_state`): the next query is
+the one the interrupted worker would have asked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from learners.preference.belief_models import SamplingBasedBelief
+from learners.preference.config import PreferenceConfig, preset
+from learners.preference.data_types import Preference, PreferenceQuery
+from learners.preference.features import TRUE_THETA
+from learners.preference.metrics import alignment
+from learners.preference.pool import load_or_collect_pool
+from learners.preference.query_strategies import make_strategy
+from learners.preference.teachers import QuerySkipped
+from learners.preference.trajectory import TrajectoryPool
+from learners.preference.user_models import SoftmaxUser
+from learners.teacher import Teacher
+
+Progress = Callable[[dict[str, Any]], None]
+
+
+class PreferenceLearner:
+    """Learns the reward weights theta of r = theta^T phi from pairwise answers.
+
+    task: "lunar-lander", "reaching-sim" or "placing-sim".
+    method: "drpl", "drpl-ss", "random_fragment" or "full_trajectory".
+    teacher: anything with ``compare(a, b) -> 0 | 1`` (oracle, scripted, web teacher).
+    config: hyperparameters; None takes the task's Table 5 preset.
+    seed: the learner's randomness (query choice and MH sampling).
+    pool: the trajectory pool; None loads (or collects) the cached one of the config.
+    true_theta: weights to report alignment against; None takes ``teacher.theta`` when the
+        teacher has one (the synthetic teachers), else no alignment is reported.
+    """
+
+    def __init__(
+        self,
+        task: str,
+        method: str,
+        teacher: Teacher,
+        config: PreferenceConfig | None = None,
+        seed: int = 0,
+        pool: TrajectoryPool | None = None,
+        true_theta: np.ndarray | None = None,
+    ) -> None:
+        self.task, self.method, self.teacher, self.seed = task, method, teacher, seed
+        self.config = config or preset(task)
+        if pool is None:
+            pool = load_or_collect_pool(
+                task,
+                n=self.config.pool_size,
+                seed=self.config.pool_seed,
+                cache_dir=self.config.resolved_cache_dir(),
+                horizon=self.config.pool_horizon,
+            )
+        if pool.task != task:
+            raise ValueError(f"the pool is of task {pool.task!r}, not {task!r}")
+        self.pool = pool
+        if true_theta is None:
+            true_theta = getattr(teacher, "theta", None)
+        self.true_theta = None if true_theta is None else np.asarray(true_theta, float)
+        self.rng = np.random.default_rng(seed)
+        self.belief = SamplingBasedBelief(
+            pool.dim,
+            SoftmaxUser(self.config.beta),
+            self.rng,
+            num_samples=self.config.num_samples,
+            burnin=self.config.burnin,
+            thin=self.config.thin,
+            proposal_sigma=self.config.proposal_sigma,
+        )
+        self.strategy = make_strategy(method, pool, self.config)
+        self.answers: list[dict[str, Any]] = []
+
+    @property
+    def feature_names(self) -> list[str]:
+        """Names of the reward features, in the order of :meth:`estimate`."""
+        return list(self.pool.feature_names)
+
+    @property
+    def queries(self) -> int:
+        """Queries asked so far (skipped ones included)."""
+        return len(self.answers)
+
+    @property
+    def done(self) -> bool:
+        """Whether the query budget is spent."""
+        return self.queries >= self.config.queries
+
+    def estimate(self) -> np.ndarray:
+        """The learned theta: the posterior mean, normalised to unit length."""
+        return self.belief.mean
+
+    def alignment(self) -> float | None:
+        """Cosine between the estimate and the true theta (None if it is unknown)."""
+        return None if self.true_theta is None else alignment(self.estimate(), self.true_theta)
+
+    def report(self) -> dict[str, Any]:
+        """What ``progress`` receives: queries, alignment (if known) and theta."""
+        out: dict[str, Any] = {
+            "queries": self.queries,
+            "theta": self.estimate().tolist(),
+            "method": self.method,
+        }
+        a = self.alignment()
+        if a is not None:
+            out["alignment"] = a
+        return out
+
+    def step(self) -> dict[str, Any]:
+        """Ask one query, learn from the answer and return :meth:`report` with the answer."""
+        if self.done:
+            raise RuntimeError(f"the budget of {self.config.queries} queries is spent")
+        k = self.queries
+        key_a, key_b = self.strategy.select(k, self.belief, self.rng)
+        seg_a = self.pool.segment(*key_a, query=k, method=self.method, side=0)
+        seg_b = self.pool.segment(*key_b, query=k, method=self.method, side=1)
+        try:
+            answer: int | None = int(self.teacher.compare(seg_a, seg_b))
+        except QuerySkipped:
+            answer = None
+        if answer not in (0, 1, None):
+            raise ValueError(f"teacher.compare must return 0 or 1, got {answer!r}")
+        self.answers.append({"a": list(key_a), "b": list(key_b), "answer": answer})
+        if answer is not None:
+            query = PreferenceQuery(key_a, key_b, seg_a.features, seg_b.features)
+            self.belief.update(Preference(query, answer))
+        return {**self.report(), "answer": answer, "a": list(key_a), "b": list(key_b)}
+
+    def run(self, progress: Progress | None = None) -> np.ndarray:
+        """Ask queries until the budget is spent; ``progress(dict)`` after each answer."""
+        while not self.done:
+            info = self.step()
+            if progress is not None:
+                progress(info)
+        return self.estimate()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume this run, JSON-serialisable."""
+        return {
+            "task": self.task,
+            "method": self.method,
+            "seed": self.seed,
+            "config": self.config.to_dict(),
+            "answers": [dict(a) for a in self.answers],
+            "rng": self.rng.bit_generator.state,
+            "samples": self.belief.samples.tolist(),
+            "strategy": self.strategy.state_dict(),
+        }
+
+    @classmethod
+    def from_state(
+        cls,
+        state: dict[str, Any],
+        teacher: Teacher,
+        pool: TrajectoryPool | None = None,
+        true_theta: np.ndarray | None = None,
+    ) -> PreferenceLearner:
+        """A learner that continues the run saved by :meth:`state_dict`."""
+        learner = cls(
+            state["task"],
+            state["method"],
+            teacher,
+            config=PreferenceConfig.from_dict(state["config"]),
+            seed=state["seed"],
+            pool=pool,
+            true_theta=true_theta,
+        )
+        data = []
+        for rec in state["answers"]:
+            learner.answers.append(dict(rec))
+            if rec["answer"] is None:
+                continue
+            a, b = tuple(rec["a"]), tuple(rec["b"])
+            q = PreferenceQuery(a, b, learner.pool.features(*a), learner.pool.features(*b))
+            data.append(Preference(q, int(rec["answer"])))
+        learner.belief.dataset = data
+        learner.belief._diffs = np.array([p.signed_difference for p in data]).reshape(
+            -1, learner.pool.dim
+        )
+        learner.belief.samples = np.asarray(state["samples"], dtype=float)
+        learner.rng.bit_generator.state = state["rng"]
+        learner.strategy.load_state_dict(state.get("strategy", {}))
+        return learner
+
+
+def true_theta(task: str) -> np.ndarray:
+    """The documented true theta of a task (see :mod:`learners.preference.features`)."""
+    return TRUE_THETA[task].copy()

@@ -1,0 +1,187 @@
+"""Collecting the trajectory pool: 120 full trajectories per task (Table 5).
+
+The pool must cover the scene-graph states, or no query can tell the teacher's weights on
+a predicate apart. It mixes collection policies (fractions in :data:`POLICY_MIX`):
+
+- ``random``: uniform actions;
+- ``biased``: uniform actions plus a drift toward the task's goal (the pad / the target
+  area / above the hoop), so that episodes wander into the goal region at varied times;
+- ``scripted``: a goal-seeking controller with Gaussian action noise (sigma 0.3) that
+  first visits one or two random waypoints of the workspace (Lunar-Lander: gymnasium's
+  ``heuristic`` lander), so the pool also holds long episodes on every side of the
+  scene graph's lines that still end at the goal.
+
+Pools are cached as pickles in ``config.cache_dir`` with every step's environment
+snapshot, so that any fragment can be rendered later as a clip.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from learners.preference.features import feature_spec
+from learners.preference.goals import GoalSeeker
+from learners.preference.trajectory import Trajectory, TrajectoryPool
+
+log = logging.getLogger(__name__)
+POOL_VERSION = 1
+
+# policy name -> fraction of the pool's episodes
+POLICY_MIX: dict[str, dict[str, float]] = {
+    "lunar-lander": {"random": 0.3, "biased": 0.3, "scripted": 0.4},
+    "reaching-sim": {"random": 0.25, "biased": 0.25, "scripted": 0.5},
+    "placing-sim": {"random": 0.3, "biased": 0.3, "scripted": 0.4},
+}
+
+
+def make_env(task: str, **kwargs: Any):
+    """The task's environment, ``sim.make(task, **kwargs)``."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import sim
+
+    return sim.make(task, **kwargs)
+
+
+class CollectionPolicy:
+    """One of the pool's collection policies (``random``, ``biased``, ``scripted``).
+
+    task: the task name; kind: the policy name.
+    """
+
+    def __init__(self, task: str, kind: str) -> None:
+        if kind not in POLICY_KINDS:
+            raise ValueError(f"unknown collection policy {kind!r}; known: {POLICY_KINDS}")
+        self.task, self.kind = task, kind
+        self.seeker: GoalSeeker | None = None
+
+    def reset(self, env: Any, rng: np.random.Generator) -> None:
+        """Start an episode (the scripted policy draws its waypoint here)."""
+        if self.kind != "random":
+            self.seeker = GoalSeeker(self.task, env, rng, waypoint=self.kind == "scripted")
+
+    def __call__(self, env: Any, obs: np.ndarray, t: int, rng: np.random.Generator):
+        shape = env.action_space.shape
+        if self.kind == "random":
+            return rng.uniform(-1, 1, shape)
+        drift = self.seeker(obs)
+        if self.kind == "biased":
+            return np.clip(0.6 * drift + rng.uniform(-1, 1, shape), -1, 1)
+        return np.clip(drift + rng.normal(0, 0.3, shape), -1, 1)
+
+
+POLICY_KINDS = ("random", "biased", "scripted")
+
+
+def policy_schedule(task: str, n: int) -> list[str]:
+    """Which policy collects each of the n episodes (the mix, rounded, interleaved)."""
+    mix = POLICY_MIX[task]
+    names = list(mix)
+    counts = np.floor(np.array([mix[k] for k in names]) * n).astype(int)
+    counts[-1] += n - counts.sum()
+    sched = [k for k, c in zip(names, counts, strict=True) for _ in range(c)]
+    # A fixed shuffle, so that a small pool (the first episodes) still mixes policies.
+    return [sched[i] for i in np.random.default_rng(12345).permutation(n)]
+
+
+def collect_episode(
+    env: Any, policy: CollectionPolicy, seed: int, horizon: int, rng: np.random.Generator
+) -> dict[str, Any]:
+    """Roll out one episode and record each step's state, action, scene graph, snapshot.
+
+    An episode that terminates (the reaching target entered, the lander at rest or
+    crashed, the ball dropped) gets its final state as one more step with a zero action:
+    otherwise the moment that earns the task's reward would be in no recorded step.
+    """
+    obs, _ = env.reset(seed=seed)
+    policy.reset(env, rng)
+    low, high = env.action_space.low, env.action_space.high
+    rec: dict[str, list] = {k: [] for k in ("s", "a", "g", "snap", "r")}
+    success = False
+    term = False
+    for t in range(horizon):
+        snap = env.snapshot()
+        a = np.clip(np.asarray(policy(env, obs, t, rng), dtype=np.float64), low, high)
+        g = np.asarray(env.scene_graph(obs, a), dtype=bool)
+        next_obs, r, term, trunc, info = env.step(a)
+        rec["s"].append(np.asarray(obs, dtype=np.float64))
+        rec["a"].append(a)
+        rec["g"].append(g)
+        rec["snap"].append(snap)
+        rec["r"].append(float(r))
+        success = success or bool(info.get("is_success", False))
+        obs = next_obs
+        if term or trunc:
+            break
+    if term:
+        zero = np.zeros(env.action_space.shape)
+        rec["s"].append(np.asarray(obs, dtype=np.float64))
+        rec["a"].append(zero)
+        rec["g"].append(np.asarray(env.scene_graph(obs, zero), dtype=bool))
+        rec["snap"].append(env.snapshot())
+        rec["r"].append(0.0)
+    return {**{k: v for k, v in rec.items()}, "success": success}
+
+
+def collect_pool(
+    task: str, n: int, seed: int, horizon: int, progress: bool = True
+) -> TrajectoryPool:
+    """Collect n full trajectories of ``task`` with the documented policy mix."""
+    spec = feature_spec(task)
+    env = make_env(task, max_episode_steps=horizon)
+    names = list(env.scene_graph_names)
+    rng = np.random.default_rng(seed)
+    trajectories = []
+    schedule = policy_schedule(task, n)
+    for i, name in enumerate(tqdm(schedule, desc=f"pool {task}", disable=not progress)):
+        ep = collect_episode(env, CollectionPolicy(task, name), seed * 100_000 + i, horizon, rng)
+        states, actions = np.array(ep["s"]), np.array(ep["a"])
+        g = np.array(ep["g"], dtype=bool)
+        trajectories.append(
+            Trajectory(
+                states=states,
+                actions=actions,
+                abstract_states=g,
+                phi=spec.phi(g, states, actions, names),
+                snapshots=ep["snap"],
+                env_rewards=np.array(ep["r"]),
+                success=ep["success"],
+                policy=name,
+            )
+        )
+    env.close()
+    meta = {"seed": seed, "horizon": horizon, "mix": POLICY_MIX[task], "version": POOL_VERSION}
+    return TrajectoryPool(task, trajectories, list(spec.names), names, meta)
+
+
+def pool_path(task: str, n: int, seed: int, horizon: int, cache_dir: Path) -> Path:
+    """The cache file of a pool."""
+    return Path(cache_dir) / f"{task}_n{n}_h{horizon}_seed{seed}_v{POOL_VERSION}.pkl"
+
+
+def load_or_collect_pool(
+    task: str,
+    n: int = 120,
+    seed: int = 0,
+    cache_dir: Path | str | None = None,
+    horizon: int | None = None,
+    progress: bool = True,
+) -> TrajectoryPool:
+    """The cached pool of (task, n, seed, horizon), collected and cached on first use."""
+    from learners.preference.config import default_cache_dir, preset
+
+    horizon = horizon or preset(task).pool_horizon
+    path = pool_path(task, n, seed, horizon, Path(cache_dir or default_cache_dir()))
+    if path.exists():
+        pool = TrajectoryPool.load(path)
+        if pool.feature_names == list(feature_spec(task).names):
+            return pool
+        log.warning("pool %s has stale features; collecting it again", path)
+    pool = collect_pool(task, n, seed, horizon, progress=progress)
+    pool.save(path)
+    return pool

@@ -1,0 +1,45 @@
+"""The softmax (Bradley-Terry) user model of the belief (as APReL's ``SoftmaxUser``).
+
+P(first preferred | theta) = sigmoid(beta * theta^T (Phi(a) - Phi(b))).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def log_sigmoid(x: np.ndarray) -> np.ndarray:
+    """log(1 / (1 + exp(-x))) without overflow."""
+    return -np.logaddexp(0.0, -x)
+
+
+class SoftmaxUser:
+    """A Boltzmann-rational teacher with rationality ``beta`` over linear rewards.
+
+    beta: rationality (larger = answers follow the reward difference more closely).
+    """
+
+    def __init__(self, beta: float = 1.0) -> None:
+        self.beta = float(beta)
+
+    def loglikelihood(self, weights: np.ndarray, signed_differences: np.ndarray) -> np.ndarray:
+        """log P(answers | theta) for one theta [d] or a stack of them [S, d].
+
+        signed_differences: [n, d] rows Phi(preferred) - Phi(other).
+        """
+        w = np.atleast_2d(weights)
+        if len(signed_differences) == 0:
+            out = np.zeros(len(w))
+        else:
+            out = log_sigmoid(self.beta * (w @ np.asarray(signed_differences).T)).sum(axis=1)
+        return out if np.ndim(weights) == 2 else out[0]
+
+    def first_preferred_probability(self, weights: np.ndarray, differences: np.ndarray):
+        """P(first better) for candidate pairs [C, d] under samples [S, d]: a [C, S] array."""
+        z = self.beta * (np.asarray(differences) @ np.atleast_2d(weights).T)
+        return np.exp(log_sigmoid(z))
+
+    def respond(self, theta: np.ndarray, difference: np.ndarray, rng: np.random.Generator) -> int:
+        """A sampled answer (0 first, 1 second) to a pair with Phi(a) - Phi(b) = difference."""
+        p = float(self.first_preferred_probability(theta, np.atleast_2d(difference))[0, 0])
+        return 0 if rng.random() < p else 1

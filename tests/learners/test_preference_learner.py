@@ -1,0 +1,159 @@
+"""Preference learners on a real (tiny) Lunar-Lander pool: Eq. 2, budgets, DRPL, resume."""
+
+import json
+
+import numpy as np
+import pytest
+
+from learners.preference import (
+    TRUE_THETA,
+    PreferenceLearner,
+    PreferenceOracle,
+    QuerySkipped,
+    ScriptedPreferenceTeacher,
+    feature_spec,
+    load_or_collect_pool,
+    preset,
+)
+from learners.preference.query_strategies import make_strategy
+from learners.teacher import Segment
+
+TASK = "lunar-lander"
+
+
+@pytest.fixture(scope="module")
+def pool(tmp_path_factory):
+    # A real pool, collected from sim's Lunar-Lander with the documented policy mix.
+    return load_or_collect_pool(
+        TASK,
+        n=9,
+        seed=0,
+        cache_dir=tmp_path_factory.mktemp("pools"),
+        horizon=120,
+        progress=False,
+    )
+
+
+@pytest.fixture()
+def config():
+    return preset(TASK).with_(queries=12, candidate_pairs=300, burnin=50, thin=5, num_samples=40)
+
+
+class CountingTeacher(PreferenceOracle):
+    def __init__(self, theta):
+        super().__init__(theta)
+        self.calls: list[tuple[Segment, Segment]] = []
+
+    def compare(self, a, b):
+        self.calls.append((a, b))
+        return super().compare(a, b)
+
+
+def test_pool_features_are_the_scene_graph_summed(pool):
+    import sim
+
+    env = sim.make(TASK)
+    spec = feature_spec(TASK)
+    t = pool.trajectories[0]
+    g = np.array([env.scene_graph(s, a) for s, a in zip(t.states, t.actions, strict=True)])
+    phi = spec.phi(g, t.states, t.actions, env.scene_graph_names)
+    assert np.array_equal(phi, t.phi)
+    assert np.array_equal(pool.features(0, 3, 17), phi[3:17].sum(axis=0))  # Eq. 2
+    assert {tr.policy for tr in pool.trajectories} == {"random", "biased", "scripted"}
+
+
+def test_oracle_answers_follow_eq2(pool):
+    theta = TRUE_THETA[TASK]
+    oracle = PreferenceOracle(theta)
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(40):
+        i, j = rng.integers(len(pool), size=2)
+        a = pool.segment(int(i), 0, len(pool.trajectories[i]))
+        b = pool.segment(int(j), 0, min(30, len(pool.trajectories[j])))
+        r_a = theta @ pool.trajectories[i].phi.sum(axis=0)
+        r_b = theta @ pool.trajectories[j].phi[:30].sum(axis=0)
+        q = oracle.compare(a, b)
+        assert q == (0 if r_a > r_b else 1)
+        seen.add(q)
+    assert seen == {0, 1}
+
+
+def test_scripted_teacher_noise_models(pool):
+    theta = TRUE_THETA[TASK]
+    a, b = pool.segment(0, 0, 20), pool.segment(1, 0, 20)
+    truth = PreferenceOracle(theta).compare(a, b)
+    assert ScriptedPreferenceTeacher(theta, eps_mistake=1.0).compare(a, b) == 1 - truth
+    with pytest.raises(QuerySkipped):
+        ScriptedPreferenceTeacher(theta, skip_threshold=1e9).compare(a, b)
+    spec = feature_spec(TASK)
+    myopic = ScriptedPreferenceTeacher(
+        theta, gamma=0.5, spec=spec, scene_graph_names=pool.scene_graph_names
+    )
+    phi = pool.trajectories[0].phi[:20] @ theta
+    assert myopic.segment_return(a) == pytest.approx(phi @ 0.5 ** np.arange(19, -1, -1))
+
+
+@pytest.mark.parametrize("method", ["drpl", "drpl-ss", "random_fragment", "full_trajectory"])
+def test_each_method_respects_the_query_budget(pool, config, method):
+    teacher = CountingTeacher(TRUE_THETA[TASK])
+    reports = []
+    learner = PreferenceLearner(TASK, method, teacher, config=config, seed=1, pool=pool)
+    theta = learner.run(progress=reports.append)
+    assert len(teacher.calls) == config.queries == learner.queries
+    assert [r["queries"] for r in reports] == list(range(1, config.queries + 1))
+    assert all(-1.0 <= r["alignment"] <= 1.0 and len(r["theta"]) == pool.dim for r in reports)
+    assert np.linalg.norm(theta) == pytest.approx(1.0)
+    a, b = teacher.calls[0]
+    assert a.snapshots and len(a.snapshots) == len(a.states)  # the web teacher can render
+    with pytest.raises(RuntimeError, match="budget"):
+        learner.step()
+
+
+def test_drpl_candidates_differ_along_their_dimension(pool, config):
+    strategy = make_strategy("drpl", pool, config)
+    rng = np.random.default_rng(0)
+    assert len(strategy.queryable) >= 4
+    for d in strategy.queryable:
+        i, j = strategy.candidates(d, rng)
+        assert len(i) > 0
+        f = strategy.fragments.features
+        assert np.all(f[i, d] != f[j, d])
+
+
+def test_drpl_asks_dimension_by_dimension(pool, config):
+    cfg = config.with_(queries_per_dimension=3, queries=9)
+    learner = PreferenceLearner(
+        TASK, "drpl", PreferenceOracle(TRUE_THETA[TASK]), config=cfg, seed=0, pool=pool
+    )
+    learner.run()
+    dims = learner.strategy.dims_used
+    assert dims == [learner.strategy.queryable[k // 3] for k in range(9)]
+    for rec, d in zip(learner.answers, dims, strict=True):
+        assert pool.features(*rec["a"])[d] != pool.features(*rec["b"])[d]
+
+
+def test_drpl_ss_fragments_are_scene_graph_segments(pool, config):
+    segs = pool.scene_graph_segments(config.segment_min_length, config.segment_max_length)
+    for k in range(len(segs)):
+        t, s, e = segs.key(k)
+        g = pool.trajectories[t].abstract_states
+        assert e - s <= config.segment_max_length
+        assert e - s >= config.segment_min_length or e == len(g)
+        # each segment starts at a change of abstract state, a split, or the episode start
+        assert s == 0 or np.any(g[s] != g[s - 1]) or (k > 0 and segs.key(k - 1)[2] == s)
+
+
+def test_resume_from_saved_state_asks_the_same_queries(pool, config):
+    oracle = PreferenceOracle(TRUE_THETA[TASK])
+    full = PreferenceLearner(TASK, "drpl", oracle, config=config, seed=5, pool=pool)
+    full.run()
+    part = PreferenceLearner(TASK, "drpl", oracle, config=config, seed=5, pool=pool)
+    for _ in range(5):
+        part.step()
+    state = json.loads(json.dumps(part.state_dict()))  # what a worker stores
+    resumed = PreferenceLearner.from_state(state, oracle, pool=pool)
+    assert resumed.queries == 5
+    resumed.run()
+    assert resumed.answers == full.answers
+    assert np.allclose(resumed.estimate(), full.estimate())
