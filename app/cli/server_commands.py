@@ -1,4 +1,6 @@
-"""``dualguide serve``: the study server (a minimal page until the study server lands)."""
+"""Study-server commands: ``serve``, ``links``, ``bot``, ``export`` and ``admin create``."""
+
+from __future__ import annotations
 
 from pathlib import Path
 
@@ -6,23 +8,181 @@ import typer
 
 from app.cli._app import cli
 
+admin_cli = typer.Typer(help="Experimenter accounts.", no_args_is_help=True)
+cli.add_typer(admin_cli, name="admin")
+
+DATA_DIR_HELP = "Folder for the database, clips and checkpoints (DUALGUIDE_DATA_DIR)."
+
+
+def _settings(data_dir: Path | None):  # noqa: ANN202 (lazy import keeps --help fast)
+    from app.core.config import load_settings
+
+    return load_settings(data_dir=data_dir)
+
+
+def _sessions(data_dir: Path | None, must_exist: bool = True):  # noqa: ANN202
+    from app.db import make_engine, make_sessionmaker, upgrade_to_head
+
+    settings = _settings(data_dir)
+    db_file = settings.data_dir / "dualguide.db"
+    if must_exist and settings.database_url.endswith(str(db_file)) and not db_file.exists():
+        raise typer.BadParameter(
+            f"no study database in {settings.data_dir}", param_hint="--data-dir"
+        )
+    upgrade_to_head(settings.database_url)
+    return settings, make_sessionmaker(make_engine(settings.database_url))
+
 
 @cli.command()
 def serve(
     host: str = typer.Option("127.0.0.1", help="Address to listen on."),
-    port: int = typer.Option(8000, help="Port to listen on."),
-    data_dir: Path = typer.Option(Path("data"), help="Folder for the database, clips, checkpoints."),
-    demo: bool = typer.Option(False, help="Create a ready demo study on first start."),
+    port: int = typer.Option(8000, min=1, max=65535, help="Port to listen on."),
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+    demo: bool = typer.Option(
+        False, help="Create a ready demo study on first start and print its links."
+    ),
 ) -> None:
-    """Start the study server."""
+    """Start the study server (and its learner workers)."""
     import uvicorn
-    from fastapi import FastAPI
-    from fastapi.responses import HTMLResponse
 
-    web = FastAPI(title="dualguide")
+    from app.db import session_scope
+    from app.main import create_app
+    from app.services.demo import ensure_demo
+    from app.services.studies import participant_link
 
-    @web.get("/", response_class=HTMLResponse)
-    def index() -> str:
-        return "<h1>dualguide</h1><p>The study server is being built.</p>"
+    settings = _settings(data_dir)
+    web = create_app(settings)
+    base = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
+    typer.echo(f"dualguide study server on {base}  (data: {settings.data_dir})")
+    if demo:
+        with session_scope(web.state.sessions) as db:
+            info = ensure_demo(db, settings)
+            study = info.study
+            typer.echo(
+                f"experimenter login: {base}/admin/login  user {info.username}  password {info.password}"
+            )
+            if study is not None:
+                typer.echo(
+                    f"study {study.id} {study.name!r}{' (created)' if info.created else ''}: participant links"
+                )
+                for p in study.participants:
+                    typer.echo(f"  {p.number + 1:>3}  {participant_link(base, p)}")
+    uvicorn.run(web, host=host, port=port, log_level="warning")
 
-    uvicorn.run(web, host=host, port=port)
+
+@cli.command()
+def links(
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+    study: str = typer.Option(None, help="Study id or name (default: all studies)."),
+    base_url: str = typer.Option("http://127.0.0.1:8000", help="Address the server is reached at."),
+) -> None:
+    """Print participant links."""
+    from sqlalchemy import select
+
+    from app.models import Study
+    from app.services.errors import StudyError
+    from app.services.studies import find_study, participant_link
+
+    _, sessions = _sessions(data_dir)
+    with sessions() as db:
+        try:
+            studies = (
+                [find_study(db, study)]
+                if study
+                else db.scalars(select(Study).order_by(Study.id)).all()
+            )
+        except StudyError as exc:
+            raise typer.BadParameter(exc.message, param_hint="--study") from None
+        if not studies:
+            typer.echo("no studies yet")
+        for s in studies:
+            typer.echo(f"# study {s.id}: {s.name}")
+            for p in s.participants:
+                typer.echo(f"{p.number + 1}\t{p.phase}\t{participant_link(base_url, p)}")
+
+
+@cli.command()
+def bot(
+    url: str = typer.Option("http://127.0.0.1:8000", help="The server's address."),
+    link: list[str] = typer.Option(..., help="A participant link (or token); repeat for several."),
+    teacher: str = typer.Option("oracle", help="oracle | random"),
+    timeout: float = typer.Option(600.0, help="Give up after this many seconds per participant."),
+    seed: int = typer.Option(0, help="Seed of the random teacher."),
+) -> None:
+    """A scripted participant: does what the page does, through the survey."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from app.bot import BotError, run_bot
+
+    if teacher not in ("oracle", "random"):
+        raise typer.BadParameter("choose oracle or random", param_hint="--teacher")
+
+    def one(i_link: tuple[int, str]):  # noqa: ANN202
+        i, one_link = i_link
+        return run_bot(url, one_link, teacher=teacher, timeout_s=timeout, seed=seed + i)
+
+    failed = 0
+    with ThreadPoolExecutor(max_workers=max(1, len(link))) as pool:
+        futures = [pool.submit(one, item) for item in enumerate(link)]
+        for item, future in zip(link, futures, strict=True):
+            try:
+                rep = future.result()
+            except BotError as exc:
+                failed += 1
+                typer.echo(f"FAILED {item}: {exc}", err=True)
+            except OSError as exc:
+                failed += 1
+                typer.echo(f"FAILED {item}: cannot reach {url} ({exc})", err=True)
+            else:
+                typer.echo(
+                    f"done {rep.token[:8]}…: {rep.trials} trials, {len(rep.answers)} answers, "
+                    f"{rep.clips_fetched} clips, {rep.seconds:.1f} s"
+                )
+    if failed:
+        raise typer.Exit(1)
+
+
+@cli.command()
+def export(
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+    what: str = typer.Option(..., help="survey | responses | trials"),
+    out: Path = typer.Option(..., help="CSV file to write."),
+    study: str = typer.Option(None, help="Study id or name (default: all studies)."),
+) -> None:
+    """Write one of the CSV exports."""
+    from app.services.errors import StudyError
+    from app.services.exports import EXPORTS, export_csv
+    from app.services.studies import find_study
+
+    if what not in EXPORTS:
+        raise typer.BadParameter(f"choose one of {', '.join(EXPORTS)}", param_hint="--what")
+    _, sessions = _sessions(data_dir)
+    with sessions() as db:
+        try:
+            study_id = find_study(db, study).id if study else None
+        except StudyError as exc:
+            raise typer.BadParameter(exc.message, param_hint="--study") from None
+        text = export_csv(db, what, study_id)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    typer.echo(f"wrote {max(0, text.count(chr(10)) - 1)} rows to {out}")
+
+
+@admin_cli.command("create")
+def admin_create(
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+    username: str = typer.Option(..., help="Login name."),
+    password: str = typer.Option(..., help="Password (at least 8 characters)."),
+) -> None:
+    """Create an experimenter (or set a new password for an existing one)."""
+    from app.db import session_scope
+    from app.services.errors import StudyError
+    from app.services.studies import create_experimenter
+
+    _, sessions = _sessions(data_dir, must_exist=False)
+    try:
+        with session_scope(sessions) as db:
+            create_experimenter(db, username, password)
+    except StudyError as exc:
+        raise typer.BadParameter(exc.message) from None
+    typer.echo(f"experimenter {username!r} ready")

@@ -1,0 +1,1 @@
+"""Configuration and security shared by the whole study server."""

@@ -1,0 +1,56 @@
+"""Dependencies routes share (also for the analysis page): a DB session and the login check.
+
+    from app.deps import get_db, require_experimenter, templates
+
+    @router.get("/admin/studies/{study_id}/analysis")
+    def page(request: Request, db: Session = Depends(get_db),
+             user: Experimenter = Depends(require_experimenter)): ...
+
+``get_db`` commits when the handler returns and rolls back on an error.
+``require_experimenter`` answers 401 JSON to API calls and redirects pages to the login.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from fastapi import Depends, Request
+from fastapi.templating import Jinja2Templates
+from sqlalchemy.orm import Session
+
+from app.core.config import Settings
+from app.db import ROOT
+from app.models import Experimenter
+
+templates = Jinja2Templates(directory=str(ROOT / "templates"))
+
+
+class NotLoggedIn(Exception):
+    """The request needs an experimenter's login."""
+
+
+def get_settings(request: Request) -> Settings:
+    """The running server's settings."""
+    return request.app.state.settings
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    """A database session for one request (committed on success)."""
+    session: Session = request.app.state.sessions()
+    try:
+        yield session
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
+
+
+def require_experimenter(request: Request, db: Session = Depends(get_db)) -> Experimenter:
+    """The logged-in experimenter (from the signed session cookie), or NotLoggedIn."""
+    user_id = request.session.get("experimenter_id")
+    user = db.get(Experimenter, user_id) if isinstance(user_id, int) else None
+    if user is None:
+        raise NotLoggedIn()
+    return user

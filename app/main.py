@@ -1,0 +1,140 @@
+"""The study server's FastAPI application: ``create_app(settings)``.
+
+On start it brings the schema to head (Alembic), opens the database and starts the
+supervisor of trial workers; every module in ``app/routes`` that exports ``router`` is
+included (so another part can add a page by adding a module).
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import pkgutil
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, RedirectResponse, Response
+from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.sessions import SessionMiddleware
+
+import app.routes
+from app.core.config import Settings, load_settings
+from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
+from app.deps import NotLoggedIn, templates
+from app.services.errors import StudyError
+from app.workers.supervisor import Supervisor
+
+log = logging.getLogger("dualguide")
+
+
+def create_app(settings: Settings | None = None, start_workers: bool = True) -> FastAPI:
+    """The application for ``settings`` (default: from the environment)."""
+    settings = (settings or load_settings()).resolved()
+    settings.clips_dir.mkdir(parents=True, exist_ok=True)
+    upgrade_to_head(settings.database_url)
+    engine = make_engine(settings.database_url)
+    sessions = make_sessionmaker(engine)
+    supervisor = Supervisor(settings, sessions)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        if start_workers:
+            supervisor.start()
+        try:
+            yield
+        finally:
+            supervisor.stop()
+            engine.dispose()
+
+    web = FastAPI(title="dualguide study server", lifespan=lifespan)
+    web.state.settings = settings
+    web.state.engine = engine
+    web.state.sessions = sessions
+    web.state.supervisor = supervisor
+    web.add_middleware(
+        SessionMiddleware,
+        secret_key=settings.secret_key,
+        session_cookie="dualguide_session",
+        same_site="lax",
+        max_age=12 * 3600,
+    )
+    web.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
+    _add_error_handlers(web)
+    for router in discover_routers():
+        web.include_router(router)
+    return web
+
+
+def discover_routers() -> list:
+    """The ``router`` of every module in ``app/routes`` (alphabetical, so order is stable)."""
+    routers = []
+    for info in sorted(pkgutil.iter_modules(app.routes.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"app.routes.{info.name}")
+        router = getattr(module, "router", None)
+        if router is not None:
+            routers.append(router)
+    return routers
+
+
+def _wants_html(request: Request) -> bool:
+    path = request.url.path
+    if "/api/" in path or path.endswith(".csv") or path.endswith(".json"):
+        return False
+    return request.method == "GET" and "text/html" in request.headers.get("accept", "")
+
+
+def _validation_message(exc: RequestValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        where = ".".join(str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path"))
+        parts.append(f"{where or 'request'}: {err.get('msg', 'invalid')}")
+    return "invalid request: " + "; ".join(parts)
+
+
+def _add_error_handlers(web: FastAPI) -> None:
+    @web.exception_handler(StudyError)
+    async def _study_error(request: Request, exc: StudyError) -> Response:
+        if _wants_html(request):
+            return templates.TemplateResponse(
+                request,
+                "error.html",
+                {"message": exc.message, "status": exc.status},
+                status_code=exc.status,
+            )
+        return JSONResponse({"detail": exc.message}, status_code=exc.status)
+
+    @web.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> Response:
+        return JSONResponse({"detail": _validation_message(exc)}, status_code=422)
+
+    @web.exception_handler(NotLoggedIn)
+    async def _login(request: Request, exc: NotLoggedIn) -> Response:
+        if _wants_html(request):
+            return RedirectResponse(f"/admin/login?next={request.url.path}", status_code=303)
+        return JSONResponse(
+            {"detail": "log in as an experimenter first (/admin/login)"}, status_code=401
+        )
+
+    @web.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        message = exc.detail if isinstance(exc.detail, str) else "request failed"
+        if exc.status_code == 404 and message == "Not Found":
+            message = f"nothing at {request.url.path}"
+        if _wants_html(request):
+            return templates.TemplateResponse(
+                request,
+                "error.html",
+                {"message": message, "status": exc.status_code},
+                status_code=exc.status_code,
+            )
+        return JSONResponse({"detail": message}, status_code=exc.status_code, headers=exc.headers)
+
+    @web.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> Response:
+        log.exception("unexpected error on %s", request.url.path)
+        return JSONResponse(
+            {"detail": "internal error; the experimenter can see the log"}, status_code=500
+        )

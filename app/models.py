@@ -1,0 +1,202 @@
+"""Database entities of a study: who takes part, in which order, what was asked and answered.
+
+Experimenter -> Study -> Condition (the learning algorithms compared) and Participant
+(a link token and a counterbalanced order) -> Trial (one condition run for one
+participant) -> Query (what the robot asked, with its clip) -> Response (the answer).
+SurveyAnswer holds the post-completion survey. Schema changes go through Alembic
+(``migrations/``), never ``create_all``.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> datetime:
+    """The current time in UTC."""
+    return datetime.now(UTC)
+
+
+def as_utc(moment: datetime | None) -> datetime | None:
+    """``moment`` as an aware UTC datetime (SQLite hands back naive values)."""
+    if moment is None:
+        return None
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
+
+
+class Base(DeclarativeBase):
+    """Declarative base of all study-server tables."""
+
+
+class Experimenter(Base):
+    """A person who configures studies and reads their results."""
+
+    __tablename__ = "experimenter"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    username: Mapped[str] = mapped_column(String(80), unique=True)
+    password_hash: Mapped[str] = mapped_column(String(200))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Study(Base):
+    """A human study: one task, one guidance type, the conditions every participant trains."""
+
+    __tablename__ = "study"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(200), unique=True)
+    task: Mapped[str] = mapped_column(String(40))
+    guidance: Mapped[str] = mapped_column(String(20))  # "evaluative" | "preference"
+    instructions: Mapped[str] = mapped_column(Text)
+    seed: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    conditions: Mapped[list[Condition]] = relationship(
+        back_populates="study", order_by="Condition.index", cascade="all, delete-orphan"
+    )
+    participants: Mapped[list[Participant]] = relationship(
+        back_populates="study", order_by="Participant.number", cascade="all, delete-orphan"
+    )
+
+
+class Condition(Base):
+    """One algorithm of a study (e.g. DREF) with its budget (steps or queries)."""
+
+    __tablename__ = "condition"
+    __table_args__ = (UniqueConstraint("study_id", "index"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    index: Mapped[int] = mapped_column(Integer)
+    label: Mapped[str] = mapped_column(String(40))
+    algo: Mapped[str] = mapped_column(String(40))
+    budget: Mapped[int] = mapped_column(Integer)
+    study: Mapped[Study] = relationship(back_populates="conditions")
+
+
+class Participant(Base):
+    """A person taking part through an unguessable link; ``order`` is fixed at creation.
+
+    phase: "instructions" | "trial" | "trial_done" | "survey" | "done" | "withdrawn".
+    order: condition indexes in the order this participant trains them.
+    """
+
+    __tablename__ = "participant"
+    __table_args__ = (UniqueConstraint("study_id", "number"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
+    number: Mapped[int] = mapped_column(Integer)
+    token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
+    order: Mapped[list[int]] = mapped_column(JSON)
+    phase: Mapped[str] = mapped_column(String(20), default="instructions")
+    current_position: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    study: Mapped[Study] = relationship(back_populates="participants")
+    trials: Mapped[list[Trial]] = relationship(
+        back_populates="participant", order_by="Trial.position", cascade="all, delete-orphan"
+    )
+
+
+class Trial(Base):
+    """One condition trained by one participant, run by a background worker process.
+
+    status: "pending" (not reached) | "queued" (waiting for a worker slot) | "running" |
+    "done" | "failed" | "cancelled".
+    worker_token: the lease of the worker process allowed to run it; a worker whose
+    token no longer matches stops (a restarted server hands out new leases).
+    """
+
+    __tablename__ = "trial"
+    __table_args__ = (UniqueConstraint("participant_id", "position"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"))
+    condition_id: Mapped[int] = mapped_column(ForeignKey("condition.id"))
+    position: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(20), default="pending")
+    steps_done: Mapped[int] = mapped_column(Integer, default=0)
+    total_steps: Mapped[int] = mapped_column(Integer, default=0)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    worker_pid: Mapped[int | None] = mapped_column(Integer)
+    worker_token: Mapped[str | None] = mapped_column(String(64))
+    restarts: Mapped[int] = mapped_column(Integer, default=0)
+    final_return: Mapped[float | None] = mapped_column(Float)
+    final_success: Mapped[float | None] = mapped_column(Float)
+    theta: Mapped[list[float] | None] = mapped_column(JSON)
+    feature_names: Mapped[list[str] | None] = mapped_column(JSON)
+    latest_clip: Mapped[str | None] = mapped_column(String(300))
+    error: Mapped[str | None] = mapped_column(Text)
+    participant: Mapped[Participant] = relationship(back_populates="trials")
+    condition: Mapped[Condition] = relationship()
+    queries: Mapped[list[Query]] = relationship(
+        back_populates="trial", order_by="Query.seq", cascade="all, delete-orphan"
+    )
+
+
+class Query(Base):
+    """What the robot asked (seq-th question of its trial), with the clip(s) to show.
+
+    kind: "evaluative" (one clip, U/T/Y) or "preference" (clips a and b, 1/2).
+    clip_path / clip_path_b: relative to the data folder's ``clips`` directory.
+    """
+
+    __tablename__ = "query"
+    __table_args__ = (UniqueConstraint("trial_id", "seq"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id"), index=True)
+    seq: Mapped[int] = mapped_column(Integer)
+    kind: Mapped[str] = mapped_column(String(20))
+    step: Mapped[int] = mapped_column(Integer, default=0)
+    abstract_state: Mapped[list[int] | None] = mapped_column(JSON)
+    info: Mapped[dict | None] = mapped_column(JSON)
+    clip_path: Mapped[str | None] = mapped_column(String(300))
+    clip_path_b: Mapped[str | None] = mapped_column(String(300))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    shown_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    trial: Mapped[Trial] = relationship(back_populates="queries")
+    response: Mapped[Response | None] = relationship(back_populates="query", uselist=False)
+
+
+class Response(Base):
+    """The participant's committed answer to a query (at most one per query).
+
+    answer: +1 / -1 / 0 for evaluative (U / T / Y); 0 / 1 for preference (keys 1 / 2).
+    """
+
+    __tablename__ = "response"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    query_id: Mapped[int] = mapped_column(ForeignKey("query.id"), unique=True)
+    answer: Mapped[int] = mapped_column(Integer)
+    key: Mapped[str] = mapped_column(String(4))
+    answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    query: Mapped[Query] = relationship(back_populates="response")
+
+
+class SurveyAnswer(Base):
+    """One answer of the post-completion survey: a 1-5 rating per trial, or the comment.
+
+    question: "E" (overall experience), "I" (intelligence / reward match), "C" (ease)
+    with ``trial_id`` and ``value``; or "comment" with ``text`` and no trial.
+    """
+
+    __tablename__ = "survey_answer"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"), index=True)
+    trial_id: Mapped[int | None] = mapped_column(ForeignKey("trial.id"))
+    question: Mapped[str] = mapped_column(String(20))
+    value: Mapped[int | None] = mapped_column(Integer)
+    text: Mapped[str | None] = mapped_column(Text)
+    answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    trial: Mapped[Trial | None] = relationship()

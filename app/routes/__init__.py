@@ -1,0 +1,1 @@
+"""HTTP routes, one module per resource; every module exporting ``router`` is included."""

@@ -1,0 +1,41 @@
+"""Query clips, served only to the participant whose query it is (never by a file path)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import FileResponse
+from sqlalchemy.orm import Session
+
+from app.core.config import Settings
+from app.deps import get_db, get_settings
+from app.models import Query
+from app.services import flow
+from app.services.errors import NotFound
+
+router = APIRouter(tags=["clips"])
+
+
+@router.get("/p/{token}/clips/{query_id}/{which}.mp4")
+def clip(
+    token: str,
+    query_id: int,
+    which: str,
+    request: Request,
+    db: Session = Depends(get_db),
+    settings: Settings = Depends(get_settings),
+) -> FileResponse:
+    """The clip ``a`` or ``b`` of one of this participant's queries (H.264 MP4)."""
+    participant = flow.participant_by_token(db, token)
+    query = db.get(Query, query_id)
+    if query is None or query.trial.participant_id != participant.id or which not in ("a", "b"):
+        raise NotFound("no such clip for this participant")
+    rel = query.clip_path if which == "a" else query.clip_path_b
+    if not rel:
+        raise NotFound("no such clip for this participant")
+    root = settings.clips_dir.resolve()
+    path = (root / rel).resolve()
+    if root not in path.parents or not path.is_file():
+        raise NotFound("this clip is not available")
+    return FileResponse(
+        path, media_type="video/mp4", headers={"Cache-Control": "private, max-age=3600"}
+    )

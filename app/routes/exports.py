@@ -1,0 +1,32 @@
+"""CSV downloads of a study (login required)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends
+from fastapi.responses import Response
+from sqlalchemy.orm import Session
+
+from app.deps import get_db, require_experimenter
+from app.models import Experimenter
+from app.services.exports import export_csv
+from app.services.studies import get_study
+
+router = APIRouter(tags=["exports"])
+
+
+@router.get("/admin/studies/{study_id}/export/{what}.csv")
+def export(
+    study_id: int,
+    what: str,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> Response:
+    """``survey``, ``responses`` or ``trials`` of one study as CSV."""
+    study = get_study(db, study_id)
+    text = export_csv(db, what, study.id)
+    filename = f"study{study.id}-{what}.csv"
+    return Response(
+        text,
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )

@@ -1,0 +1,96 @@
+"""A participant's pages (``/p/<token>``) and the JSON calls its page (and the bot) makes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse
+from pydantic import BaseModel
+from sqlalchemy.orm import Session
+
+from app.deps import get_db, templates
+from app.services import flow, protocol
+
+router = APIRouter(tags=["participant"])
+
+
+class AnswerIn(BaseModel):
+    """A key pressed for a query: U / T / Y (evaluative) or 1 / 2 (preference)."""
+
+    query_id: int
+    key: str
+
+
+@router.get("/p/{token}", response_class=HTMLResponse)
+def participant_page(token: str, request: Request, db: Session = Depends(get_db)) -> HTMLResponse:
+    """The page the participant is on now (the server decides which)."""
+    participant = flow.participant_by_token(db, token)
+    state = flow.participant_state(db, participant)
+    study = participant.study
+    context: dict[str, Any] = {
+        "token": token,
+        "study": study,
+        "participant": participant,
+        "state": state,
+        "keys": protocol.KEYS[study.guidance],
+        "task_name": protocol.TASKS.get(study.task, study.task),
+    }
+    if state["reward"]:
+        context["reward_rows"] = reward_rows(state["reward"])
+    if state["phase"] == "survey":
+        context["questions"] = protocol.survey_questions(study.guidance, len(participant.trials))
+        context["trials"] = participant.trials
+    return templates.TemplateResponse(request, f"participant/{state['phase']}.html", context)
+
+
+@router.get("/p/{token}/api/state")
+def state(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+    """Where the participant is: phase, trial progress, the query waiting for an answer."""
+    return flow.participant_state(db, flow.participant_by_token(db, token))
+
+
+@router.post("/p/{token}/api/start")
+def start(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+    """Leave the instructions; the first trial's robot starts."""
+    participant = flow.participant_by_token(db, token)
+    flow.start(db, participant)
+    return flow.participant_state(db, participant)
+
+
+@router.post("/p/{token}/api/answer")
+def answer(token: str, body: AnswerIn, db: Session = Depends(get_db)) -> dict[str, Any]:
+    """Commit the key pressed for a query; the robot continues."""
+    participant = flow.participant_by_token(db, token)
+    response = flow.answer(db, participant, body.query_id, body.key)
+    return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+
+
+@router.post("/p/{token}/api/next")
+def next_trial(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+    """After a finished trial: the next trial, or the survey."""
+    participant = flow.participant_by_token(db, token)
+    flow.advance(db, participant)
+    return flow.participant_state(db, participant)
+
+
+@router.post("/p/{token}/api/survey")
+def survey(
+    token: str, body: flow.SurveySubmission, db: Session = Depends(get_db)
+) -> dict[str, Any]:
+    """Submit the post-completion survey (every rating at once) and finish."""
+    participant = flow.participant_by_token(db, token)
+    flow.submit_survey(db, participant, body)
+    return flow.participant_state(db, participant)
+
+
+def reward_rows(reward: dict[str, Any]) -> list[dict[str, Any]]:
+    """The learned weights as table rows with a bar length relative to the largest one."""
+    theta = [float(w) for w in reward.get("theta") or []]
+    names = list(reward.get("feature_names") or [])
+    names += [f"feature {i + 1}" for i in range(len(names), len(theta))]
+    top = max((abs(w) for w in theta), default=0.0) or 1.0
+    return [
+        {"name": n, "weight": w, "pct": round(100 * abs(w) / top, 1)}
+        for n, w in zip(names, theta, strict=False)
+    ]

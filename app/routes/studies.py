@@ -1,0 +1,179 @@
+"""Experimenter pages: the study list, creating a study, the live dashboard, withdrawing."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from pydantic import ValidationError
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.deps import get_db, require_experimenter, templates
+from app.models import Experimenter, Participant, Study
+from app.services import flow, protocol
+from app.services.errors import NotFound, StudyError
+from app.services.progress import study_progress
+from app.services.studies import ConditionSpec, StudySpec, create_study, get_study
+
+router = APIRouter(tags=["studies"])
+
+
+def _defaults() -> dict[str, Any]:
+    """Defaults the creation form fills in when task or guidance changes."""
+    return {
+        "conditions": {
+            g: [{"label": p.label, "algo": p.algo} for p in presets]
+            for g, presets in protocol.DEFAULT_CONDITIONS.items()
+        },
+        "budgets": {
+            t: {g: protocol.default_budget(t, g) for g in protocol.GUIDANCE_TYPES}
+            for t in protocol.TASKS
+        },
+        "instructions": {
+            t: {g: protocol.default_instructions(t, g) for g in protocol.GUIDANCE_TYPES}
+            for t in protocol.TASKS
+        },
+        "algos": {g: list(a) for g, a in protocol.ALGOS.items()},
+    }
+
+
+@router.get("/admin", response_class=HTMLResponse)
+def study_list(
+    request: Request,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> HTMLResponse:
+    """All studies with their participant counts."""
+    studies = db.scalars(select(Study).order_by(Study.id.desc())).all()
+    rows = []
+    for s in studies:
+        done = sum(1 for p in s.participants if p.phase == "done")
+        rows.append({"study": s, "n": len(s.participants), "done": done})
+    return templates.TemplateResponse(request, "admin/studies.html", {"rows": rows, "user": user})
+
+
+@router.get("/admin/studies/new", response_class=HTMLResponse)
+def new_study_page(
+    request: Request, user: Experimenter = Depends(require_experimenter)
+) -> HTMLResponse:
+    """The study creation form, pre-filled with the appendix's defaults."""
+    return _form(request, user, None, {})
+
+
+def _form(
+    request: Request, user: Experimenter, error: str | None, values: dict, status: int = 200
+) -> HTMLResponse:
+    context = {
+        "user": user,
+        "error": error,
+        "values": values,
+        "tasks": protocol.TASKS,
+        "defaults": _defaults(),
+    }
+    return templates.TemplateResponse(request, "admin/new_study.html", context, status_code=status)
+
+
+@router.post("/admin/studies")
+async def create_study_from_form(
+    request: Request,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> Response:
+    """Create the study from the form, then show its dashboard."""
+    form = await request.form()
+    values = {k: str(v) for k, v in form.items()}
+    try:
+        conditions = []
+        for i in range(3):
+            label = values.get(f"label_{i}", "").strip()
+            if label:
+                conditions.append(
+                    ConditionSpec(
+                        label=label,
+                        algo=values.get(f"algo_{i}", ""),
+                        budget=int(values.get(f"budget_{i}") or 0),
+                    )
+                )
+        spec = StudySpec(
+            name=values.get("name", "").strip(),
+            task=values.get("task", ""),
+            guidance=values.get("guidance", ""),
+            conditions=conditions or None,
+            instructions=values.get("instructions", ""),
+            n_participants=int(values.get("n_participants") or 0),
+            seed=int(values.get("seed") or 0),
+        )
+        study = create_study(db, spec)
+    except ValidationError as exc:
+        message = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or 'form'}: {e['msg']}" for e in exc.errors()
+        )
+        return _form(request, user, message, values, status=422)
+    except ValueError as exc:
+        return _form(request, user, f"not a number: {exc}", values, status=422)
+    except StudyError as exc:
+        return _form(request, user, exc.message, values, status=exc.status)
+    return RedirectResponse(f"/admin/studies/{study.id}", status_code=303)
+
+
+@router.post("/admin/api/studies")
+def create_study_api(
+    spec: StudySpec,
+    request: Request,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> dict[str, Any]:
+    """Create a study from JSON; answers its id and participant links."""
+    study = create_study(db, spec)
+    base = str(request.base_url)
+    return {
+        "id": study.id,
+        "links": [f"{base.rstrip('/')}/p/{p.token}" for p in study.participants],
+    }
+
+
+@router.get("/admin/studies/{study_id}", response_class=HTMLResponse)
+def dashboard(
+    study_id: int,
+    request: Request,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> HTMLResponse:
+    """The study's live dashboard: links, progress per participant, exports."""
+    study = get_study(db, study_id)
+    progress = study_progress(db, study, str(request.base_url))
+    context = {
+        "user": user,
+        "study": study,
+        "progress": progress,
+        "unit": protocol.budget_unit(study.guidance),
+        "task_name": protocol.TASKS[study.task],
+    }
+    return templates.TemplateResponse(request, "admin/dashboard.html", context)
+
+
+@router.get("/admin/api/studies/{study_id}/progress")
+def progress(
+    study_id: int,
+    request: Request,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> dict[str, Any]:
+    """Live progress of every participant (the dashboard polls this)."""
+    return study_progress(db, get_study(db, study_id), str(request.base_url))
+
+
+@router.post("/admin/api/participants/{participant_id}/withdraw")
+def withdraw(
+    participant_id: int,
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> dict[str, Any]:
+    """Withdraw a participant: their link shows a notice and their robot stops."""
+    participant = db.get(Participant, participant_id)
+    if participant is None:
+        raise NotFound(f"no participant with id {participant_id}")
+    flow.withdraw(db, participant)
+    return {"id": participant.id, "phase": participant.phase}

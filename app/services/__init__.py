@@ -1,0 +1,1 @@
+"""Study-server logic as plain functions (routes stay thin; tests call these directly)."""

@@ -1,0 +1,207 @@
+"""CSV exports, one tidy row per record with study / participant / order / trial / condition.
+
+- ``survey``: one row per survey answer (ratings E, I, C per trial; the comment).
+- ``responses``: one row per query (answered or not): query id, shown / answered times,
+  key and answer, the learner step and the abstract state of the query.
+- ``trials``: one row per trial: T (total training time, s), NFC (no-feedback count),
+  queries asked / answered, final return and success, learned theta (preference).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Iterable
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
+from app.services.errors import Invalid
+
+EXPORTS = ("survey", "responses", "trials")
+
+
+def _iso(moment: Any) -> str:
+    moment = as_utc(moment)
+    return moment.isoformat() if moment else ""
+
+
+def _order_labels(participant: Participant) -> str:
+    labels = {c.index: c.label for c in participant.study.conditions}
+    return "|".join(labels[i] for i in participant.order)
+
+
+def _base(participant: Participant, trial: Trial | None) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "study": participant.study.name,
+        "study_id": participant.study_id,
+        "participant": participant.number + 1,
+        "participant_id": participant.id,
+        "order": _order_labels(participant),
+        "trial": trial.position + 1 if trial else "",
+        "condition": trial.condition.label if trial else "",
+        "algo": trial.condition.algo if trial else "",
+    }
+    return row
+
+
+def _participants(db: Session, study_id: int | None) -> Iterable[Participant]:
+    stmt = select(Participant).join(Study).order_by(Study.id, Participant.number)
+    if study_id is not None:
+        stmt = stmt.where(Participant.study_id == study_id)
+    return db.scalars(stmt)
+
+
+def survey_rows(db: Session, study_id: int | None = None) -> list[dict[str, Any]]:
+    """One row per survey answer."""
+    rows = []
+    for p in _participants(db, study_id):
+        answers = db.scalars(
+            select(SurveyAnswer)
+            .where(SurveyAnswer.participant_id == p.id)
+            .order_by(SurveyAnswer.id)
+        )
+        for a in answers:
+            row = _base(p, a.trial)
+            row.update(
+                question=a.question,
+                value=a.value if a.value is not None else "",
+                text=a.text or "",
+                answered_at=_iso(a.answered_at),
+            )
+            rows.append(row)
+    return rows
+
+
+def response_rows(db: Session, study_id: int | None = None) -> list[dict[str, Any]]:
+    """One row per query with its response (empty answer columns while unanswered)."""
+    rows = []
+    for p in _participants(db, study_id):
+        for t in p.trials:
+            for q in t.queries:
+                row = _base(p, t)
+                r = q.response
+                row.update(
+                    query_id=q.id,
+                    query_seq=q.seq + 1,
+                    kind=q.kind,
+                    step=q.step,
+                    created_at=_iso(q.created_at),
+                    shown_at=_iso(q.shown_at),
+                    answered_at=_iso(r.answered_at) if r else "",
+                    key=r.key if r else "",
+                    answer=r.answer if r else "",
+                    abstract_state="".join(str(int(v)) for v in q.abstract_state or []),
+                )
+                rows.append(row)
+    return rows
+
+
+def trial_metrics(trial: Trial) -> dict[str, Any]:
+    """T, NFC, query counts and outcomes of one trial."""
+    started, finished = as_utc(trial.started_at), as_utc(trial.finished_at)
+    answered = [q.response for q in trial.queries if q.response is not None]
+    return {
+        "status": trial.status,
+        "T_seconds": round((finished - started).total_seconds(), 3) if started and finished else "",
+        "NFC": sum(1 for r in answered if r.answer == 0)
+        if trial.condition.study.guidance == "evaluative"
+        else "",
+        "queries": len(trial.queries),
+        "answered": len(answered),
+        "steps": trial.steps_done,
+        "budget": trial.total_steps,
+        "final_return": trial.final_return if trial.final_return is not None else "",
+        "final_success": trial.final_success if trial.final_success is not None else "",
+        "theta": json.dumps(trial.theta) if trial.theta is not None else "",
+        "feature_names": json.dumps(trial.feature_names) if trial.feature_names else "",
+        "restarts": trial.restarts,
+    }
+
+
+def trial_rows(db: Session, study_id: int | None = None) -> list[dict[str, Any]]:
+    """One row per trial with its metrics."""
+    rows = []
+    for p in _participants(db, study_id):
+        for t in p.trials:
+            row = _base(p, t)
+            row.update(trial_metrics(t))
+            rows.append(row)
+    return rows
+
+
+_BUILDERS = {"survey": survey_rows, "responses": response_rows, "trials": trial_rows}
+
+_EMPTY_HEADERS = {
+    "survey": [
+        "study",
+        "study_id",
+        "participant",
+        "participant_id",
+        "order",
+        "trial",
+        "condition",
+        "algo",
+        "question",
+        "value",
+        "text",
+        "answered_at",
+    ],
+    "responses": [
+        "study",
+        "study_id",
+        "participant",
+        "participant_id",
+        "order",
+        "trial",
+        "condition",
+        "algo",
+        "query_id",
+        "query_seq",
+        "kind",
+        "step",
+        "created_at",
+        "shown_at",
+        "answered_at",
+        "key",
+        "answer",
+        "abstract_state",
+    ],
+    "trials": [
+        "study",
+        "study_id",
+        "participant",
+        "participant_id",
+        "order",
+        "trial",
+        "condition",
+        "algo",
+        "status",
+        "T_seconds",
+        "NFC",
+        "queries",
+        "answered",
+        "steps",
+        "budget",
+        "final_return",
+        "final_success",
+        "theta",
+        "feature_names",
+        "restarts",
+    ],
+}
+
+
+def export_csv(db: Session, what: str, study_id: int | None = None) -> str:
+    """The CSV text of export ``what`` (one study, or all)."""
+    if what not in _BUILDERS:
+        raise Invalid(f"unknown export {what!r}; choose one of {', '.join(EXPORTS)}")
+    rows = _BUILDERS[what](db, study_id)
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=_EMPTY_HEADERS[what], lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return out.getvalue()

@@ -1,0 +1,153 @@
+"""Creating experimenters, studies and counterbalanced participants."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field, field_validator, model_validator
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.core.security import hash_password, new_token, verify_password
+from app.models import Condition, Experimenter, Participant, Study, Trial
+from app.services import protocol
+from app.services.counterbalance import order_for
+from app.services.errors import Conflict, Invalid, NotFound
+
+
+def create_experimenter(db: Session, username: str, password: str) -> Experimenter:
+    """Add an experimenter (or reset the password of an existing one)."""
+    username = username.strip()
+    if not username or len(password) < 8:
+        raise Invalid("a username and a password of at least 8 characters are needed")
+    user = db.scalar(select(Experimenter).where(Experimenter.username == username))
+    if user is None:
+        user = Experimenter(username=username, password_hash=hash_password(password))
+        db.add(user)
+    else:
+        user.password_hash = hash_password(password)
+    db.flush()
+    return user
+
+
+def authenticate(db: Session, username: str, password: str) -> Experimenter | None:
+    """The experimenter with these credentials, or None."""
+    user = db.scalar(select(Experimenter).where(Experimenter.username == username.strip()))
+    if user is None or not verify_password(user.password_hash, password):
+        return None
+    return user
+
+
+class ConditionSpec(BaseModel):
+    """One condition of a new study."""
+
+    label: str = Field(min_length=1, max_length=40)
+    algo: str
+    budget: int = Field(ge=1, le=1_000_000)
+
+
+class StudySpec(BaseModel):
+    """What an experimenter fills in to create a study; missing parts get the defaults."""
+
+    name: str = Field(min_length=1, max_length=200)
+    task: str = "reaching-sim"
+    guidance: str = "evaluative"
+    conditions: list[ConditionSpec] | None = None
+    budget: int | None = Field(default=None, ge=1, le=1_000_000)
+    instructions: str | None = None
+    n_participants: int = Field(default=6, ge=0, le=500)
+    seed: int = 0
+
+    @field_validator("task")
+    @classmethod
+    def _known_task(cls, task: str) -> str:
+        if task not in protocol.TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(protocol.TASKS)}")
+        return task
+
+    @field_validator("guidance")
+    @classmethod
+    def _known_guidance(cls, guidance: str) -> str:
+        if guidance not in protocol.GUIDANCE_TYPES:
+            raise ValueError("guidance must be 'evaluative' or 'preference'")
+        return guidance
+
+    @model_validator(mode="after")
+    def _fill_defaults(self) -> StudySpec:
+        budget = self.budget or protocol.default_budget(self.task, self.guidance)
+        if not self.conditions:
+            presets = protocol.DEFAULT_CONDITIONS[self.guidance]
+            self.conditions = [
+                ConditionSpec(label=p.label, algo=p.algo, budget=budget) for p in presets
+            ]
+        for cond in self.conditions:
+            if cond.algo not in protocol.ALGOS[self.guidance]:
+                raise ValueError(
+                    f"algorithm {cond.algo!r} is not a {self.guidance} algorithm; "
+                    f"choose one of {', '.join(protocol.ALGOS[self.guidance])}"
+                )
+        labels = [c.label for c in self.conditions]
+        if len(set(labels)) != len(labels):
+            raise ValueError("condition labels must differ")
+        if not (self.instructions or "").strip():
+            self.instructions = protocol.default_instructions(self.task, self.guidance)
+        return self
+
+
+def create_study(db: Session, spec: StudySpec) -> Study:
+    """Store a study with its conditions and ``spec.n_participants`` participants."""
+    if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
+        raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
+    study = Study(
+        name=spec.name,
+        task=spec.task,
+        guidance=spec.guidance,
+        instructions=spec.instructions or "",
+        seed=spec.seed,
+    )
+    study.conditions = [
+        Condition(index=i, label=c.label, algo=c.algo, budget=c.budget)
+        for i, c in enumerate(spec.conditions or [])
+    ]
+    db.add(study)
+    db.flush()
+    add_participants(db, study, spec.n_participants)
+    return study
+
+
+def add_participants(db: Session, study: Study, count: int) -> list[Participant]:
+    """Add ``count`` participants; each gets a fresh token and its stored order."""
+    start = db.scalar(select(func.count()).where(Participant.study_id == study.id)) or 0
+    made = []
+    conditions = sorted(study.conditions, key=lambda c: c.index)
+    for number in range(start, start + count):
+        order = order_for(number, len(conditions))
+        participant = Participant(study=study, number=number, token=new_token(), order=order)
+        participant.trials = [
+            Trial(position=pos, condition=conditions[idx], total_steps=conditions[idx].budget)
+            for pos, idx in enumerate(order)
+        ]
+        db.add(participant)
+        made.append(participant)
+    db.flush()
+    return made
+
+
+def get_study(db: Session, study_id: int) -> Study:
+    """The study with this id, or NotFound."""
+    study = db.get(Study, study_id)
+    if study is None:
+        raise NotFound(f"no study with id {study_id}")
+    return study
+
+
+def find_study(db: Session, key: str) -> Study:
+    """A study by id or by name (command-line use)."""
+    study = db.get(Study, int(key)) if key.isdigit() else None
+    study = study or db.scalar(select(Study).where(Study.name == key))
+    if study is None:
+        raise NotFound(f"no study with id or name {key!r}")
+    return study
+
+
+def participant_link(base_url: str, participant: Participant) -> str:
+    """The link a participant opens."""
+    return f"{base_url.rstrip('/')}/p/{participant.token}"

@@ -1,0 +1,134 @@
+"""A worker process: runs one trial's learner with the web teacher, then stores its metrics.
+
+Started by the supervisor as ``python -m app.workers.run_trial TRIAL_ID WORKER_TOKEN``
+with the server's settings in ``DUALGUIDE_*`` environment variables. Exit codes:
+0 finished (or stopped because its lease was lost), 1 crashed (the supervisor restarts
+it from the recorded answers).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+import time
+import traceback
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when the server dies (no orphan learners)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def main(argv: list[str]) -> int:
+    """Run trial ``argv[0]`` under lease ``argv[1]``."""
+    _die_with_parent()
+    trial_id, token = int(argv[0]), argv[1]
+    try:
+        os.nice(5)  # the server's request handlers come first
+    except OSError:
+        pass
+    from app.core.config import load_settings
+    from app.db import make_engine, make_sessionmaker
+    from app.models import Trial, as_utc, utcnow
+    from app.workers.spec import TrialSpec, load_factory
+    from app.workers.web_teacher import LeaseLost, WebTeacher
+
+    settings = load_settings()
+    sessions = make_sessionmaker(make_engine(settings.database_url))
+    with sessions() as db:
+        trial = db.get(Trial, trial_id)
+        if trial is None or trial.worker_token != token or trial.status != "running":
+            return 0
+        cond, participant = trial.condition, trial.participant
+        study = participant.study
+        spec = TrialSpec(
+            task=study.task,
+            guidance=study.guidance,
+            algo=cond.algo,
+            budget=cond.budget,
+            seed=study.seed * 100_000 + participant.number * 10 + trial.position,
+            checkpoint_dir=settings.checkpoints_dir / str(trial_id),
+            eval_episodes=settings.eval_episodes,
+        )
+        if trial.started_at is None:
+            trial.started_at = utcnow()
+        trial.worker_pid = os.getpid()
+        trial.heartbeat_at = utcnow()
+        db.commit()
+
+    factory = load_factory(settings.learner_factory)
+    spec.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    teacher = WebTeacher(
+        sessions,
+        trial_id,
+        token,
+        settings.clips_dir,
+        factory.renderer(spec),
+        max_frames=settings.clip_max_frames,
+        poll_s=settings.answer_poll_s,
+    )
+    last = [0.0]
+
+    def progress(info: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if now - last[0] < 0.5:
+            return
+        last[0] = now
+        with sessions() as db:
+            teacher.check_lease(db)
+            row = db.get(Trial, trial_id)
+            row.steps_done = _steps_of(info, row.steps_done)
+            row.heartbeat_at = utcnow()
+            db.commit()
+
+    try:
+        learner = factory.build(spec, teacher)
+        result = learner.run(progress)
+    except LeaseLost:
+        return 0
+    except Exception:
+        with sessions() as db:
+            row = db.get(Trial, trial_id)
+            row.error = traceback.format_exc()[-4000:]
+            db.commit()
+        traceback.print_exc()
+        return 1
+    with sessions() as db:
+        row = db.get(Trial, trial_id)
+        if row.worker_token != token:
+            return 0
+        row.steps_done = row.total_steps
+        row.final_return = result.final_return
+        row.final_success = result.final_success
+        row.theta = result.theta
+        row.feature_names = result.feature_names
+        row.finished_at = utcnow()
+        row.status = "done"
+        row.error = None
+        started = as_utc(row.started_at)
+        print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
+        db.commit()
+    return 0
+
+
+def _steps_of(info: dict[str, Any], default: int) -> int:
+    for key in ("step", "steps", "num_timesteps", "queries"):
+        if key in info:
+            try:
+                return int(info[key])
+            except (TypeError, ValueError):
+                break
+    return default
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

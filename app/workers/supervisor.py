@@ -1,0 +1,169 @@
+"""The supervisor: starts trial workers as background processes, caps them, restarts crashes.
+
+It runs as one thread of the server and looks at the database every ``tick_s``:
+queued trials get a worker while fewer than ``max_concurrent_learners`` run; a worker
+that exited without finishing its trial is restarted (up to ``worker_max_restarts``
+times, then the trial is marked failed); a worker whose trial was cancelled is stopped.
+On start it takes over trials a previous server left "running" (that server's workers
+died with it): they are queued again and resume from their recorded answers.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import secrets
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass
+from typing import IO
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.core.config import Settings
+from app.db import ROOT
+from app.models import Trial
+
+log = logging.getLogger("dualguide.supervisor")
+
+
+@dataclass
+class _Worker:
+    process: subprocess.Popen
+    token: str
+    log: IO[bytes]
+
+
+class Supervisor:
+    """Keeps one worker process per running trial, at most ``max_concurrent_learners``."""
+
+    def __init__(self, settings: Settings, sessions: sessionmaker[Session], tick_s: float = 0.25):
+        self.settings = settings
+        self.sessions = sessions
+        self.tick_s = tick_s
+        self.workers: dict[int, _Worker] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    def start(self) -> None:
+        """Take over left-over trials and start the supervising thread."""
+        with self.sessions() as db:
+            for trial in db.scalars(select(Trial).where(Trial.status == "running")):
+                trial.status = "queued"
+                trial.worker_token = None
+            db.commit()
+        self._thread = threading.Thread(target=self._loop, name="supervisor", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the thread and the workers; their trials are queued again for the next start."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        with self._lock:
+            for trial_id, worker in list(self.workers.items()):
+                self._kill(worker)
+                with self.sessions() as db:
+                    trial = db.get(Trial, trial_id)
+                    if trial is not None and trial.status == "running":
+                        trial.status = "queued"
+                        trial.worker_token = None
+                    db.commit()
+            self.workers.clear()
+
+    def running(self) -> int:
+        """How many workers are alive."""
+        return len(self.workers)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                with self._lock:
+                    self.tick()
+            except Exception:  # keep supervising; the next tick retries
+                log.exception("supervisor tick failed")
+            self._stop.wait(self.tick_s)
+
+    def tick(self) -> None:
+        """One round: reap exited workers, stop cancelled ones, start queued trials."""
+        with self.sessions() as db:
+            self._reap(db)
+            self._start_queued(db)
+            db.commit()
+
+    def _reap(self, db: Session) -> None:
+        for trial_id, worker in list(self.workers.items()):
+            trial = db.get(Trial, trial_id, populate_existing=True)
+            owned = trial is not None and trial.worker_token == worker.token
+            code = worker.process.poll()
+            if code is None:
+                if not owned or trial.status != "running":
+                    self._kill(worker)
+                    del self.workers[trial_id]
+                continue
+            worker.log.close()
+            del self.workers[trial_id]
+            if owned and trial.status == "running":
+                trial.restarts += 1
+                trial.worker_token = None
+                if trial.restarts > self.settings.worker_max_restarts:
+                    trial.status = "failed"
+                    log.error("trial %s failed after %s restarts", trial_id, trial.restarts - 1)
+                else:
+                    trial.status = "queued"
+                    log.warning("trial %s worker exited (%s); restarting", trial_id, code)
+
+    def _start_queued(self, db: Session) -> None:
+        free = self.settings.max_concurrent_learners - len(self.workers)
+        if free <= 0:
+            return
+        queued = db.scalars(
+            select(Trial).where(Trial.status == "queued").order_by(Trial.id).limit(free)
+        ).all()
+        for trial in queued:
+            token = secrets.token_hex(16)
+            trial.status = "running"
+            trial.worker_token = token
+            db.commit()
+            self.workers[trial.id] = self._spawn(trial.id, token)
+
+    def _spawn(self, trial_id: int, token: str) -> _Worker:
+        logs = self.settings.data_dir / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        out = open(logs / f"trial-{trial_id}.log", "ab")  # noqa: SIM115 (closed when reaped)
+        env = dict(os.environ)
+        env.update(
+            DUALGUIDE_DATA_DIR=str(self.settings.data_dir),
+            DUALGUIDE_DATABASE_URL=self.settings.database_url,
+            DUALGUIDE_SECRET_KEY=self.settings.secret_key,
+            DUALGUIDE_LEARNER_FACTORY=self.settings.learner_factory,
+            DUALGUIDE_CLIP_MAX_FRAMES=str(self.settings.clip_max_frames),
+            DUALGUIDE_ANSWER_POLL_S=str(self.settings.answer_poll_s),
+            DUALGUIDE_EVAL_EPISODES=str(self.settings.eval_episodes),
+        )
+        env.setdefault("MUJOCO_GL", "egl")
+        env.setdefault("OMP_NUM_THREADS", "1")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "app.workers.run_trial", str(trial_id), token],
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        log.info("trial %s: worker pid %s", trial_id, process.pid)
+        return _Worker(process=process, token=token, log=out)
+
+    @staticmethod
+    def _kill(worker: _Worker) -> None:
+        if worker.process.poll() is None:
+            worker.process.terminate()
+            try:
+                worker.process.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                worker.process.kill()
+                worker.process.wait()
+        worker.log.close()

@@ -1,0 +1,204 @@
+"""The web teacher: a learner's query becomes a stored query with its clip, answered in a browser.
+
+``evaluate`` / ``compare`` store the query (with its rendered H.264 clip) and block,
+polling the database, until the participant's answer is committed. Queries are numbered
+per trial (``seq``); when a crashed or interrupted trial is run again, a query whose
+number already has an answer is answered from the database at once (never asked
+again), and an unanswered one is reused as it was, so the participant sees the same
+query id and clip.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.models import Query, Trial, utcnow
+from app.workers.clips import write_clip
+from app.workers.spec import ClipRenderer
+from learners.teacher import EvaluativeQuery, Segment, TeacherError
+
+
+class LeaseLost(TeacherError):
+    """This worker no longer owns its trial (withdrawn, or a new server took over)."""
+
+
+class WebTeacher:
+    """A :class:`learners.teacher.Teacher` whose answers come from a participant's browser.
+
+    sessions: database sessions (the worker's own engine).
+    trial_id, worker_token: the trial and this worker's lease on it.
+    clips_dir: the data folder's clip directory; files go to ``<trial_id>/<seq>-a.mp4``.
+    renderer: turns snapshots into frames.
+    max_frames: a clip shows at most the last ``max_frames`` snapshots.
+    poll_s: how often to look for the answer.
+    on_ask: called with the query number before blocking (checkpoint hook).
+    """
+
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        trial_id: int,
+        worker_token: str,
+        clips_dir: Path,
+        renderer: ClipRenderer,
+        max_frames: int = 25,
+        poll_s: float = 0.1,
+        on_ask: Callable[[int], None] | None = None,
+    ) -> None:
+        self.sessions = sessions
+        self.trial_id = trial_id
+        self.worker_token = worker_token
+        self.clips_dir = clips_dir
+        self.renderer = renderer
+        self.max_frames = max_frames
+        self.poll_s = poll_s
+        self.on_ask = on_ask
+        self.asked = 0
+        self._parent = os.getppid()
+
+    def evaluate(self, query: EvaluativeQuery) -> int:
+        """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
+        info = _jsonable(query.info)
+        return self._ask(
+            kind="evaluative",
+            step=int(query.step),
+            abstract_state=_bools(query.abstract_state),
+            info=info,
+            clips=[query.recent_snapshots],
+        )
+
+    def compare(self, a: Segment, b: Segment) -> int:
+        """Show both segments, wait for key 1 / 2: 0 / 1."""
+        info = {
+            "a": _jsonable(a.meta),
+            "b": _jsonable(b.meta),
+            "features_a": np.asarray(a.features, dtype=float).tolist(),
+            "features_b": np.asarray(b.features, dtype=float).tolist(),
+        }
+        return self._ask(
+            kind="preference",
+            step=int(a.meta.get("step", 0)) if isinstance(a.meta, dict) else 0,
+            abstract_state=None,
+            info=info,
+            clips=[a.snapshots or [], b.snapshots or []],
+        )
+
+    def check_lease(self, session: Session | None = None) -> None:
+        """Raise LeaseLost unless this worker still owns a running trial."""
+        if os.getppid() != self._parent:
+            raise LeaseLost("the server that started this worker has gone")
+        own = session or self.sessions()
+        try:
+            trial = own.get(Trial, self.trial_id, populate_existing=True)
+            if (
+                trial is None
+                or trial.status != "running"
+                or trial.worker_token != self.worker_token
+            ):
+                raise LeaseLost(f"trial {self.trial_id} is no longer run by this worker")
+        finally:
+            if session is None:
+                own.close()
+
+    def _ask(
+        self,
+        kind: str,
+        step: int,
+        abstract_state: list[int] | None,
+        info: dict[str, Any],
+        clips: list[list[Any]],
+    ) -> int:
+        seq = self.asked
+        self.asked += 1
+        with self.sessions() as db:
+            self.check_lease(db)
+            row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
+            if row is not None and row.response is not None:
+                return row.response.answer
+            if row is None:
+                row = self._store(db, seq, kind, step, abstract_state, info, clips)
+            query_id = row.id
+        if self.on_ask is not None:
+            self.on_ask(seq)
+        return self._wait(query_id)
+
+    def _store(
+        self,
+        db: Session,
+        seq: int,
+        kind: str,
+        step: int,
+        abstract_state: list[int] | None,
+        info: dict[str, Any],
+        clips: list[list[Any]],
+    ) -> Query:
+        paths = []
+        for which, snapshots in zip("ab", clips, strict=False):
+            rel = f"{self.trial_id}/{seq:05d}-{which}.mp4"
+            frames = self.renderer.frames(list(snapshots)[-self.max_frames :])
+            write_clip(frames, self.clips_dir / rel, self.renderer.fps)
+            paths.append(rel)
+        row = Query(
+            trial_id=self.trial_id,
+            seq=seq,
+            kind=kind,
+            step=step,
+            abstract_state=abstract_state,
+            info=info,
+            clip_path=paths[0],
+            clip_path_b=paths[1] if len(paths) > 1 else None,
+        )
+        db.add(row)
+        trial = db.get(Trial, self.trial_id)
+        if trial is not None:
+            trial.latest_clip = paths[0]
+            trial.heartbeat_at = utcnow()
+        try:
+            db.commit()
+        except IntegrityError:  # stored by an earlier run of this worker already
+            db.rollback()
+            row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
+        return row
+
+    def _wait(self, query_id: int) -> int:
+        """Poll until the answer is committed; stop if the lease is lost."""
+        checks = 0
+        while True:
+            with self.sessions() as db:
+                row = db.get(Query, query_id)
+                if row is not None and row.response is not None:
+                    return row.response.answer
+                checks += 1
+                if checks % 10 == 0:
+                    self.check_lease(db)
+            time.sleep(self.poll_s)
+
+
+def _bools(vector: Any) -> list[int] | None:
+    if vector is None:
+        return None
+    return [int(bool(v)) for v in np.asarray(vector).ravel()]
+
+
+def _jsonable(value: Any) -> Any:
+    """``value`` with numpy types turned into plain JSON types (others as a short repr)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)[:200]

@@ -1,0 +1,80 @@
+// Experimenter pages: defaults on the study form, live progress on the dashboard.
+(function () {
+  "use strict";
+
+  // ---- new study form ----
+  const form = document.getElementById("study-form");
+  if (form) {
+    const D = window.DG_DEFAULTS;
+    const task = document.getElementById("task");
+    const guidance = document.getElementById("guidance");
+    function fillAlgos(keep) {
+      for (let i = 0; i < 3; i++) {
+        const sel = document.getElementById(`algo_${i}`);
+        const want = keep ? sel.dataset.value : D.conditions[guidance.value][i].algo;
+        sel.innerHTML = "";
+        for (const a of D.algos[guidance.value]) {
+          const o = document.createElement("option");
+          o.value = a; o.textContent = a; o.selected = a === want;
+          sel.appendChild(o);
+        }
+      }
+    }
+    function applyDefaults() {
+      const g = guidance.value, t = task.value;
+      for (let i = 0; i < 3; i++) {
+        document.getElementById(`label_${i}`).value = D.conditions[g][i].label;
+        document.getElementById(`budget_${i}`).value = D.budgets[t][g];
+      }
+      fillAlgos(false);
+      document.getElementById("instructions").value = D.instructions[t][g];
+      document.getElementById("unit").textContent = g === "evaluative" ? "steps" : "queries";
+    }
+    task.addEventListener("change", applyDefaults);
+    guidance.addEventListener("change", applyDefaults);
+    document.getElementById("reset-defaults").addEventListener("click", applyDefaults);
+    if (window.DG_KEEP) fillAlgos(true); else applyDefaults();
+  }
+
+  // ---- dashboard ----
+  const table = document.getElementById("progress");
+  if (!table) return;
+  const study = window.DG_STUDY;
+  const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;"}[c]));
+
+  function row(p) {
+    const t = p.trial;
+    const phase = `<span class="badge ${p.phase === "done" ? "done" : p.phase === "withdrawn" ? "withdrawn" : ""}">${esc(p.phase)}</span>`;
+    const trial = t ? `${t.number}: ${esc(t.condition)}` : `<span class="muted">${p.trials_done} done</span>`;
+    const prog = t ? `<span class="minibar"><div style="width:${t.total_steps ? Math.min(100, 100 * t.steps_done / t.total_steps) : 0}%"></div></span>${t.steps_done}/${t.total_steps}` : "";
+    const queries = t ? `${t.queries_answered}/${t.queries_asked}` : "";
+    const waiting = t && t.waiting_on !== "-" ? `<span class="badge ${esc(t.waiting_on)}">${esc(t.waiting_on)}</span>` : "";
+    const canWithdraw = !["done", "withdrawn"].includes(p.phase);
+    const action = canWithdraw ? `<button class="linklike withdraw" data-id="${p.id}">Withdraw</button>` : "";
+    return `<tr data-id="${p.id}"><td>${p.number}</td><td>${esc(p.order.join(" → "))}</td><td class="phase">${phase}</td>` +
+      `<td class="trial">${trial}</td><td class="steps">${prog}</td><td class="queries">${queries}</td>` +
+      `<td class="waiting">${waiting}</td><td><code class="link">${esc(p.link)}</code></td><td>${action}</td></tr>`;
+  }
+
+  async function refresh() {
+    try {
+      const res = await fetch(`/admin/api/studies/${study}/progress`, {cache: "no-store"});
+      if (res.ok) {
+        const data = await res.json();
+        table.querySelector("tbody").innerHTML = data.participants.map(row).join("");
+        document.getElementById("summary").innerHTML = Object.entries(data.counts)
+          .map(([k, v]) => `<span class="chip">${esc(k)}: <b>${v}</b></span>`).join("");
+      }
+    } catch (e) { /* keep polling */ }
+    setTimeout(refresh, 1000);
+  }
+
+  table.addEventListener("click", async (ev) => {
+    const btn = ev.target.closest(".withdraw");
+    if (!btn) return;
+    if (!confirm("Withdraw this participant? Their robot stops and their link closes.")) return;
+    await fetch(`/admin/api/participants/${btn.dataset.id}/withdraw`, {method: "POST"});
+    refresh();
+  });
+  refresh();
+})();

@@ -1,0 +1,146 @@
+// The participant's page: the server decides the phase; this script only shows it,
+// sends keys / clicks, and reloads when the server says the phase changed.
+(function () {
+  "use strict";
+  const token = window.DG.token;
+  const api = (path) => `/p/${token}/api/${path}`;
+
+  async function post(path, body) {
+    const res = await fetch(api(path), {
+      method: "POST",
+      headers: {"Content-Type": "application/json"},
+      body: JSON.stringify(body || {}),
+    });
+    const data = await res.json().catch(() => ({}));
+    if (!res.ok) throw new Error(data.detail || `request failed (${res.status})`);
+    return data;
+  }
+
+  const startBtn = document.getElementById("start");
+  if (startBtn) startBtn.addEventListener("click", async () => {
+    startBtn.disabled = true;
+    try { await post("start"); } catch (e) { /* already started: the reload shows where */ }
+    location.reload();
+  });
+
+  const nextBtn = document.getElementById("next");
+  if (nextBtn) nextBtn.addEventListener("click", async () => {
+    nextBtn.disabled = true;
+    try { await post("next"); } catch (e) { /* the reload shows where we are */ }
+    location.reload();
+  });
+
+  const form = document.getElementById("survey-form");
+  if (form) form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const ratings = [];
+    const missing = [];
+    for (const code of window.DG.codes) {
+      for (let t = 1; t <= window.DG.nTrials; t++) {
+        const checked = form.querySelector(`input[name="${code}_${t}"]:checked`);
+        if (checked) ratings.push({trial: t, question: code, value: Number(checked.value)});
+        else missing.push(`${code}${t}`);
+      }
+    }
+    const err = document.getElementById("survey-error");
+    if (missing.length) {
+      err.textContent = "Please answer every question for every trial.";
+      err.hidden = false;
+      return;
+    }
+    try {
+      await post("survey", {ratings, comment: document.getElementById("comment").value});
+      location.reload();
+    } catch (e) {
+      err.textContent = e.message;
+      err.hidden = false;
+    }
+  });
+
+  const trialEl = document.getElementById("trial");
+  if (!trialEl) return;
+
+  const keys = window.DG.keys;
+  const videos = [document.getElementById("clip-a"), document.getElementById("clip-b")].filter(Boolean);
+  const stage = document.getElementById("stage");
+  const statusEl = document.getElementById("status");
+  const statusText = document.getElementById("status-text");
+  const buttons = Array.from(document.querySelectorAll(".answer"));
+  const captionA = document.getElementById("caption-a");
+  const guidance = trialEl.dataset.guidance;
+  let pending = null;   // the query on screen
+  let sending = false;
+
+  function setClip(video, url) {
+    if (!url) return;
+    if (video.dataset.src !== url) {
+      video.dataset.src = url;
+      video.src = url;
+      video.play().catch(() => {});
+    }
+    stage.classList.add("has-clip");
+  }
+
+  const TEXT = {
+    robot: "The robot is practising…",
+    person: guidance === "evaluative"
+      ? "The robot has stopped and asks: was what it just did good or bad?"
+      : "Which clip shows better behaviour?",
+    queue: "Waiting for a free robot, it will start shortly…",
+    nobody: "Trial finished.",
+  };
+
+  function render(state) {
+    if (state.phase !== "trial") { location.reload(); return; }
+    const t = state.trial;
+    const pct = t.total_steps ? Math.min(100, 100 * t.steps_done / t.total_steps) : 0;
+    document.getElementById("bar").style.width = `${pct}%`;
+    document.getElementById("progress-text").textContent = `${t.steps_done} / ${t.total_steps} ${t.unit}`;
+    document.getElementById("counts").textContent =
+      `${t.queries_answered} of ${t.queries_asked} questions answered`;
+    statusEl.dataset.waiting = t.waiting_on;
+    statusText.textContent = TEXT[t.waiting_on] || "";
+    const q = state.query;
+    pending = q;
+    stage.classList.toggle("asking", Boolean(q));
+    if (q) {
+      q.clips.forEach((url, i) => videos[i] && setClip(videos[i], url));
+      if (captionA && guidance === "evaluative") captionA.textContent = `Question ${q.seq + 1}: what the robot just did`;
+    } else if (t.latest_clip && guidance === "evaluative") {
+      setClip(videos[0], t.latest_clip);
+      if (captionA) captionA.textContent = "Latest motion";
+    }
+    buttons.forEach((b) => { b.disabled = !q || sending; });
+  }
+
+  async function poll() {
+    try {
+      const res = await fetch(api("state"), {cache: "no-store"});
+      if (res.ok) render(await res.json());
+    } catch (e) { /* the server may be restarting: keep polling */ }
+    setTimeout(poll, pending ? 700 : 350);
+  }
+
+  async function send(key) {
+    if (!pending || sending) return;
+    const q = pending;
+    sending = true;
+    buttons.forEach((b) => { b.disabled = true; b.classList.toggle("pressed", b.dataset.key === key); });
+    try {
+      await post("answer", {query_id: q.id, key});
+    } catch (e) { /* already answered or closed: the next state shows the truth */ }
+    pending = null;
+    sending = false;
+    setTimeout(() => buttons.forEach((b) => b.classList.remove("pressed")), 200);
+    const res = await fetch(api("state"), {cache: "no-store"});
+    if (res.ok) render(await res.json());
+  }
+
+  document.addEventListener("keydown", (ev) => {
+    if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+    const key = ev.key.toUpperCase();
+    if (keys.includes(key)) { ev.preventDefault(); send(key); }
+  });
+  buttons.forEach((b) => b.addEventListener("click", () => send(b.dataset.key)));
+  poll();
+})();
