@@ -23,7 +23,7 @@ def omnibus_sentence(result: MeasureAnalysis) -> str:
     many = f"{number_word(len(result.conditions))} {result.noun}"
     anova = result.anova
     if anova is None:
-        return f"No test among {many}: {result.note}."
+        return f"No test among {many} is possible ({result.note})."
     stats = f"{format_f(anova.f, anova.df1_reported, anova.df2_reported, corrected=anova.corrected)}, {format_p(anova.p)}"
     if anova.corrected:
         stats += ", Greenhouse\u2013Geisser corrected"

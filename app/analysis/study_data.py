@@ -1,0 +1,168 @@
+"""A study of the server as one long table for the analysis, built from the server's exports.
+
+One row per participant and trial: ``participant``, ``condition`` (the label, e.g. "EF-50%"),
+``position`` (trial 1, 2, 3), ``T`` (total training time, s), ``NFC``, ``E``, ``I``, ``C``
+(survey ratings) and the other numeric trial metrics (``queries``, ``answered``, ``steps``,
+``final_return``, ``final_success``). The values come from ``app.services.exports``
+(``trial_rows``, ``survey_rows``), the same numbers as the CSV downloads. A trial that is
+not done has no T/NFC; a rating not given is empty; so an unfinished participant is
+excluded by the analysis with the reason, to which ``participant_context`` adds where the
+participant is ("phase trial, 1 of 3 trials done").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import pandas as pd
+from sqlalchemy.orm import Session
+
+from app.analysis.complete_cases import AnalysisInputError
+from app.analysis.measures import EVALUATIVE_MEASURES, PREFERENCE_MEASURES, Measure, measure_for
+from app.analysis.repeated_measures import Correction
+from app.analysis.report import Report, analyse
+
+TRIAL_METRICS = ("queries", "answered", "steps", "final_return", "final_success")
+"""Numeric trial metrics besides T and NFC that can be analysed on request."""
+
+LOWER_IS_BETTER = {"queries", "answered", "steps"}
+
+
+@dataclass
+class StudyData:
+    """The long table of one study and what the analysis needs to know about it."""
+
+    name: str
+    guidance: str
+    conditions: list[str]
+    participants: list[str]
+    table: pd.DataFrame
+    context: dict[str, str]
+
+    @property
+    def measures(self) -> tuple[Measure, ...]:
+        """The appendix's measures for this study's guidance type."""
+        return EVALUATIVE_MEASURES if self.guidance == "evaluative" else PREFERENCE_MEASURES
+
+
+def load_study(db: Session, study_id: int) -> StudyData:
+    """Read study ``study_id`` into a StudyData (its trial metrics and survey ratings)."""
+    from app.services.exports import survey_rows, trial_rows
+    from app.services.studies import get_study
+
+    study = get_study(db, study_id)
+    trials = pd.DataFrame(trial_rows(db, study.id))
+    survey = pd.DataFrame(survey_rows(db, study.id))
+    columns = ["participant", "condition", "position", "status"]
+    table = pd.DataFrame(columns=columns)
+    if len(trials):
+        table = trials.rename(columns={"trial": "position", "T_seconds": "T"})
+        done = table["status"] == "done"
+        for metric in ("T", "NFC", *TRIAL_METRICS):
+            values = pd.to_numeric(table[metric].replace("", None), errors="coerce")
+            table[metric] = values.where(done)
+        table = table[[*columns, "T", "NFC", *TRIAL_METRICS]]
+    if len(survey):
+        ratings = survey[survey["question"].isin(["E", "I", "C"])]
+        ratings = ratings.assign(value=pd.to_numeric(ratings["value"], errors="coerce"))
+        wide = ratings.pivot_table(
+            index=["participant", "trial"], columns="question", values="value", aggfunc="last"
+        ).reset_index()
+        wide = wide.rename(columns={"trial": "position"})
+        wide.columns.name = None
+        table = table.merge(wide, on=["participant", "position"], how="left")
+    for q in ("E", "I", "C"):
+        if q not in table:
+            table[q] = float("nan")
+    table["participant"] = table["participant"].astype(str)
+    context = {
+        str(p.number + 1): (
+            f"phase {p.phase}, {sum(t.status == 'done' for t in p.trials)} of "
+            f"{len(study.conditions)} trials done"
+        )
+        for p in study.participants
+    }
+    return StudyData(
+        name=study.name,
+        guidance=study.guidance,
+        conditions=[c.label for c in study.conditions],
+        participants=[str(p.number + 1) for p in study.participants],
+        table=table.reset_index(drop=True),
+        context=context,
+    )
+
+
+def analyse_study(
+    data: StudyData,
+    *,
+    extra: list[str] | tuple[str, ...] = (),
+    correction: Correction = "holm",
+    alpha: float = 0.05,
+) -> Report:
+    """The study's report: the appendix measures, any ``extra`` columns, and order checks."""
+    unknown = [c for c in extra if c not in data.table.columns]
+    if unknown:
+        raise AnalysisInputError(
+            f"no column {', '.join(map(repr, unknown))} in the study; numeric columns are: "
+            + ", ".join(["T", "NFC", "E", "I", "C", *TRIAL_METRICS])
+        )
+    known = {m.column for m in data.measures}
+    measures = list(data.measures) + [
+        measure_for(c, lower_is_better=c in LOWER_IS_BETTER) for c in extra if c not in known
+    ]
+    report = analyse(
+        data.table,
+        measures,
+        "condition",
+        "participant",
+        position="position",
+        conditions=data.conditions,
+        expected_subjects=data.participants,
+        correction=correction,
+        alpha=alpha,
+        title=data.name,
+    )
+    for result in [*report.analyses, *(c.analysis for c in report.order_checks)]:
+        result.exclusions = [
+            replace(e, reason=f"{e.reason} ({data.context[e.subject]})")
+            if e.subject in data.context
+            else e
+            for e in result.exclusions
+        ]
+    return report
+
+
+def analyse_study_dir(
+    data_dir: Path,
+    study: str,
+    *,
+    extra: list[str] | tuple[str, ...] = (),
+    correction: Correction = "holm",
+    alpha: float = 0.05,
+) -> Report:
+    """``dualguide analyze --data-dir D --study S``: open the server's database and analyse S."""
+    from app.core.config import Settings
+    from app.db import make_engine, make_sessionmaker
+    from app.services.errors import StudyError
+    from app.services.studies import find_study
+
+    if not Path(data_dir).is_dir():
+        raise FileNotFoundError(f"no data folder {data_dir}")
+    url = Settings(data_dir=Path(data_dir)).database_url
+    if not url:
+        database = Path(data_dir) / "dualguide.db"
+        if not database.is_file():
+            raise FileNotFoundError(f"no study database {database} (run the server first)")
+        url = f"sqlite:///{database.resolve()}"
+    engine = make_engine(url)
+    try:
+        with make_sessionmaker(engine)() as db:
+            try:
+                found = find_study(db, study)
+            except StudyError as error:
+                raise AnalysisInputError(error.message) from error
+            data = load_study(db, found.id)
+    finally:
+        engine.dispose()
+    return analyse_study(data, extra=extra, correction=correction, alpha=alpha)
