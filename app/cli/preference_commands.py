@@ -1,3 +1,67 @@
-"""Commands of the preference part (filled in by its issue)."""
+"""Commands of the preference part: alignment sweeps and the downstream SAC check."""
 
-from app.cli._app import cli  # noqa: F401
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from app.cli._app import cli
+
+
+def _split(value: str) -> list[str]:
+    return [v.strip() for v in value.split(",") if v.strip()]
+
+
+@cli.command("preference")
+def preference(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim"),
+    method: str = typer.Option(
+        "drpl,drpl-ss,random_fragment,full_trajectory", help="comma-separated methods"
+    ),
+    seeds: int = typer.Option(5, min=1, help="seeds 0..N-1 per method"),
+    queries: int | None = typer.Option(None, min=1, help="query budget (default: Table 5)"),
+    out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
+    cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
+    pool_size: int | None = typer.Option(None, min=2, help="pooled trajectories (Table 5: 120)"),
+    mistake: float = typer.Option(0.0, min=0.0, max=1.0, help="scripted teacher's flip rate"),
+    beta: float | None = typer.Option(None, help="scripted teacher's rationality (default: exact)"),
+) -> None:
+    """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
+    import numpy as np
+
+    from learners.preference import METHODS, TRUE_THETA, ScriptedPreferenceTeacher, preset
+    from learners.preference.experiments import oracle_teacher, run_sweep, summary
+
+    methods = _split(method)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise typer.BadParameter(f"unknown method(s) {bad}; choose from {', '.join(METHODS)}")
+    try:
+        config = preset(task)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+    if queries is not None:
+        config = config.with_(queries=queries)
+    if pool_size is not None:
+        config = config.with_(pool_size=pool_size)
+    if cache_dir is not None:
+        config = config.with_(cache_dir=str(cache_dir))
+    out = out or Path("results/preference") / task
+    factory = oracle_teacher
+    if mistake > 0 or beta is not None:
+
+        def factory(t: str, seed: int):
+            return ScriptedPreferenceTeacher(
+                TRUE_THETA[t],
+                beta=np.inf if beta is None else beta,
+                eps_mistake=mistake,
+                seed=1000 + seed,
+            )
+
+    df = run_sweep(task, methods, list(range(seeds)), out, config=config, teacher_factory=factory)
+    at = sorted({q for q in (10, 30, config.queries) if q <= config.queries})
+    table = summary(df, at)
+    for row in table.itertuples():
+        typer.echo(f"{row.method:16s} q={row.queries:3d}  alignment {row.mean:.3f} +- {row.sd:.3f}")
+    typer.echo(f"wrote {out / 'alignment.csv'} and {out / 'alignment.png'}")

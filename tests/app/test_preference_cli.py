@@ -1,0 +1,43 @@
+"""``dualguide preference`` runs a small sweep end to end and rejects bad input clearly."""
+
+import pandas as pd
+from typer.testing import CliRunner
+
+from app.cli import cli
+
+
+def test_preference_command_writes_alignment_csv(tmp_path):
+    out = tmp_path / "out"
+    args = [
+        "preference",
+        "--task",
+        "lunar-lander",
+        "--method",
+        "drpl,full_trajectory",
+        "--seeds",
+        "2",
+        "--queries",
+        "4",
+        "--pool-size",
+        "4",
+        "--cache-dir",
+        str(tmp_path / "pools"),
+        "--out",
+        str(out),
+    ]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    df = pd.read_csv(out / "alignment.csv")
+    assert set(df["method"]) == {"drpl", "full_trajectory"}
+    assert df.groupby(["method", "seed"]).size().eq(5).all()
+    assert (out / "alignment.png").stat().st_size > 1000
+    assert "drpl" in result.output and "alignment" in result.output
+
+
+def test_preference_command_rejects_unknown_method(tmp_path):
+    result = CliRunner().invoke(
+        cli,
+        ["preference", "--task", "reaching-sim", "--method", "drpl,bogus", "--out", str(tmp_path)],
+    )
+    assert result.exit_code != 0
+    assert "bogus" in result.output
