@@ -1,0 +1,170 @@
+"""The env wrapper where the evaluative learner asks: the query happens at the env step.
+
+After each step the wrapper computes the abstract state g of (s, a) from the task's scene
+graph, lets the query strategy decide, and if it asks, sends an
+:class:`~learners.teacher.EvaluativeQuery` to the teacher and waits for the answer. The
+label (0 where no query was made) leaves through ``info["feedback"]`` and lands in the
+replay buffer on that step's transition. It also keeps the counts the learner logs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from learners.evaluative.strategies import QueryStrategy
+from learners.evaluative.tasks import SceneGraphFn, is_success, supports_snapshots
+from learners.teacher import BAD, GOOD, NO_FEEDBACK, EvaluativeQuery, Teacher
+
+# A clip never spans more than this many steps (DREF can go long without asking).
+MAX_CLIP_SNAPSHOTS = 100
+
+
+class TeacherAnswerError(ValueError):
+    """A teacher returned something other than +1, -1 or 0."""
+
+
+@dataclass
+class FeedbackCounts:
+    """What the learner has done and been told so far (all part of checkpoints)."""
+
+    steps: int = 0
+    episodes: int = 0
+    queries: int = 0
+    positive: int = 0
+    negative: int = 0
+    no_feedback: int = 0
+    cumulative_reward: float = 0.0
+    episode_return: float = 0.0
+    episode_steps: int = 0
+    last_episode_return: float = float("nan")
+    train_successes: int = 0
+
+    @property
+    def feedback(self) -> int:
+        """Answers that carried feedback (+1 or -1)."""
+        return self.positive + self.negative
+
+
+class FeedbackEnv(gym.Wrapper):
+    """Asks the teacher at the env step when the query strategy says so.
+
+    env: the task env (``sim.make`` or the fallback).
+    task: its name (for the success rule).
+    teacher: who answers (may be None for a strategy that never asks).
+    strategy: when to ask.
+    scene_graph: g = scene_graph(s, a).
+    human_value: H(s, a) for an env-space action, given once the learner exists; DREF's
+        aRPE needs the human critic's value on each answered query.
+    record_snapshots: keep ``env.snapshot()`` after every step (and after reset) so a query
+        carries the clip since the previous query: oldest first, from the state at the
+        previous query (or episode start) to the state after the queried action.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        task: str,
+        teacher: Teacher | None,
+        strategy: QueryStrategy,
+        scene_graph: SceneGraphFn,
+        record_snapshots: bool = False,
+    ) -> None:
+        super().__init__(env)
+        self.task = task
+        self.teacher = teacher
+        self.strategy = strategy
+        self.scene_graph = scene_graph
+        self.human_value: Callable[[np.ndarray, np.ndarray], float] = lambda s, a: 0.0
+        self.record_snapshots = record_snapshots and supports_snapshots(env)
+        self.counts = FeedbackCounts()
+        self.last_obs: np.ndarray | None = None
+        self.snapshots: list[Any] = []
+        self.last_queried = False
+        self.last_label = NO_FEEDBACK
+        self.last_reward = 0.0
+        self.last_done = False
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode (the clip restarts with it)."""
+        obs, info = self.env.reset(**kwargs)
+        self.last_obs = np.asarray(obs)
+        self.counts.episode_return = 0.0
+        self.counts.episode_steps = 0
+        self.snapshots = [self.env.unwrapped.snapshot()] if self.record_snapshots else []
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step the env, then ask the teacher if the strategy says so."""
+        state = self.last_obs
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        c = self.counts
+        c.steps += 1
+        c.episode_steps += 1
+        c.cumulative_reward += float(reward)
+        c.episode_return += float(reward)
+        if self.record_snapshots:
+            self.snapshots.append(self.env.unwrapped.snapshot())
+            del self.snapshots[:-MAX_CLIP_SNAPSHOTS]
+        assert state is not None, "step() before reset()"
+        info = dict(info)
+        info["feedback"] = self._maybe_query(state, np.asarray(action), info)
+        self.last_label, self.last_reward = info["feedback"], float(reward)
+        self.last_done = bool(terminated or truncated)
+        if self.last_done:
+            c.episodes += 1
+            c.last_episode_return = c.episode_return
+            c.train_successes += int(is_success(self.task, info, c.episode_return))
+        self.last_obs = np.asarray(obs)
+        return obs, reward, terminated, truncated, info
+
+    def _maybe_query(self, state: np.ndarray, action: np.ndarray, info: dict[str, Any]) -> int:
+        abstract_state = self.scene_graph(state, action)
+        self.last_queried = self.strategy.should_query(abstract_state)
+        if not self.last_queried:
+            return NO_FEEDBACK
+        if self.teacher is None:
+            raise TeacherAnswerError(f"strategy {self.strategy.name!r} asks but no teacher is set")
+        c = self.counts
+        query = EvaluativeQuery(
+            step=c.steps,
+            state=np.array(state),
+            action=np.array(action),
+            abstract_state=abstract_state,
+            recent_snapshots=list(self.snapshots),
+            info={"episode": c.episodes, "episode_step": c.episode_steps, **info},
+        )
+        answer = self.teacher.evaluate(query)
+        if answer not in (GOOD, BAD, NO_FEEDBACK):
+            raise TeacherAnswerError(f"teacher answered {answer!r}; expected +1, -1 or 0")
+        answer = int(answer)
+        c.queries += 1
+        if answer == GOOD:
+            c.positive += 1
+        elif answer == BAD:
+            c.negative += 1
+        else:
+            c.no_feedback += 1
+        if answer != NO_FEEDBACK:
+            self.strategy.observe(abstract_state, answer, self.human_value(state, action))
+        self.snapshots = self.snapshots[-1:]
+        return answer
+
+    def state_dict(self) -> dict[str, Any]:
+        """Counts, the last observation and the strategy (the clip buffer is not kept)."""
+        return {
+            "counts": asdict(self.counts),
+            "last_obs": self.last_obs,
+            "strategy": self.strategy.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`; the clip restarts at the restored state."""
+        self.counts = FeedbackCounts(**state["counts"])
+        self.last_obs = state["last_obs"]
+        self.strategy.load_state_dict(state["strategy"])
+        self.snapshots = [self.env.unwrapped.snapshot()] if self.record_snapshots else []

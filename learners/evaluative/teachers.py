@@ -1,0 +1,142 @@
+"""Synthetic teachers for evaluative feedback: the SAC oracle and scripted noisy teachers.
+
+Both implement :class:`learners.teacher.Teacher`. They set ``wants_snapshots = False``: they
+judge from (s, a) and need no clip, so the learner records no env snapshots for them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from learners.teacher import (
+    BAD,
+    GOOD,
+    NO_FEEDBACK,
+    EvaluativeQuery,
+    Segment,
+    Teacher,
+    TeacherError,
+)
+
+ORACLE_DIR = Path(__file__).parent / "oracles"
+
+
+class OracleMissingError(FileNotFoundError):
+    """No trained oracle is shipped (or found) for a task."""
+
+
+def alpha_schedule(step: int) -> float:
+    """Threshold for positive feedback at learner step T (Table 4): 0.999 + 1e-8 T."""
+    return 0.999 + 1e-8 * float(step)
+
+
+def oracle_path(task: str) -> Path:
+    """Where the shipped oracle of a task lives (``learners/evaluative/oracles/<task>.zip``)."""
+    return ORACLE_DIR / f"{task}.zip"
+
+
+class EFOracle:
+    """The synthetic human of appendix section 2: a fully trained SAC judges each action.
+
+    It answers +1 when Q*(s, a) >= Q*(s, a*) - (1 - alpha) |Q*(s, a*)| and -1 otherwise, with
+    a* the oracle's deterministic action, Q* the minimum of its twin critics and
+    alpha = ``alpha_schedule(T)`` at the learner's step T. This is the sign-safe form of
+    appendix Eq. 1 (Q*(s, a) >= alpha Q*(s, a*)): identical when Q*(s, a*) >= 0, whereas Eq. 1
+    as written inverts when Q*(s, a*) < 0 (alpha Q* is then *above* Q*, so the oracle's own
+    action would be "bad" and slightly worse ones "good"), which is common early in
+    Lunar-Lander.
+
+    model: a trained SB3 SAC whose observation and action spaces match the task's env.
+    """
+
+    wants_snapshots = False
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+        self.model.policy.set_training_mode(False)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> EFOracle:
+        """An oracle from an SB3 SAC zip."""
+        from stable_baselines3 import SAC
+
+        path = Path(path)
+        if not path.exists():
+            raise OracleMissingError(
+                f"no oracle at {path}; train one with `dualguide train-oracle --task <task>`"
+            )
+        return cls(SAC.load(path, device="cpu"))
+
+    @classmethod
+    def for_task(cls, task: str) -> EFOracle:
+        """The oracle shipped in the repository for a task."""
+        return cls.load(oracle_path(task))
+
+    def q_values(self, state: np.ndarray, env_actions: np.ndarray) -> np.ndarray:
+        """Q*(s, a) (min of the twin critics) for several env-space actions in one state."""
+        policy = self.model.policy
+        actions = policy.scale_action(np.asarray(env_actions, dtype=np.float32))
+        obs = np.repeat(np.asarray(state, dtype=np.float32)[None], len(actions), axis=0)
+        with th.no_grad():
+            q = th.cat(policy.critic(th.as_tensor(obs), th.as_tensor(actions)), dim=1)
+        return q.min(dim=1).values.numpy()
+
+    def best_action(self, state: np.ndarray) -> np.ndarray:
+        """a*: the oracle's deterministic action in env space."""
+        action, _ = self.model.predict(np.asarray(state, dtype=np.float32), deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+    def evaluate(self, query: EvaluativeQuery) -> int:
+        """+1 if the action is close enough in Q* to the oracle's own, else -1."""
+        a_star = self.best_action(query.state)
+        q_a, q_star = self.q_values(query.state, np.stack([query.action, a_star]))
+        alpha = alpha_schedule(query.step)
+        return GOOD if q_a >= q_star - (1.0 - alpha) * abs(q_star) else BAD
+
+    def compare(self, a: Segment, b: Segment) -> int:
+        """Not answered: the EF oracle judges single actions (preferences have their own)."""
+        raise TeacherError("EFOracle answers evaluative queries only; use a preference oracle")
+
+
+class NoisyTeacher:
+    """A scripted teacher that wraps another and errs like people do (B-Pref style).
+
+    inner: the teacher whose answers are perturbed.
+    mistake_prob: probability of flipping an answer (+1 <-> -1; first <-> second better).
+    skip_prob: probability of answering 0 (no feedback) to an evaluative query; checked
+        before the mistake, and a skipped answer is not flipped.
+    seed: seeds the teacher's own generator.
+    """
+
+    def __init__(
+        self, inner: Teacher, mistake_prob: float = 0.0, skip_prob: float = 0.0, seed: int = 0
+    ) -> None:
+        for name, p in (("mistake_prob", mistake_prob), ("skip_prob", skip_prob)):
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {p}")
+        self.inner = inner
+        self.mistake_prob = mistake_prob
+        self.skip_prob = skip_prob
+        self.rng = np.random.default_rng(seed)
+        self.wants_snapshots = bool(getattr(inner, "wants_snapshots", True))
+
+    def evaluate(self, query: EvaluativeQuery) -> int:
+        """The inner answer, skipped with skip_prob, else flipped with mistake_prob."""
+        answer = self.inner.evaluate(query)
+        if self.rng.random() < self.skip_prob:
+            return NO_FEEDBACK
+        if answer != NO_FEEDBACK and self.rng.random() < self.mistake_prob:
+            return -answer
+        return answer
+
+    def compare(self, a: Segment, b: Segment) -> int:
+        """The inner preference, flipped with mistake_prob."""
+        answer = self.inner.compare(a, b)
+        if self.rng.random() < self.mistake_prob:
+            return 1 - answer
+        return answer
