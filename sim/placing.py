@@ -1,0 +1,428 @@
+"""Placing-Sim (appendix 1.3): carry a ball to a hoop and drop it through.
+
+World frame as in Reaching-Sim (table centre at the origin, robot at x = -0.56 facing +x,
+viewed from the -y side: *left* is -x, *in front of* is -y). The hoop is a horizontal
+ring (16 capsules) on a post, at a fixed known position above the table; four thin
+visual-only beams at the hoop's height form its bounding square and name the relations
+of Table 3 (beam1 x = hx - R, beam2 x = hx + R, beam3 y = hy - R, beam4 y = hy + R, with
+R the ring's outer radius):
+
+- ``left(gripper, beam1|beam2)``: x < the beam's x; ``inFront(gripper, beam3|beam4)``:
+  y < the beam's y;
+- ``above(gripper, hoop)``: inside the beams' square and higher than the hoop's top;
+- ``inside(gripper, ball)``: the ball is grasped (the state's gripper dimension > 0).
+
+MDP choices where the appendix is silent:
+
+- state (x, y, z, g): the measured grip-site position and the gripper state
+  (+1 holding the ball, -1 open);
+- action (dx, dy, dz, gripper) in [-1, 1]: one unit of dx/dy/dz is ``STEP_SIZE`` = 2.5 cm
+  per decision (the appendix's ±0.1 cm read as the normalised range); a gripper command
+  < 0 opens the gripper, which releases the ball;
+- the grasp: the ball (2 cm radius, 50 g) is welded to the hand by a MuJoCo weld
+  equality that is switched off on release (contacts between ball and robot are
+  excluded, so the fingers neither push nor pinch it);
+- s0: x = hoop x - 25 cm, y ~ U(-15, 15) cm, z ~ U over the workspace's heights;
+- boundary P: the box x in [-0.30, 0.12], y in [-0.20, 0.20], z in [0.90, 1.20] (table
+  top at 0.80) and a no-entry zone, the column around the hoop (its square plus 5 cm,
+  from the table up to 6 cm above the hoop); an action whose commanded position would
+  leave the box or enter the zone is ignored;
+- a contact between the arm (or the held ball) and the hoop, its post or the table ends
+  the episode (``terminated``, reward 0, ``info["collision"]``);
+- release: the step that opens the gripper lets the ball fall (up to 1 s of physics
+  inside that step) and ends the episode: +1 if the ball passes down through the ring
+  (it crosses the hoop's plane inside the inner radius) after a release above the hoop,
+  -1 otherwise (dropped elsewhere). Horizon: 50 decisions (10 s), ``truncated``.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from robosuite.models.arenas import TableArena
+
+from sim._robosuite import TABLE_TOP_Z, FreeCamera, RobotTaskEnv, TabletopTask
+from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
+
+PLACING_SCENE_GRAPH_NAMES: list[str] = [
+    "left(gripper, beam1)",
+    "left(gripper, beam2)",
+    "inFront(gripper, beam3)",
+    "inFront(gripper, beam4)",
+    "above(gripper, hoop)",
+    "inside(gripper, ball)",
+]
+STEP_SIZE = 0.025
+_OBSTACLE_BITS = "3"  # table, floor, hoop: collide with the arm (bit 1) and the ball (bit 2)
+# Physical geoms we add are drawn from group 2: robosuite hides group 0 (its collision
+# geoms) and strips the mass of group-1 geoms (its visual-only convention).
+
+
+@dataclass(frozen=True)
+class PlacingLayout:
+    """The hoop, ball, boundary P and no-entry zone of Placing-Sim (metres, world frame)."""
+
+    hoop_centre: tuple[float, float, float] = (0.0, 0.0, TABLE_TOP_Z + 0.20)
+    ring_radius: float = 0.068  # centre line of the ring's tube
+    tube_radius: float = 0.008
+    ball_radius: float = 0.02
+    workspace_low: tuple[float, float, float] = (-0.30, -0.20, TABLE_TOP_Z + 0.10)
+    workspace_high: tuple[float, float, float] = (0.12, 0.20, TABLE_TOP_Z + 0.40)
+    zone_margin: float = 0.05
+    zone_clearance: float = 0.06
+    start_offset_x: float = -0.25
+    start_y: tuple[float, float] = (-0.15, 0.15)
+
+    @property
+    def outer_radius(self) -> float:
+        return self.ring_radius + self.tube_radius
+
+    @property
+    def inner_radius(self) -> float:
+        return self.ring_radius - self.tube_radius
+
+    @property
+    def hoop_top(self) -> float:
+        return self.hoop_centre[2] + self.tube_radius
+
+    def beams(self) -> tuple[float, float, float, float]:
+        """x of beam1, beam2 and y of beam3, beam4."""
+        hx, hy, _ = self.hoop_centre
+        r = self.outer_radius
+        return hx - r, hx + r, hy - r, hy + r
+
+    def in_workspace(self, p: np.ndarray) -> bool:
+        lo, hi = np.asarray(self.workspace_low), np.asarray(self.workspace_high)
+        return bool(np.all(p >= lo - 1e-9) and np.all(p <= hi + 1e-9))
+
+    def in_no_entry_zone(self, p: np.ndarray) -> bool:
+        hx, hy, _ = self.hoop_centre
+        half = self.outer_radius + self.zone_margin
+        return bool(
+            abs(p[0] - hx) < half
+            and abs(p[1] - hy) < half
+            and p[2] < self.hoop_top + self.zone_clearance
+        )
+
+    def allowed(self, p: np.ndarray) -> bool:
+        return self.in_workspace(p) and not self.in_no_entry_zone(p)
+
+
+PLACING_LAYOUT = PlacingLayout()
+
+
+def _geom(parent: ET.Element, **attrib: str) -> None:
+    parent.append(ET.Element("geom", **attrib))
+
+
+class PlacingTask(TabletopTask):
+    """robosuite task of Placing-Sim: the Panda, the table, the hoop on its post, the ball."""
+
+    layout = PLACING_LAYOUT
+
+    def _add_scene(self, arena: TableArena) -> None:
+        lay = self.layout
+        hx, hy, hz = lay.hoop_centre
+        for name in ("table_collision", "floor"):
+            geom = arena.worldbody.find(f".//geom[@name='{name}']")
+            geom.set("contype", _OBSTACLE_BITS)
+            geom.set("conaffinity", _OBSTACLE_BITS)
+        hoop = ET.SubElement(arena.worldbody, "body", name="hoop", pos=f"{hx} {hy} {hz}")
+        n = 16
+        ring = [
+            (
+                lay.ring_radius * math.cos(2 * math.pi * i / n),
+                lay.ring_radius * math.sin(2 * math.pi * i / n),
+            )
+            for i in range(n + 1)
+        ]
+        for i in range(n):
+            (x1, y1), (x2, y2) = ring[i], ring[i + 1]
+            _geom(
+                hoop,
+                name=f"hoop_ring{i}",
+                type="capsule",
+                size=f"{lay.tube_radius}",
+                fromto=f"{x1} {y1} 0 {x2} {y2} 0",
+                rgba="0.95 0.45 0.05 1",
+                contype=_OBSTACLE_BITS,
+                conaffinity=_OBSTACLE_BITS,
+                group="2",
+            )
+        post_x = lay.outer_radius + 0.01
+        post_h = hz - TABLE_TOP_Z
+        _geom(
+            hoop,
+            name="hoop_post",
+            type="cylinder",
+            size=f"0.008 {post_h / 2}",
+            pos=f"{post_x} 0 {-post_h / 2}",
+            rgba="0.3 0.3 0.3 1",
+            contype=_OBSTACLE_BITS,
+            conaffinity=_OBSTACLE_BITS,
+            group="2",
+        )
+        _geom(
+            hoop,
+            name="hoop_arm",
+            type="box",
+            size=f"{0.01} 0.006 0.006",
+            pos=f"{lay.outer_radius} 0 0",
+            rgba="0.3 0.3 0.3 1",
+            contype=_OBSTACLE_BITS,
+            conaffinity=_OBSTACLE_BITS,
+            group="2",
+        )
+        r, w = lay.outer_radius, 0.003
+        beams = {  # bounding square of the ring, visual only (the names of Table 3)
+            "beam1": ((-r, 0.0), (w, r), "0.9 0.1 0.1 1"),
+            "beam2": ((r, 0.0), (w, r), "0.1 0.75 0.2 1"),
+            "beam3": ((0.0, -r), (r, w), "0.1 0.3 0.95 1"),
+            "beam4": ((0.0, r), (r, w), "0.05 0.05 0.05 1"),
+        }
+        for name, ((x, y), (sx, sy), rgba) in beams.items():
+            _geom(
+                hoop,
+                name=name,
+                type="box",
+                pos=f"{x} {y} 0",
+                size=f"{sx} {sy} {w}",
+                rgba=rgba,
+                contype="0",
+                conaffinity="0",
+                group="1",
+            )
+        ball = ET.SubElement(arena.worldbody, "body", name="ball", pos=f"{hx - 0.25} {hy} 1.0")
+        ET.SubElement(ball, "freejoint", name="ball_joint")
+        inertia = (
+            0.4 * 0.05 * lay.ball_radius**2
+        )  # solid sphere; robosuite's compiler wants it explicit
+        ET.SubElement(
+            ball, "inertial", pos="0 0 0", mass="0.05", diaginertia=f"{inertia} {inertia} {inertia}"
+        )
+        _geom(
+            ball,
+            name="ball_geom",
+            type="sphere",
+            size=f"{lay.ball_radius}",
+            mass="0.05",
+            rgba="0.95 0.85 0.1 1",
+            contype="2",
+            conaffinity="2",
+            group="2",
+            condim="3",
+        )
+
+    def _load_model(self) -> None:
+        super()._load_model()
+        equality = self.model.root.find("equality")
+        if equality is None:
+            equality = ET.SubElement(self.model.root, "equality")
+        # relpose is written at run time (set_grasp); active only while holding.
+        equality.append(
+            ET.Element(
+                "weld", name="grasp", body1="ball", body2="gripper0_right_eef", active="true"
+            )
+        )
+        self.ball_crossing: np.ndarray | None = None  # xy where the ball fell through z = hz
+        self._ball_prev_z: float | None = None
+
+    def _setup_references(self) -> None:
+        super()._setup_references()
+        m = self.sim.model._model
+        self.ball_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "ball")
+        self.grasp_eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
+        self.ball_qpos = int(
+            m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ball_joint")]
+        )
+        self.ball_dof = int(
+            m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ball_joint")]
+        )
+
+    def _pre_action(self, action: Any, policy_step: bool = False) -> None:
+        super()._pre_action(action, policy_step)
+        # Called every physics substep: watch the ball fall through the hoop's plane.
+        z = float(self.sim.data._data.xpos[self.ball_body][2])
+        hz = self.layout.hoop_centre[2]
+        if (
+            self._ball_prev_z is not None
+            and self._ball_prev_z >= hz > z
+            and self.ball_crossing is None
+        ):
+            self.ball_crossing = self.sim.data._data.xpos[self.ball_body][:2].copy()
+        self._ball_prev_z = z
+
+
+class PlacingSimEnv(RobotTaskEnv):
+    """Placing-Sim as a gymnasium env (see the module doc for the MDP).
+
+    Parameters:
+        max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
+        render_size: (width, height) of ``render()`` frames
+        step_size: metres per decision for a unit action
+    """
+
+    name = "placing-sim"
+    camera = FreeCamera(lookat=(-0.11, 0.0, 1.02), distance=0.95, azimuth=90.0, elevation=-14.0)
+
+    def __init__(
+        self,
+        max_episode_steps: int = 50,
+        render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
+        step_size: float = STEP_SIZE,
+    ) -> None:
+        self.holding = True
+        super().__init__(PlacingTask(), max_episode_steps, render_size)
+        self.layout = PLACING_LAYOUT
+        self.step_size = float(step_size)
+        lo = np.asarray([*self.layout.workspace_low, -1.0]) - [0.05, 0.05, 0.05, 0.0]
+        hi = np.asarray([*self.layout.workspace_high, 1.0]) + [0.05, 0.05, 0.05, 0.0]
+        self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.scene_graph_names = list(PLACING_SCENE_GRAPH_NAMES)
+        self.last_action = np.zeros(4)
+        m = self._model
+        self._obstacles = {
+            g
+            for g in range(m.ngeom)
+            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith(
+                ("hoop_", "table_collision")
+            )
+        }
+        movers = [
+            g
+            for g in range(m.ngeom)
+            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) or "").startswith(
+                ("robot0_link", "robot0_right_hand", "gripper0_")
+            )
+        ]
+        self._arm_geoms = set(movers)
+        self._ball_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ball_geom")
+
+    # -- state ---------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """The low-level state: the measured grip-site (x, y, z) and the gripper (+1 holding)."""
+        g = 1.0 if self.holding else -1.0
+        return np.array([*self.eef_pos(), g], dtype=np.float32)
+
+    def ball_pos(self) -> np.ndarray:
+        return self._data.xpos[self.task.ball_body].copy()
+
+    # -- the grasp -----------------------------------------------------------------------
+    def _after_teleport(self) -> None:
+        if self.holding:
+            self._grasp()
+
+    def _grasp(self) -> None:
+        """Put the ball between the fingers and weld it to the hand."""
+        m, d, t = self._model, self._data, self.task
+        mujoco.mj_kinematics(m, d)
+        d.qpos[t.ball_qpos : t.ball_qpos + 3] = d.site_xpos[self._site_id]
+        d.qpos[t.ball_qpos + 3 : t.ball_qpos + 7] = [1.0, 0.0, 0.0, 0.0]
+        d.qvel[t.ball_dof : t.ball_dof + 6] = 0.0
+        mujoco.mj_kinematics(m, d)
+        hand = m.site_bodyid[self._site_id]
+        rel = d.xpos[hand] - d.qpos[t.ball_qpos : t.ball_qpos + 3]
+        m.eq_data[t.grasp_eq, 0:3] = 0.0
+        m.eq_data[t.grasp_eq, 3:6] = rel
+        m.eq_data[t.grasp_eq, 6:10] = d.xquat[hand]
+        m.eq_data[t.grasp_eq, 10] = 1.0
+        d.eq_active[t.grasp_eq] = 1
+        self.holding = True
+
+    # -- gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        lay = self.layout
+        x = lay.hoop_centre[0] + lay.start_offset_x
+        y = self.np_random.uniform(*lay.start_y)
+        z = self.np_random.uniform(lay.workspace_low[2], lay.workspace_high[2])
+        self.holding = True
+        self._teleport(np.array([x, y, z]))
+        self.elapsed_steps = 0
+        self.last_action = np.zeros(4)
+        return self.state(), {"is_success": False}
+
+    def step(self, action: Any):
+        a = check_action(self.action_space, action)
+        self.last_action = a
+        self.elapsed_steps += 1
+        if self.holding and a[3] < 0.0:
+            return self._release()
+        candidate = self.goal + a[:3] * self.step_size
+        blocked = not self.layout.allowed(candidate)
+        if not blocked:
+            self.goal = candidate
+        self._drive(gripper=0.0)  # 0 holds the fingers where they are, around the ball
+        collision = self._collided()
+        info = {"is_success": False, "blocked": blocked, "collision": collision}
+        return self.state(), 0.0, collision, self._truncated(collision), info
+
+    def _release(self):
+        """Open the gripper and let the ball fall; the outcome ends the episode."""
+        above = bool(self.scene_graph()[4])
+        t = self.task
+        self._data.eq_active[t.grasp_eq] = 0
+        self.holding = False
+        t.ball_crossing, t._ball_prev_z = None, None
+        hz = self.layout.hoop_centre[2]
+        for _ in range(5):  # up to 1 s of fall
+            self._drive(gripper=-1.0)
+            if self.ball_pos()[2] < hz - 0.05:
+                break
+        through = False
+        if above and t.ball_crossing is not None:
+            offset = np.linalg.norm(t.ball_crossing - np.asarray(self.layout.hoop_centre[:2]))
+            through = bool(offset < self.layout.inner_radius)
+        reward = 1.0 if through else -1.0
+        info = {"is_success": through, "blocked": False, "collision": False, "released": True}
+        return self.state(), reward, True, False, info
+
+    def _collided(self) -> bool:
+        d = self._data
+        movers = self._arm_geoms | ({self._ball_geom} if self.holding else set())
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if (g1 in movers and g2 in self._obstacles) or (g2 in movers and g1 in self._obstacles):
+                return True
+        return False
+
+    # -- scene graph ---------------------------------------------------------------------
+    def scene_graph(
+        self, state: np.ndarray | None = None, action: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Table 3's 6 predicates of a state (x, y, z, gripper); the action plays no part."""
+        s = self.state() if state is None else np.asarray(state, dtype=np.float64)
+        b1, b2, b3, b4 = self.layout.beams()
+        x, y, z = s[0], s[1], s[2]
+        above = b1 <= x <= b2 and b3 <= y <= b4 and z > self.layout.hoop_top
+        return np.array([x < b1, x < b2, y < b3, y < b4, above, s[3] > 0.0], dtype=bool)
+
+    # -- moments -------------------------------------------------------------------------
+    def _extra_snapshot(self) -> dict[str, Any]:
+        t = self.task
+        return {"holding": self.holding, "relpose": self._model.eq_data[t.grasp_eq].copy()}
+
+    def _restore_extra(self, extra: dict[str, Any]) -> None:
+        t = self.task
+        self.holding = bool(extra["holding"])
+        self._model.eq_data[t.grasp_eq] = extra["relpose"]
+        self._data.eq_active[t.grasp_eq] = 1 if self.holding else 0
+
+    def place(self, position: np.ndarray | list[float]) -> np.ndarray:
+        """Put the gripper (holding the ball) at (x, y, z), inside P and outside the zone."""
+        p = np.asarray(position, dtype=np.float64).reshape(-1)
+        if p.shape[0] != 3 or not self.layout.allowed(p):
+            raise TaskError(
+                f"place() takes (x, y, z) inside the workspace {self.layout.workspace_low}.."
+                f"{self.layout.workspace_high} and outside the hoop's no-entry zone, got {p}"
+            )
+        self.holding = True
+        self._teleport(p)
+        return self.state()
