@@ -116,6 +116,8 @@ class MeasureAnalysis:
     noun: str = "algorithms"
     note: str = ""
     labels: dict[str, str] = field(default_factory=dict)
+    values: dict[str, list[float]] = field(default_factory=dict)
+    """The included participants' values per condition (for charts)."""
 
     def label(self, condition: str) -> str:
         """The display name of a condition (``labels`` or the condition itself)."""
@@ -172,6 +174,9 @@ def analyse_measure(
         alpha=alpha,
         noun=noun,
         labels=dict(labels or {}),
+        values={
+            c: clean.loc[clean["within"] == c, "dv"].astype(float).tolist() for c in conditions
+        },
     )
     if n < 2:
         result.note = (

@@ -120,3 +120,41 @@ def test_cli_analyses_a_study_in_a_data_dir(tmp_path: Path) -> None:
     assert (stats.kind == "anova").sum() == 10  # 5 measures + 5 order checks
     missing = CliRunner().invoke(cli, ["analyze", "--data-dir", str(tmp_path), "--study", "nope"])
     assert missing.exit_code == 2 and "no study with id or name 'nope'" in missing.output
+
+
+def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from app.core.config import Settings
+    from app.main import create_app
+    from app.services.studies import create_experimenter
+
+    web = create_app(Settings(data_dir=tmp_path), start_workers=False)
+    url = web.state.settings.database_url
+    study_id = _fill_study(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        create_experimenter(db, "ana", "password123")
+        db.commit()
+    with TestClient(web) as client:
+        page = f"/admin/studies/{study_id}/analysis"
+        anonymous = client.get(page, headers={"accept": "text/html"}, follow_redirects=False)
+        assert anonymous.status_code == 303 and "/admin/login" in anonymous.headers["location"]
+        assert client.get(page + "/statistics.csv").status_code == 401
+        login = {"username": "ana", "password": "password123", "next": "/admin"}
+        assert client.post("/admin/login", data=login).status_code == 200
+
+        html = client.get(page).text
+        assert "Total training time (T, trial metrics):</strong> There is a significant" in html
+        assert html.count('<img class="chart"') == 5
+        assert "participant 7: empty value for EF-50%" in html
+        assert "Every condition appears equally often at every trial position." in html
+        assert 'href="/admin/studies/%d/analysis/statistics.csv?correction=holm"' % study_id in html
+
+        csv = client.get(page + "/statistics.csv?correction=bonferroni")
+        assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+        rows = pd.read_csv(__import__("io").StringIO(csv.text))
+        assert set(rows.loc[rows.kind == "posthoc", "correction"]) == {"bonferroni"}
+        assert client.get(page + "?correction=sidak").status_code == 422
+        assert client.get("/admin/studies/999/analysis.csv").status_code == 404
+        missing = client.get("/admin/studies/999/analysis", headers={"accept": "text/html"})
+        assert missing.status_code == 404 and "no study with id 999" in missing.text

@@ -1,0 +1,66 @@
+"""The study analysis page (experimenter only) and its statistics CSV.
+
+GET /admin/studies/{id}/analysis                 tables, sentences and charts per measure
+GET /admin/studies/{id}/analysis/statistics.csv  every statistic as one tidy CSV
+Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, Response
+from sqlalchemy.orm import Session
+
+from app.analysis.report import Report
+from app.analysis.study_data import StudyData, analyse_study, load_study
+from app.analysis.view import report_view
+from app.deps import get_db, require_experimenter, templates
+from app.models import Experimenter
+
+router = APIRouter(tags=["analysis"])
+
+CorrectionParam = Literal["holm", "bonferroni", "none"]
+
+
+def _analyse(db: Session, study_id: int, correction: CorrectionParam) -> tuple[StudyData, Report]:
+    data = load_study(db, study_id)
+    return data, analyse_study(data, correction=correction)
+
+
+@router.get("/admin/studies/{study_id}/analysis", response_class=HTMLResponse)
+def analysis_page(
+    request: Request,
+    study_id: int,
+    correction: CorrectionParam = "holm",
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> HTMLResponse:
+    """The repeated-measures ANOVA of every measure of one study, as in appendix 4.2/4.4."""
+    data, report = _analyse(db, study_id, correction)
+    context = {
+        "user": user,
+        "study_id": study_id,
+        "study": data,
+        "correction": correction,
+        **report_view(report),
+    }
+    return templates.TemplateResponse(request, "analysis.html", context)
+
+
+@router.get("/admin/studies/{study_id}/analysis/statistics.csv")
+def statistics_csv(
+    study_id: int,
+    correction: CorrectionParam = "holm",
+    db: Session = Depends(get_db),
+    user: Experimenter = Depends(require_experimenter),
+) -> Response:
+    """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
+    _, report = _analyse(db, study_id, correction)
+    text = report.statistics_frame().to_csv(index=False)
+    return Response(
+        text,
+        media_type="text/csv; charset=utf-8",
+        headers={"Content-Disposition": f'attachment; filename="study{study_id}-statistics.csv"'},
+    )
