@@ -1,3 +1,55 @@
-"""Commands of the sim part (filled in by its issue)."""
+"""Commands of the sim part: ``dualguide clip`` rolls a policy in a task and writes a clip."""
 
-from app.cli._app import cli  # noqa: F401
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from app.cli._app import cli
+
+
+def _parse_size(size: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in size.lower().split("x"))
+    except ValueError as exc:
+        raise typer.BadParameter(f"--size is WIDTHxHEIGHT, e.g. 320x240; got {size!r}") from exc
+    return width, height
+
+
+@cli.command("clip")
+def clip(
+    task: str = typer.Option("reaching-sim", help="lunar-lander | reaching-sim | placing-sim"),
+    steps: int = typer.Option(20, min=1, help="decisions to roll (the clip has steps + 1 frames)"),
+    out: Path = typer.Option(Path("clip.mp4"), help="MP4 file to write"),
+    seed: int | None = typer.Option(None, help="seed of the episode and of the random policy"),
+    size: str = typer.Option("320x240", help="frame size WIDTHxHEIGHT"),
+    fps: float | None = typer.Option(None, help="clip fps (default: the task's decision rate)"),
+) -> None:
+    """Roll a random policy in a simulated task and write an H.264 MP4 clip of it."""
+    import time
+
+    from rich.progress import Progress
+
+    import sim
+    from sim.clips import encode_mp4, rollout_frames
+
+    try:
+        env = sim.make(task, render_size=_parse_size(size))
+    except sim.TaskError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--task") from exc
+    rate = float(fps or env.decision_hz)
+    start = time.perf_counter()
+    with Progress() as progress:
+        bar = progress.add_task(f"{task}: rolling and rendering", total=steps)
+        frames = rollout_frames(
+            env, steps, seed=seed, progress=lambda n: progress.update(bar, advance=n)
+        )
+    path = encode_mp4(frames, out, fps=rate)
+    took = time.perf_counter() - start
+    env.close()
+    plays = len(frames) / rate
+    typer.echo(
+        f"wrote {path} ({len(frames)} frames at {rate:g} fps = {plays:.1f} s of clip) "
+        f"in {took:.1f} s ({plays / took:.2f}x real time)"
+    )
