@@ -10,7 +10,7 @@ condition effect is only fair if the balance table is even.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import pandas as pd
@@ -49,11 +49,13 @@ def order_check(
     expected_subjects: Iterable[object] | None = None,
     correction: Correction = "holm",
     alpha: float = 0.05,
+    condition_order: Sequence[str] | None = None,
 ) -> OrderCheck:
     """Analyse ``measure`` by ``position`` and count conditions per position.
 
     Positions are sorted numerically when they are numbers and shown as "1st", "2nd"...
-    The balance table counts only participants complete on both factors.
+    The balance table counts only participants complete on every position; its rows follow
+    ``condition_order`` (default: first appearance in the data).
     """
     if position not in data.columns:
         raise AnalysisInputError(
@@ -79,7 +81,8 @@ def order_check(
     clean, _, _ = complete_cases(frame, measure.column, position, subject, conditions=levels)
     rows = frame[frame[subject].map(_text).isin(set(clean["subject"]))]
     balance = pd.crosstab(rows[condition].map(_text), rows[position])
-    balance = balance.reindex(columns=levels, fill_value=0)
+    seen = list(condition_order or dict.fromkeys(frame[condition].dropna().map(_text)))
+    balance = balance.reindex(index=seen, columns=levels, fill_value=0)
     balance.index.name = condition
     counts = balance.to_numpy()
     balanced = counts.size > 0 and bool((counts == counts.flat[0]).all())

@@ -13,7 +13,7 @@ import math
 
 
 def format_p(p: float, *, prefix: bool = True) -> str:
-    """``p`` as APA text: "p = .047", "p < .001", "p > .999" (or without the "p " with prefix=False)."""
+    """``p`` as APA text: "p = .047", "p < .001", "p > .999"; for tables (prefix=False) ".047", "< .001"."""
     if p is None or not math.isfinite(p) or p < 0 or p > 1:
         raise ValueError(f"a p value must lie in [0, 1], got {p!r}")
     if p < 0.001:
@@ -21,7 +21,8 @@ def format_p(p: float, *, prefix: bool = True) -> str:
     elif round(p, 3) >= 1.0:
         text = "> .999"
     else:
-        text = "= " + f"{p:.3f}".lstrip("0")
+        value = f"{p:.3f}".lstrip("0")
+        return f"p = {value}" if prefix else value
     return f"p {text}" if prefix else text
 
 

@@ -133,6 +133,7 @@ def analyse(
                 expected_subjects=expected,
                 correction=correction,
                 alpha=alpha,
+                condition_order=conditions,
             )
             for m in measures
         ]

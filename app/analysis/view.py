@@ -86,9 +86,29 @@ def order_view(check: OrderCheck) -> dict[str, Any]:
     return view
 
 
+def balance_groups(orders: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The distinct balance tables of the order checks, each with the measures it belongs to."""
+    groups: list[dict[str, Any]] = []
+    for order in orders:
+        key = (order["positions"], order["balance"])
+        for group in groups:
+            if (group["positions"], group["balance"]) == key:
+                group["measures"].append(order["label"])
+                break
+        else:
+            groups.append({
+                "positions": order["positions"], "balance": order["balance"],
+                "balanced": order["balanced"], "sentence": order["balance_sentence"],
+                "measures": [order["label"]],
+            })  # fmt: skip
+    return groups
+
+
 def report_view(report: Report) -> dict[str, Any]:
     """Everything the analysis page shows."""
+    orders = [order_view(c) for c in report.order_checks]
     return {
         "measures": [measure_view(r) for r in report.analyses],
-        "orders": [order_view(c) for c in report.order_checks],
+        "orders": orders,
+        "balance_groups": balance_groups(orders),
     }

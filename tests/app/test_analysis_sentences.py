@@ -46,7 +46,7 @@ EF = ["EF-25%", "EF-50%", "DREF"]
 )
 def test_format_p_is_apa(p: float, text: str) -> None:
     assert format_p(p) == text
-    assert format_p(p, prefix=False) == text[2:]
+    assert format_p(p, prefix=False) == text[2:].removeprefix("= ")
 
 
 @pytest.mark.parametrize("bad", [-0.1, 1.5, math.nan])
