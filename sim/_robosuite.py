@@ -148,6 +148,20 @@ class FreeCamera:
 _OPEN_FRAMES: weakref.WeakSet[MujocoFrames] = weakref.WeakSet()
 
 
+def _ensure_egl() -> None:
+    """Use EGL even when mujoco was imported before ``MUJOCO_GL`` was set (it reads it once).
+
+    An explicit ``MUJOCO_GL`` at mujoco's import is respected; an unset one would mean GLFW,
+    which needs a display this machine kind does not have.
+    """
+    from mujoco import gl_context
+
+    if getattr(gl_context, "_MUJOCO_GL", None) == "" and os.environ.get("MUJOCO_GL") == "egl":
+        from mujoco.egl import GLContext as EGLContext
+
+        gl_context.GLContext = EGLContext
+
+
 def _close_open_frames() -> None:
     # Renderers left to interpreter teardown raise EGL errors from Renderer.__del__.
     for frames in list(_OPEN_FRAMES):
@@ -163,6 +177,7 @@ class MujocoFrames:
         width, height = size
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        _ensure_egl()
         model.vis.quality.offsamples = samples  # multisampling: 4 costs ~2.5x a frame on Mesa
         self._renderer = mujoco.Renderer(model, height=height, width=width)
         # Shadows and reflections cost most of a CPU (Mesa) frame and add little to a clip.
@@ -234,6 +249,9 @@ class RobotTaskEnv(TaskEnv):
         output_max = 0.05  # OSC_POSITION's default output range (m per decision)
         delta = np.clip((self.goal - self.eef_pos()) / output_max, -1.0, 1.0)
         self.task.step(np.concatenate([delta, [gripper]]))
+        # After mj_step, positions (xpos, site_xpos) lag qpos by one substep: sync them so
+        # the state read and the frame drawn are those of the state a snapshot captures.
+        mujoco.mj_kinematics(self._model, self._data)
 
     def _teleport(self, position: np.ndarray, iterations: int = 200) -> None:
         """Put the grip site at ``position`` (pointing down) by inverse kinematics, at rest."""

@@ -233,6 +233,8 @@ class LunarLanderEnv(TaskEnv):
         )
 
     def restore(self, snapshot: LunarLanderSnapshot) -> None:
+        """Return to a snapshot: the frame is identical; stepping on from it matches the
+        original run to ~1e-6 (Box2D's contact warm-start caches are not captured)."""
         env = self._lander
         if snapshot.episode_seed != self._episode_seed or env.moon is None:
             env.reset(seed=snapshot.episode_seed)  # rebuilds that episode's terrain
