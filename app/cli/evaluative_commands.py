@@ -1,3 +1,120 @@
-"""Commands of the evaluative part (filled in by its issue)."""
+"""Commands of the evaluative part: ``train-oracle``, ``eval-oracle``, ``simulate``.
 
-from app.cli._app import cli  # noqa: F401
+Heavy imports (torch, SB3, robosuite) happen inside the commands so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from app.cli._app import cli
+
+
+@cli.command("train-oracle")
+def train_oracle_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    out: Path = typer.Option(Path("runs/oracles"), help="Folder for best/last zips and the log."),
+    steps: int | None = typer.Option(None, help="Most env steps (default: the task's preset)."),
+    seed: int = typer.Option(0, help="Seed of env and SAC."),
+    resume: Path | None = typer.Option(None, help="An SB3 SAC zip to continue training."),
+    ship: bool = typer.Option(False, help="Copy the best oracle into learners/evaluative/oracles."),
+) -> None:
+    """Train the SAC oracle (synthetic human) of a task; Reaching/Placing use a shaped reward."""
+    import dataclasses
+
+    from learners.evaluative.oracle_training import ORACLE_PRESETS, train_oracle
+
+    config = ORACLE_PRESETS[task]
+    if steps is not None:
+        config = dataclasses.replace(config, total_steps=steps)
+    result = train_oracle(task, out / task, config, seed=seed, resume=resume, ship=ship)
+    typer.echo(f"best: {result['best']}")
+
+
+@cli.command("eval-oracle")
+def eval_oracle_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    episodes: int = typer.Option(20, help="Evaluation episodes."),
+    path: Path | None = typer.Option(None, help="Oracle zip (default: the shipped one)."),
+) -> None:
+    """Mean return and success rate of an oracle's deterministic policy (task reward)."""
+    from stable_baselines3 import SAC
+
+    from learners.evaluative.oracle_training import evaluate_oracle
+    from learners.evaluative.teachers import oracle_path
+
+    model = SAC.load(path or oracle_path(task), device="cpu")
+    typer.echo(evaluate_oracle(model, task, episodes))
+
+
+def _overrides(**fields: object) -> dict[str, object]:
+    """Config fields given on the command line (None = keep the preset's)."""
+    out: dict[str, object] = {}
+    for name, value in fields.items():
+        if value is None:
+            continue
+        if name in ("net_arch", "human_net_arch"):
+            value = [int(x) for x in str(value).split(",") if x]
+        out[name] = value
+    return out
+
+
+@cli.command("simulate")
+def simulate_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    algo: str = typer.Option("dref,ef-100,ef-50,ef-25,sac", help="Comma-separated conditions."),
+    seeds: int = typer.Option(5, help="Number of seeds (seed-start .. seed-start + N - 1)."),
+    seed_start: int = typer.Option(0, help="First seed."),
+    steps: int = typer.Option(..., help="Training env steps per run."),
+    out: Path = typer.Option(Path("runs/evaluative"), help="Output folder (out/<task>/...)."),
+    preset: str | None = typer.Option(
+        None, help="Config preset: the task name (Table 4) or e.g. lunar-lander-cpu."
+    ),
+    workers: int = typer.Option(1, help="Parallel worker processes."),
+    eval_episodes: int = typer.Option(10, help="Episodes to evaluate each final policy."),
+    mistake: float = typer.Option(0.0, help="Noisy teacher: probability of a flipped answer."),
+    skip: float = typer.Option(0.0, help="Noisy teacher: probability of no feedback."),
+    checkpoint_every: int = typer.Option(2000, help="Steps between checkpoints of a run."),
+    learning_rate: float | None = typer.Option(None, help="Override: learning rate."),
+    buffer_size: int | None = typer.Option(None, help="Override: replay buffer size."),
+    batch_size: int | None = typer.Option(None, help="Override: batch size."),
+    gradient_steps: int | None = typer.Option(None, help="Override: gradient steps per env step."),
+    net_arch: str | None = typer.Option(None, help="Override: hidden layers, e.g. 64,64."),
+    human_net_arch: str | None = typer.Option(None, help="Override: human critic layers."),
+    learning_starts: int | None = typer.Option(None, help="Override: random warm-up steps."),
+    lambda_h: float | None = typer.Option(None, help="Override: human feedback weight lambda."),
+    rank_threshold: int | None = typer.Option(None, help="Override: DREF rank threshold k."),
+    ucb_c: float | None = typer.Option(None, help="Override: DREF exploration constant c."),
+) -> None:
+    """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots."""
+    from learners.evaluative.simulate import simulate
+
+    overrides = _overrides(
+        learning_rate=learning_rate,
+        buffer_size=buffer_size,
+        batch_size=batch_size,
+        gradient_steps=gradient_steps,
+        net_arch=net_arch,
+        human_net_arch=human_net_arch,
+        learning_starts=learning_starts,
+        lambda_h=lambda_h,
+        rank_threshold=rank_threshold,
+        ucb_c=ucb_c,
+    )
+    summary = simulate(
+        task,
+        [a.strip() for a in algo.split(",") if a.strip()],
+        list(range(seed_start, seed_start + seeds)),
+        steps,
+        out,
+        workers=workers,
+        preset=preset,
+        overrides=overrides,
+        eval_episodes=eval_episodes,
+        mistake_prob=mistake,
+        skip_prob=skip,
+        checkpoint_every=checkpoint_every,
+    )
+    typer.echo(f"summary: {summary}")

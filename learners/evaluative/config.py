@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
-ALGOS = ("sac", "ef-100", "ef-50", "ef-25", "dref")
+ALGOS = ("dref", "ef-100", "ef-50", "ef-25", "sac")
 
 
 class ConfigError(ValueError):

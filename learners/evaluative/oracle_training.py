@@ -1,0 +1,250 @@
+"""Training the SAC oracles that act as synthetic humans (``dualguide train-oracle``).
+
+The oracle is a plain SB3 SAC trained on the task env. Reaching-Sim and Placing-Sim train
+on a shaped reward of their own (the task reward is sparse): potential-based shaping
+F = gamma Phi(s') - Phi(s) (Ng et al. 1999, which keeps the optimal policy), with
+
+- Reaching-Sim: Phi(s) = -(distance from the gripper to the target area) / step size;
+- Placing-Sim: Phi(s) = -(horizontal distance to the hoop's centre + height missing to
+  clear the no-entry zone) / step size while the ball is held, 0 after release; the
+  task's +1 / -1 release outcome is scaled by ``reward_scale`` = 10 so it dominates.
+
+Lunar-Lander trains on the task reward (rl-zoo hyperparameters). Shaping changes Q* by
+-Phi(s), the same for every action in a state, so the EF oracle's comparison of Q*(s, a)
+with Q*(s, a*) keeps its order; only the size of the (1 - alpha)|Q*(s, a*)| margin moves.
+Evaluation (and the quality figures in BENCHMARKS.md) always uses the task's own reward.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from learners.evaluative.config import check_task
+from learners.evaluative.tasks import make_env
+from learners.evaluative.teachers import oracle_path
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    """SAC hyperparameters of an oracle and the quality at which training stops.
+
+    total_steps: most env steps to train.
+    eval_every / eval_episodes: evaluation of the deterministic policy (task reward).
+    target_return / target_success: stop once an evaluation reaches either.
+    reward_scale: factor on the task reward while training (shaped tasks).
+    The other fields are SB3 SAC's.
+    """
+
+    total_steps: int
+    net_arch: tuple[int, ...] = (256, 256)
+    learning_rate: float = 7.3e-4
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    learning_starts: int = 10_000
+    tau: float = 0.01
+    gamma: float = 0.99
+    gradient_steps: int = 1
+    eval_every: int = 20_000
+    eval_episodes: int = 20
+    target_return: float | None = None
+    target_success: float | None = None
+    reward_scale: float = 1.0
+
+
+ORACLE_PRESETS: dict[str, OracleConfig] = {
+    # rl-zoo's LunarLanderContinuous SAC (lr 7.3e-4, batch 256, tau 0.01, 10k warm-up).
+    "lunar-lander": OracleConfig(total_steps=400_000, target_return=250.0),
+    "reaching-sim": OracleConfig(
+        total_steps=30_000,
+        net_arch=(128, 128),
+        learning_rate=1e-3,
+        learning_starts=1_000,
+        tau=0.005,
+        buffer_size=100_000,
+        eval_every=2_500,
+        target_success=0.98,
+    ),
+    "placing-sim": OracleConfig(
+        total_steps=60_000,
+        net_arch=(256, 256),
+        learning_rate=1e-3,
+        learning_starts=2_000,
+        tau=0.005,
+        buffer_size=200_000,
+        eval_every=5_000,
+        target_success=0.95,
+        reward_scale=10.0,
+    ),
+}
+
+
+class PotentialShaping(gym.Wrapper):
+    """Adds gamma Phi(s') - Phi(s) to the (scaled) task reward; Phi is per task."""
+
+    def __init__(self, env: gym.Env, task: str, gamma: float, reward_scale: float) -> None:
+        super().__init__(env)
+        self.task, self.gamma, self.reward_scale = task, gamma, reward_scale
+        self._phi = 0.0
+
+    def potential(self, state: np.ndarray) -> float:
+        """Phi(s) of the task (0 where the task is not shaped)."""
+        base = self.env.unwrapped
+        if self.task == "reaching-sim":
+            lay = base.layout
+            dx = max(lay.red_x - state[0], 0.0, state[0] - lay.green_x)
+            dy = max(lay.blue_y - state[1], 0.0, state[1] - lay.black_y)
+            return -float(np.hypot(dx, dy)) / base.step_size
+        if self.task == "placing-sim":
+            if state[3] <= 0.0:  # released
+                return 0.0
+            lay = base.layout
+            hx, hy, _ = lay.hoop_centre
+            horizontal = float(np.hypot(state[0] - hx, state[1] - hy))
+            clear = lay.hoop_top + lay.zone_clearance + 0.02
+            missing = max(0.0, clear - float(state[2]))
+            return -(horizontal + missing) / base.step_size
+        return 0.0
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self.potential(obs)
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi_next = 0.0 if terminated else self.potential(obs)
+        shaped = self.reward_scale * float(reward) + self.gamma * phi_next - self._phi
+        self._phi = phi_next
+        return obs, shaped, terminated, truncated, info
+
+
+def evaluate_oracle(model: Any, task: str, episodes: int, seed: int = 100_000) -> dict[str, float]:
+    """Mean return, its sd and success rate of the deterministic policy (task reward)."""
+    env = make_env(task)
+    returns, successes = [], 0
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        total, done, info = 0.0, False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+        successes += int(bool(info.get("is_success", False)))
+    env.close()
+    return {
+        "mean_return": float(np.mean(returns)),
+        "sd_return": float(np.std(returns)),
+        "success_rate": successes / episodes,
+        "episodes": episodes,
+    }
+
+
+def _reached(config: OracleConfig, result: dict[str, float]) -> bool:
+    if config.target_return is not None and result["mean_return"] >= config.target_return:
+        return True
+    return config.target_success is not None and result["success_rate"] >= config.target_success
+
+
+def _better(a: dict[str, float], b: dict[str, float] | None) -> bool:
+    return b is None or (a["success_rate"], a["mean_return"]) > (
+        b["success_rate"],
+        b["mean_return"],
+    )
+
+
+def train_oracle(
+    task: str,
+    out_dir: str | Path,
+    config: OracleConfig | None = None,
+    seed: int = 0,
+    resume: str | Path | None = None,
+    ship: bool = False,
+) -> dict[str, Any]:
+    """Train an oracle; keeps ``best.zip``/``last.zip`` and ``log.jsonl`` in ``out_dir``.
+
+    resume: an SB3 SAC zip to continue from (its replay buffer is not kept: a fresh one
+    fills during ``learning_starts``). ship: copy the best into the repository's oracle
+    folder with a provenance JSON beside it.
+    """
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    check_task(task)
+    config = config or ORACLE_PRESETS[task]
+    th.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env = PotentialShaping(make_env(task, seed=seed), task, config.gamma, config.reward_scale)
+    if resume is not None:
+        model = SAC.load(resume, env=env, device="cpu")
+    else:
+        model = SAC(
+            "MlpPolicy",
+            env,
+            learning_rate=config.learning_rate,
+            buffer_size=config.buffer_size,
+            batch_size=config.batch_size,
+            learning_starts=config.learning_starts,
+            tau=config.tau,
+            gamma=config.gamma,
+            train_freq=1,
+            gradient_steps=config.gradient_steps,
+            policy_kwargs={"net_arch": list(config.net_arch)},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+    record: dict[str, Any] = {"best": None, "history": []}
+    started = time.time()
+
+    class _Eval(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % config.eval_every:
+                return True
+            result = evaluate_oracle(self.model, task, config.eval_episodes)
+            result.update(step=self.num_timesteps, wall_s=round(time.time() - started, 1))
+            record["history"].append(result)
+            with open(out / "log.jsonl", "a") as log:
+                log.write(json.dumps(result) + "\n")
+            self.model.save(out / "last.zip")
+            if _better(result, record["best"]):
+                record["best"] = result
+                self.model.save(out / "best.zip")
+            return not _reached(config, result)
+
+    model.learn(config.total_steps, callback=_Eval(), progress_bar=True, reset_num_timesteps=False)
+    if record["best"] is None:  # budget below one evaluation period
+        record["best"] = evaluate_oracle(model, task, config.eval_episodes)
+        model.save(out / "best.zip")
+    provenance = {
+        "task": task,
+        "seed": seed,
+        "resumed_from": str(resume) if resume else None,
+        "config": asdict(config),
+        "trained_steps": int(model.num_timesteps),
+        "best": record["best"],
+    }
+    (out / "provenance.json").write_text(json.dumps(provenance, indent=2))
+    if ship:
+        ship_oracle(task, out / "best.zip", provenance)
+    return provenance
+
+
+def ship_oracle(task: str, model_zip: str | Path, provenance: dict[str, Any]) -> Path:
+    """Copy an oracle into ``learners/evaluative/oracles/`` with its provenance JSON."""
+    target = oracle_path(task)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(model_zip, target)
+    target.with_suffix(".json").write_text(json.dumps(provenance, indent=2) + "\n")
+    return target

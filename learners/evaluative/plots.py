@@ -1,0 +1,59 @@
+"""Plots of a simulation sweep: cumulative reward vs steps, and vs number of queries."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from learners.evaluative.config import ALGOS  # noqa: E402
+
+LABELS = {"dref": "DREF", "ef-100": "EF-100%", "ef-50": "EF-50%", "ef-25": "EF-25%", "sac": "SAC"}
+
+
+def plot_task(curves_csv: Path, out_dir: Path) -> list[Path]:
+    """Write ``cumulative_reward.png`` (mean +- sd over seeds) and ``reward_vs_queries.png``."""
+    curves = pd.read_csv(curves_csv)
+    if curves.empty:
+        return []
+    task = out_dir.name
+    paths = []
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for algo in [a for a in ALGOS if a in set(curves["algo"])]:
+        per_step = curves[curves["algo"] == algo].groupby("step")["cumulative_reward"]
+        mean, sd, n = per_step.mean(), per_step.std().fillna(0.0), per_step.count().max()
+        ax.plot(mean.index, mean.values, label=f"{LABELS[algo]} (n={n})")
+        ax.fill_between(mean.index, mean - sd, mean + sd, alpha=0.2)
+    ax.set(xlabel="environment steps", ylabel="cumulative training reward", title=task)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out_dir / "cumulative_reward.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for algo in [a for a in ALGOS if a in set(curves["algo"])]:
+        sub = curves[curves["algo"] == algo]
+        for i, (_, run) in enumerate(sub.groupby("seed")):
+            ax.plot(
+                run["queries"],
+                run["cumulative_reward"],
+                color=f"C{ALGOS.index(algo)}",
+                alpha=0.6,
+                marker="o" if run["queries"].max() == 0 else None,
+                markevery=[len(run) - 1] if run["queries"].max() == 0 else None,
+                label=LABELS[algo] if i == 0 else None,
+            )
+    ax.set(xlabel="number of queries", ylabel="cumulative training reward", title=task)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out_dir / "reward_vs_queries.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,298 @@
+"""Simulation sweeps of the evaluative learners against synthetic teachers (``simulate``).
+
+Each (task, algo, seed) run trains a learner against the task's shipped SAC oracle
+(optionally made noisy), writes its per-step CSV log as it goes and, when it finishes, its
+own result row (``runs/<algo>_seed<k>.json``). A rerun skips finished runs and resumes
+unfinished ones from their last checkpoint, so a sweep can run in chunks; ``summary.csv``,
+``curves.csv`` (per-run curves at 1 % resolution) and the plots are rebuilt from whatever
+has finished.
+
+Layout under ``out/<task>/``: ``runs/``, ``logs/`` (per-step CSV), ``checkpoints/``,
+``summary.csv``, ``curves.csv``, ``cumulative_reward.png``, ``reward_vs_queries.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from learners.evaluative.config import ALGOS, check_algo, check_task, resolve_preset
+
+SUMMARY_COLUMNS = [
+    "task",
+    "algo",
+    "seed",
+    "steps",
+    "cumulative_reward",
+    "success_rate",
+    "feedback_fraction",
+    "feedback_count",
+    "queries",
+    "no_feedback_count",
+    "positive_feedback",
+    "negative_feedback",
+    "eval_mean_return",
+    "eval_episodes",
+    "episodes",
+    "train_successes",
+    "preset",
+    "overrides",
+    "teacher",
+    "wall_s",
+]
+LOG_COLUMNS = [
+    "step",
+    "episode",
+    "reward",
+    "cumulative_reward",
+    "queries",
+    "feedback",
+    "no_feedback",
+    "queried",
+    "label",
+    "done",
+]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep.
+
+    preset: a config name (``lunar-lander`` = Table 4, ``lunar-lander-cpu`` ...).
+    overrides: EvaluativeConfig fields changed on top of the preset (from the CLI).
+    mistake_prob / skip_prob: make the oracle a noisy teacher (0 = the plain oracle).
+    checkpoint_every: env steps between checkpoints of an unfinished run.
+    """
+
+    task: str
+    algo: str
+    seed: int
+    steps: int
+    out_dir: str
+    preset: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 10
+    mistake_prob: float = 0.0
+    skip_prob: float = 0.0
+    checkpoint_every: int = 2_000
+
+    @property
+    def key(self) -> str:
+        """``<algo>_seed<k>``: the name of the run's files."""
+        return f"{self.algo}_seed{self.seed}"
+
+    @property
+    def task_dir(self) -> Path:
+        """``out/<task>``."""
+        return Path(self.out_dir) / self.task
+
+    @property
+    def row_path(self) -> Path:
+        """The finished run's result row."""
+        return self.task_dir / "runs" / f"{self.key}.json"
+
+    @property
+    def log_path(self) -> Path:
+        """The per-step CSV log."""
+        return self.task_dir / "logs" / f"{self.key}.csv"
+
+    @property
+    def checkpoint_path(self) -> Path:
+        """The learner checkpoint of an unfinished run."""
+        return self.task_dir / "checkpoints" / f"{self.key}.pt"
+
+
+def make_teacher(spec: RunSpec) -> Any:
+    """The task's shipped oracle, wrapped in a noisy teacher if asked."""
+    from learners.evaluative.teachers import EFOracle, NoisyTeacher
+
+    if spec.algo == "sac":
+        return None
+    oracle = EFOracle.for_task(spec.task)
+    if spec.mistake_prob or spec.skip_prob:
+        return NoisyTeacher(oracle, spec.mistake_prob, spec.skip_prob, seed=spec.seed + 31)
+    return oracle
+
+
+def _truncate_log(path: Path, last_step: int) -> None:
+    """Keep the log rows up to the checkpoint's step (a resumed run rewrites the rest)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) <= last_step]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=LOG_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
+    """Train one run (resuming from its checkpoint if any); returns its result row."""
+    from learners.evaluative.learner import build_learner, load_learner
+
+    started = time.time()
+    for folder in ("runs", "logs", "checkpoints"):
+        (spec.task_dir / folder).mkdir(parents=True, exist_ok=True)
+    teacher = make_teacher(spec)
+    if spec.checkpoint_path.exists():
+        learner = load_learner(spec.checkpoint_path, teacher)
+        _truncate_log(spec.log_path, learner.num_timesteps)
+    else:
+        config = resolve_preset(spec.task, spec.preset).replace(**spec.overrides)
+        learner = build_learner(spec.task, spec.algo, teacher, config, seed=spec.seed)
+        spec.log_path.unlink(missing_ok=True)
+    new_log = not spec.log_path.exists()
+    with open(spec.log_path, "a", newline="") as log_file:
+        writer = csv.DictWriter(log_file, fieldnames=LOG_COLUMNS, extrasaction="ignore")
+        if new_log:
+            writer.writeheader()
+
+        def on_step(record: dict[str, Any]) -> None:
+            writer.writerow(
+                {**record, "queried": int(record["queried"]), "done": int(record["done"])}
+            )
+            step = record["step"]
+            if step % spec.checkpoint_every == 0 and step < spec.steps:
+                log_file.flush()
+                learner.save(spec.checkpoint_path)
+            if progress is not None and step % 100 == 0:
+                progress(spec.key, step)
+
+        learner.learn(spec.steps, progress=on_step)
+    mean_return, success_rate = learner.evaluate_policy(spec.eval_episodes)
+    stats = learner.stats()
+    row = {
+        **{k: stats[k] for k in SUMMARY_COLUMNS if k in stats},
+        "success_rate": success_rate,
+        "eval_mean_return": mean_return,
+        "eval_episodes": spec.eval_episodes,
+        "preset": spec.preset or spec.task,
+        "overrides": json.dumps(spec.overrides, sort_keys=True),
+        "teacher": "none"
+        if spec.algo == "sac"
+        else f"oracle(mistake={spec.mistake_prob}, skip={spec.skip_prob})",
+        "wall_s": round(time.time() - started, 1),
+        "config": learner.config.to_dict(),
+    }
+    tmp = spec.row_path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(row, indent=2, default=str))
+    tmp.replace(spec.row_path)
+    spec.checkpoint_path.unlink(missing_ok=True)
+    if progress is not None:
+        progress(spec.key, spec.steps)
+    return row
+
+
+def plan(
+    task: str,
+    algos: list[str],
+    seeds: list[int],
+    steps: int,
+    out_dir: str | Path,
+    **spec_fields: Any,
+) -> tuple[list[RunSpec], list[RunSpec]]:
+    """(to run, already finished) runs of a sweep."""
+    check_task(task)
+    specs = [
+        RunSpec(task, check_algo(a), s, steps, str(out_dir), **spec_fields)
+        for a in algos
+        for s in seeds
+    ]
+    return [s for s in specs if not s.row_path.exists()], [s for s in specs if s.row_path.exists()]
+
+
+def read_rows(task_dir: Path) -> list[dict[str, Any]]:
+    """Result rows of the finished runs under ``out/<task>``."""
+    rows = [json.loads(p.read_text()) for p in sorted((task_dir / "runs").glob("*.json"))]
+    order = {a: i for i, a in enumerate(ALGOS)}
+    return sorted(rows, key=lambda r: (order.get(r["algo"], 99), r["seed"]))
+
+
+def write_summary(task_dir: Path) -> Path:
+    """Rebuild ``summary.csv`` from the finished runs."""
+    path = task_dir / "summary.csv"
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(read_rows(task_dir))
+    return path
+
+
+def write_curves(task_dir: Path, points: int = 100) -> Path:
+    """``curves.csv``: each finished run's cumulative reward and queries at ~1 % steps."""
+    path = task_dir / "curves.csv"
+    with open(path, "w", newline="") as out:
+        writer = csv.writer(out)
+        writer.writerow(["algo", "seed", "step", "cumulative_reward", "queries"])
+        for row in read_rows(task_dir):
+            log = task_dir / "logs" / f"{row['algo']}_seed{row['seed']}.csv"
+            if not log.exists():
+                continue
+            every = max(1, int(row["steps"]) // points)
+            with open(log, newline="") as f:
+                for r in csv.DictReader(f):
+                    if int(r["step"]) % every == 0:
+                        writer.writerow(
+                            [
+                                row["algo"],
+                                row["seed"],
+                                r["step"],
+                                r["cumulative_reward"],
+                                r["queries"],
+                            ]
+                        )
+    return path
+
+
+def report(task_dir: Path) -> None:
+    """Summary, curves and plots of whatever has finished."""
+    from learners.evaluative.plots import plot_task
+
+    write_summary(task_dir)
+    curves = write_curves(task_dir)
+    plot_task(curves, task_dir)
+
+
+def simulate(
+    task: str,
+    algos: list[str],
+    seeds: list[int],
+    steps: int,
+    out_dir: str | Path,
+    workers: int = 1,
+    **spec_fields: Any,
+) -> Path:
+    """Run a sweep (skipping finished runs) with a progress bar; returns summary.csv's path."""
+    from tqdm import tqdm
+
+    from learners.evaluative.runner import make_runner
+
+    todo, _ = plan(task, algos, seeds, steps, out_dir, **spec_fields)
+    task_dir = Path(out_dir) / task
+    task_dir.mkdir(parents=True, exist_ok=True)
+    done_steps: dict[str, int] = {}
+    bar = tqdm(total=steps * len(todo), desc=f"simulate {task}", unit="step")
+
+    def on_progress(key: str, step: int) -> None:
+        bar.update(step - done_steps.get(key, 0))
+        done_steps[key] = step
+
+    def on_result(spec: RunSpec, row: dict[str, Any]) -> None:
+        on_progress(spec.key, spec.steps)
+        bar.write(
+            f"{task} {spec.key}: cumulative reward {row['cumulative_reward']:.1f}, "
+            f"success {row['success_rate']:.2f}, queried {row['feedback_fraction']:.3f}"
+        )
+        report(task_dir)
+
+    make_runner(workers).run(run_one, todo, on_result, on_progress)
+    bar.close()
+    report(task_dir)
+    return task_dir / "summary.csv"
+
+
+__all__ = ["RunSpec", "asdict", "plan", "report", "run_one", "simulate"]
