@@ -1,18 +1,20 @@
 """Dependencies routes share (also for the analysis page): a DB session and the login check.
 
-    from app.deps import get_db, require_experimenter, templates
+    from app.deps import DbSession, require_experimenter, templates
 
     @router.get("/admin/studies/{study_id}/analysis")
-    def page(request: Request, db: Session = Depends(get_db),
+    def page(request: Request, db: DbSession,
              user: Experimenter = Depends(require_experimenter)): ...
 
-``get_db`` commits when the handler returns and rolls back on an error.
+``DbSession`` (``get_db`` with ``scope="function"``) commits when the handler returns,
+before the response is sent, and rolls back on an error.
 ``require_experimenter`` answers 401 JSON to API calls and redirects pages to the login.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Annotated
 
 from fastapi import Depends, Request
 from fastapi.templating import Jinja2Templates
@@ -47,7 +49,12 @@ def get_db(request: Request) -> Iterator[Session]:
         session.close()
 
 
-def require_experimenter(request: Request, db: Session = Depends(get_db)) -> Experimenter:
+#: The session parameter type of a route: ``db: DbSession``. Ends (commits) *before* the
+#: response is sent, so a client's next request already sees what this one wrote.
+DbSession = Annotated[Session, Depends(get_db, scope="function")]
+
+
+def require_experimenter(request: Request, db: DbSession) -> Experimenter:
     """The logged-in experimenter (from the signed session cookie), or NotLoggedIn."""
     user_id = request.session.get("experimenter_id")
     user = db.get(Experimenter, user_id) if isinstance(user_id, int) else None

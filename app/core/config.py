@@ -32,6 +32,7 @@ class Settings(BaseSettings):
     demo_participants: participants of the demo study.
     worker_max_restarts: a trial whose worker crashed this many times is marked failed.
     eval_episodes: episodes of the final policy evaluation after an evaluative trial.
+    preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
     """
 
     model_config = SettingsConfigDict(env_prefix="DUALGUIDE_", env_file=".env", extra="ignore")
@@ -47,6 +48,7 @@ class Settings(BaseSettings):
     demo_participants: int = Field(default=6, ge=1)
     worker_max_restarts: int = Field(default=3, ge=0)
     eval_episodes: int = Field(default=2, ge=0)
+    preference_pool_size: int = Field(default=0, ge=0)
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, Form, Request
+from fastapi import APIRouter, Form, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
-from sqlalchemy.orm import Session
 
-from app.deps import get_db, templates
+from app.deps import DbSession, templates
 from app.services.studies import authenticate
 
 router = APIRouter(tags=["auth"])
@@ -34,10 +33,10 @@ def login_page(request: Request, next: str = "/admin") -> HTMLResponse:
 @router.post("/admin/login")
 def login(
     request: Request,
+    db: DbSession,
     username: str = Form(...),
     password: str = Form(...),
     next: str = Form("/admin"),
-    db: Session = Depends(get_db),
 ) -> Response:
     """Check the password; on success the session cookie carries the experimenter id."""
     user = authenticate(db, username, password)

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import FileResponse
-from sqlalchemy.orm import Session
 
 from app.core.config import Settings
-from app.deps import get_db, get_settings
+from app.deps import DbSession, get_settings
 from app.models import Query
 from app.services import flow
 from app.services.errors import NotFound
@@ -21,7 +20,7 @@ def clip(
     query_id: int,
     which: str,
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     settings: Settings = Depends(get_settings),
 ) -> FileResponse:
     """The clip ``a`` or ``b`` of one of this participant's queries (H.264 MP4)."""

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends
 from fastapi.responses import Response
-from sqlalchemy.orm import Session
 
-from app.deps import get_db, require_experimenter
+from app.deps import DbSession, require_experimenter
 from app.models import Experimenter
 from app.services.exports import export_csv
 from app.services.studies import get_study
@@ -18,7 +17,7 @@ router = APIRouter(tags=["exports"])
 def export(
     study_id: int,
     what: str,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """``survey``, ``responses`` or ``trials`` of one study as CSV."""

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 from pydantic import BaseModel
-from sqlalchemy.orm import Session
 
-from app.deps import get_db, templates
+from app.deps import DbSession, templates
 from app.services import flow, protocol
 
 router = APIRouter(tags=["participant"])
@@ -23,7 +22,7 @@ class AnswerIn(BaseModel):
 
 
 @router.get("/p/{token}", response_class=HTMLResponse)
-def participant_page(token: str, request: Request, db: Session = Depends(get_db)) -> HTMLResponse:
+def participant_page(token: str, request: Request, db: DbSession) -> HTMLResponse:
     """The page the participant is on now (the server decides which)."""
     participant = flow.participant_by_token(db, token)
     state = flow.participant_state(db, participant)
@@ -45,13 +44,13 @@ def participant_page(token: str, request: Request, db: Session = Depends(get_db)
 
 
 @router.get("/p/{token}/api/state")
-def state(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+def state(token: str, db: DbSession) -> dict[str, Any]:
     """Where the participant is: phase, trial progress, the query waiting for an answer."""
     return flow.participant_state(db, flow.participant_by_token(db, token))
 
 
 @router.post("/p/{token}/api/start")
-def start(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+def start(token: str, db: DbSession) -> dict[str, Any]:
     """Leave the instructions; the first trial's robot starts."""
     participant = flow.participant_by_token(db, token)
     flow.start(db, participant)
@@ -59,7 +58,7 @@ def start(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
 
 
 @router.post("/p/{token}/api/answer")
-def answer(token: str, body: AnswerIn, db: Session = Depends(get_db)) -> dict[str, Any]:
+def answer(token: str, body: AnswerIn, db: DbSession) -> dict[str, Any]:
     """Commit the key pressed for a query; the robot continues."""
     participant = flow.participant_by_token(db, token)
     response = flow.answer(db, participant, body.query_id, body.key)
@@ -67,7 +66,7 @@ def answer(token: str, body: AnswerIn, db: Session = Depends(get_db)) -> dict[st
 
 
 @router.post("/p/{token}/api/next")
-def next_trial(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
+def next_trial(token: str, db: DbSession) -> dict[str, Any]:
     """After a finished trial: the next trial, or the survey."""
     participant = flow.participant_by_token(db, token)
     flow.advance(db, participant)
@@ -75,9 +74,7 @@ def next_trial(token: str, db: Session = Depends(get_db)) -> dict[str, Any]:
 
 
 @router.post("/p/{token}/api/survey")
-def survey(
-    token: str, body: flow.SurveySubmission, db: Session = Depends(get_db)
-) -> dict[str, Any]:
+def survey(token: str, body: flow.SurveySubmission, db: DbSession) -> dict[str, Any]:
     """Submit the post-completion survey (every rating at once) and finish."""
     participant = flow.participant_by_token(db, token)
     flow.submit_survey(db, participant, body)

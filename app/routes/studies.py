@@ -8,9 +8,8 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import ValidationError
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
-from app.deps import get_db, require_experimenter, templates
+from app.deps import DbSession, require_experimenter, templates
 from app.models import Experimenter, Participant, Study
 from app.services import flow, protocol
 from app.services.errors import NotFound, StudyError
@@ -42,7 +41,7 @@ def _defaults() -> dict[str, Any]:
 @router.get("/admin", response_class=HTMLResponse)
 def study_list(
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """All studies with their participant counts."""
@@ -78,7 +77,7 @@ def _form(
 @router.post("/admin/studies")
 async def create_study_from_form(
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """Create the study from the form, then show its dashboard."""
@@ -122,7 +121,7 @@ async def create_study_from_form(
 def create_study_api(
     spec: StudySpec,
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
@@ -138,7 +137,7 @@ def create_study_api(
 def dashboard(
     study_id: int,
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """The study's live dashboard: links, progress per participant, exports."""
@@ -158,7 +157,7 @@ def dashboard(
 def progress(
     study_id: int,
     request: Request,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Live progress of every participant (the dashboard polls this)."""
@@ -168,7 +167,7 @@ def progress(
 @router.post("/admin/api/participants/{participant_id}/withdraw")
 def withdraw(
     participant_id: int,
-    db: Session = Depends(get_db),
+    db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Withdraw a participant: their link shows a notice and their robot stops."""

@@ -13,7 +13,7 @@ def write_clip(frames: list[np.ndarray], path: Path, fps: float) -> Path:
     if not frames:
         frames = [np.zeros((240, 320, 3), dtype=np.uint8)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.stem}.tmp{path.suffix}")  # keeps .mp4: the muxer needs it
     try:
         from sim.clips import encode_mp4
     except ImportError:  # sim's encoder not available: the same PyAV settings here

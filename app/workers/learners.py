@@ -2,11 +2,26 @@
 
 A worker loads this module as its learner factory (``build`` and ``renderer``); tests
 may name another module with the same two functions (``DUALGUIDE_LEARNER_FACTORY``).
+
+Checkpoints: both learners resume exactly from their saved state. A trial saves one
+after every answered query (evaluative: after the queried step's transition is stored;
+preference: after each answer), in ``<data_dir>/checkpoints/<trial_id>/``. A restarted
+worker loads it and continues numbering queries from the learner's own count, so the
+query it asks next is the unanswered one (the web teacher reuses its stored row), and
+an answered query is never asked again.
+
+Study budgets: an evaluative trial trains ``budget`` steps with the task's Table 4
+preset, except that the replay buffer is sized to the budget (Table 4's 1e6 would
+allocate memory a 1,250-step trial never uses). A preference trial asks ``budget``
+queries with the task's Table 5 preset; ``pool_size`` (Table 5: 120) may be lowered by
+the server setting ``preference_pool_size`` for quick demos and tests.
 """
 
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,35 +39,64 @@ class SimClipRenderer:
         import sim
 
         self.env = sim.make(task)
+        self.env.reset(seed=0)
         self.fps = float(self.env.decision_hz)
 
     def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
         """One frame per snapshot (restores each, then renders)."""
-        from sim.clips import render_snapshots
+        try:
+            from sim.clips import render_snapshots
+        except ImportError:
+            render_snapshots = None
+        if render_snapshots is not None:
+            return list(render_snapshots(self.env, snapshots))
+        out = []
+        for snap in snapshots:
+            self.env.restore(snap)
+            out.append(np.asarray(self.env.render()))
+        return out
 
-        return list(render_snapshots(self.env, snapshots))
+
+def _set_asked(teacher: Teacher, count: int) -> None:
+    if hasattr(teacher, "asked"):
+        teacher.asked = int(count)
 
 
 class EvaluativeTrial:
-    """An EF / DREF learner trained for ``budget`` environment steps."""
+    """An EF / DREF learner trained for ``budget`` environment steps, checkpointed per answer."""
 
     def __init__(self, spec: TrialSpec, teacher: Teacher) -> None:
-        from learners.evaluative import EvaluativeConfig, build_learner
+        from learners.evaluative import PRESETS, build_learner, load_learner
 
         self.spec = spec
-        self.learner = build_learner(spec.task, spec.algo, teacher, EvaluativeConfig(), spec.seed)
+        self.checkpoint = spec.checkpoint_dir / "evaluative.pt"
+        if self.checkpoint.exists():
+            self.learner = load_learner(self.checkpoint, teacher)
+            _set_asked(teacher, self.learner.stats()["queries"])
+        else:
+            config = PRESETS[spec.task].replace(
+                total_steps=spec.budget, buffer_size=max(spec.budget + 100, 1000)
+            )
+            self.learner = build_learner(spec.task, spec.algo, teacher, config, spec.seed)
 
     def run(self, progress: Progress) -> TrialResult:
-        """Train, then evaluate the final policy."""
-        self.learner.learn(self.spec.budget, progress=progress)
-        self.learner.save(self.spec.checkpoint_dir / "final")
-        mean_return, success = (None, None)
+        """Train to the budget, then evaluate the final policy."""
+
+        def on_step(info: dict[str, Any]) -> None:
+            if info.get("queried"):
+                self.learner.save(self.checkpoint)
+            progress(info)
+
+        self.learner.learn(self.spec.budget, progress=on_step)
+        self.learner.save(self.checkpoint)
+        mean_return, success = None, None
         if self.spec.eval_episodes > 0:
             mean_return, success = self.learner.evaluate_policy(self.spec.eval_episodes)
+        stats = self.learner.stats()
         return TrialResult(
             final_return=_float(mean_return),
             final_success=_float(success),
-            extra={"stats": self.learner.stats()},
+            extra={"stats": stats},
         )
 
 
@@ -60,21 +104,34 @@ class PreferenceTrial:
     """A DRPL / random_fragment / DRPL-SS learner asking ``budget`` queries."""
 
     def __init__(self, spec: TrialSpec, teacher: Teacher) -> None:
-        from learners.preference import PreferenceConfig, PreferenceLearner
+        from learners.preference import PreferenceLearner, preset
 
         self.spec = spec
-        config = PreferenceConfig(n_queries=spec.budget)
-        self.learner = PreferenceLearner(spec.task, spec.algo, teacher, config, spec.seed)
+        self.checkpoint = spec.checkpoint_dir / "preference.json"
+        if self.checkpoint.exists():
+            state = json.loads(self.checkpoint.read_text())
+            self.learner = PreferenceLearner.from_state(state, teacher)
+            _set_asked(teacher, len(self.learner.answers))
+        else:
+            config = preset(spec.task).with_(queries=spec.budget)
+            if spec.pool_size:
+                config = config.with_(pool_size=spec.pool_size)
+            self.learner = PreferenceLearner(spec.task, spec.algo, teacher, config, spec.seed)
 
     def run(self, progress: Progress) -> TrialResult:
-        """Ask the queries, then report the learned reward weights."""
-        self.learner.run(progress=progress)
+        """Ask the queries (checkpoint after each answer), then report the learned weights."""
+
+        def on_answer(info: dict[str, Any]) -> None:
+            _write_json(self.checkpoint, self.learner.state_dict())
+            progress(info)
+
+        self.learner.run(progress=on_answer)
         theta = np.asarray(self.learner.estimate(), dtype=float)
         return TrialResult(theta=theta.tolist(), feature_names=list(self.learner.feature_names))
 
 
 def build(spec: TrialSpec, teacher: Teacher) -> EvaluativeTrial | PreferenceTrial:
-    """The learner of a trial, by guidance type."""
+    """The learner of a trial, by guidance type (resumed from its checkpoint if any)."""
     if spec.guidance == "evaluative":
         return EvaluativeTrial(spec, teacher)
     return PreferenceTrial(spec, teacher)
@@ -83,6 +140,12 @@ def build(spec: TrialSpec, teacher: Teacher) -> EvaluativeTrial | PreferenceTria
 def renderer(spec: TrialSpec) -> SimClipRenderer:
     """The clip renderer of the trial's task."""
     return SimClipRenderer(spec.task)
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
 
 
 def _float(value: Any) -> float | None:

@@ -1,9 +1,9 @@
 """A worker process: runs one trial's learner with the web teacher, then stores its metrics.
 
-Started by the supervisor as ``python -m app.workers.run_trial TRIAL_ID WORKER_TOKEN``
-with the server's settings in ``DUALGUIDE_*`` environment variables. Exit codes:
-0 finished (or stopped because its lease was lost), 1 crashed (the supervisor restarts
-it from the recorded answers).
+The supervisor forks it from its fork server (``run(trial_id, token, settings, log)``);
+by hand: ``python -m app.workers.run_trial TRIAL_ID WORKER_TOKEN`` with the settings in
+``DUALGUIDE_*`` environment variables. Exit codes: 0 finished (or stopped because its
+lease was lost), 1 crashed (the supervisor restarts it from its checkpoint).
 """
 
 from __future__ import annotations
@@ -29,20 +29,38 @@ def _die_with_parent() -> None:
 
 
 def main(argv: list[str]) -> int:
-    """Run trial ``argv[0]`` under lease ``argv[1]``."""
+    """Run trial ``argv[0]`` under lease ``argv[1]`` with settings from the environment."""
+    from app.core.config import load_settings
+
+    return run(int(argv[0]), argv[1], load_settings())
+
+
+def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> None:
+    """The target of a forked worker: output to the trial's log, exit with run()'s code."""
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
+    sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+    code = run(trial_id, token, settings)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def run(trial_id: int, token: str, settings: Any) -> int:
+    """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc)."""
     _die_with_parent()
-    trial_id, token = int(argv[0]), argv[1]
     try:
         os.nice(5)  # the server's request handlers come first
     except OSError:
         pass
-    from app.core.config import load_settings
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
     from app.workers.spec import TrialSpec, load_factory
     from app.workers.web_teacher import LeaseLost, WebTeacher
 
-    settings = load_settings()
     sessions = make_sessionmaker(make_engine(settings.database_url))
     with sessions() as db:
         trial = db.get(Trial, trial_id)
@@ -58,6 +76,7 @@ def main(argv: list[str]) -> int:
             seed=study.seed * 100_000 + participant.number * 10 + trial.position,
             checkpoint_dir=settings.checkpoints_dir / str(trial_id),
             eval_episodes=settings.eval_episodes,
+            pool_size=settings.preference_pool_size,
         )
         if trial.started_at is None:
             trial.started_at = utcnow()

@@ -23,6 +23,7 @@ class TrialSpec:
     budget: environment steps (evaluative) or queries (preference).
     checkpoint_dir: a folder the learner may write checkpoints into.
     eval_episodes: episodes of the final policy evaluation (evaluative trials).
+    pool_size: trajectories in a preference trial's pool (0: the Table 5 preset, 120).
     """
 
     task: str
@@ -32,6 +33,7 @@ class TrialSpec:
     seed: int
     checkpoint_dir: Path
     eval_episodes: int = 2
+    pool_size: int = 0
 
 
 @dataclass

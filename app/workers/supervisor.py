@@ -11,29 +11,34 @@ died with it): they are queued again and resume from their recorded answers.
 from __future__ import annotations
 
 import logging
-import os
+import multiprocessing
 import secrets
-import subprocess
-import sys
 import threading
 from dataclasses import dataclass
-from typing import IO
+from multiprocessing.context import ForkServerContext
+from multiprocessing.process import BaseProcess
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.db import ROOT
 from app.models import Trial
+from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
 
 
 @dataclass
 class _Worker:
-    process: subprocess.Popen
+    process: BaseProcess
     token: str
-    log: IO[bytes]
+
+
+def _context() -> ForkServerContext:
+    """A fork server that preloads the learner stack (``app.workers.preload``)."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["app.workers.preload"])
+    return ctx
 
 
 class Supervisor:
@@ -47,6 +52,7 @@ class Supervisor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self._ctx = _context()
 
     def start(self) -> None:
         """Take over left-over trials and start the supervising thread."""
@@ -55,7 +61,7 @@ class Supervisor:
                 trial.status = "queued"
                 trial.worker_token = None
             db.commit()
-        self._thread = threading.Thread(target=self._loop, name="supervisor", daemon=True)
+        self._thread = threading.Thread(target=self._run, name="supervisor", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
@@ -78,6 +84,13 @@ class Supervisor:
         """How many workers are alive."""
         return len(self.workers)
 
+    def _run(self) -> None:
+        try:
+            self.warm_up()
+        except Exception:  # a worker start will report the problem
+            log.exception("fork server warm-up failed")
+        self._loop()
+
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
@@ -98,13 +111,13 @@ class Supervisor:
         for trial_id, worker in list(self.workers.items()):
             trial = db.get(Trial, trial_id, populate_existing=True)
             owned = trial is not None and trial.worker_token == worker.token
-            code = worker.process.poll()
+            code = worker.process.exitcode
             if code is None:
                 if not owned or trial.status != "running":
                     self._kill(worker)
                     del self.workers[trial_id]
                 continue
-            worker.log.close()
+            worker.process.close()
             del self.workers[trial_id]
             if owned and trial.status == "running":
                 trial.restarts += 1
@@ -133,37 +146,33 @@ class Supervisor:
     def _spawn(self, trial_id: int, token: str) -> _Worker:
         logs = self.settings.data_dir / "logs"
         logs.mkdir(parents=True, exist_ok=True)
-        out = open(logs / f"trial-{trial_id}.log", "ab")  # noqa: SIM115 (closed when reaped)
-        env = dict(os.environ)
-        env.update(
-            DUALGUIDE_DATA_DIR=str(self.settings.data_dir),
-            DUALGUIDE_DATABASE_URL=self.settings.database_url,
-            DUALGUIDE_SECRET_KEY=self.settings.secret_key,
-            DUALGUIDE_LEARNER_FACTORY=self.settings.learner_factory,
-            DUALGUIDE_CLIP_MAX_FRAMES=str(self.settings.clip_max_frames),
-            DUALGUIDE_ANSWER_POLL_S=str(self.settings.answer_poll_s),
-            DUALGUIDE_EVAL_EPISODES=str(self.settings.eval_episodes),
+        process = self._ctx.Process(
+            target=process_entry,
+            args=(trial_id, token, self.settings, str(logs / f"trial-{trial_id}.log")),
+            name=f"trial-{trial_id}",
+            daemon=False,
         )
-        env.setdefault("MUJOCO_GL", "egl")
-        env.setdefault("OMP_NUM_THREADS", "1")
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app.workers.run_trial", str(trial_id), token],
-            cwd=ROOT,
-            env=env,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-        )
+        process.start()
         log.info("trial %s: worker pid %s", trial_id, process.pid)
-        return _Worker(process=process, token=token, log=out)
+        return _Worker(process=process, token=token)
+
+    def warm_up(self) -> None:
+        """Start the fork server now (it imports the learner stack once, in the background)."""
+        process = self._ctx.Process(target=_noop, name="warm-up")
+        process.start()
+        process.join()
 
     @staticmethod
     def _kill(worker: _Worker) -> None:
-        if worker.process.poll() is None:
-            worker.process.terminate()
-            try:
-                worker.process.wait(timeout=3)
-            except subprocess.TimeoutExpired:
-                worker.process.kill()
-                worker.process.wait()
-        worker.log.close()
+        process = worker.process
+        if process.exitcode is None:
+            process.terminate()
+            process.join(timeout=3)
+            if process.exitcode is None:
+                process.kill()
+                process.join()
+        process.close()
+
+
+def _noop() -> None:
+    """Nothing: forking it makes the fork server start."""
