@@ -7,17 +7,18 @@ Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, defau
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
-from app.analysis.report import Report
-from app.analysis.study_data import StudyData, analyse_study, load_study
-from app.analysis.view import report_view
 from app.deps import get_db, require_experimenter, templates
 from app.models import Experimenter
+
+if TYPE_CHECKING:  # pingouin/pandas load on the first analysis request, not at server start
+    from app.analysis.report import Report
+    from app.analysis.study_data import StudyData
 
 router = APIRouter(tags=["analysis"])
 
@@ -25,6 +26,8 @@ CorrectionParam = Literal["holm", "bonferroni", "none"]
 
 
 def _analyse(db: Session, study_id: int, correction: CorrectionParam) -> tuple[StudyData, Report]:
+    from app.analysis.study_data import analyse_study, load_study
+
     data = load_study(db, study_id)
     return data, analyse_study(data, correction=correction)
 
@@ -38,6 +41,8 @@ def analysis_page(
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """The repeated-measures ANOVA of every measure of one study, as in appendix 4.2/4.4."""
+    from app.analysis.view import report_view
+
     data, report = _analyse(db, study_id, correction)
     context = {
         "user": user,
