@@ -227,6 +227,9 @@ class RobotTaskEnv(TaskEnv):
         self._arm_dof = np.array(
             [task.sim.model.get_joint_qvel_addr(j) for j in robot.robot_arm_joints]
         )
+        m = self._model
+        joints = [m.joint(task.sim.model.joint_name2id(j)).id for j in robot.robot_arm_joints]
+        self._arm_range = m.jnt_range[joints].copy()
         self._down_quat = self._site_quat()
         self._home_qpos = self._data.qpos.copy()
         self.goal = self.eef_pos()
@@ -272,7 +275,9 @@ class RobotTaskEnv(TaskEnv):
             mujoco.mj_jacSite(m, d, jacp, jacr, self._site_id)
             jac = np.vstack([jacp, jacr])[:, self._arm_dof]
             dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), err)
-            d.qpos[self._arm_qpos] += dq
+            d.qpos[self._arm_qpos] = np.clip(
+                d.qpos[self._arm_qpos] + dq, self._arm_range[:, 0], self._arm_range[:, 1]
+            )
         else:
             raise TaskError(f"the arm cannot reach {np.round(position, 3)} (inverse kinematics)")
         d.qvel[:] = 0.0

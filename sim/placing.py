@@ -2,7 +2,8 @@
 
 World frame as in Reaching-Sim (table centre at the origin, robot at x = -0.56 facing +x,
 viewed from the -y side: *left* is -x, *in front of* is -y). The hoop is a horizontal
-ring (16 capsules) on a post, at a fixed known position above the table; four thin
+ring (16 capsules) on a post, at a fixed known position 20 cm above the table, its centre
+at (0.05, 0, 1.0); four thin
 visual-only beams at the hoop's height form its bounding square and name the relations
 of Table 3 (beam1 x = hx - R, beam2 x = hx + R, beam3 y = hy - R, beam4 y = hy + R, with
 R the ring's outer radius):
@@ -23,8 +24,8 @@ MDP choices where the appendix is silent:
   equality that is switched off on release (contacts between ball and robot are
   excluded, so the fingers neither push nor pinch it);
 - s0: x = hoop x - 25 cm, y ~ U(-15, 15) cm, z ~ U over the workspace's heights;
-- boundary P: the box x in [-0.30, 0.12], y in [-0.20, 0.20], z in [0.90, 1.20] (table
-  top at 0.80) and a no-entry zone, the column around the hoop (its square plus 5 cm,
+- boundary P: the box x in [-0.22, 0.17], y in [-0.20, 0.20], z in [0.90, 1.20] (table
+  top at 0.80; nearer the robot the Panda's elbow reaches its joint limit) and a no-entry zone, the column around the hoop (its square plus 5 cm,
   from the table up to 6 cm above the hoop); an action whose commanded position would
   leave the box or enter the zone is ignored;
 - a contact between the arm (or the held ball) and the hoop, its post or the table ends
@@ -68,12 +69,12 @@ _OBSTACLE_BITS = "3"  # table, floor, hoop: collide with the arm (bit 1) and the
 class PlacingLayout:
     """The hoop, ball, boundary P and no-entry zone of Placing-Sim (metres, world frame)."""
 
-    hoop_centre: tuple[float, float, float] = (0.0, 0.0, TABLE_TOP_Z + 0.20)
+    hoop_centre: tuple[float, float, float] = (0.05, 0.0, TABLE_TOP_Z + 0.20)
     ring_radius: float = 0.068  # centre line of the ring's tube
     tube_radius: float = 0.008
     ball_radius: float = 0.02
-    workspace_low: tuple[float, float, float] = (-0.30, -0.20, TABLE_TOP_Z + 0.10)
-    workspace_high: tuple[float, float, float] = (0.12, 0.20, TABLE_TOP_Z + 0.40)
+    workspace_low: tuple[float, float, float] = (-0.22, -0.20, TABLE_TOP_Z + 0.10)
+    workspace_high: tuple[float, float, float] = (0.17, 0.20, TABLE_TOP_Z + 0.40)
     zone_margin: float = 0.05
     zone_clearance: float = 0.06
     start_offset_x: float = -0.25
@@ -269,7 +270,7 @@ class PlacingSimEnv(RobotTaskEnv):
     """
 
     name = "placing-sim"
-    camera = FreeCamera(lookat=(-0.11, 0.0, 1.02), distance=0.95, azimuth=90.0, elevation=-14.0)
+    camera = FreeCamera(lookat=(-0.06, 0.0, 1.02), distance=0.95, azimuth=90.0, elevation=-14.0)
 
     def __init__(
         self,

@@ -114,6 +114,14 @@ def test_action_leaving_the_boundary_is_ignored(env, start, action):
     assert np.linalg.norm(s1 - s0) < 0.004
 
 
+def test_arm_holds_still_at_the_workspace_corners(env):
+    (x0, y0), (x1, y1) = env.layout.workspace_low, env.layout.workspace_high
+    for corner in ([x0, y0], [x0, y1], [x1, y0], [x1, y1]):
+        s0 = env.place(corner)
+        s1, *_ = env.step([0.0, 0.0])
+        assert np.linalg.norm(s1 - s0) < 0.004, corner
+
+
 def test_reward_plus_one_inside_the_target(env):
     env.reset(seed=0)
     env.place([0.0, -0.14])
