@@ -102,6 +102,7 @@
     statusText.textContent = TEXT[t.waiting_on] || "";
     const q = state.query;
     pending = q;
+    stage.dataset.query = q ? String(q.id) : "";
     stage.classList.toggle("asking", Boolean(q));
     if (q) {
       q.clips.forEach((url, i) => videos[i] && setClip(videos[i], url));

@@ -1,0 +1,167 @@
+"""Shared test fixtures: a real study server on loopback and a real Chromium.
+
+- ``live_server``: a factory; ``live_server(data_dir, demo=False, **settings)`` starts
+  ``dualguide serve`` in a subprocess on a free 127.0.0.1 port (real SQLite file, real
+  worker processes) and returns a :class:`LiveServer` (``url``, ``kill()``, ``stop()``,
+  ``start()``). Every server is stopped at the end of the test.
+- ``browser``: one headless Debian Chromium per session, driven by Playwright.
+- ``run_cli``: runs ``dualguide ARGS`` in a subprocess and returns the completed process.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTED_FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+CLI = [sys.executable, "-c", "from app.cli import main; main()"]
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 nothing listens on now."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+class LiveServer:
+    """``dualguide serve`` in a subprocess (its own session, so SIGKILL hits only it)."""
+
+    def __init__(self, data_dir: Path, demo: bool, env: dict[str, str]) -> None:
+        self.data_dir, self.demo, self.env = Path(data_dir), demo, env
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.process: subprocess.Popen | None = None
+        self.log_path = self.data_dir.parent / f"{self.data_dir.name}-server.log"
+        self.output = ""
+
+    def start(self, timeout: float = 120.0) -> LiveServer:
+        """Start and wait until the server answers."""
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        args = [*CLI, "serve", "--port", str(self.port), "--data-dir", str(self.data_dir)]
+        if self.demo:
+            args.append("--demo")
+        log = open(self.log_path, "ab")  # noqa: SIM115 (kept by the process)
+        self.process = subprocess.Popen(
+            args,
+            cwd=ROOT,
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"server exited:\n{self.log_path.read_text()[-3000:]}")
+            try:
+                if httpx.get(f"{self.url}/admin/login", timeout=2).status_code == 200:
+                    self.output = self.log_path.read_text()
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        raise RuntimeError(
+            f"server did not answer in {timeout} s:\n{self.log_path.read_text()[-3000:]}"
+        )
+
+    def kill(self) -> None:
+        """SIGKILL, as a crash would (the workers die with it)."""
+        if self.process and self.process.poll() is None:
+            os.kill(self.process.pid, signal.SIGKILL)
+            self.process.wait(timeout=10)
+
+    def stop(self) -> None:
+        """Graceful stop (SIGTERM), SIGKILL if it hangs."""
+        if self.process and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+    def links(self) -> list[str]:
+        """Participant links the demo start printed."""
+        return [w for w in self.output.split() if "/p/" in w]
+
+
+def server_env(
+    learner_factory: str | None = SCRIPTED_FACTORY, **settings: object
+) -> dict[str, str]:
+    """Environment for a server: ``DUALGUIDE_<NAME>`` per setting; None factory = real learners."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DUALGUIDE_")}
+    env["DUALGUIDE_LEARNER_FACTORY"] = learner_factory or ""
+    env.setdefault("MUJOCO_GL", "egl")
+    for name, value in settings.items():
+        env[f"DUALGUIDE_{name.upper()}"] = str(value)
+    return env
+
+
+@pytest.fixture
+def live_server() -> Iterator[Callable[..., LiveServer]]:
+    """Factory of started servers; all are stopped after the test."""
+    made: list[LiveServer] = []
+
+    def make(
+        data_dir: Path,
+        demo: bool = False,
+        learner_factory: str | None = SCRIPTED_FACTORY,
+        **settings: object,
+    ) -> LiveServer:
+        server = LiveServer(data_dir, demo, server_env(learner_factory, **settings))
+        made.append(server)
+        return server.start()
+
+    yield make
+    for server in made:
+        server.stop()
+
+
+@pytest.fixture
+def run_cli() -> Callable[..., subprocess.CompletedProcess]:
+    """``run_cli(*args, env=None)``: ``dualguide ARGS`` in a subprocess (text output)."""
+
+    def run(
+        *args: str, env: dict[str, str] | None = None, timeout: float = 300
+    ) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [*CLI, *args],
+            cwd=ROOT,
+            env=env or server_env(),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def browser():  # noqa: ANN201 (a playwright Browser)
+    """Headless Debian Chromium (no ``playwright install`` here)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        yield chromium
+        chromium.close()
