@@ -12,10 +12,13 @@ range [-1, 1], see each task), unless the boundary P rejects it, and sends the c
 the delta from the measured end-effector position to the goal, so tracking errors never
 accumulate. The state is the *measured* end-effector position.
 
-Speed: the physics timestep is 4 ms instead of robosuite's 2 ms (50 substeps per 0.2 s
-decision instead of 100) and the controller's stiffness is raised (kp 600, critically
-damped) so the arm settles on the goal within one decision; robosuite's observables are
-switched off (the gym env reads the few numbers it needs itself).
+Speed (robosuite's default at control_freq 5 costs ~30 ms or more per decision, most of
+it robosuite's Python OSC update at every physics substep): the physics timestep is 4 ms
+instead of robosuite's 2 ms (50 substeps per 0.2 s decision instead of 100); the OSC
+torques are recomputed every 4th substep (62.5 Hz) and held in between; the controller's
+stiffness is raised (kp 600, critically damped) so the arm settles on the goal within one
+decision (mean tracking error ~2 mm, the same at every update rate tried); robosuite's
+observables are switched off (the gym env reads the few numbers it needs itself).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ TABLE_TOP_Z = 0.8
 PHYSICS_TIMESTEP = 0.004
 CONTROL_FREQ = 5
 OSC_KP = 600.0
+CONTROL_EVERY = 4
 
 
 def panda_osc_position_config(kp: float = OSC_KP) -> dict[str, Any]:
@@ -65,6 +69,7 @@ class TabletopTask(ManipulationEnv):
         physics_timestep: MuJoCo timestep in seconds (robosuite's default is 0.002)
         controller_kp: OSC stiffness
         seed: robosuite's seed (initial joint noise)
+        control_every: physics substeps per controller update (torques are held between)
     """
 
     def __init__(
@@ -73,7 +78,10 @@ class TabletopTask(ManipulationEnv):
         physics_timestep: float = PHYSICS_TIMESTEP,
         controller_kp: float = OSC_KP,
         seed: int | None = None,
+        control_every: int = CONTROL_EVERY,
     ) -> None:
+        self.control_every = max(1, int(control_every))
+        self._substep = 0
         self.table_full_size = table_full_size
         self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
         self._physics_timestep = physics_timestep
@@ -114,6 +122,13 @@ class TabletopTask(ManipulationEnv):
             mujoco_arena=arena, mujoco_robots=[r.robot_model for r in self.robots]
         )
         self.model.root.find("option").set("timestep", str(self._physics_timestep))
+
+    def _pre_action(self, action: Any, policy_step: bool = False) -> None:
+        # robosuite recomputes the OSC torques at every physics substep, in Python: most
+        # of a decision's cost. Holding them for ``control_every`` substeps halves it.
+        self._substep = 0 if policy_step else self._substep + 1
+        if self._substep % self.control_every == 0:
+            super()._pre_action(action, policy_step)
 
     def _setup_observables(self) -> OrderedDict:
         return OrderedDict()  # the gym env reads what it needs from sim.data directly
