@@ -51,7 +51,7 @@ def complete_cases(
     in order of first appearance. A participant is excluded for a condition with no row,
     more than one row, an empty value or a non-numeric value; every reason is kept.
     ``expected_subjects`` names participants that should be there (e.g. all enrolled in a
-    study): one with no row at all is listed as "no data".
+    study): one with no row at all, or only empty values, is listed as "no data".
 
     ``duplicates="mean"`` averages several rows of one participant and condition instead
     of excluding the participant (pingouin's own behaviour, right for data with a further
@@ -98,7 +98,9 @@ def complete_cases(
             for condition in conditions
             if (reason := _cell_problem(rows[rows[within] == condition], dv, condition, duplicates))
         ]
-        if reasons:
+        if len(reasons) == len(conditions) and all(_is_absent(r) for r in reasons):
+            exclusions.append(Exclusion(str(sid), "no data"))
+        elif reasons:
             exclusions.append(Exclusion(str(sid), "; ".join(reasons)))
         else:
             keep.append(str(sid))
@@ -112,6 +114,10 @@ def complete_cases(
     )
     clean["dv"] = clean["dv"].astype(float)
     return clean, conditions, exclusions
+
+
+def _is_absent(reason: str) -> bool:
+    return reason.startswith(("no value for", "empty value for"))
 
 
 def _cell_problem(cell: pd.DataFrame, dv: str, condition: str, duplicates: Duplicates) -> str:
