@@ -47,13 +47,25 @@ from sim.base import TaskEnv, TaskError  # noqa: E402
 
 TABLE_TOP_Z = 0.8
 """World height of the table surface (robosuite's TableArena with offset (0, 0, 0.8))."""
-PHYSICS_TIMESTEP = 0.004
 CONTROL_FREQ = 5
-OSC_KP = 600.0
-CONTROL_EVERY = 4
 
 
-def panda_osc_position_config(kp: float = OSC_KP) -> dict[str, Any]:
+@dataclass(frozen=True)
+class RobotPhysics:
+    """How the arm is simulated: physics timestep, OSC stiffness, substeps per OSC update."""
+
+    physics_timestep: float = 0.004
+    controller_kp: float = 600.0
+    control_every: int = 4
+
+
+FAST_PHYSICS = RobotPhysics()
+"""This project's settings (see the module doc): about 3x fewer controller updates."""
+ROBOSUITE_STOCK_PHYSICS = RobotPhysics(physics_timestep=0.002, controller_kp=150.0, control_every=1)
+"""robosuite's defaults, the baseline of bench/sim.py (the arm lags its goal more)."""
+
+
+def panda_osc_position_config(kp: float = FAST_PHYSICS.controller_kp) -> dict[str, Any]:
     """robosuite's composite controller config for a Panda's right arm under OSC_POSITION."""
     part = load_part_controller_config(default_controller="OSC_POSITION")
     part["kp"] = kp
@@ -65,29 +77,26 @@ class TabletopTask(ManipulationEnv):
     """A robosuite task: a Panda at a table, with task-specific things added by ``_add_scene``.
 
     Parameters:
+        physics: timestep, OSC stiffness and update rate (``FAST_PHYSICS`` by default)
         table_full_size: table extent (x, y, z) in metres
-        physics_timestep: MuJoCo timestep in seconds (robosuite's default is 0.002)
-        controller_kp: OSC stiffness
         seed: robosuite's seed (initial joint noise)
-        control_every: physics substeps per controller update (torques are held between)
     """
 
     def __init__(
         self,
+        physics: RobotPhysics = FAST_PHYSICS,
         table_full_size: tuple[float, float, float] = (0.8, 0.8, 0.05),
-        physics_timestep: float = PHYSICS_TIMESTEP,
-        controller_kp: float = OSC_KP,
         seed: int | None = None,
-        control_every: int = CONTROL_EVERY,
     ) -> None:
-        self.control_every = max(1, int(control_every))
+        self.physics = physics
+        self.control_every = max(1, int(physics.control_every))
         self._substep = 0
         self.table_full_size = table_full_size
         self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
-        self._physics_timestep = physics_timestep
+        self._physics_timestep = physics.physics_timestep
         super().__init__(
             robots="Panda",
-            controller_configs=panda_osc_position_config(controller_kp),
+            controller_configs=panda_osc_position_config(physics.controller_kp),
             gripper_types="default",
             initialization_noise=None,
             use_camera_obs=False,

@@ -48,7 +48,14 @@ import mujoco
 import numpy as np
 from robosuite.models.arenas import TableArena
 
-from sim._robosuite import TABLE_TOP_Z, FreeCamera, RobotTaskEnv, TabletopTask
+from sim._robosuite import (
+    FAST_PHYSICS,
+    TABLE_TOP_Z,
+    FreeCamera,
+    RobotPhysics,
+    RobotTaskEnv,
+    TabletopTask,
+)
 from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
 
 PLACING_SCENE_GRAPH_NAMES: list[str] = [
@@ -267,6 +274,7 @@ class PlacingSimEnv(RobotTaskEnv):
         max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
         render_size: (width, height) of ``render()`` frames
         step_size: metres per decision for a unit action
+        physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
     """
 
     name = "placing-sim"
@@ -277,9 +285,10 @@ class PlacingSimEnv(RobotTaskEnv):
         max_episode_steps: int = 50,
         render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
         step_size: float = STEP_SIZE,
+        physics: RobotPhysics = FAST_PHYSICS,
     ) -> None:
         self.holding = True
-        super().__init__(PlacingTask(), max_episode_steps, render_size)
+        super().__init__(PlacingTask(physics), max_episode_steps, render_size)
         self.layout = PLACING_LAYOUT
         self.step_size = float(step_size)
         lo = np.asarray([*self.layout.workspace_low, -1.0]) - [0.05, 0.05, 0.05, 0.0]

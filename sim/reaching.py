@@ -38,7 +38,14 @@ import gymnasium as gym
 import numpy as np
 from robosuite.models.arenas import TableArena
 
-from sim._robosuite import TABLE_TOP_Z, FreeCamera, RobotTaskEnv, TabletopTask
+from sim._robosuite import (
+    FAST_PHYSICS,
+    TABLE_TOP_Z,
+    FreeCamera,
+    RobotPhysics,
+    RobotTaskEnv,
+    TabletopTask,
+)
 from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
 
 REACHING_SCENE_GRAPH_NAMES: list[str] = [
@@ -114,6 +121,7 @@ class ReachingSimEnv(RobotTaskEnv):
         max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
         render_size: (width, height) of ``render()`` frames
         step_size: metres per decision for a unit action
+        physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
     """
 
     name = "reaching-sim"
@@ -124,8 +132,9 @@ class ReachingSimEnv(RobotTaskEnv):
         max_episode_steps: int = 50,
         render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
         step_size: float = STEP_SIZE,
+        physics: RobotPhysics = FAST_PHYSICS,
     ) -> None:
-        super().__init__(ReachingTask(), max_episode_steps, render_size)
+        super().__init__(ReachingTask(physics), max_episode_steps, render_size)
         self.layout = REACHING_LAYOUT
         self.step_size = float(step_size)
         self.height = TABLE_TOP_Z + EEF_HEIGHT
