@@ -35,8 +35,29 @@ def main(argv: list[str]) -> int:
     return run(int(argv[0]), argv[1], load_settings())
 
 
+def _release_fork_server() -> None:
+    """Drop this worker's copy of the fork server's keep-alive pipe.
+
+    multiprocessing hands every forked child the write end of that pipe, so the fork
+    server would outlive a SIGKILLed server as long as one worker lives, and the worker
+    (which dies with its parent, the fork server) would live on too. Without the copy, the
+    fork server sees EOF when the server dies, exits, and takes its workers with it.
+    """
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if fd is not None:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+        server._forkserver_alive_fd = None
+
+
 def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> None:
     """The target of a forked worker: output to the trial's log, exit with run()'s code."""
+    _release_fork_server()
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)

@@ -1,0 +1,100 @@
+"""SIGKILL the server mid-trial: every committed answer survives and the participant resumes.
+
+A real ``dualguide serve`` subprocess on loopback (SQLite file, worker processes). The
+trial runs the TEST-ONLY scripted learner (the point is the server and its workers).
+"""
+
+from __future__ import annotations
+
+import os
+import sqlite3
+import time
+
+import httpx
+
+from app.core.config import Settings
+from app.db import make_engine, make_sessionmaker, upgrade_to_head
+from app.services.studies import StudySpec, create_study
+
+
+def _pending(http: httpx.Client, token: str, after: int | None = None, timeout: float = 60) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        query = http.get(f"/p/{token}/api/state").json()["query"]
+        if query and query["id"] != after:
+            return query
+        time.sleep(0.1)
+    raise AssertionError("no new query")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as fh:  # a zombie is dead too
+        return fh.read().split()[2] != "Z"
+
+
+def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
+    tmp_path, live_server
+) -> None:
+    data = tmp_path / "data"
+    settings = Settings(data_dir=data).resolved()
+    upgrade_to_head(settings.database_url)
+    with make_sessionmaker(make_engine(settings.database_url))() as db:
+        study = create_study(db, StudySpec(name="kill", budget=200, n_participants=1))
+        token = study.participants[0].token
+        db.commit()
+    server = live_server(data)
+    with httpx.Client(base_url=server.url, timeout=10) as http:
+        http.post(f"/p/{token}/api/start")
+        answered, last = [], None
+        for key in ("U", "T", "Y"):
+            query = _pending(http, token, after=last)
+            assert (
+                http.post(
+                    f"/p/{token}/api/answer", json={"query_id": query["id"], "key": key}
+                ).status_code
+                == 200
+            )
+            answered.append((query["id"], key))
+            last = query["id"]
+        waiting = _pending(http, token, after=last)  # the robot has stopped on its 4th query
+    db_file = data / "dualguide.db"
+    worker_pid = (
+        sqlite3.connect(db_file)
+        .execute("select worker_pid from trial where status = 'running'")
+        .fetchone()[0]
+    )
+
+    server.kill()
+    deadline = time.monotonic() + 10
+    while _alive(worker_pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(worker_pid), "the worker outlived its server"
+    con = sqlite3.connect(db_file)
+    stored = con.execute("select query_id, key from response order by query_id").fetchall()
+    assert stored == answered
+    con.close()
+
+    server.start()
+    with httpx.Client(base_url=server.url, timeout=10) as http:
+        state = http.get(f"/p/{token}/api/state").json()
+        assert state["phase"] == "trial" and state["trial"]["number"] == 1
+        again = _pending(http, token)
+        assert again["id"] == waiting["id"] and again["seq"] == waiting["seq"] == 3
+        assert http.get(again["clips"][0]).status_code == 200
+        assert (
+            http.post(
+                f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "U"}
+            ).status_code
+            == 200
+        )
+        nxt = _pending(http, token, after=again["id"])
+        assert nxt["seq"] == 4  # it goes on; answered queries are not asked again
+    con = sqlite3.connect(db_file)
+    seqs = [r[0] for r in con.execute("select seq from query order by seq")]
+    assert seqs == list(range(len(seqs)))  # no duplicates
+    assert con.execute("select count(*) from response").fetchone()[0] == 4
+    assert con.execute("select restarts from trial where position = 0").fetchone()[0] == 0
