@@ -25,6 +25,7 @@ from app.core.config import Settings, load_settings
 from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
 from app.services.errors import StudyError
+from app.services.storage_guard import install_storage_guard, probe_storage, storage_error_app
 from app.workers.supervisor import Supervisor
 
 log = logging.getLogger("dualguide")
@@ -33,6 +34,10 @@ log = logging.getLogger("dualguide")
 def create_app(settings: Settings | None = None, start_workers: bool = True) -> FastAPI:
     """The application for ``settings`` (default: from the environment)."""
     settings = (settings or load_settings()).resolved()
+    problem = probe_storage(settings.data_dir)
+    if problem is not None:  # full or read-only: every page says so (503), nothing hangs
+        log.error("%s", problem)
+        return storage_error_app(problem)
     settings.clips_dir.mkdir(parents=True, exist_ok=True)
     upgrade_to_head(settings.database_url)
     engine = make_engine(settings.database_url)
@@ -63,6 +68,7 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
     )
     web.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     _add_error_handlers(web)
+    install_storage_guard(web, settings.data_dir)
     for router in discover_routers():
         web.include_router(router)
     return web
@@ -131,6 +137,14 @@ def _add_error_handlers(web: FastAPI) -> None:
                 status_code=exc.status_code,
             )
         return JSONResponse({"detail": message}, status_code=exc.status_code, headers=exc.headers)
+
+    @web.exception_handler(OverflowError)
+    async def _too_large(request: Request, exc: OverflowError) -> Response:
+        # an id or number beyond what the database stores (e.g. /studies/99999999999999999999)
+        return JSONResponse(
+            {"detail": "invalid request: a number in the request is out of range"},
+            status_code=422,
+        )
 
     @web.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> Response:

@@ -54,7 +54,10 @@ def serve(
     web = create_app(settings)
     base = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
     typer.echo(f"dualguide study server on {base}  (data: {settings.data_dir})")
-    if demo:
+    problem = getattr(web.state, "storage_problem", None)
+    if problem:  # every page shows it (503) until the folder is fixed and the server restarted
+        typer.echo(f"ERROR: {problem}", err=True)
+    if demo and not problem:
         with session_scope(web.state.sessions) as db:
             info = ensure_demo(db, settings)
             study = info.study

@@ -5,7 +5,17 @@ busy 2-core machine; the fork server pays it once and every worker is a fork of 
 renderer or GL context is created here (those must not cross a fork).
 """
 
+import ctypes
 import os
+import signal
+
+# The fork server dies with the server (PR_SET_PDEATHSIG): a server killed with SIGKILL
+# must not leave an orphaned fork server importing the learner stack for tens of seconds
+# (its forked workers then die too, as they die with their parent).
+try:
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)
+except OSError:
+    pass
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")

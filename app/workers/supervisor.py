@@ -34,10 +34,14 @@ class _Worker:
     token: str
 
 
-def _context() -> ForkServerContext:
-    """A fork server that preloads the learner stack (``app.workers.preload``)."""
+def _context(preload: bool = True) -> ForkServerContext:
+    """A fork server that preloads the learner stack (``app.workers.preload``).
+
+    preload=False (a test's learner factory, which needs no torch or robosuite): the fork
+    server starts bare, so a server restarted many times in a row stays light.
+    """
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["app.workers.preload"])
+    ctx.set_forkserver_preload(["app.workers.preload"] if preload else [])
     return ctx
 
 
@@ -52,7 +56,7 @@ class Supervisor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
-        self._ctx = _context()
+        self._ctx = _context(preload=not settings.learner_factory)
 
     def start(self) -> None:
         """Take over left-over trials and start the supervising thread."""
