@@ -114,11 +114,14 @@ class HumanCriticSAC(SAC):
             kwargs["net_arch"] = list(self.human_net_arch)
         kwargs = self.policy._update_features_extractor(kwargs, None)
         self.human_critic = ContinuousCritic(**kwargs).to(self.device)
+        # foreach: one fused update over H's tensors instead of a Python loop per tensor
+        # (H is what this learner adds per gradient step; SAC's own optimisers stay SB3's).
         self.human_critic.optimizer = self.policy.optimizer_class(
             self.human_critic.parameters(),
             lr=self.lr_schedule(1),
-            **self.policy.optimizer_kwargs,
+            **{"foreach": True, **self.policy.optimizer_kwargs},
         )
+        self.human_critic.set_training_mode(True)  # no dropout / batch norm: set once
 
     @property
     def uses_human_critic(self) -> bool:
@@ -142,7 +145,6 @@ class HumanCriticSAC(SAC):
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """SB3 SAC's update plus H's regression and the mixed actor objective."""
         self.policy.set_training_mode(True)
-        self.human_critic.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer, self.human_critic.optimizer]
         if self.ent_coef_optimizer is not None:
             optimizers += [self.ent_coef_optimizer]
@@ -194,15 +196,22 @@ class HumanCriticSAC(SAC):
             assert isinstance(critic_loss, th.Tensor)
             critic_losses.append(critic_loss.item())
             self.critic.optimizer.zero_grad()
-            critic_loss.backward()
+            if self.uses_human_critic:
+                # H's regression on the stored labels; its parameters are disjoint from Q's,
+                # so one backward pass of the summed losses gives each its own gradient.
+                self.human_critic.optimizer.zero_grad()
+                human_loss = self._human_critic_loss(replay_data, labels)
+                human_losses.append(human_loss.item())
+                (critic_loss + human_loss).backward()
+                self.human_critic.optimizer.step()
+            else:
+                critic_loss.backward()
             self.critic.optimizer.step()
 
             q_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
             min_q_pi, _ = th.min(q_pi, dim=1, keepdim=True)
             objective = min_q_pi
             if self.uses_human_critic:
-                human_loss = self._train_human_critic(replay_data, labels)
-                human_losses.append(human_loss)
                 h_pi = th.cat(self.human_critic(replay_data.observations, actions_pi), dim=1)
                 min_h_pi, _ = th.min(h_pi, dim=1, keepdim=True)
                 objective = weight_q * min_q_pi + weight_h * min_h_pi
@@ -226,11 +235,9 @@ class HumanCriticSAC(SAC):
         if ent_coef_losses:
             self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
 
-    def _train_human_critic(self, replay_data: ReplayBufferSamples, labels: th.Tensor) -> float:
+    def _human_critic_loss(self, replay_data: ReplayBufferSamples, labels: th.Tensor) -> th.Tensor:
+        """MSE of both H heads against the feedback labels (0 where no query was made)."""
         current_h = self.human_critic(replay_data.observations, replay_data.actions)
         human_loss = 0.5 * sum(F.mse_loss(h, labels) for h in current_h)
         assert isinstance(human_loss, th.Tensor)
-        self.human_critic.optimizer.zero_grad()
-        human_loss.backward()
-        self.human_critic.optimizer.step()
-        return float(human_loss.item())
+        return human_loss

@@ -197,10 +197,11 @@ def plan(
 ) -> tuple[list[RunSpec], list[RunSpec]]:
     """(to run, already finished) runs of a sweep."""
     check_task(task)
+    # Seed-major: a sweep cut short still has every condition for its first seeds.
     specs = [
         RunSpec(task, check_algo(a), s, steps, str(out_dir), **spec_fields)
-        for a in algos
         for s in seeds
+        for a in algos
     ]
     return [s for s in specs if not s.row_path.exists()], [s for s in specs if s.row_path.exists()]
 

@@ -79,22 +79,31 @@ class EFOracle:
 
     def q_values(self, state: np.ndarray, env_actions: np.ndarray) -> np.ndarray:
         """Q*(s, a) (min of the twin critics) for several env-space actions in one state."""
-        policy = self.model.policy
-        actions = policy.scale_action(np.asarray(env_actions, dtype=np.float32))
-        obs = np.repeat(np.asarray(state, dtype=np.float32)[None], len(actions), axis=0)
+        actions = self.model.policy.scale_action(np.asarray(env_actions, dtype=np.float32))
         with th.no_grad():
-            q = th.cat(policy.critic(th.as_tensor(obs), th.as_tensor(actions)), dim=1)
-        return q.min(dim=1).values.numpy()
+            return self._q(self._obs(state, len(actions)), th.as_tensor(actions)).numpy()
 
     def best_action(self, state: np.ndarray) -> np.ndarray:
         """a*: the oracle's deterministic action in env space."""
-        action, _ = self.model.predict(np.asarray(state, dtype=np.float32), deterministic=True)
-        return np.asarray(action, dtype=np.float32)
+        with th.no_grad():
+            scaled = self.model.policy.actor(self._obs(state, 1), deterministic=True)
+        return self.model.policy.unscale_action(scaled.numpy()[0]).astype(np.float32)
+
+    def _obs(self, state: np.ndarray, n: int) -> th.Tensor:
+        return th.as_tensor(np.asarray(state, dtype=np.float32)).reshape(1, -1).expand(n, -1)
+
+    def _q(self, obs: th.Tensor, scaled_actions: th.Tensor) -> th.Tensor:
+        return th.cat(self.model.policy.critic(obs, scaled_actions), dim=1).min(dim=1).values
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         """+1 if the action is close enough in Q* to the oracle's own, else -1."""
-        a_star = self.best_action(query.state)
-        q_a, q_star = self.q_values(query.state, np.stack([query.action, a_star]))
+        policy = self.model.policy
+        obs = self._obs(query.state, 1)
+        with th.no_grad():
+            a_star = policy.actor(obs, deterministic=True)  # already in [-1, 1]
+            action = th.as_tensor(policy.scale_action(np.asarray(query.action, np.float32)))
+            both = th.cat([action.reshape(1, -1).clamp(-1.0, 1.0), a_star], dim=0)
+            q_a, q_star = self._q(obs.expand(2, -1), both).tolist()
         alpha = alpha_schedule(query.step)
         return GOOD if q_a >= q_star - (1.0 - alpha) * abs(q_star) else BAD
 
