@@ -20,7 +20,7 @@ from app.analysis.repeated_measures import Correction, MeasureAnalysis, analyse_
 from app.analysis.sentences import bullet, describe
 
 STAT_COLUMNS = [
-    "analysis", "measure", "label", "kind", "factor", "condition", "a", "b", "n",
+    "analysis", "measure", "label", "kind", "factor", "condition", "subject", "a", "b", "n",
     "mean", "sd", "sem", "mean_a", "mean_b", "F", "df1", "df2", "p_unc", "eps", "df1_gg",
     "df2_gg", "p_gg", "mauchly_w", "mauchly_chi2", "mauchly_p", "corrected", "p", "ng2",
     "np2", "t", "dof", "p_corr", "correction", "hedges", "reason", "sentence",
@@ -81,7 +81,7 @@ def _rows(result: MeasureAnalysis, analysis: str) -> list[dict]:
         for p in result.pairwise
     ]  # fmt: skip
     rows += [
-        {**base, "kind": "excluded", "condition": e.subject, "reason": e.reason}
+        {**base, "kind": "excluded", "subject": e.subject, "reason": e.reason}
         for e in result.exclusions
     ]
     return rows

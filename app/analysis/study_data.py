@@ -100,7 +100,11 @@ def analyse_study(
     correction: Correction = "holm",
     alpha: float = 0.05,
 ) -> Report:
-    """The study's report: the appendix measures, any ``extra`` columns, and order checks."""
+    """The study's report: the appendix measures, any ``extra`` columns, and order checks.
+
+    Condition labels are shown with "_" as a space ("random_fragment" reads "random
+    fragment", as in appendix 4.4).
+    """
     unknown = [c for c in extra if c not in data.table.columns]
     if unknown:
         raise AnalysisInputError(
@@ -122,6 +126,7 @@ def analyse_study(
         correction=correction,
         alpha=alpha,
         title=data.name,
+        labels={c: c.replace("_", " ") for c in data.conditions},
     )
     for result in [*report.analyses, *(c.analysis for c in report.order_checks)]:
         result.exclusions = [

@@ -56,7 +56,7 @@ def test_analyze_csv_prints_tables_sentences_and_writes_statistics(tmp_path: Pat
     assert round(retch.F, 2) == 3.79 and round(retch.p_gg, 3) == 0.063 and retch.n == 8
     assert bool(retch.corrected)
     assert len(stats[(stats.kind == "posthoc") & (stats.analysis == "condition")]) == 12
-    assert set(stats[stats.kind == "excluded"].condition) == {"p9"}
+    assert set(stats[stats.kind == "excluded"].subject) == {"p9"}
     order = stats[(stats.kind == "anova") & (stats.analysis == "order")]
     assert list(order.factor) == ["pos", "pos"]
 

@@ -134,7 +134,7 @@ def test_missing_and_broken_participants_are_listed_with_why() -> None:
     assert result.anova.df2 == 3 * 5
     # The statistics table carries the exclusions too.
     table = analyse(data, [TRAINING_TIME], "animal", "participant").statistics_frame()
-    assert set(table.loc[table["kind"] == "excluded", "condition"]) == {"late", "twice"}
+    assert set(table.loc[table["kind"] == "excluded", "subject"]) == {"late", "twice"}
 
 
 def test_degenerate_data_gives_a_note_not_a_crash() -> None:
@@ -189,3 +189,44 @@ def test_order_check_finds_a_position_effect_and_balanced_orders() -> None:
     unbalanced = unbalanced[unbalanced.participant < 4]
     check = order_check(unbalanced, TRAINING_TIME, "position", "participant", "condition")
     assert not check.balanced and "not balanced" in check.sentence()
+
+
+def test_f_and_p_agree_with_statsmodels_anovarm() -> None:
+    from statsmodels.stats.anova import AnovaRM
+
+    data = _long(BUSHTUCKER)
+    ours = analyse_measure(data, measure_for("retch"), "animal", "participant").anova
+    theirs = AnovaRM(data, depvar="retch", subject="participant", within=["animal"]).fit()
+    row = theirs.anova_table.iloc[0]
+    assert ours is not None
+    assert ours.f == pytest.approx(row["F Value"]) and ours.p_unc == pytest.approx(row["Pr > F"])
+    assert (ours.df1, ours.df2) == (row["Num DF"], row["Den DF"])
+
+
+def test_preference_study_measures_and_labels() -> None:
+    from app.analysis.study_data import StudyData, analyse_study
+
+    conditions = ["DRPL", "random_fragment", "DRPL-SS"]
+    match = {"DRPL": 4, "random_fragment": 2, "DRPL-SS": 4}
+    rows = []
+    for p in range(6):
+        for pos, c in enumerate(conditions[p % 3 :] + conditions[: p % 3], start=1):
+            rows.append(
+                {"participant": str(p + 1), "condition": c, "position": pos,
+                 "E": 1 + (p + pos) % 5, "I": match[c] + (p * pos) % 2, "C": 3 + pos % 2}
+            )  # fmt: skip
+    data = StudyData(
+        name="pref",
+        guidance="preference",
+        conditions=conditions,
+        participants=[str(p + 1) for p in range(6)],
+        table=pd.DataFrame(rows),
+        context={},
+    )
+    report = analyse_study(data)
+    assert [a.measure.label for a in report.analyses] == [
+        "Overall experience", "Reward match", "Cognitive ease",
+    ]  # fmt: skip
+    reward = report.sentences()[1]
+    assert reward.startswith("Reward match (I): There is a significant difference")
+    assert "better than random fragment (p" in reward

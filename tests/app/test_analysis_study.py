@@ -148,7 +148,7 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
         assert html.count('<img class="chart"') == 5
         assert "participant 7: empty value for EF-50%" in html
         assert "Every condition appears equally often at every trial position." in html
-        assert 'href="/admin/studies/%d/analysis/statistics.csv?correction=holm"' % study_id in html
+        assert f'href="/admin/studies/{study_id}/analysis/statistics.csv?correction=holm"' in html
 
         csv = client.get(page + "/statistics.csv?correction=bonferroni")
         assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
