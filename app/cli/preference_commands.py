@@ -65,3 +65,26 @@ def preference(
     for row in table.itertuples():
         typer.echo(f"{row.method:16s} q={row.queries:3d}  alignment {row.mean:.3f} +- {row.sd:.3f}")
     typer.echo(f"wrote {out / 'alignment.csv'} and {out / 'alignment.png'}")
+
+
+@cli.command("preference-sac")
+def preference_sac(
+    task: str = typer.Option("reaching-sim", help="lunar-lander, reaching-sim or placing-sim"),
+    method: str = typer.Option("drpl", help="the preference method that learns theta"),
+    seeds: int = typer.Option(3, min=1, help="seeds 0..N-1"),
+    steps: int = typer.Option(4000, min=100, help="SAC environment steps per run"),
+    out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
+) -> None:
+    """Train SAC on the learned reward and on the true reward; report task success."""
+    from learners.preference import METHODS
+    from learners.preference.downstream import run_downstream
+
+    if method not in METHODS:
+        raise typer.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    out = out or Path("results/preference") / task
+    results = run_downstream(task, method, list(range(seeds)), steps, out)
+    for r in results:
+        typer.echo(
+            f"{r.reward:18s} seed {r.seed} steps {r.steps}: success {r.success_rate:.2f}, "
+            f"alignment {r.alignment:.3f}, episode length {r.mean_episode_length:.1f}"
+        )

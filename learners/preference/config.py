@@ -32,7 +32,10 @@ class PreferenceConfig:
         minimum are merged with the next one (a clip of one frame cannot be judged), longer
         ones are split.
     candidate_pairs: candidate pairs DRPL scores by expected information gain per query.
-    beta: rationality of the softmax (Bradley-Terry) user model of the belief.
+    beta: rationality of the softmax (Bradley-Terry) user model of the belief. APReL's
+        default is 1 on normalised features; Phi here counts steps, and beta = 3 fits the
+        near-deterministic oracle better (RESULTS.md, preference section: the sweep over
+        beta in {1, 3, 10}).
     num_samples, burnin, thin, proposal_sigma: the Metropolis-Hastings sampler of the
         belief (APReL's defaults: 100, 200, 20, 0.05).
     dimension_order: DRPL's order over feature dimensions: "index" (0, 1, 2, ... as in
@@ -50,7 +53,7 @@ class PreferenceConfig:
     segment_min_length: int = 3
     segment_max_length: int = 40
     candidate_pairs: int = 2000
-    beta: float = 1.0
+    beta: float = 3.0
     num_samples: int = 100
     burnin: int = 200
     thin: int = 20
@@ -107,7 +110,7 @@ REACHING_SIM = PreferenceConfig(
 )
 PLACING_SIM = PreferenceConfig(
     queries=70,
-    pool_horizon=60,
+    pool_horizon=50,
     fragment_length=12,
     segment_min_length=3,
     segment_max_length=25,

@@ -17,7 +17,9 @@ selected features and picks them as follows (a choice, documented here and in RE
 Each feature is a {0, 1} predicate of (s, a), so Phi of a fragment counts the steps where
 it holds. The true theta of each task (unit norm, :data:`TRUE_THETA`) is what the
 synthetic oracle prefers; its signs follow the task's reward and its magnitudes are a
-documented choice.
+documented choice. The magnitudes are deliberately not commensurate (not 0.2 and 0.2):
+Phi counts steps, so round weights make exact ties theta^T Phi(a) = theta^T Phi(b) common,
+and the oracle answers a tie with 1 ("otherwise"), which is misleading evidence.
 """
 
 from __future__ import annotations
@@ -151,13 +153,16 @@ def _unit(v: Sequence[float]) -> np.ndarray:
 # The oracle's weights, in the order of FEATURES[task].names, normalised to unit length.
 TRUE_THETA: dict[str, np.ndarray] = {
     # Land on the pad, upright, on both legs, slowly; the main engine costs fuel.
-    "lunar-lander": _unit([0.4, 0.3, -0.15, 0.35, 0.35, -0.5]),
-    # Reach the target area (the +1 region) and stay there; the four lines shape the way
-    # there (the good side of each line), moving costs a little effort.
-    "reaching-sim": _unit([-0.2, 0.2, -0.2, 0.2, 0.9, -0.1]),
-    # Carry the ball over the hoop and release it there; dropping it elsewhere loses the
-    # inside(gripper, ball) reward for the rest of the episode.
-    "placing-sim": _unit([0.05, -0.05, 0.05, -0.05, 0.4, 0.3, 0.85]),
+    "lunar-lander": _unit([0.41, 0.27, -0.13, 0.36, 0.32, -0.52]),
+    # Reach the target area (the +1 region, which ends the episode). Every line predicate
+    # costs, most on the start side (inFront(blueLine)) and far left, so that each step
+    # outside the target costs (0 at most, in the far right corner) and the arrival pays:
+    # reaching the target quickly is optimal under this reward, as under the task's.
+    # Moving costs a little effort.
+    "reaching-sim": _unit([-0.21, -0.06, -0.31, -0.04, 0.89, -0.12]),
+    # Carry the ball over the hoop and release it there; carrying costs a little time
+    # (inside(gripper, ball) < 0), so holding the ball forever is not optimal.
+    "placing-sim": _unit([0.07, -0.04, 0.06, -0.03, 0.41, -0.12, 0.86]),
 }
 
 

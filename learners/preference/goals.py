@@ -58,12 +58,20 @@ class GoalSeeker:
         return [*route, np.array([x, goal[1]]), goal]
 
     def _placing_route(self, rng: np.random.Generator, waypoint: bool) -> list[np.ndarray]:
+        # Legs at a safe height over the hoop's no-entry zone, then straight over the hoop.
         lay = self.env.layout
-        above = np.asarray(lay.above_hoop, dtype=float)
-        if not waypoint:
-            return [above]
-        lo, hi = np.asarray(lay.workspace_low), np.asarray(lay.workspace_high)
-        return [rng.uniform(lo, hi), above]
+        hx, hy, _ = lay.hoop_centre
+        safe_z = lay.hoop_top + lay.zone_clearance + 0.03
+        above = np.array([hx, hy, safe_z])
+        x, y, _ = self.env.state()[:3]
+        route = [np.array([x, y, safe_z])]
+        if waypoint:
+            lo, hi = np.asarray(lay.workspace_low), np.asarray(lay.workspace_high)
+            w = rng.uniform(lo, hi)
+            while not lay.allowed(w):
+                w = rng.uniform(lo, hi)
+            route += [np.array([w[0], w[1], safe_z]), w, np.array([w[0], w[1], safe_z])]
+        return [*route, above]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The action toward the next point of the route (Lunar-Lander: the heuristic)."""

@@ -68,14 +68,20 @@ class CollectionPolicy:
     def __call__(self, env: Any, obs: np.ndarray, t: int, rng: np.random.Generator):
         shape = env.action_space.shape
         if self.kind == "random":
-            return rng.uniform(-1, 1, shape)
-        drift = self.seeker(obs)
-        if self.kind == "biased":
-            return np.clip(0.6 * drift + rng.uniform(-1, 1, shape), -1, 1)
-        return np.clip(drift + rng.normal(0, 0.3, shape), -1, 1)
+            a = rng.uniform(-1, 1, shape)
+        elif self.kind == "biased":
+            a = np.clip(0.6 * self.seeker(obs) + rng.uniform(-1, 1, shape), -1, 1)
+        else:
+            return np.clip(self.seeker(obs) + rng.normal(0, 0.3, shape), -1, 1)
+        if self.task == "placing-sim":
+            # Opening the gripper ends a Placing episode: random kinds hold the ball and
+            # drop it with probability RANDOM_RELEASE per step, so they wander first.
+            a[3] = -1.0 if rng.random() < RANDOM_RELEASE else 1.0
+        return a
 
 
 POLICY_KINDS = ("random", "biased", "scripted")
+RANDOM_RELEASE = 0.04
 
 
 def policy_schedule(task: str, n: int) -> list[str]:

@@ -115,7 +115,10 @@ class TrajectoryPool:
             if n <= length:
                 keys.append((i, 0, n))
                 continue
-            keys.extend((i, s, s + length) for s in range(0, n - length + 1, stride))
+            starts = list(range(0, n - length + 1, stride))
+            if starts[-1] != n - length:  # always include the window ending at the last step
+                starts.append(n - length)
+            keys.extend((i, s, s + length) for s in starts)
         return self._set(keys)
 
     def scene_graph_segments(self, min_length: int, max_length: int) -> FragmentSet:
