@@ -118,3 +118,24 @@ def simulate_command(
         checkpoint_every=checkpoint_every,
     )
     typer.echo(f"summary: {summary}")
+
+
+@cli.command("evaluative-report")
+def evaluative_report_command(
+    runs: Path = typer.Option(Path("runs/evaluative"), help="The simulate --out folder."),
+    results: Path = typer.Option(Path("results/evaluative"), help="Where to publish."),
+    task: list[str] = typer.Option(
+        ["lunar-lander", "reaching-sim", "placing-sim"], help="Tasks to publish."
+    ),
+) -> None:
+    """Rebuild a sweep's summary/plots, copy them to results/ and print the Markdown tables."""
+    from learners.evaluative.report import publish, table
+    from learners.evaluative.simulate import report
+
+    for name in task:
+        if not (runs / name / "runs").exists():
+            typer.echo(f"{name}: no finished runs under {runs / name}")
+            continue
+        report(runs / name)
+        summary = publish(runs, results, name)
+        typer.echo(f"\n### {name}\n\n{table(summary)}")
