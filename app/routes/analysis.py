@@ -2,14 +2,16 @@
 
 GET /admin/studies/{id}/analysis                 tables, sentences and charts per measure
 GET /admin/studies/{id}/analysis/statistics.csv  every statistic as one tidy CSV
-Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm).
+Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm)
+and ``?extra=COLUMN`` (repeatable) for further numeric trial metrics (final_return, ...).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
+from urllib.parse import urlencode
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
@@ -23,13 +25,20 @@ if TYPE_CHECKING:  # pingouin/pandas load on the first analysis request, not at 
 router = APIRouter(tags=["analysis"])
 
 CorrectionParam = Literal["holm", "bonferroni", "none"]
+ExtraParam = Annotated[list[str], Query(description="further numeric columns to analyse")]
 
 
-def _analyse(db: Session, study_id: int, correction: CorrectionParam) -> tuple[StudyData, Report]:
+def _analyse(
+    db: Session, study_id: int, correction: CorrectionParam, extra: list[str]
+) -> tuple[StudyData, Report]:
+    from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.study_data import analyse_study, load_study
 
     data = load_study(db, study_id)
-    return data, analyse_study(data, correction=correction)
+    try:
+        return data, analyse_study(data, extra=extra, correction=correction)
+    except AnalysisInputError as error:
+        raise HTTPException(status_code=422, detail=str(error)) from error
 
 
 @router.get("/admin/studies/{study_id}/analysis", response_class=HTMLResponse)
@@ -37,18 +46,23 @@ def analysis_page(
     request: Request,
     study_id: int,
     correction: CorrectionParam = "holm",
+    extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """The repeated-measures ANOVA of every measure of one study, as in appendix 4.2/4.4."""
+    from app.analysis.study_data import TRIAL_METRICS
     from app.analysis.view import report_view
 
-    data, report = _analyse(db, study_id, correction)
+    data, report = _analyse(db, study_id, correction, extra)
     context = {
         "user": user,
         "study_id": study_id,
         "study": data,
         "correction": correction,
+        "extra": extra,
+        "metrics": TRIAL_METRICS,
+        "query": urlencode([("correction", correction), *(("extra", e) for e in extra)]),
         **report_view(report),
     }
     return templates.TemplateResponse(request, "analysis.html", context)
@@ -58,11 +72,12 @@ def analysis_page(
 def statistics_csv(
     study_id: int,
     correction: CorrectionParam = "holm",
+    extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
-    _, report = _analyse(db, study_id, correction)
+    _, report = _analyse(db, study_id, correction, extra)
     text = report.statistics_frame().to_csv(index=False)
     return Response(
         text,

@@ -155,6 +155,11 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
         rows = pd.read_csv(__import__("io").StringIO(csv.text))
         assert set(rows.loc[rows.kind == "posthoc", "correction"]) == {"bonferroni"}
         assert client.get(page + "?correction=sidak").status_code == 422
+        extra = client.get(page + "?extra=final_return&extra=steps")
+        assert extra.status_code == 200 and 'id="measure-steps"' in extra.text
+        assert "statistics.csv?correction=holm&amp;extra=final_return&amp;extra=steps" in extra.text
+        unknown = client.get(page + "/statistics.csv?extra=nope")
+        assert unknown.status_code == 422 and "no column 'nope'" in unknown.json()["detail"]
         assert client.get("/admin/studies/999/analysis.csv").status_code == 404
         missing = client.get("/admin/studies/999/analysis", headers={"accept": "text/html"})
         assert missing.status_code == 404 and "no study with id 999" in missing.text
