@@ -192,13 +192,63 @@ def _close_open_frames() -> None:
         frames.close()
 
 
+def simplify_visual_meshes(model: mujoco.MjModel, cell: float) -> tuple[int, int]:
+    """Coarsen the visual-only meshes (vertex clustering on a ``cell``-metre grid), in place.
+
+    On Mesa's CPU rasteriser the Panda's ~170k visual triangles are most of a frame's cost;
+    clustered to ~2 pixels per cell the arm looks the same in a clip and draws ~1.7x faster.
+    Faces keep original vertices, normals and texture coordinates; meshes that any
+    colliding geom uses are left alone, so physics is untouched. Returns (faces before, after).
+    """
+    visual: set[int] = set()
+    colliding: set[int] = set()
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            solid = model.geom_contype[g] or model.geom_conaffinity[g]
+            (colliding if solid else visual).add(int(model.geom_dataid[g]))
+    before = after = 0
+    for i in sorted(visual - colliding):
+        va, vn = model.mesh_vertadr[i], model.mesh_vertnum[i]
+        fa, fn = model.mesh_faceadr[i], model.mesh_facenum[i]
+        cells = np.floor(model.mesh_vert[va : va + vn] / cell).astype(np.int64)
+        _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        faces = first[inverse.reshape(-1)][model.mesh_face[fa : fa + fn]]
+        keep = (
+            (faces[:, 0] != faces[:, 1])
+            & (faces[:, 1] != faces[:, 2])
+            & (faces[:, 0] != faces[:, 2])
+        )
+        k = int(keep.sum())
+        if k < 12:  # a small part would vanish: leave it whole
+            before, after = before + int(fn), after + int(fn)
+            continue
+        model.mesh_face[fa : fa + k] = faces[keep]
+        model.mesh_facenormal[fa : fa + k] = model.mesh_facenormal[fa : fa + fn][keep]
+        if model.mesh_texcoordadr[i] >= 0:
+            model.mesh_facetexcoord[fa : fa + k] = model.mesh_facetexcoord[fa : fa + fn][keep]
+        model.mesh_facenum[i] = k
+        before, after = before + int(fn), after + k
+    return before, after
+
+
 class MujocoFrames:
-    """One off-screen ``mujoco.Renderer`` kept open for the env's life, with a fixed camera."""
+    """One off-screen ``mujoco.Renderer`` kept open for the env's life, with a fixed camera.
+
+    ``mesh_cell`` (metres, 0 = full detail) coarsens the visual meshes before the renderer
+    uploads them (see ``simplify_visual_meshes``).
+    """
 
     def __init__(
-        self, model: mujoco.MjModel, size: tuple[int, int], camera: FreeCamera, samples: int = 0
+        self,
+        model: mujoco.MjModel,
+        size: tuple[int, int],
+        camera: FreeCamera,
+        samples: int = 0,
+        mesh_cell: float = 0.0,
     ) -> None:
         width, height = size
+        if mesh_cell > 0:
+            simplify_visual_meshes(model, mesh_cell)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         _ensure_egl()
@@ -328,7 +378,9 @@ class RobotTaskEnv(TaskEnv):
     # -- rendering ----------------------------------------------------------------------
     def render(self) -> np.ndarray:
         if self._frames is None:
-            self._frames = MujocoFrames(self._model, self.render_size, self.camera)
+            # ~2 pixels per cell at the scene's scale: 6 mm at 320 px wide, 3 mm at 640.
+            cell = 0.006 * 320 / self.render_size[0]
+            self._frames = MujocoFrames(self._model, self.render_size, self.camera, mesh_cell=cell)
         return self._frames.render(self._data)
 
     def close(self) -> None:

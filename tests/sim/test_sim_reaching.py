@@ -171,3 +171,21 @@ def test_render_is_an_rgb_frame_of_the_configured_size(env):
     assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
     assert frame.std() > 10
     assert env.decision_hz == 5 and env.max_episode_steps == 50
+
+
+def test_visual_mesh_simplification_leaves_colliding_meshes_alone(env):
+    from sim._robosuite import simplify_visual_meshes
+
+    m = env._model
+    env.render()  # the renderer coarsened the visual meshes when it was made
+    colliding = {
+        int(m.geom_dataid[g])
+        for g in range(m.ngeom)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
+        and (m.geom_contype[g] or m.geom_conaffinity[g])
+    }
+    faces = m.mesh_facenum.copy()
+    before, after = simplify_visual_meshes(m, 0.02)
+    assert 0 < after < before
+    assert all(m.mesh_facenum[i] == faces[i] for i in colliding)
+    assert all(m.mesh_facenum[i] > 0 for i in range(m.nmesh))
