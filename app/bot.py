@@ -78,6 +78,15 @@ def run_bot(
     think_s: float = 0.0,
 ) -> BotReport:
     """Go through the whole flow of one participant link; raise BotError if it cannot."""
+    try:
+        return _run_bot(url, link, teacher, timeout_s, seed, think_s)
+    except httpx.HTTPError as exc:
+        raise BotError(f"cannot reach the server at {url}: {exc}") from None
+
+
+def _run_bot(
+    url: str, link: str, teacher: str, timeout_s: float, seed: int, think_s: float
+) -> BotReport:
     if teacher not in ("oracle", "random"):
         raise BotError("teacher must be 'oracle' or 'random'")
     base, token = split_link(url, link)

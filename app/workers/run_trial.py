@@ -112,7 +112,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         trial_id,
         token,
         settings.clips_dir,
-        factory.renderer(spec),
+        lambda: factory.renderer(spec),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
     )

@@ -37,7 +37,8 @@ class WebTeacher:
     sessions: database sessions (the worker's own engine).
     trial_id, worker_token: the trial and this worker's lease on it.
     clips_dir: the data folder's clip directory; files go to ``<trial_id>/<seq>-a.mp4``.
-    renderer: turns snapshots into frames.
+    renderer: turns snapshots into frames; or a callable returning one, called on the
+        first query only (a trial that never asks builds no renderer).
     max_frames: a clip shows at most the last ``max_frames`` snapshots.
     poll_s: how often to look for the answer.
     on_ask: called with the query number before blocking (checkpoint hook).
@@ -49,7 +50,7 @@ class WebTeacher:
         trial_id: int,
         worker_token: str,
         clips_dir: Path,
-        renderer: ClipRenderer,
+        renderer: ClipRenderer | Callable[[], ClipRenderer],
         max_frames: int = 25,
         poll_s: float = 0.1,
         on_ask: Callable[[int], None] | None = None,
@@ -58,12 +59,19 @@ class WebTeacher:
         self.trial_id = trial_id
         self.worker_token = worker_token
         self.clips_dir = clips_dir
-        self.renderer = renderer
+        self._renderer = renderer
         self.max_frames = max_frames
         self.poll_s = poll_s
         self.on_ask = on_ask
         self.asked = 0
         self._parent = os.getppid()
+
+    @property
+    def renderer(self) -> ClipRenderer:
+        """The clip renderer (built on first use when given as a factory)."""
+        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
+            self._renderer = self._renderer()
+        return self._renderer
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""

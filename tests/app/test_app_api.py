@@ -61,7 +61,7 @@ def _pending(client: TestClient, token: str, timeout: float = 60) -> dict:
 
 
 def test_isolation_login_and_malformed_input_get_4xx_and_change_nothing(server) -> None:
-    client, (a, b, c), db = server["client"], server["tokens"], server["db"]
+    client, (a, b, _), db = server["client"], server["tokens"], server["db"]
     assert client.post(f"/p/{a}/api/start").status_code == 200
     assert client.post(f"/p/{b}/api/start").status_code == 200
     qa, qb = _pending(client, a), _pending(client, b)
