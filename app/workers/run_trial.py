@@ -79,6 +79,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         pass
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
+    from app.workers.render_ahead import render_ahead
     from app.workers.spec import TrialSpec, load_factory
     from app.workers.web_teacher import LeaseLost, WebTeacher
 
@@ -107,12 +108,13 @@ def run(trial_id: int, token: str, settings: Any) -> int:
 
     factory = load_factory(settings.learner_factory)
     spec.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    built: dict[str, Any] = {}  # the learner, whose pool render-ahead draws while idle
     teacher = WebTeacher(
         sessions,
         trial_id,
         token,
         settings.clips_dir,
-        lambda: factory.renderer(spec),
+        lambda: render_ahead(factory.renderer(spec), built.get("learner")),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
     )
@@ -132,6 +134,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
 
     try:
         learner = factory.build(spec, teacher)
+        built["learner"] = learner
         result = learner.run(progress)
     except LeaseLost:
         return 0

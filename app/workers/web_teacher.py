@@ -188,7 +188,11 @@ class WebTeacher:
                 checks += 1
                 if checks % 10 == 0:
                     self.check_lease(db)
-            time.sleep(self.poll_s)
+            idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
+            if idle is not None:
+                idle(self.poll_s)
+            else:
+                time.sleep(self.poll_s)
 
 
 def _bools(vector: Any) -> list[int] | None:

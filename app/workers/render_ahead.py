@@ -1,0 +1,142 @@
+"""Render-ahead for query clips: each moment is rendered once, and ahead, while the person watches.
+
+A worker's web teacher renders a query's clip when the learner asks, and the
+participant waits for it. ``RenderAhead`` wraps the worker's clip renderer to take
+that work off the wait:
+
+- a frame cache keyed by the snapshot object itself (identity; the cache holds a
+  reference, so an id cannot be reused while its entry lives). An evaluative clip starts
+  with the moment the previous clip ended on, and preference segments are fragments of
+  the same pooled trajectories: those frames are never rendered twice;
+- idle-time rendering: while the teacher waits for the participant's answer it calls
+  ``idle(seconds)`` instead of sleeping, and the renderer draws queued moments then — in
+  the worker's own thread, so the GL context never changes threads. Queued are the
+  moments handed to ``prefetch`` and those a ``source`` yields: for a preference trial,
+  the pool's trajectories (segments of the trajectories just shown first), so the next
+  pair is mostly rendered before it is asked.
+
+The cache is bounded (``capacity`` frames, least recently used dropped first; a 320x240
+frame is 230 KB, so the default 600 is about 140 MB per worker).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+import numpy as np
+
+from app.workers.spec import ClipRenderer
+
+
+class RenderAhead:
+    """A :class:`ClipRenderer` with a frame cache and rendering in the participant's idle time."""
+
+    def __init__(self, inner: ClipRenderer, capacity: int = 600) -> None:
+        self.inner = inner
+        self.fps = inner.fps
+        self.capacity = capacity
+        self._cache: OrderedDict[int, tuple[Any, np.ndarray]] = OrderedDict()
+        self._queue: OrderedDict[int, Any] = OrderedDict()
+        self._source: Iterator[Any] | None = None
+        self.rendered = 0  # frames drawn (for the benchmark and tests)
+        self.hits = 0  # frames served from the cache
+        self.ahead = 0  # frames drawn in idle time
+
+    # -- the ClipRenderer interface --------------------------------------------------------
+    def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
+        """One frame per snapshot; cached ones are not drawn again."""
+        have = {id(s): self._cache[id(s)][1] for s in snapshots if id(s) in self._cache}
+        self.hits += sum(1 for s in snapshots if id(s) in have)
+        unique = list({id(s): s for s in snapshots if id(s) not in have}.values())
+        if unique:
+            for snap, frame in zip(unique, self.inner.frames(unique), strict=True):
+                have[id(snap)] = frame
+                self._store(snap, frame)
+            self.rendered += len(unique)
+        for key in have:
+            if key in self._cache:
+                self._cache.move_to_end(key)
+        return [have[id(s)] for s in snapshots]
+
+    # -- rendering ahead -------------------------------------------------------------------
+    def prefetch(self, snapshots: Iterable[Any], first: bool = False) -> None:
+        """Queue moments to draw in idle time (``first``: before everything queued)."""
+        for snap in snapshots:
+            key = id(snap)
+            if key in self._cache:
+                continue
+            self._queue[key] = snap
+            if first:
+                self._queue.move_to_end(key, last=False)
+
+    def set_source(self, source: Callable[[], Iterable[Any]] | None) -> None:
+        """A lazy supply of moments to draw when the queue is empty (e.g. a trajectory pool)."""
+        self._source = iter(source()) if source is not None else None
+
+    def idle(self, seconds: float, batch: int = 2) -> None:
+        """Use ``seconds`` of waiting: draw queued moments, sleep the rest."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            todo = self._next_batch(batch)
+            if not todo:
+                break
+            for snap, frame in zip(todo, self.inner.frames(todo), strict=True):
+                self._store(snap, frame)
+            self.rendered += len(todo)
+            self.ahead += len(todo)
+        left = deadline - time.monotonic()
+        if left > 0:
+            time.sleep(left)
+
+    def _next_batch(self, n: int) -> list[Any]:
+        out: list[Any] = []
+        while len(out) < n and self._queue:
+            key, snap = self._queue.popitem(last=False)
+            if key not in self._cache:
+                out.append(snap)
+        while len(out) < n and self._source is not None and len(self._cache) < self.capacity:
+            try:
+                snap = next(self._source)
+            except StopIteration:
+                self._source = None
+                break
+            if id(snap) not in self._cache:
+                out.append(snap)
+        return out
+
+    def _store(self, snap: Any, frame: np.ndarray) -> None:
+        self._cache[id(snap)] = (snap, frame)
+        self._cache.move_to_end(id(snap))
+        while len(self._cache) > self.capacity:
+            self._cache.popitem(last=False)
+
+
+def render_ahead(inner: ClipRenderer, learner: Any = None) -> ClipRenderer:
+    """The worker's renderer wrapped for render-ahead (drawing ``learner``'s pool when idle).
+
+    ``DUALGUIDE_RENDER_AHEAD=0`` in the server's environment turns it off (the plain
+    renderer: the "before" figures of ``bench/participant_wait.py``).
+    """
+    if os.environ.get("DUALGUIDE_RENDER_AHEAD", "1") == "0":
+        return inner
+    ahead = RenderAhead(inner)
+    ahead.set_source(pool_snapshots(learner))
+    return ahead
+
+
+def pool_snapshots(learner: Any) -> Callable[[], Iterable[Any]] | None:
+    """The moments of a preference learner's trajectory pool, one trajectory after another."""
+    pool = getattr(getattr(learner, "learner", learner), "pool", None)
+    trajectories = getattr(pool, "trajectories", None)
+    if not trajectories:
+        return None
+
+    def _all() -> Iterator[Any]:
+        for trajectory in trajectories:
+            yield from getattr(trajectory, "snapshots", None) or []
+
+    return _all

@@ -1,0 +1,203 @@
+"""API load: 50 concurrent scripted participants for 60 s against one server on loopback.
+
+    nice -n 5 .venv/bin/python bench/api_load.py [--participants 50] [--seconds 60]
+
+A real ``dualguide serve`` on 127.0.0.1 (its own data folder, SQLite WAL) with the
+test-only scripted learners (``tests/app/scripted_learners.py``: they ask through the real
+web teacher from real worker processes, without training a network, so the load is the
+server's, not SAC's). 50 participants each run the page's loop in an asyncio task of
+one httpx ``AsyncClient``: poll ``/p/<token>/api/state`` every 0.5 s as the page does,
+fetch each query's clip, answer it, go to the next trial and fill in the survey at the
+end. It stops by itself after ``--seconds``. Figures: requests/s, latency p50/p99 of every
+request, and errors (transport errors, timeouts and any 5xx; 4xx answers the protocol
+expects — 409 when a query closed before the answer — are counted apart).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import random
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from bench.loopback import LoopbackServer, make_study  # noqa: E402
+
+POLL_S = 0.5  # the participant page polls its state about this often
+
+
+@dataclass
+class Load:
+    """Every request's latency, status counts and errors."""
+
+    latencies: list[float] = field(default_factory=list)
+    by_endpoint: dict[str, list[float]] = field(default_factory=dict)
+    statuses: Counter = field(default_factory=Counter)
+    errors: list[str] = field(default_factory=list)
+    answers: int = 0
+    finished: int = 0
+
+
+async def _call(http: httpx.AsyncClient, load: Load, name: str, method: str, url: str, **kw):  # noqa: ANN003, ANN202
+    began = time.perf_counter()
+    try:
+        res = await http.request(method, url, **kw)
+    except httpx.HTTPError as exc:
+        load.errors.append(f"{name}: {exc!r}")
+        return None
+    took = time.perf_counter() - began
+    load.latencies.append(took)
+    load.by_endpoint.setdefault(name, []).append(took)
+    load.statuses[res.status_code] += 1
+    if res.status_code >= 500:
+        load.errors.append(f"{name}: {res.status_code} {res.text[:200]}")
+    return res
+
+
+async def participant(
+    http: httpx.AsyncClient, token: str, load: Load, stop_at: float, rng: random.Random
+) -> None:
+    """The page's loop for one participant until ``stop_at``."""
+    api = f"/p/{token}/api"
+    await asyncio.sleep(rng.uniform(0, POLL_S))
+    answered: set[int] = set()
+    while time.monotonic() < stop_at:
+        res = await _call(http, load, "state", "GET", f"{api}/state")
+        if res is None or res.status_code != 200:
+            await asyncio.sleep(POLL_S)
+            continue
+        state = res.json()
+        phase = state["phase"]
+        if phase == "instructions":
+            await _call(http, load, "start", "POST", f"{api}/start")
+        elif phase == "trial" and state["query"] and state["query"]["id"] not in answered:
+            query = state["query"]
+            for clip in query["clips"]:
+                await _call(http, load, "clip", "GET", clip)
+            await asyncio.sleep(rng.uniform(0.2, 1.0))  # looks at the clip, presses a key
+            key = rng.choice(query["keys"])
+            body = {"query_id": query["id"], "key": key}
+            res = await _call(http, load, "answer", "POST", f"{api}/answer", json=body)
+            if res is not None and res.status_code == 200:
+                answered.add(query["id"])
+                load.answers += 1
+            continue
+        elif phase == "trial_done":
+            await _call(http, load, "next", "POST", f"{api}/next")
+            continue
+        elif phase == "survey":
+            ratings = [
+                {"trial": t, "question": q, "value": rng.randint(1, 5)}
+                for t in range(1, state["n_trials"] + 1)
+                for q in ("E", "I", "C")
+            ]
+            body = {"ratings": ratings, "comment": "load"}
+            await _call(http, load, "survey", "POST", f"{api}/survey", json=body)
+            continue
+        elif phase == "done":
+            load.finished += 1
+            return
+        await asyncio.sleep(POLL_S)
+
+
+async def drive(url: str, tokens: list[str], seconds: float) -> tuple[Load, float]:
+    """All participants at once for ``seconds``; (figures, wall seconds)."""
+    load = Load()
+    limits = httpx.Limits(max_connections=len(tokens) + 10, max_keepalive_connections=len(tokens))
+    async with httpx.AsyncClient(base_url=url, timeout=10.0, limits=limits) as http:
+        began = time.monotonic()
+        stop_at = began + seconds
+        rngs = [random.Random(i) for i in range(len(tokens))]
+        await asyncio.gather(
+            *(participant(http, t, load, stop_at, r) for t, r in zip(tokens, rngs, strict=True))
+        )
+        return load, time.monotonic() - began
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-quantile (0..1) by linear interpolation."""
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    pos = q * (len(ordered) - 1)
+    lo, hi = int(pos), min(int(pos) + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the load, print and record the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=50)
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--learners", type=int, default=4, help="max concurrent learners")
+    parser.add_argument("--no-write", action="store_true")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="dualguide-load-") as tmp:
+        data = Path(tmp) / "data"
+        tokens = make_study(
+            data, "load", guidance="evaluative", budget=40, participants=args.participants
+        )
+        env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(args.learners)}
+        server = LoopbackServer(data, env=env)
+        server.start()
+        try:
+            load, wall = asyncio.run(drive(server.url, tokens, args.seconds))
+        finally:
+            server.stop()
+    n = len(load.latencies)
+    p50, p99 = percentile(load.latencies, 0.5) * 1000, percentile(load.latencies, 0.99) * 1000
+    rps = n / wall
+    errors = len(load.errors)
+    print(
+        f"{args.participants} participants, {wall:.0f} s: {n} requests, {rps:.1f} req/s, "
+        f"p50 {p50:.1f} ms, p99 {p99:.1f} ms, errors {errors}, answers {load.answers}, "
+        f"statuses {dict(sorted(load.statuses.items()))}"
+    )
+    for name, values in sorted(load.by_endpoint.items()):
+        print(
+            f"  {name:7s} n={len(values):5d}  p50 {percentile(values, 0.5) * 1000:6.1f} ms  "
+            f"p99 {percentile(values, 0.99) * 1000:6.1f} ms"
+        )
+    for line in load.errors[:10]:
+        print("  error:", line)
+    if args.no_write:
+        return 0
+    from bench.report import machine, update_results, write_rows
+
+    update_results(
+        {
+            "api_p99_ms": round(p99, 1),
+            "api_p50_ms": round(p50, 1),
+            "api_errors": errors,
+            "api_requests_per_s": round(rps, 1),
+            "api_participants": args.participants,
+        }
+    )
+    ok = errors == 0 and p99 <= 100
+    write_rows(
+        "api_load",
+        [
+            f"| API load: {args.participants} concurrent scripted participants, "
+            f"{args.seconds:.0f} s (page loop: state poll every {POLL_S} s, clip, answer, "
+            f"next, survey; scripted learners, {args.learners} workers) | req/s, latency, "
+            f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers), p50 "
+            f"{p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} errors** | 0 errors, p99 <= 100 ms "
+            f"| {'meets' if ok else 'misses'} | `nice -n 5 .venv/bin/python bench/api_load.py` "
+            f"| {machine()} |"
+        ],
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
