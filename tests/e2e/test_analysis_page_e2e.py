@@ -81,8 +81,8 @@ def test_analysis_page_on_a_bot_study(live_server, run_cli, browser, tmp_path: P
     finally:
         context.close()
 
-    stats = pd.read_csv(path)
+    stats = pd.read_csv(path, dtype={"subject": str})
     anova = stats[(stats.kind == "anova") & (stats.analysis == "condition")]
     assert list(anova.measure) == ["T", "NFC", "E", "I", "C"]
     assert (anova.n == 6).all() and (anova.df1 == 2).all() and (anova.df2 == 10).all()
-    assert set(stats.loc[stats.kind == "excluded", "subject"].astype(str)) == {"7"}
+    assert set(stats.loc[stats.kind == "excluded", "subject"]) == {"7"}
