@@ -6,10 +6,13 @@ For each task (``sim.TASK_NAMES``), in one run, on one machine:
   same task under robosuite's stock settings (2 ms physics, OSC update every substep,
   kp 150) as the baseline: the ratio is our speed-up;
 - render frames/s at 320x240 from the env's one kept renderer, against a renderer with
-  MuJoCo's defaults (4x multisampling, shadows, reflections) as the baseline;
+  MuJoCo's defaults (4x multisampling, shadows, reflections, full-detail meshes) as the
+  baseline;
 - clip production: roll ``--clip-steps`` decisions, render each, encode H.264 (PyAV);
   the real-time factor is clip play time / production time, at the task's own fps
-  (its decision rate: a real-time clip) and at 10 fps (the issue's target: >= 1x).
+  (its decision rate: a real-time clip) and at 10 fps (the issue's target: >= 1x);
+- clip from snapshots: the same clip rendered from stored ``snapshot()`` moments (the
+  study server's path: the learner has already stepped), at 10 fps.
 
     .venv/bin/python bench/sim.py [--steps 200] [--clip-steps 20] [--json out.json]
     .venv/bin/python bench/sim.py --docs   # also (re)writes docs/<task>.png (640x480)
@@ -21,11 +24,16 @@ import argparse
 import json
 import os
 import platform
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# This file is named like the package it measures: keep its folder off the import path.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))
 
 import numpy as np  # noqa: E402
 
@@ -34,6 +42,17 @@ from sim.clips import encode_mp4  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZE = (320, 240)
+ROUNDS = 3
+"""Each figure is the best of this many rounds: the machine is shared, and other work only
+ever slows a round down (the ``timeit`` convention)."""
+
+
+def best_of(measure, rounds: int = ROUNDS):
+    """The round with the highest throughput / real-time factor."""
+    results = [measure() for _ in range(rounds)]
+    if isinstance(results[0], dict):
+        return max(results, key=lambda r: r["real_time_factor"])
+    return max(results)
 
 
 def steps_per_second(env: sim.TaskEnv, steps: int, seed: int = 0) -> float:
@@ -80,26 +99,52 @@ def clip_production(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> 
     }
 
 
-def stock_robosuite_steps_per_second(name: str, steps: int) -> float:
+def clip_from_snapshots(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> dict:
+    """The study server's path: the learner already stepped; render stored moments + encode."""
+    from sim.clips import render_snapshots
+
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    snaps = [env.snapshot()]
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        snaps.append(env.snapshot())
+        if terminated or truncated:
+            env.reset()
+    env.render()
+    start = time.perf_counter()
+    frames = render_snapshots(env, snaps)
+    with tempfile.TemporaryDirectory() as tmp:
+        encode_mp4(frames, Path(tmp) / "clip.mp4", fps=fps)
+    took = time.perf_counter() - start
+    plays = len(frames) / fps
+    return {
+        "fps": fps,
+        "frames": len(frames),
+        "production_s": took,
+        "play_s": plays,
+        "real_time_factor": plays / took,
+    }
+
+
+def stock_env(name: str) -> sim.TaskEnv:
     """The same task under robosuite's stock settings: the baseline of our speed-up."""
     from sim._robosuite import ROBOSUITE_STOCK_PHYSICS
 
-    env = sim.make(name, render_size=SIZE, physics=ROBOSUITE_STOCK_PHYSICS)
-    try:
-        return steps_per_second(env, steps)
-    finally:
-        env.close()
+    return sim.make(name, render_size=SIZE, physics=ROBOSUITE_STOCK_PHYSICS)
 
 
 def default_renderer_fps(env: sim.TaskEnv, frames: int) -> float:
+    """A ``mujoco.Renderer`` with MuJoCo's defaults (4x MSAA, shadows, full meshes)."""
     import mujoco
 
     model = env._model
-    samples = model.vis.quality.offsamples
     model.vis.quality.offsamples = 4
     renderer = mujoco.Renderer(model, height=SIZE[1], width=SIZE[0])
-    model.vis.quality.offsamples = samples
-    camera = env._frames._camera
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = env.camera.lookat
+    camera.distance, camera.azimuth = env.camera.distance, env.camera.azimuth
+    camera.elevation = env.camera.elevation
 
     def render():
         renderer.update_scene(env._data, camera=camera)
@@ -127,10 +172,36 @@ def write_docs_frames() -> None:
         env.close()
 
 
+def measure_task(name: str, args: argparse.Namespace) -> dict:
+    """All figures of one task (and its baselines)."""
+    env = sim.make(name, render_size=SIZE)
+    row: dict[str, float | dict] = {}
+    print(f"[{name}] env steps/s ...", flush=True)
+    row["steps_per_s"] = best_of(lambda: steps_per_second(env, args.steps))
+    print(f"[{name}] render ...", flush=True)
+    row["render_fps"] = best_of(lambda: frames_per_second(env.render, args.frames))
+    print(f"[{name}] clips ...", flush=True)
+    row["clip_task_fps"] = best_of(lambda: clip_production(env, args.clip_steps, env.decision_hz))
+    row["clip_10fps"] = best_of(lambda: clip_production(env, args.clip_steps, 10.0))
+    row["snapshot_clip_10fps"] = best_of(lambda: clip_from_snapshots(env, args.clip_steps, 10.0))
+    env.close()
+    if name == "lunar-lander":
+        return row
+    print(f"[{name}] baselines (stock robosuite, default renderer) ...", flush=True)
+    base = stock_env(name)
+    row["steps_per_s_stock_robosuite"] = best_of(
+        lambda: steps_per_second(base, max(20, args.steps // 4))
+    )
+    base.reset(seed=0)
+    row["render_fps_default_renderer"] = best_of(lambda: default_renderer_fps(base, args.frames))
+    base.task.close()
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=200, help="env steps per measurement")
-    parser.add_argument("--frames", type=int, default=30, help="frames per render measurement")
+    parser.add_argument("--steps", type=int, default=100, help="env steps per round")
+    parser.add_argument("--frames", type=int, default=20, help="frames per render round")
     parser.add_argument("--clip-steps", type=int, default=20, help="decisions per clip")
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
     parser.add_argument("--docs", action="store_true", help="also write docs/<task>.png")
@@ -140,26 +211,8 @@ def main() -> None:
         f"load {os.getloadavg()[0]:.1f}",
     }
     for name in sim.TASK_NAMES:
-        env = sim.make(name, render_size=SIZE)
-        row: dict[str, float | dict] = {}
-        print(f"[{name}] env steps/s ...", flush=True)
-        row["steps_per_s"] = steps_per_second(env, args.steps)
-        print(f"[{name}] render ...", flush=True)
-        row["render_fps"] = frames_per_second(env.render, args.frames)
-        print(f"[{name}] clips ...", flush=True)
-        row["clip_task_fps"] = clip_production(env, args.clip_steps, env.decision_hz)
-        row["clip_10fps"] = clip_production(env, args.clip_steps, 10.0)
-        if name != "lunar-lander":
-            print(f"[{name}] baselines (stock robosuite, default renderer) ...", flush=True)
-            row["render_fps_default_renderer"] = default_renderer_fps(env, args.frames)
-            env.close()
-            row["steps_per_s_stock_robosuite"] = stock_robosuite_steps_per_second(
-                name, max(20, args.steps // 4)
-            )
-        else:
-            env.close()
-        results[name] = row
-        print(json.dumps({name: row}, indent=1), flush=True)
+        results[name] = measure_task(name, args)
+        print(json.dumps({name: results[name]}, indent=1), flush=True)
     results["machine"] += f" -> {os.getloadavg()[0]:.1f}"
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
@@ -171,14 +224,15 @@ def main() -> None:
 def markdown(results: dict) -> str:
     lines = [
         "| task | env steps/s | stock robosuite steps/s (ratio) | render fps 320x240 | "
-        "default renderer fps (ratio) | clip RTF at task fps | clip RTF at 10 fps |",
-        "|---|---|---|---|---|---|---|",
+        "default renderer fps (ratio) | clip RTF at task fps | clip RTF at 10 fps | "
+        "clip from snapshots RTF at 10 fps |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in sim.TASK_NAMES:
         r = results[name]
         stock = r.get("steps_per_s_stock_robosuite")
         dflt = r.get("render_fps_default_renderer")
-        ct, c10 = r["clip_task_fps"], r["clip_10fps"]
+        ct, c10, sn = r["clip_task_fps"], r["clip_10fps"], r["snapshot_clip_10fps"]
         lines.append(
             f"| {name} | {r['steps_per_s']:.0f} | "
             + (f"{stock:.1f} ({r['steps_per_s'] / stock:.1f}x)" if stock else "-")
@@ -186,7 +240,8 @@ def markdown(results: dict) -> str:
             + (f"{dflt:.1f} ({r['render_fps'] / dflt:.1f}x)" if dflt else "-")
             + f" | {ct['real_time_factor']:.2f}x ({ct['frames']} frames at {ct['fps']:g} fps: "
             f"{ct['production_s']:.1f} s for {ct['play_s']:.1f} s) | "
-            f"{c10['real_time_factor']:.2f}x ({c10['production_s']:.1f} s for {c10['play_s']:.1f} s) |"
+            f"{c10['real_time_factor']:.2f}x ({c10['production_s']:.1f} s for {c10['play_s']:.1f} s) | "
+            f"{sn['real_time_factor']:.2f}x ({sn['production_s']:.1f} s for {sn['play_s']:.1f} s) |"
         )
     return "\n".join(lines)
 

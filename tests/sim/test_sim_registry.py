@@ -45,6 +45,16 @@ def test_contract(env):
     assert env.metadata["render_fps"] == env.decision_hz
 
 
+def test_passes_gymnasiums_env_checker(env):
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "no spec": made by sim.make, not gymnasium.make
+        check_env(env)
+
+
 def test_random_episodes_end_by_truncation_or_termination(env):
     env.reset(seed=1)
     env.action_space.seed(1)
