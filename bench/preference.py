@@ -6,7 +6,8 @@ on the cached 120-trajectory pool of a task; and the Metropolis-Hastings update 
 vectorised likelihood (one matrix product per MH step) against a baseline that sums the
 log-likelihood answer by answer in Python, measured in the same run.
 
-Run: .venv/bin/python bench/preference.py [--task reaching-sim]
+Run: .venv/bin/python -P bench/preference.py [--task reaching-sim]  (-P: bench/learners.py
+would otherwise shadow the learners package)
 """
 
 from __future__ import annotations

@@ -88,3 +88,21 @@ def preference_sac(
             f"{r.reward:18s} seed {r.seed} steps {r.steps}: success {r.success_rate:.2f}, "
             f"alignment {r.alignment:.3f}, episode length {r.mean_episode_length:.1f}"
         )
+
+
+@cli.command("preference-pool")
+def preference_pool(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim"),
+    size: int | None = typer.Option(None, min=2, help="trajectories (Table 5: 120)"),
+    cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
+) -> None:
+    """Collect (or load) the task's cached trajectory pool, so that a study starts at once."""
+    from learners.preference import load_or_collect_pool, preset
+
+    config = preset(task)
+    pool = load_or_collect_pool(
+        task, size or config.pool_size, config.pool_seed, cache_dir, config.pool_horizon
+    )
+    steps = sum(len(t) for t in pool.trajectories)
+    success = sum(t.success for t in pool.trajectories)
+    typer.echo(f"{task}: {len(pool)} trajectories, {steps} steps, {success} successful")

@@ -187,3 +187,30 @@ def plot_alignment(df: pd.DataFrame, path: Path, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def markdown_summary(results: Path | str, tasks: Sequence[str] | None = None) -> str:
+    """A markdown table of alignment (mean +- sd) at 10, 30 and the Table 5 budget per task."""
+    from learners.preference.config import METHODS, TASKS
+
+    lines = [
+        "| task | method | seeds | q = 10 | q = 30 | q = budget |",
+        "|---|---|---|---|---|---|",
+    ]
+    for task in tasks or TASKS:
+        path = Path(results) / task / "alignment.csv"
+        if not path.exists():
+            continue
+        df = pd.read_csv(path)
+        budget = preset(task).queries
+        for method in [m for m in METHODS if m in set(df["method"])]:
+            d = df[df["method"] == method]
+            cells = []
+            for q in (10, 30, budget):
+                a = d[d["queries"] == q]["alignment"]
+                cells.append(f"{a.mean():.3f} ± {a.std(ddof=1):.3f}" if len(a) else "—")
+            lines.append(
+                f"| {task} | {method} | {d['seed'].nunique()} | {cells[0]} | {cells[1]} | "
+                f"{cells[2]} (q = {budget}) |"
+            )
+    return "\n".join(lines)
