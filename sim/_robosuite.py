@@ -360,8 +360,13 @@ class RobotTaskEnv(TaskEnv):
         d.ctrl[:] = 0.0
         self._after_teleport()
         mujoco.mj_forward(m, d)
+        # the gripper's command integrates sign(action): back to half open (around the ball)
+        self._gripper_model().current_action = np.zeros_like(self._gripper_model().current_action)
         self._sync_controllers()
         self.goal = np.asarray(position, dtype=np.float64).copy()
+
+    def _gripper_model(self) -> Any:
+        return self.task.robots[0].gripper["right"]
 
     def _sync_controllers(self) -> None:
         """Tell robosuite's controllers the arm moved (they cache its state and posture)."""
@@ -404,7 +409,10 @@ class RobotTaskEnv(TaskEnv):
             goal=self.goal.copy(),
             elapsed_steps=self.elapsed_steps,
             last_action=self.last_action.copy(),
-            extra=self._extra_snapshot(),
+            extra={
+                "gripper": self._gripper_model().current_action.copy(),
+                **self._extra_snapshot(),
+            },
         )
 
     def restore(self, snapshot: RobotSnapshot) -> None:
@@ -413,6 +421,7 @@ class RobotTaskEnv(TaskEnv):
         d.qpos[:] = snapshot.qpos
         d.qvel[:] = snapshot.qvel
         d.qacc_warmstart[:] = 0.0
+        self._gripper_model().current_action = snapshot.extra["gripper"].copy()
         self._restore_extra(snapshot.extra)
         mujoco.mj_forward(self._model, d)
         self._sync_controllers()

@@ -380,6 +380,8 @@ class PlacingSimEnv(RobotTaskEnv):
         t = self.task
         self._data.eq_active[t.grasp_eq] = 0
         self.holding = False
+        # robosuite's Panda gripper opens by 1 % of its range per command: open it at once
+        self._gripper_model().current_action = np.array([1.0, -1.0])
         t.ball_crossing, t._ball_prev_z = None, None
         hz = self.layout.hoop_centre[2]
         for _ in range(5):  # up to 1 s of fall

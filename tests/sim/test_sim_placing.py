@@ -213,3 +213,17 @@ def test_render_shows_hoop_and_ball(env):
     yellow = np.all(np.abs(frame - (242, 217, 26)) < 60, axis=2)
     assert orange.sum() > 30 and yellow.sum() > 5
     assert env.decision_hz == 5
+
+
+def test_fingers_close_around_the_ball_again_after_a_release(env):
+    joint = mujoco.mj_name2id(env._model, mujoco.mjtObj.mjOBJ_JOINT, "gripper0_right_finger_joint1")
+    adr = env._model.jnt_qposadr[joint]
+    env.reset(seed=0)
+    env.place([-0.2, 0.0, 1.0])
+    env.step([0.0, 0.0, 0.0, -1.0])  # release: the fingers open
+    opened = env._data.qpos[adr]
+    env.reset(seed=1)
+    for _ in range(2):
+        env.step([0.0, 0.0, 0.0, 1.0])
+    assert opened > 0.03
+    assert env._data.qpos[adr] == pytest.approx(0.0208, abs=0.004)  # half open, at the ball
