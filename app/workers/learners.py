@@ -3,7 +3,8 @@
 A worker loads this module as its learner factory (``build`` and ``renderer``); tests
 may name another module with the same two functions (``DUALGUIDE_LEARNER_FACTORY``).
 
-Checkpoints: both learners resume exactly from their saved state. A trial saves one
+Checkpoints: both learners resume exactly from their saved state (and if a checkpoint
+cannot be loaded, the trial is replayed from its seed with the recorded answers). A trial saves one
 after every answered query (evaluative: after the queried step's transition is stored;
 preference: after each answer), in ``<data_dir>/checkpoints/<trial_id>/``. A restarted
 worker loads it and continues numbering queries from the learner's own count, so the
@@ -70,10 +71,14 @@ class EvaluativeTrial:
 
         self.spec = spec
         self.checkpoint = spec.checkpoint_dir / "evaluative.pt"
+        self.learner = None
         if self.checkpoint.exists():
-            self.learner = load_learner(self.checkpoint, teacher)
-            _set_asked(teacher, self.learner.stats()["queries"])
-        else:
+            try:
+                self.learner = load_learner(self.checkpoint, teacher)
+                _set_asked(teacher, self.learner.stats()["queries"])
+            except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
+                _set_aside(self.checkpoint, exc)
+        if self.learner is None:
             config = PRESETS[spec.task].replace(
                 total_steps=spec.budget, buffer_size=max(spec.budget + 100, 1000)
             )
@@ -108,11 +113,15 @@ class PreferenceTrial:
 
         self.spec = spec
         self.checkpoint = spec.checkpoint_dir / "preference.json"
+        self.learner = None
         if self.checkpoint.exists():
-            state = json.loads(self.checkpoint.read_text())
-            self.learner = PreferenceLearner.from_state(state, teacher)
-            _set_asked(teacher, len(self.learner.answers))
-        else:
+            try:
+                state = json.loads(self.checkpoint.read_text())
+                self.learner = PreferenceLearner.from_state(state, teacher)
+                _set_asked(teacher, len(self.learner.answers))
+            except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
+                _set_aside(self.checkpoint, exc)
+        if self.learner is None:
             config = preset(spec.task).with_(queries=spec.budget)
             if spec.pool_size:
                 config = config.with_(pool_size=spec.pool_size)
@@ -140,6 +149,17 @@ def build(spec: TrialSpec, teacher: Teacher) -> EvaluativeTrial | PreferenceTria
 def renderer(spec: TrialSpec) -> SimClipRenderer:
     """The clip renderer of the trial's task."""
     return SimClipRenderer(spec.task)
+
+
+def _set_aside(path: Path, exc: Exception) -> None:
+    """Keep an unloadable checkpoint for inspection and start the trial over.
+
+    Starting over is safe: the web teacher answers every already-answered query from the
+    database at once (the seeded learner asks them again in the same order) and reuses
+    the stored unanswered one, so the participant is asked nothing twice.
+    """
+    print(f"checkpoint {path} not loadable ({type(exc).__name__}: {exc}); replaying the trial")
+    os.replace(path, path.with_name(path.name + ".unloadable"))
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:

@@ -170,6 +170,8 @@ class WebTeacher:
         if trial is not None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
+            if kind == "evaluative":  # the robot stops here: show where it stopped
+                trial.steps_done = max(trial.steps_done, step)
         try:
             db.commit()
         except IntegrityError:  # stored by an earlier run of this worker already

@@ -1,0 +1,103 @@
+"""A crashed worker is restarted from its checkpoint: same pending query, nothing asked twice.
+
+Real server subprocess, the real evaluative learner (DREF on Reaching-Sim, which asks at
+nearly every early step). The worker process alone is SIGKILLed while the robot waits on
+its third query; the supervisor starts a new worker, which loads the checkpoint written
+after the second answer and stops on the same (stored) third query.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import time
+
+import httpx
+
+from app.core.config import Settings
+from app.db import make_engine, make_sessionmaker, upgrade_to_head
+from app.services.studies import ConditionSpec, StudySpec, create_study
+
+
+def _pending(
+    http: httpx.Client, token: str, after: int | None = None, timeout: float = 180
+) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        query = http.get(f"/p/{token}/api/state").json()["query"]
+        if query and query["id"] != after:
+            return query
+        time.sleep(0.1)
+    raise AssertionError("no new query")
+
+
+def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    settings = Settings(data_dir=data).resolved()
+    upgrade_to_head(settings.database_url)
+    spec = StudySpec(
+        name="crash",
+        conditions=[ConditionSpec(label=name, algo="dref", budget=8) for name in ("A", "B", "C")],
+        n_participants=1,
+    )
+    with make_sessionmaker(make_engine(settings.database_url))() as db:
+        token = create_study(db, spec).participants[0].token
+        db.commit()
+    server = live_server(data, learner_factory=None, eval_episodes=0)
+    db_file = data / "dualguide.db"
+    with httpx.Client(base_url=server.url, timeout=10) as http:
+        http.post(f"/p/{token}/api/start")
+        first = _pending(http, token)
+        http.post(f"/p/{token}/api/answer", json={"query_id": first["id"], "key": "U"})
+        second = _pending(http, token, after=first["id"])
+        http.post(f"/p/{token}/api/answer", json={"query_id": second["id"], "key": "T"})
+        third = _pending(http, token, after=second["id"])
+        assert (data / "checkpoints").exists() and any(
+            (data / "checkpoints").rglob("evaluative.pt")
+        )
+        pid = (
+            sqlite3.connect(db_file)
+            .execute("select worker_pid from trial where position = 0")
+            .fetchone()[0]
+        )
+        os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            row = (
+                sqlite3.connect(db_file)
+                .execute("select restarts, worker_pid, status from trial where position = 0")
+                .fetchone()
+            )
+            if row[0] == 1 and row[1] != pid:
+                break
+            time.sleep(0.2)
+        assert row[0] == 1 and row[1] != pid and row[2] == "running"
+        again = _pending(http, token)
+        assert again["id"] == third["id"] and again["seq"] == 2
+        time.sleep(1.0)  # give the new worker time to (wrongly) ask anything twice
+        con = sqlite3.connect(db_file)
+        assert [
+            r[0] for r in con.execute("select seq from query where trial_id = 1 order by seq")
+        ] == [0, 1, 2]
+        http.post(f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "U"})
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:  # the resumed learner trains on to the end
+            state = http.get(f"/p/{token}/api/state").json()
+            if state["phase"] == "trial_done":
+                break
+            if state["query"] and state["query"]["id"] != again["id"]:
+                assert state["query"]["seq"] >= 3
+                http.post(
+                    f"/p/{token}/api/answer", json={"query_id": state["query"]["id"], "key": "Y"}
+                )
+            time.sleep(0.1)
+        assert state["phase"] == "trial_done"
+    row = sqlite3.connect(db_file).execute(
+        "select status, restarts, steps_done from trial where position = 0"
+    )
+    assert row.fetchone() == ("done", 1, 8)
+    keys = [
+        r[0] for r in sqlite3.connect(db_file).execute("select key from response order by query_id")
+    ]
+    assert keys[:3] == ["U", "T", "U"] and set(keys[3:]) <= {"Y"}
