@@ -26,6 +26,7 @@ from __future__ import annotations
 import abc
 import atexit
 import os
+import threading
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -253,6 +254,7 @@ class MujocoFrames:
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         _ensure_egl()
         model.vis.quality.offsamples = samples  # multisampling: 4 costs ~2.5x a frame on Mesa
+        self._lock = threading.Lock()
         self._renderer = mujoco.Renderer(model, height=height, width=width)
         # Shadows and reflections cost most of a CPU (Mesa) frame and add little to a clip.
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -265,6 +267,7 @@ class MujocoFrames:
         self._camera.distance = camera.distance
         self._camera.azimuth = camera.azimuth
         self._camera.elevation = camera.elevation
+        self._release_context()
         if not _OPEN_FRAMES:
             # Registered after mujoco.egl's own exit hook, so it runs before EGL shuts down.
             atexit.unregister(_close_open_frames)
@@ -272,13 +275,35 @@ class MujocoFrames:
         _OPEN_FRAMES.add(self)
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
-        self._renderer.update_scene(data, camera=self._camera, scene_option=self._option)
-        return self._renderer.render().copy()
+        """One frame; callable from any thread (one at a time: the GL context is shared)."""
+        with self._lock:
+            self._renderer.update_scene(data, camera=self._camera, scene_option=self._option)
+            frame = self._renderer.render().copy()
+            self._release_context()
+            return frame
+
+    def _release_context(self) -> None:
+        # An EGL context stays current to the thread that used it last, and no other thread
+        # can then take it: let go after each frame so e.g. a server's worker threads can.
+        context = getattr(self._renderer, "_gl_context", None)
+        if type(context).__module__.startswith("mujoco.egl"):
+            from mujoco import egl
+
+            egl.EGL.eglMakeCurrent(
+                egl.EGL_DISPLAY,
+                egl.EGL.EGL_NO_SURFACE,
+                egl.EGL.EGL_NO_SURFACE,
+                egl.EGL.EGL_NO_CONTEXT,
+            )
 
     def close(self) -> None:
         if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+            with self._lock:
+                context = getattr(self._renderer, "_gl_context", None)
+                if context is not None:
+                    context.make_current()  # free() releases the context of this thread
+                self._renderer.close()
+                self._renderer = None
 
 
 class RobotTaskEnv(TaskEnv):

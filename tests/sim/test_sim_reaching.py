@@ -189,3 +189,17 @@ def test_visual_mesh_simplification_leaves_colliding_meshes_alone(env):
     assert 0 < after < before
     assert all(m.mesh_facenum[i] == faces[i] for i in colliding)
     assert all(m.mesh_facenum[i] > 0 for i in range(m.nmesh))
+
+
+def test_render_from_another_thread(env):
+    """A server renders clips in worker threads: the kept GL context must follow them."""
+    import threading
+
+    env.place([0.0, -0.2])
+    here = env.render()
+    out: dict = {}
+    worker = threading.Thread(target=lambda: out.setdefault("frame", env.render()))
+    worker.start()
+    worker.join()
+    assert np.array_equal(out["frame"], here)
+    assert np.array_equal(env.render(), here)
