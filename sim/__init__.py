@@ -2,9 +2,18 @@
 
 Depends on nothing else of ours (the import direction is ``sim`` <- ``learners`` <- ``app``).
 
-``sim.make(name)`` builds one of ``sim.TASK_NAMES`` ("lunar-lander", "reaching-sim",
-"placing-sim"); every task follows the contract of ``sim.base.TaskEnv``. Clips:
-``sim.clips``. The real-robot backends (not implemented here): ``sim.real``.
+``sim.make(name, render_size=(320, 240), max_episode_steps=...)`` builds one of
+``sim.TASK_NAMES`` ("lunar-lander", "reaching-sim", "placing-sim") and returns the task env
+itself (no wrappers). Every task keeps the contract of ``sim.base.TaskEnv``:
+``reset``/``step`` (horizon -> ``truncated``, ``info["is_success"]``), the pure
+``scene_graph(state, action)`` with ``scene_graph_names``, ``render()``, ``snapshot()`` /
+``restore()``, ``place(position)``, ``decision_hz`` and ``max_episode_steps``.
+
+Modules: ``lunar_lander`` (Table 1), ``reaching`` (Table 2), ``placing`` (Table 3), each
+documenting its MDP choices; ``_robosuite`` (the Panda tasks' shared machinery and speed
+settings); ``clips`` (H.264 MP4 with PyAV, frames of stored snapshots); ``real`` (the
+interface a physical arm would implement for Reaching-Real / Placing-Real: not
+implemented here).
 """
 
 import os

@@ -254,7 +254,10 @@ class LunarLanderEnv(TaskEnv):
         self._state = self._observe()
 
     def place(self, position: np.ndarray | list[float]) -> np.ndarray:
-        """Put the lander at ``(x_obs, y_obs[, angle])`` at rest; returns the observation."""
+        """Put the lander at ``(x_obs, y_obs[, angle])`` at rest; returns the observation.
+
+        Meant for positions in the air: leg contacts read False until a step detects them.
+        """
         p = np.asarray(position, dtype=np.float64).reshape(-1)
         if p.shape[0] not in (2, 3):
             raise TaskError(f"place() takes (x, y) or (x, y, angle) in observation units, got {p}")
@@ -271,6 +274,8 @@ class LunarLanderEnv(TaskEnv):
             b.linearVelocity = (0.0, 0.0)
             b.angularVelocity = 0.0
             b.awake = True
+        env.legs[0].ground_contact = env.legs[1].ground_contact = False
+        env.game_over = False
         env.prev_shaping = None
         self._state = self._observe()
         return self._state.copy()
