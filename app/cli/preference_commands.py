@@ -26,6 +26,7 @@ def preference(
     pool_size: int | None = typer.Option(None, min=2, help="pooled trajectories (Table 5: 120)"),
     mistake: float = typer.Option(0.0, min=0.0, max=1.0, help="scripted teacher's flip rate"),
     beta: float | None = typer.Option(None, help="scripted teacher's rationality (default: exact)"),
+    dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
 ) -> None:
     """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
     import numpy as np
@@ -47,6 +48,10 @@ def preference(
         config = config.with_(pool_size=pool_size)
     if cache_dir is not None:
         config = config.with_(cache_dir=str(cache_dir))
+    try:
+        config = config.with_(dimension_order=dimension_order)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
     out = out or Path("results/preference") / task
     factory = oracle_teacher
     if mistake > 0 or beta is not None:
@@ -74,6 +79,7 @@ def preference_sac(
     seeds: int = typer.Option(3, min=1, help="seeds 0..N-1"),
     steps: int = typer.Option(4000, min=100, help="SAC environment steps per run"),
     out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
+    rewards: str = typer.Option("learned,true", help="learned, true and/or task (env reward)"),
 ) -> None:
     """Train SAC on the learned reward and on the true reward; report task success."""
     from learners.preference import METHODS
@@ -82,7 +88,10 @@ def preference_sac(
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
     out = out or Path("results/preference") / task
-    results = run_downstream(task, method, list(range(seeds)), steps, out)
+    arms = tuple(_split(rewards))
+    if not set(arms) <= {"learned", "true", "task"}:
+        raise typer.BadParameter(f"rewards must be among learned, true, task; got {rewards}")
+    results = run_downstream(task, method, list(range(seeds)), steps, out, rewards=arms)
     for r in results:
         typer.echo(
             f"{r.reward:18s} seed {r.seed} steps {r.steps}: success {r.success_rate:.2f}, "

@@ -94,14 +94,19 @@ def evaluate(model: Any, env: gym.Env, episodes: int, seed: int) -> tuple[float,
 
 
 def train_on_reward(
-    task: str, theta: np.ndarray, steps: int, seed: int, eval_episodes: int = 20
+    task: str, theta: np.ndarray | None, steps: int, seed: int, eval_episodes: int = 20
 ) -> tuple[float, float, float]:
-    """Train SAC on theta^T phi for ``steps`` steps; (success rate, mean length, seconds)."""
+    """Train SAC on theta^T phi (None: the task's own reward) for ``steps`` steps.
+
+    Returns (success rate, mean episode length, training seconds).
+    """
     import torch
     from stable_baselines3 import SAC
 
     torch.set_num_threads(1)
-    env = LinearFeatureReward(make_env(task), theta, task)
+    env = make_env(task)
+    if theta is not None:
+        env = LinearFeatureReward(env, theta, task)
     env.reset(seed=seed)
     model = SAC(
         "MlpPolicy",
@@ -126,9 +131,17 @@ def train_on_reward(
 
 
 def run_downstream(
-    task: str, method: str, seeds: list[int], steps: int, out: Path | str
+    task: str,
+    method: str,
+    seeds: list[int],
+    steps: int,
+    out: Path | str,
+    rewards: tuple[str, ...] = ("learned", "true"),
 ) -> list[DownstreamResult]:
-    """For each seed: learn theta_hat with ``method``, train SAC on it and on the true theta.
+    """For each seed: learn theta_hat with ``method``, train SAC on each of ``rewards``.
+
+    rewards: "learned" (theta_hat^T phi), "true" (the oracle's theta^T phi) and "task" (the
+    environment's own reward, a reference for what SAC reaches at this budget).
 
     Each finished (reward, seed) run is appended to ``<out>/downstream.jsonl`` at once and
     skipped on a rerun.

@@ -157,3 +157,14 @@ def test_resume_from_saved_state_asks_the_same_queries(pool, config):
     resumed.run()
     assert resumed.answers == full.answers
     assert np.allclose(resumed.estimate(), full.estimate())
+
+
+def test_drpl_variance_order_visits_each_dimension_once_per_cycle(pool, config):
+    cfg = config.with_(queries_per_dimension=1, dimension_order="variance")
+    strategy = make_strategy("drpl", pool, cfg)
+    n = len(strategy.queryable)
+    learner = PreferenceLearner(
+        TASK, "drpl", PreferenceOracle(TRUE_THETA[TASK]), config=cfg.with_(queries=n), pool=pool
+    )
+    learner.run()
+    assert sorted(learner.strategy.dims_used) == sorted(strategy.queryable)
