@@ -95,3 +95,10 @@ def rollout_frames(
         if progress is not None:
             progress(1)
     return frames
+
+
+def clip_of_snapshots(
+    env: TaskEnv, snapshots: Sequence[Any], path: str | Path, fps: float | None = None
+) -> Path:
+    """An MP4 of stored moments, at the task's real-time rate unless ``fps`` is given."""
+    return encode_mp4(render_snapshots(env, snapshots), path, fps=fps or env.decision_hz)

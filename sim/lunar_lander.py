@@ -99,6 +99,19 @@ class LunarLanderSnapshot:
     last_action: np.ndarray
 
 
+def _fit(frame: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Scale gymnasium's 600x400 frame into ``size`` keeping its aspect; the spare rows go
+    above it (black, like the sky), spare columns evenly to both sides."""
+    width, height = size
+    scale = min(width / frame.shape[1], height / frame.shape[0])
+    w, h = max(1, round(frame.shape[1] * scale)), max(1, round(frame.shape[0] * scale))
+    resized = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
+    out = np.zeros((height, width, 3), dtype=np.uint8)
+    left = (width - w) // 2
+    out[height - h :, left : left + w] = resized
+    return out
+
+
 def _to_world(x_obs: float, y_obs: float, helipad_y: float) -> tuple[float, float]:
     return x_obs * (_W / 2) + _W / 2, y_obs * (_H / 2) + helipad_y + ll.LEG_DOWN / ll.SCALE
 
@@ -108,7 +121,8 @@ class LunarLanderEnv(TaskEnv):
 
     Parameters:
         max_episode_steps: horizon, reported as ``truncated`` (gymnasium's 1000 by default)
-        render_size: (width, height) of ``render()`` frames (gymnasium's 600x400, resized)
+        render_size: (width, height) of ``render()`` frames (gymnasium's 600x400 scaled
+            to fit, aspect kept: 320x240 shows it at 320x213 under a strip of sky)
     """
 
     name = "lunar-lander"
@@ -161,7 +175,7 @@ class LunarLanderEnv(TaskEnv):
         finally:
             self._lander.render_mode = None
         if (frame.shape[1], frame.shape[0]) != self.render_size:
-            frame = cv2.resize(frame, self.render_size, interpolation=cv2.INTER_AREA)
+            frame = _fit(frame, self.render_size)
         return np.ascontiguousarray(frame, dtype=np.uint8)
 
     def close(self) -> None:

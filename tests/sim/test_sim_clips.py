@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 import sim
 from app.cli import cli
-from sim.clips import ClipError, encode_mp4, render_snapshots, rollout_frames
+from sim.clips import ClipError, clip_of_snapshots, encode_mp4, render_snapshots, rollout_frames
 
 
 class Decoded:
@@ -69,6 +69,19 @@ def test_render_snapshots_replays_stored_moments(reaching):
     replayed = render_snapshots(reaching, snaps)
     assert all(np.array_equal(a, b) for a, b in zip(replayed, frames, strict=True))
     assert np.array_equal(reaching.render(), now)  # the present moment is back
+
+
+def test_clip_of_snapshots_plays_in_real_time(tmp_path):
+    env = sim.make("lunar-lander")
+    env.reset(seed=2)
+    snaps = []
+    for _ in range(12):
+        env.step([0.6, 0.0])
+        snaps.append(env.snapshot())
+    stream, decoded = decode(clip_of_snapshots(env, snaps, tmp_path / "fragment.mp4"))
+    assert stream.codec == "h264" and stream.rate == pytest.approx(50.0)
+    assert len(decoded) == 12
+    assert np.abs(decoded[0].astype(int) - decoded[-1].astype(int)).mean() > 0.05
 
 
 def test_odd_frame_sizes_are_made_even(tmp_path):
