@@ -174,7 +174,7 @@ def test_render_is_an_rgb_frame_of_the_configured_size(env):
 
 
 def test_visual_mesh_simplification_leaves_colliding_meshes_alone(env):
-    from sim._robosuite import simplify_visual_meshes
+    from sim.mujoco_frames import simplify_visual_meshes
 
     m = env._model
     env.render()  # the renderer coarsened the visual meshes when it was made
