@@ -16,8 +16,11 @@ and for 4 concurrent participants (each with its own worker process).
 Budgets are bench-sized (stated in the row): evaluative trials of ``--steps`` steps stay
 below Reaching's ``learning_starts`` (500), so they measure stepping, rendering and
 encoding, not SAC's gradient steps; preference trials ask ``--queries`` queries from a
-pool of ``--pool`` trajectories (Table 5: 120). Participants answer at once (no look
-time): the hardest case for the machine.
+pool of ``--pool`` trajectories (Table 5: 120). A participant watches each query for
+``--look`` seconds (default 1.5 s, shorter than a person watching a clip and choosing)
+before pressing a key; ``--look 0`` is the hardest case for the machine. "Before" runs
+set ``DUALGUIDE_RENDER_AHEAD=0`` (the plain renderer); the answer poll of the worker is
+0.05 s (server default 0.1 s) in both.
 """
 
 from __future__ import annotations
@@ -64,7 +67,9 @@ def _step_of(db_file: Path, query_id: int) -> int:
         con.close()
 
 
-def participant(url: str, token: str, db_file: Path, hz: float, out: Waits, timeout: float) -> None:
+def participant(
+    url: str, token: str, db_file: Path, hz: float, out: Waits, timeout: float, look: float = 0.0
+) -> None:
     """Go through one trial, recording the wait after every answer."""
     api = f"/p/{token}/api"
     deadline = time.monotonic() + timeout
@@ -95,6 +100,7 @@ def participant(url: str, token: str, db_file: Path, hz: float, out: Waits, time
                     out.elapsed.append(ready - answered_at)
                     out.motion.append(motion)
                     out.excess.append(ready - answered_at - motion)
+                time.sleep(look)  # the person watches the clip(s) before pressing a key
                 key = query["keys"][0]
                 res = http.post(f"{api}/answer", json={"query_id": query["id"], "key": key})
                 answered_at = time.monotonic()
@@ -115,7 +121,14 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def run_setting(
-    guidance: str, n: int, steps: int, queries: int, pool: int, timeout: float, env: dict
+    guidance: str,
+    n: int,
+    steps: int,
+    queries: int,
+    pool: int,
+    timeout: float,
+    env: dict,
+    look: float = 0.0,
 ) -> dict:
     """One setting (guidance, n participants) on a fresh server; its figures."""
     with tempfile.TemporaryDirectory(prefix="dualguide-wait-") as tmp:
@@ -145,7 +158,15 @@ def run_setting(
             threads = [
                 threading.Thread(
                     target=participant,
-                    args=(server.url, t, data / "dualguide.db", DECISION_HZ[TASK], w, timeout),
+                    args=(
+                        server.url,
+                        t,
+                        data / "dualguide.db",
+                        DECISION_HZ[TASK],
+                        w,
+                        timeout,
+                        look,
+                    ),
                 )
                 for t, w in zip(tokens, waits, strict=True)
             ]
@@ -153,6 +174,11 @@ def run_setting(
                 t.start()
             for t in threads:
                 t.join()
+            con = sqlite3.connect(data / "dualguide.db", timeout=30)
+            failed = con.execute("select error from trial where error is not null").fetchall()
+            con.close()
+            for (error,) in failed:
+                waits[0].error += f" trial error: {error[-600:]}"
         finally:
             server.stop()
     excess = [x for w in waits for x in w.excess]
@@ -190,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool", type=int, default=10, help="preference pool size")
     parser.add_argument("--timeout", type=float, default=300.0, help="per setting")
     parser.add_argument("--label", default="after", choices=["before", "after"])
+    parser.add_argument("--look", type=float, default=1.5, help="seconds a person watches")
     parser.add_argument("--env", nargs="*", default=[], help="extra DUALGUIDE_X=v settings")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
@@ -199,7 +226,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         guidance, n = SETTINGS[name]
         print(f"{name}: running ...", flush=True)
-        r = run_setting(guidance, n, args.steps, args.queries, args.pool, args.timeout, env)
+        r = run_setting(
+            guidance, n, args.steps, args.queries, args.pool, args.timeout, env, args.look
+        )
+        r["look_s"] = args.look
         results[name] = r
         print(
             f"{name}: {r['answers']} answers  wait beyond motion p50 {r['p50_s']:.3f} s  "
@@ -208,16 +238,22 @@ def main(argv: list[str] | None = None) -> int:
             f"query after {r['first_query_s']:.1f} s) errors {r['errors']}",
             flush=True,
         )
-    if args.no_write:
-        return 0
+        if not args.no_write:
+            record(args.label, {name: r}, args.pool)
+    return 0
+
+
+def record(label: str, results: dict, pool: int) -> None:
+    """Merge ``results`` into bench/results.json and rewrite this bench's rows."""
     from bench.report import load_results, machine, update_results, write_rows
 
-    stored = load_results().get(f"participant_wait_{args.label}", {})
+    stored = load_results().get(f"participant_wait_{label}", {})
     stored.update(results)
-    values = {f"participant_wait_{args.label}": stored}
-    if args.label == "after" and "evaluative-1" in results:
+    values = {f"participant_wait_{label}": stored}
+    if label == "after" and "evaluative-1" in results:
         values["participant_wait_p95_s"] = round(results["evaluative-1"]["p95_s"], 3)
     update_results(values)
+    flag = " --env DUALGUIDE_RENDER_AHEAD=0" if label == "before" else ""
     rows = []
     for name in SETTINGS:
         if name not in stored:
@@ -229,18 +265,18 @@ def main(argv: list[str] | None = None) -> int:
         budget = (
             f"{r['budget']} steps {r['algo']}"
             if r["guidance"] == "evaluative"
-            else f"{r['budget']} queries {r['algo']}, pool {args.pool}"
+            else f"{r['budget']} queries {r['algo']}, pool {pool}"
         )
         rows.append(
-            f"| Participant wait, {args.label} render-ahead: {r['guidance']}, "
+            f"| Participant wait, {label} render-ahead: {r['guidance']}, "
             f"{r['participants']} participant(s) ({budget}, Reaching-Sim) | answer -> next "
             f"clip playable, minus motion | p50 {r['p50_s']:.3f} s, **p95 {r['p95_s']:.3f} s**, "
             f"max {r['max_s']:.3f} s ({r['answers']} answers; first query after "
-            f"{r['first_query_s']:.1f} s) | {target} | {verdict} | `nice -n 5 .venv/bin/python "
-            f"bench/participant_wait.py --label {args.label}` | {machine()} |"
+            f"{r['first_query_s']:.1f} s; look {r.get('look_s', 0)} s) | {target} | {verdict} "
+            f"| `nice -n 5 .venv/bin/python bench/participant_wait.py --label {label} --only "
+            f"{name}{flag}` | {machine()} |"
         )
-    write_rows(f"participant_wait_{args.label}", rows)
-    return 0
+    write_rows(f"participant_wait_{label}", rows)
 
 
 if __name__ == "__main__":

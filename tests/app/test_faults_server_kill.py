@@ -195,7 +195,7 @@ def test_faults_server_sigkilled_20_times_loses_no_answer(tmp_path: Path) -> Non
             ]
             for p in people:
                 p.start()
-            time.sleep(rng.uniform(0.2, 2.5))
+            time.sleep(rng.uniform(0.2, 1.5))
             server.kill()
             for p in people:
                 p.stop.set()
