@@ -17,6 +17,10 @@ from typing import Any
 import httpx
 
 
+#: How often the bot asks for the state while the robot works (the page: every 0.35 s).
+POLL_S = 0.3
+
+
 class BotError(RuntimeError):
     """The bot could not finish the flow (unknown link, withdrawn, timeout...)."""
 
@@ -110,7 +114,7 @@ def _run_bot(
             elif phase == "trial":
                 query = state["query"]
                 if query is None:
-                    time.sleep(0.1)
+                    time.sleep(POLL_S)
                     continue
                 for clip in query["clips"]:
                     res = http.get(clip)

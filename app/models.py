@@ -112,7 +112,8 @@ class Trial(Base):
     """One condition trained by one participant, run by a background worker process.
 
     status: "pending" (not reached) | "queued" (waiting for a worker slot) | "running" |
-    "done" | "failed" | "cancelled".
+    "paused" (its participant went away; resumes on their return) | "done" | "failed" |
+    "cancelled".
     worker_token: the lease of the worker process allowed to run it; a worker whose
     token no longer matches stops (a restarted server hands out new leases).
     """

@@ -23,6 +23,8 @@ def _settings(data_dir: Path | None):  # noqa: ANN202 (lazy import keeps --help 
 def _sessions(data_dir: Path | None, must_exist: bool = True):  # noqa: ANN202
     from app.db import make_engine, make_sessionmaker, upgrade_to_head
 
+    if must_exist and data_dir is not None and not data_dir.is_dir():
+        raise typer.BadParameter(f"no study database in {data_dir}", param_hint="--data-dir")
     settings = _settings(data_dir)
     db_file = settings.data_dir / "dualguide.db"
     if must_exist and settings.database_url.endswith(str(db_file)) and not db_file.exists():

@@ -33,6 +33,8 @@ class Settings(BaseSettings):
     worker_max_restarts: a trial whose worker crashed this many times is marked failed.
     eval_episodes: episodes of the final policy evaluation after an evaluative trial.
     preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
+    idle_pause_s: a worker waiting this long on a participant whose page is closed is
+        stopped (its slot freed); the trial resumes when the participant comes back.
     """
 
     model_config = SettingsConfigDict(env_prefix="DUALGUIDE_", env_file=".env", extra="ignore")
@@ -49,6 +51,7 @@ class Settings(BaseSettings):
     worker_max_restarts: int = Field(default=3, ge=0)
     eval_episodes: int = Field(default=2, ge=0)
     preference_pool_size: int = Field(default=0, ge=0)
+    idle_pause_s: float = Field(default=900.0, gt=0)
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

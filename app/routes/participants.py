@@ -25,6 +25,7 @@ class AnswerIn(BaseModel):
 def participant_page(token: str, request: Request, db: DbSession) -> HTMLResponse:
     """The page the participant is on now (the server decides which)."""
     participant = flow.participant_by_token(db, token)
+    _seen(request, participant)
     state = flow.participant_state(db, participant)
     study = participant.study
     context: dict[str, Any] = {
@@ -40,13 +41,28 @@ def participant_page(token: str, request: Request, db: DbSession) -> HTMLRespons
     if state["phase"] == "survey":
         context["questions"] = protocol.survey_questions(study.guidance, len(participant.trials))
         context["trials"] = participant.trials
+        if study.guidance == "preference":  # question 2 asks about these (appendix 4.3)
+            context["rewards"] = [
+                reward_rows({"feature_names": t.feature_names, "theta": t.theta})
+                for t in participant.trials
+            ]
     return templates.TemplateResponse(request, f"participant/{state['phase']}.html", context)
 
 
+def _seen(request: Request, participant: Any) -> None:
+    """Tell the supervisor the participant is here (an away participant's robot pauses)."""
+    trial = flow.current_trial(participant)
+    supervisor = getattr(request.app.state, "supervisor", None)
+    if trial is not None and supervisor is not None:
+        supervisor.touch(trial.id)
+
+
 @router.get("/p/{token}/api/state")
-def state(token: str, db: DbSession) -> dict[str, Any]:
+def state(token: str, request: Request, db: DbSession) -> dict[str, Any]:
     """Where the participant is: phase, trial progress, the query waiting for an answer."""
-    return flow.participant_state(db, flow.participant_by_token(db, token))
+    participant = flow.participant_by_token(db, token)
+    _seen(request, participant)
+    return flow.participant_state(db, participant)
 
 
 @router.post("/p/{token}/api/start")

@@ -74,6 +74,9 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     trial = current_trial(participant)
     if trial is None:
         return state
+    if trial.status == "paused":  # the participant is back: resume the robot
+        trial.status = "queued"
+        db.flush()
     queries = trial.queries
     answered = sum(1 for q in queries if q.response is not None)
     query = pending_query(db, trial) if trial.status == "running" else None

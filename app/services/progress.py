@@ -31,6 +31,8 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
             answered = sum(1 for q in trial.queries if q.response is not None)
             if trial.status == "queued":
                 waiting = "queue"
+            elif trial.status == "paused":
+                waiting = "away"
             elif trial.status == "running" and answered < asked:
                 waiting = "person"
             elif trial.status == "running":

@@ -4,6 +4,9 @@ It runs as one thread of the server and looks at the database every ``tick_s``:
 queued trials get a worker while fewer than ``max_concurrent_learners`` run; a worker
 that exited without finishing its trial is restarted (up to ``worker_max_restarts``
 times, then the trial is marked failed); a worker whose trial was cancelled is stopped.
+A worker that waits on a participant whose page has not polled for ``idle_pause_s`` is
+stopped and its trial "paused" (the slot goes to someone else); the participant's next
+visit queues it again and it resumes from its checkpoint on the same query.
 On start it takes over trials a previous server left "running" (that server's workers
 died with it): they are queued again and resume from their recorded answers.
 """
@@ -14,15 +17,16 @@ import logging
 import multiprocessing
 import secrets
 import threading
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.models import Trial
+from app.models import Query, Response, Trial
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -32,6 +36,7 @@ log = logging.getLogger("dualguide.supervisor")
 class _Worker:
     process: BaseProcess
     token: str
+    started: float = field(default_factory=time.monotonic)
 
 
 def _context(preload: bool = True) -> ForkServerContext:
@@ -56,6 +61,7 @@ class Supervisor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        self.last_seen: dict[int, float] = {}
         self._ctx = _context(preload=not settings.learner_factory)
 
     def start(self) -> None:
@@ -83,6 +89,21 @@ class Supervisor:
                         trial.worker_token = None
                     db.commit()
             self.workers.clear()
+
+    def touch(self, trial_id: int) -> None:
+        """The participant of this trial is looking at it now (their page polled)."""
+        self.last_seen[trial_id] = time.monotonic()
+
+    def _idle(self, db: Session, trial: Trial, worker: _Worker) -> bool:
+        """Whether the worker waits on a participant who has been away too long."""
+        seen = max(self.last_seen.get(trial.id, 0.0), worker.started)
+        if time.monotonic() - seen < self.settings.idle_pause_s:
+            return False
+        asked = db.scalar(select(func.count()).select_from(Query).where(Query.trial_id == trial.id))
+        answered = db.scalar(
+            select(func.count()).select_from(Response).join(Query).where(Query.trial_id == trial.id)
+        )
+        return bool(asked and answered < asked)
 
     def running(self) -> int:
         """How many workers are alive."""
@@ -120,6 +141,13 @@ class Supervisor:
                 if not owned or trial.status != "running":
                     self._kill(worker)
                     del self.workers[trial_id]
+                elif self._idle(db, trial, worker):
+                    # the participant left: free the slot; their next visit resumes the trial
+                    self._kill(worker)
+                    del self.workers[trial_id]
+                    trial.status = "paused"
+                    trial.worker_token = None
+                    log.info("trial %s paused: its participant is away", trial_id)
                 continue
             worker.process.close()
             del self.workers[trial_id]

@@ -98,3 +98,47 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     assert seqs == list(range(len(seqs)))  # no duplicates
     assert con.execute("select count(*) from response").fetchone()[0] == 4
     assert con.execute("select restarts from trial where position = 0").fetchone()[0] == 0
+
+
+def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    settings = Settings(data_dir=data).resolved()
+    upgrade_to_head(settings.database_url)
+    with make_sessionmaker(make_engine(settings.database_url))() as db:
+        study = create_study(db, StudySpec(name="away", budget=200, n_participants=1))
+        token = study.participants[0].token
+        db.commit()
+    server = live_server(data, idle_pause_s=2)
+    db_file = data / "dualguide.db"
+    with httpx.Client(base_url=server.url, timeout=10) as http:
+        http.post(f"/p/{token}/api/start")
+        waiting = _pending(http, token)
+        pid = (
+            sqlite3.connect(db_file)
+            .execute("select worker_pid from trial where position = 0")
+            .fetchone()[0]
+        )
+        deadline = time.monotonic() + 20  # the participant closes the tab
+        status = None
+        while time.monotonic() < deadline:
+            status = (
+                sqlite3.connect(db_file)
+                .execute("select status from trial where position = 0")
+                .fetchone()[0]
+            )
+            if status == "paused":
+                break
+            time.sleep(0.2)
+        assert status == "paused"
+        time.sleep(0.5)
+        assert not _alive(pid)  # its slot is free
+        again = _pending(http, token)  # back: the robot resumes on the same query
+        assert again["id"] == waiting["id"]
+        assert (
+            http.post(
+                f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "T"}
+            ).status_code
+            == 200
+        )
+        nxt = _pending(http, token, after=again["id"])
+        assert nxt["seq"] == 1

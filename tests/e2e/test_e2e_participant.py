@@ -178,6 +178,7 @@ def test_participant_completes_preference_study_with_keys(tmp_path, live_server,
     expect(page.locator("#instructions")).to_contain_text("press the 1 key")
     page.click("#start")
     pressed = _answer_trials(page, ["1", "2"], 3, check_clip="#clip-b")
+    expect(page.locator("#reward-recap .recap")).to_have_count(3)  # shown for question 2
     given = _fill_survey(page, 3)
     _check_exports(server, pressed, given, "preference")
     page.close()
