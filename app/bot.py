@@ -16,7 +16,6 @@ from typing import Any
 
 import httpx
 
-
 #: How often the bot asks for the state while the robot works (the page: every 0.35 s).
 POLL_S = 0.3
 

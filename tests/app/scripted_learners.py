@@ -51,7 +51,10 @@ class ScriptedEvaluative:
             if step % QUERY_EVERY == QUERY_EVERY - 1:
                 g = np.array([step % 2, (step // 2) % 2, 1], dtype=bool)
                 query = EvaluativeQuery(
-                    step=step, state=np.zeros(3), action=np.zeros(2), abstract_state=g,
+                    step=step,
+                    state=np.zeros(3),
+                    action=np.zeros(2),
+                    abstract_state=g,
                     recent_snapshots=list(since),
                 )
                 self.answers.append(self.teacher.evaluate(query))
@@ -73,7 +76,9 @@ class ScriptedPreference:
         theta = np.zeros(3)
         for i in range(self.spec.budget):
             fa, fb = np.eye(3)[i % 3], np.eye(3)[(i + 1) % 3]
-            a = Segment(np.zeros((2, 3)), np.zeros((2, 2)), fa, snapshots=[i, i + 1], meta={"step": i})
+            a = Segment(
+                np.zeros((2, 3)), np.zeros((2, 2)), fa, snapshots=[i, i + 1], meta={"step": i}
+            )
             b = Segment(np.zeros((2, 3)), np.zeros((2, 2)), fb, snapshots=[i + 5, i + 6])
             winner, loser = (fa, fb) if self.teacher.compare(a, b) == 0 else (fb, fa)
             theta += winner - loser
@@ -85,7 +90,11 @@ class ScriptedPreference:
 
 def build(spec: TrialSpec, teacher: Teacher):  # noqa: ANN201
     """The scripted learner of the trial's guidance type."""
-    return ScriptedEvaluative(spec, teacher) if spec.guidance == "evaluative" else ScriptedPreference(spec, teacher)
+    return (
+        ScriptedEvaluative(spec, teacher)
+        if spec.guidance == "evaluative"
+        else ScriptedPreference(spec, teacher)
+    )
 
 
 def renderer(spec: TrialSpec) -> DotRenderer:

@@ -19,7 +19,7 @@ from playwright.sync_api import Page, expect
 
 from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.services.studies import ConditionSpec, StudySpec, create_experimenter, create_study
+from app.services.studies import StudySpec, create_experimenter, create_study
 
 PASSWORD = "e2e-password"
 
