@@ -12,7 +12,9 @@ a predicate apart. It mixes collection policies (fractions in :data:`POLICY_MIX`
   scene graph's lines that still end at the goal.
 
 Pools are cached as pickles in ``config.cache_dir`` with every step's environment
-snapshot, so that any fragment can be rendered later as a clip.
+snapshot, so that any fragment can be rendered later as a clip. A cached pool is reused
+while its feature names match; after a change to the sim tasks or to the collection,
+bump :data:`POOL_VERSION` (or delete the cache) so pools are collected again.
 """
 
 from __future__ import annotations
