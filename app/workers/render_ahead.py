@@ -15,6 +15,12 @@ that work off the wait:
   the pool's trajectories (segments of the trajectories just shown first), so the next
   pair is mostly rendered before it is asked.
 
+Idle-time rendering needs a free core: with more learners running on the server than
+half its cores, the participant's idle time is another learner's busy time, and drawing
+ahead would only slow that learner (measured: 4 preference participants on 2 cores
+waited longer). ``spare`` tells whether the server has a core to spare; the worker's
+version counts the running trials in the database (checked every 2 s).
+
 The cache is bounded (``capacity`` frames, least recently used dropped first; a 320x240
 frame is 230 KB, so the default 600 is about 140 MB per worker).
 """
@@ -35,8 +41,15 @@ from app.workers.spec import ClipRenderer
 class RenderAhead:
     """A :class:`ClipRenderer` with a frame cache and rendering in the participant's idle time."""
 
-    def __init__(self, inner: ClipRenderer, capacity: int = 600) -> None:
+    def __init__(
+        self,
+        inner: ClipRenderer,
+        capacity: int = 600,
+        spare: Callable[[], bool] | None = None,
+    ) -> None:
         self.inner = inner
+        self._spare = spare
+        self._spare_at, self._spare_ok = 0.0, True
         self.fps = inner.fps
         self.capacity = capacity
         self._cache: OrderedDict[int, tuple[Any, np.ndarray]] = OrderedDict()
@@ -80,7 +93,7 @@ class RenderAhead:
     def idle(self, seconds: float, batch: int = 2) -> None:
         """Use ``seconds`` of waiting: draw queued moments, sleep the rest."""
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        while self._has_spare_core() and time.monotonic() < deadline:
             todo = self._next_batch(batch)
             if not todo:
                 break
@@ -91,6 +104,18 @@ class RenderAhead:
         left = deadline - time.monotonic()
         if left > 0:
             time.sleep(left)
+
+    def _has_spare_core(self) -> bool:
+        if self._spare is None:
+            return True
+        now = time.monotonic()
+        if now - self._spare_at >= 2.0:
+            self._spare_at = now
+            try:
+                self._spare_ok = bool(self._spare())
+            except Exception:  # noqa: BLE001 (no answer: do not draw ahead)
+                self._spare_ok = False
+        return self._spare_ok
 
     def _next_batch(self, n: int) -> list[Any]:
         out: list[Any] = []
@@ -115,7 +140,7 @@ class RenderAhead:
             self._cache.popitem(last=False)
 
 
-def render_ahead(inner: ClipRenderer, learner: Any = None) -> ClipRenderer:
+def render_ahead(inner: ClipRenderer, learner: Any = None, sessions: Any = None) -> ClipRenderer:
     """The worker's renderer wrapped for render-ahead (drawing ``learner``'s pool when idle).
 
     ``DUALGUIDE_RENDER_AHEAD=0`` in the server's environment turns it off (the plain
@@ -123,9 +148,27 @@ def render_ahead(inner: ClipRenderer, learner: Any = None) -> ClipRenderer:
     """
     if os.environ.get("DUALGUIDE_RENDER_AHEAD", "1") == "0":
         return inner
-    ahead = RenderAhead(inner)
+    ahead = RenderAhead(inner, spare=_spare_core(sessions) if sessions is not None else None)
     ahead.set_source(pool_snapshots(learner))
     return ahead
+
+
+def _spare_core(sessions: Any) -> Callable[[], bool]:
+    """Whether this server's running learners leave a core free (at most half the cores)."""
+    from sqlalchemy import func, select
+
+    from app.models import Trial
+
+    cores = os.cpu_count() or 1
+
+    def spare() -> bool:
+        with sessions() as db:
+            running = db.scalar(
+                select(func.count()).select_from(Trial).where(Trial.status == "running")
+            )
+        return int(running or 0) <= max(1, cores // 2)
+
+    return spare
 
 
 def pool_snapshots(learner: Any) -> Callable[[], Iterable[Any]] | None:

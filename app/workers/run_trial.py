@@ -114,7 +114,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         trial_id,
         token,
         settings.clips_dir,
-        lambda: render_ahead(factory.renderer(spec), built.get("learner")),
+        lambda: render_ahead(factory.renderer(spec), built.get("learner"), sessions),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
     )

@@ -76,3 +76,16 @@ def test_render_ahead_cache_is_bounded() -> None:
     ahead.prefetch([snaps[1]])
     ahead.idle(0.05)
     assert inner.drawn[-1] == 1 and ahead.ahead == 1
+
+
+def test_render_ahead_waits_for_a_spare_core() -> None:
+    inner = CountingRenderer()
+    busy = [True]
+    ahead = RenderAhead(inner, spare=lambda: not busy[0])
+    ahead.prefetch([Snap(1), Snap(2)])
+    ahead.idle(0.05)  # other learners use the cores: nothing drawn ahead
+    assert inner.drawn == []
+    busy[0] = False
+    ahead._spare_at = 0.0  # the next check asks again (normally every 2 s)
+    ahead.idle(0.2)
+    assert sorted(inner.drawn) == [1, 2]
