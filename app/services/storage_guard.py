@@ -7,8 +7,8 @@ wrong and what to do, for the experimenter's pages and the participant's alike:
 
 - ``probe_storage(data_dir)`` writes, syncs and removes a small file in the data folder
   and its ``clips`` folder; it returns the problem as a sentence, or None.
-- ``StorageGuard`` (ASGI middleware) re-probes at most every ``interval_s`` seconds and,
-  while there is a problem, answers every request except ``/static`` with it. When the
+- ``StorageGuard`` (ASGI middleware) re-probes every ``interval_s`` seconds in a thread of
+  its own and, while there is a problem, answers every request except ``/static`` with it. When the
   disk has room again the next probe clears it and the study goes on by itself.
 - ``install_storage_guard(app, data_dir)`` adds the middleware and maps storage errors
   raised inside a request (SQLite "database or disk is full" / "readonly database", an
@@ -132,17 +132,30 @@ class StorageGuard:
         self._checked = 0.0
         self._problem: str | None = None
         self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
 
     def problem(self) -> str | None:
-        """The current problem (probed again once ``interval_s`` has passed)."""
-        now = time.monotonic()
-        if now - self._checked >= self.interval_s and self._lock.acquire(blocking=False):
-            try:
-                self._problem = probe_storage(self.data_dir)
-                self._checked = time.monotonic()
-            finally:
-                self._lock.release()
+        """The current problem, as last probed by the guard's thread (every ``interval_s``).
+
+        The probe (a small write and fsync) runs in a background thread, never in the
+        request path, so requests do not pay for it; the first call probes at once.
+        """
+        if self._thread is None:
+            with self._lock:
+                if self._thread is None:
+                    self._problem = probe_storage(self.data_dir)
+                    self._checked = time.monotonic()
+                    self._thread = threading.Thread(
+                        target=self._watch, name="storage-guard", daemon=True
+                    )
+                    self._thread.start()
         return self._problem
+
+    def _watch(self) -> None:
+        while True:
+            time.sleep(max(0.0, self._checked + self.interval_s - time.monotonic()))
+            self._problem = probe_storage(self.data_dir)
+            self._checked = time.monotonic()
 
     def report(self, problem: str) -> None:
         """A request hit a storage error: remember it until the next probe."""
