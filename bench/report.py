@@ -25,6 +25,7 @@ BEGIN, END = "<!-- section:server -->", "<!-- /section:server -->"
 ORDER = [
     "participant_wait_before",
     "participant_wait",
+    "api_load_before",
     "api_load",
     "clips",
     "fuzz",

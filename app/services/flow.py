@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from pydantic import BaseModel, Field
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
@@ -77,10 +77,20 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     if trial.status == "paused":  # the participant is back: resume the robot
         trial.status = "queued"
         db.flush()
-    queries = trial.queries
-    answered = sum(1 for q in queries if q.response is not None)
+    # counted in SQL: a page polls this every 0.35 s, and a long trial has hundreds of queries
+    asked, answered = db.execute(
+        select(func.count(Query.id), func.count(Response.id))
+        .select_from(Query)
+        .outerjoin(Response)
+        .where(Query.trial_id == trial.id)
+    ).one()
     query = pending_query(db, trial) if trial.status == "running" else None
-    latest = next((q for q in reversed(queries) if q.clip_path), None)
+    latest = db.scalar(
+        select(Query)
+        .where(Query.trial_id == trial.id, Query.clip_path.is_not(None))
+        .order_by(Query.seq.desc())
+        .limit(1)
+    )
     if query is not None:
         waiting = "person"
     elif trial.status == "queued":
@@ -95,7 +105,7 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
         "steps_done": trial.steps_done,
         "total_steps": trial.total_steps,
         "unit": protocol.budget_unit(study.guidance),
-        "queries_asked": len(queries),
+        "queries_asked": asked,
         "queries_answered": answered,
         "waiting_on": waiting,
         "latest_clip": clip_url(participant.token, latest) if latest else None,
