@@ -22,11 +22,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from learners.preference.config import preset
+from learners.preference.config import PreferenceConfig, preset
 from learners.preference.features import TRUE_THETA, feature_spec
 from learners.preference.learner import PreferenceLearner
 from learners.preference.pool import load_or_collect_pool, make_env
 from learners.preference.teachers import PreferenceOracle
+from learners.preference.trajectory import TrajectoryPool
 
 
 class LinearFeatureReward(gym.Wrapper):
@@ -137,12 +138,17 @@ def run_downstream(
     steps: int,
     out: Path | str,
     rewards: tuple[str, ...] = ("learned", "true"),
+    config: PreferenceConfig | None = None,
+    pool: TrajectoryPool | None = None,
+    eval_episodes: int = 20,
 ) -> list[DownstreamResult]:
     """For each seed: learn theta_hat with ``method``, train SAC on each of ``rewards``.
 
     rewards: "learned" (theta_hat^T phi), "true" (the oracle's theta^T phi) and "task" (the
     environment's own reward, a reference for what SAC reaches at this budget).
 
+    config, pool: the preference run's settings and pool (None: the task's preset and
+    cached pool); eval_episodes: episodes of the success measure.
     Each finished (reward, seed) run is appended to ``<out>/downstream.jsonl`` at once and
     skipped on a rerun.
     """
@@ -152,30 +158,30 @@ def run_downstream(
     done = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
     results = [DownstreamResult(**d) for d in done]
     have = {(d["reward"], d["seed"], d["steps"]) for d in done}
-    config = preset(task)
-    pool = load_or_collect_pool(
-        task, config.pool_size, config.pool_seed, config.resolved_cache_dir(), config.pool_horizon
-    )
+    config = config or preset(task)
+    if pool is None:
+        pool = load_or_collect_pool(
+            task,
+            config.pool_size,
+            config.pool_seed,
+            config.resolved_cache_dir(),
+            config.pool_horizon,
+        )
     truth = TRUE_THETA[task]
     for seed in seeds:
         learner = PreferenceLearner(
             task, method, PreferenceOracle(truth), config, seed=seed, pool=pool
         )
         theta_hat = learner.run()
-        for name, theta in ((f"learned ({method})", theta_hat), ("true", truth)):
-            if (name, seed, steps) in have:
+        arms = {f"learned ({method})": theta_hat, "true": truth, "task": None}
+        for name, theta in arms.items():
+            if name.split(" ")[0] not in rewards or (name, seed, steps) in have:
                 continue
-            success, length, secs = train_on_reward(task, theta, steps, seed)
+            success, length, secs = train_on_reward(task, theta, steps, seed, eval_episodes)
+            shown = truth if theta is None else theta
+            align = float("nan") if theta is None else float(theta @ truth / np.linalg.norm(theta))
             res = DownstreamResult(
-                task,
-                name,
-                seed,
-                steps,
-                float(theta @ truth / np.linalg.norm(theta)),
-                success,
-                length,
-                secs,
-                [float(v) for v in theta],
+                task, name, seed, steps, align, success, length, secs, [float(v) for v in shown]
             )
             with open(log, "a") as f:
                 f.write(json.dumps(asdict(res)) + "\n")

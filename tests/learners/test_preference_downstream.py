@@ -25,3 +25,23 @@ def test_linear_feature_reward_matches_pooled_phi():
     assert r == np.float64(theta @ (phi0 + phi1))
     assert r > 0 > theta @ phi0  # the arrival pays for the step into it, which costs
     env.close()
+
+
+def test_run_downstream_writes_one_row_per_reward_and_resumes(tmp_path):
+    import json
+
+    from learners.preference import load_or_collect_pool, preset
+    from learners.preference.downstream import run_downstream
+
+    task = "lunar-lander"  # Box2D steps fast; the SAC budget is a smoke-test one
+    pool = load_or_collect_pool(task, n=4, seed=0, cache_dir=tmp_path, horizon=60, progress=False)
+    config = preset(task).with_(queries=4, candidate_pairs=100, burnin=20, thin=2, num_samples=20)
+    kw = dict(config=config, pool=pool, eval_episodes=1)
+    res = run_downstream(task, "drpl", [0], 150, tmp_path / "out", ("learned", "true"), **kw)
+    rows = [json.loads(x) for x in (tmp_path / "out" / "downstream.jsonl").read_text().splitlines()]
+    assert [r["reward"] for r in rows] == ["learned (drpl)", "true"]
+    assert rows[1]["alignment"] == 1.0 and -1.0 <= rows[0]["alignment"] <= 1.0
+    assert all(0.0 <= r["success_rate"] <= 1.0 and r["steps"] == 150 for r in rows)
+    again = run_downstream(task, "drpl", [0], 150, tmp_path / "out", ("learned", "true"), **kw)
+    assert len(again) == len(res) == 2  # the rerun trained nothing new
+    assert len((tmp_path / "out" / "downstream.jsonl").read_text().splitlines()) == 2
