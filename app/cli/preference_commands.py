@@ -24,13 +24,15 @@ def preference(
     out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
     cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
     pool_size: int | None = typer.Option(None, min=2, help="pooled trajectories (Table 5: 120)"),
-    mistake: float = typer.Option(0.0, min=0.0, max=1.0, help="scripted teacher's flip rate"),
-    beta: float | None = typer.Option(None, help="scripted teacher's rationality (default: exact)"),
+    mistake: float = typer.Option(
+        0.0, min=0.0, max=1.0, help="rate of flipped answers (NoisyTeacher around the oracle)"
+    ),
+    beta: float | None = typer.Option(
+        None, help="softmax rationality of a ScriptedPreferenceTeacher (default: exact oracle)"
+    ),
     dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
 ) -> None:
     """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
-    import numpy as np
-
     from learners.preference import METHODS, TRUE_THETA, ScriptedPreferenceTeacher, preset
     from learners.preference.experiments import oracle_teacher, run_sweep, summary
 
@@ -54,15 +56,19 @@ def preference(
         raise typer.BadParameter(str(e)) from None
     out = out or Path("results/preference") / task
     factory = oracle_teacher
-    if mistake > 0 or beta is not None:
+    if beta is not None:
 
         def factory(t: str, seed: int):
             return ScriptedPreferenceTeacher(
-                TRUE_THETA[t],
-                beta=np.inf if beta is None else beta,
-                eps_mistake=mistake,
-                seed=1000 + seed,
+                TRUE_THETA[t], beta=beta, eps_mistake=mistake, seed=1000 + seed
             )
+
+    elif mistake > 0:
+        # The evaluative part's B-Pref style wrapper: the oracle's answer flipped at random.
+        from learners.evaluative.teachers import NoisyTeacher
+
+        def factory(t: str, seed: int):
+            return NoisyTeacher(oracle_teacher(t, seed), mistake_prob=mistake, seed=1000 + seed)
 
     df = run_sweep(task, methods, list(range(seeds)), out, config=config, teacher_factory=factory)
     at = sorted({q for q in (10, 30, config.queries) if q <= config.queries})

@@ -41,3 +41,30 @@ def test_preference_command_rejects_unknown_method(tmp_path):
     )
     assert result.exit_code != 0
     assert "bogus" in result.output
+
+
+def test_preference_command_with_always_wrong_teacher_learns_the_opposite(tmp_path):
+    out = tmp_path / "out"
+    args = [
+        "preference",
+        "--task",
+        "lunar-lander",
+        "--method",
+        "drpl",
+        "--seeds",
+        "1",
+        "--queries",
+        "12",
+        "--pool-size",
+        "6",
+        "--mistake",
+        "1.0",
+        "--cache-dir",
+        str(tmp_path / "pools"),
+        "--out",
+        str(out),
+    ]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    df = pd.read_csv(out / "alignment.csv")
+    assert df[df["queries"] == 12]["alignment"].iloc[0] < -0.5  # every answer was flipped
