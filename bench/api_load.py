@@ -134,6 +134,29 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
+def inprocess_state_ms(calls: int = 300) -> tuple[float, float]:
+    """The server's own cost of one state poll: (p50, p99) ms, sequential, in-process (ASGI).
+
+    No network, no concurrency, no other client: what one ``/p/<token>/api/state`` costs
+    the server, to read the loopback figures against (requests/s a core could serve).
+    """
+    from starlette.testclient import TestClient
+
+    from bench.fuzz import make_app, seed
+
+    with tempfile.TemporaryDirectory(prefix="dualguide-state-") as tmp:
+        seeded = seed(Path(tmp) / "data")
+        token = seeded.tokens[0]
+        with TestClient(make_app(seeded.data_dir)) as client:
+            times = []
+            for _ in range(calls):
+                began = time.perf_counter()
+                res = client.get(f"/p/{token}/api/state")
+                times.append(time.perf_counter() - began)
+                res.raise_for_status()
+    return percentile(times, 0.5) * 1000, percentile(times, 0.99) * 1000
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the load, print and record the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -154,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             load, wall = asyncio.run(drive(server.url, tokens, args.seconds))
         finally:
             server.stop()
+    own50, own99 = inprocess_state_ms()
+    print(f"one state poll in-process (no load): p50 {own50:.1f} ms, p99 {own99:.1f} ms")
     n = len(load.latencies)
     p50, p99 = percentile(load.latencies, 0.5) * 1000, percentile(load.latencies, 0.99) * 1000
     rps = n / wall
@@ -181,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             "api_errors": errors,
             "api_requests_per_s": round(rps, 1),
             "api_participants": args.participants,
+            "api_state_inprocess_ms": {"p50": round(own50, 2), "p99": round(own99, 2)},
         }
     )
     ok = errors == 0 and p99 <= 100
@@ -191,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{args.seconds:.0f} s (page loop: state poll every {POLL_S} s, clip, answer, "
             f"next, survey; scripted learners, {args.learners} workers) | req/s, latency, "
             f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers), p50 "
-            f"{p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} errors** | 0 errors, p99 <= 100 ms "
+            f"{p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} errors**; one state poll in-process "
+            f"without load: p50 {own50:.1f} ms, p99 {own99:.1f} ms | 0 errors, p99 <= 100 ms "
             f"| {'meets' if ok else 'misses'} | `nice -n 5 .venv/bin/python bench/api_load.py` "
             f"| {machine()} |"
         ],
