@@ -18,6 +18,8 @@ from app.services import protocol
 from app.services.errors import Conflict, Invalid, NotFound
 
 FINISHED = ("done", "failed")
+#: Trial states in which its stored, unanswered query is shown and may be answered.
+OPEN = ("running", "queued", "paused")
 
 
 def participant_by_token(db: Session, token: str) -> Participant:
@@ -84,7 +86,9 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
         .outerjoin(Response)
         .where(Query.trial_id == trial.id)
     ).one()
-    query = pending_query(db, trial) if trial.status == "running" else None
+    # A stored query stays answerable while its worker restarts (queued / paused): the
+    # restarted learner finds the answer in the database when it reaches that query.
+    query = pending_query(db, trial) if trial.status in OPEN else None
     latest = db.scalar(
         select(Query)
         .where(Query.trial_id == trial.id, Query.clip_path.is_not(None))
@@ -167,7 +171,7 @@ def answer(db: Session, participant: Participant, query_id: int, key: str) -> Re
     if query.response is not None:
         raise Conflict(f"query {query_id} has already been answered")
     trial = current_trial(participant)
-    if trial is None or query.trial_id != trial.id or trial.status != "running":
+    if trial is None or query.trial_id != trial.id or trial.status not in OPEN:
         raise Conflict(f"query {query_id} is not open any more")
     key = key.upper()
     response = Response(query=query, answer=keys[key], key=key, answered_at=utcnow())

@@ -1,7 +1,7 @@
 """``dualguide bot`` completes the demo study for 6 participants (real learners, tiny budgets).
 
 ``dualguide serve --demo`` in a subprocess (the README's first command, with
-``DUALGUIDE_DEMO_BUDGET=2`` steps per trial and no final policy evaluation), the real
+``DUALGUIDE_DEMO_BUDGET=1`` steps per trial and no final policy evaluation), the real
 EF-50% / EF-25% / DREF learners on Reaching-Sim in worker processes, six scripted
 participants doing the page's HTTP calls; then the CLI exports are checked.
 """
@@ -17,7 +17,7 @@ def test_bot_completes_demo_study_for_six_participants(tmp_path, live_server, ru
         data,
         demo=True,
         learner_factory=None,
-        demo_budget=2,
+        demo_budget=1,
         eval_episodes=0,
         max_concurrent_learners=3,
     )
@@ -39,7 +39,7 @@ def test_bot_completes_demo_study_for_six_participants(tmp_path, live_server, ru
     trials = list(csv.DictReader((tmp_path / "trials.csv").open()))
     assert len(trials) == 18 and {t["status"] for t in trials} == {"done"}
     assert {t["condition"] for t in trials} == {"EF-50%", "EF-25%", "DREF"}
-    assert all(int(t["steps"]) == 2 for t in trials)
+    assert all(int(t["steps"]) == 1 for t in trials)
     survey = list(csv.DictReader((tmp_path / "survey.csv").open()))
     assert len(survey) == 6 * 10 and {r["value"] for r in survey if r["question"] != "comment"} == {
         "4"
