@@ -24,7 +24,7 @@ BEGIN, END = "<!-- section:server -->", "<!-- /section:server -->"
 # rows of the section, in this order; a bench may add rows under other keys (shown last)
 ORDER = [
     "participant_wait_before",
-    "participant_wait",
+    "participant_wait_after",
     "api_load_before",
     "api_load",
     "clips",
