@@ -101,7 +101,8 @@ def preference_sac(
     for r in results:
         typer.echo(
             f"{r.reward:18s} seed {r.seed} steps {r.steps}: success {r.success_rate:.2f}, "
-            f"alignment {r.alignment:.3f}, episode length {r.mean_episode_length:.1f}"
+            f"alignment {r.alignment if r.alignment is None else round(r.alignment, 3)}, "
+            f"episode length {r.mean_episode_length:.1f}"
         )
 
 

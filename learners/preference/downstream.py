@@ -71,7 +71,7 @@ class DownstreamResult:
     reward: str  # "learned (<method>)" or "true"
     seed: int
     steps: int
-    alignment: float
+    alignment: float | None  # None for the task's own reward
     success_rate: float
     mean_episode_length: float
     train_seconds: float
@@ -179,7 +179,7 @@ def run_downstream(
                 continue
             success, length, secs = train_on_reward(task, theta, steps, seed, eval_episodes)
             shown = truth if theta is None else theta
-            align = float("nan") if theta is None else float(theta @ truth / np.linalg.norm(theta))
+            align = None if theta is None else float(theta @ truth / np.linalg.norm(theta))
             res = DownstreamResult(
                 task, name, seed, steps, align, success, length, secs, [float(v) for v in shown]
             )
@@ -187,3 +187,28 @@ def run_downstream(
                 f.write(json.dumps(asdict(res)) + "\n")
             results.append(res)
     return results
+
+
+def markdown_downstream(paths: list[Path | str]) -> str:
+    """A markdown table of downstream runs: success per seed and mean episode length."""
+    rows = []
+    for p in paths:
+        if Path(p).exists():
+            rows += [json.loads(line) for line in Path(p).read_text().splitlines() if line]
+    lines = [
+        "| SAC steps | reward | seeds | success per seed | mean success | mean episode length |",
+        "|---|---|---|---|---|---|",
+    ]
+    keys = sorted({(r["steps"], r["reward"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    for steps, reward in keys:
+        rs = sorted(
+            (r for r in rows if (r["steps"], r["reward"]) == (steps, reward)),
+            key=lambda r: r["seed"],
+        )
+        succ = [r["success_rate"] for r in rs]
+        per_seed = ", ".join(f"{v:.2f}" for v in succ)
+        length = np.mean([r["mean_episode_length"] for r in rs])
+        lines.append(
+            f"| {steps} | {reward} | {len(rs)} | {per_seed} | {np.mean(succ):.2f} | {length:.1f} |"
+        )
+    return "\n".join(lines)
