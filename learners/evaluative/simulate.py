@@ -39,6 +39,7 @@ SUMMARY_COLUMNS = [
     "eval_episodes",
     "episodes",
     "train_successes",
+    "abstract_states_seen",
     "preset",
     "overrides",
     "teacher",
