@@ -5,11 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import APIRouter, Request
-from fastapi.responses import HTMLResponse
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import HTMLResponse, JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.engine import Engine
 
 from app.deps import DbSession, templates
-from app.services import flow, protocol
+from app.services import flow, poll, protocol
 
 router = APIRouter(tags=["participant"])
 
@@ -58,11 +60,30 @@ def _seen(request: Request, participant: Any) -> None:
 
 
 @router.get("/p/{token}/api/state")
-def state(token: str, request: Request, db: DbSession) -> dict[str, Any]:
-    """Where the participant is: phase, trial progress, the query waiting for an answer."""
-    participant = flow.participant_by_token(db, token)
-    _seen(request, participant)
-    return flow.participant_state(db, participant)
+async def state(token: str, request: Request) -> dict[str, Any]:
+    """Where the participant is: phase, trial progress, the query waiting for an answer.
+
+    The page polls this every 0.35 s, so it is answered on the event loop by
+    ``poll.read_state`` (two Core statements, no ORM session, no thread-pool hop), and is the
+    same dict ``flow.participant_state`` gives. Its writes (a paused trial queued again, a
+    query's ``shown_at``) may wait on SQLite's write lock, so they run in a thread, and are
+    committed before the answer is sent, as a ``DbSession`` route's are.
+    """
+    engine = request.app.state.engine
+    with engine.connect() as conn:
+        answer_state, trial_id, writes = poll.read_state(conn, token)
+    if writes:
+        await run_in_threadpool(_apply_writes, engine, writes)
+    supervisor = getattr(request.app.state, "supervisor", None)
+    if trial_id is not None and supervisor is not None:
+        supervisor.touch(trial_id)
+    return JSONResponse(answer_state)
+
+
+def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
+    """Commit a poll's writes on a connection of its own (runs in the thread pool)."""
+    with engine.connect() as conn:
+        poll.apply_writes(conn, writes)
 
 
 @router.post("/p/{token}/api/start")

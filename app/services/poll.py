@@ -1,0 +1,215 @@
+"""The participant page's state poll in two SQL Core statements (``flow.participant_state``'s twin).
+
+A page asks ``/p/<token>/api/state`` every 0.35 s; with 50 participants that is ~140 polls/s
+on a 2-core machine. ``flow.participant_state`` answers it from ORM objects (participant,
+lazy-loaded study and trials, three query statements), ~2 ms of Python per poll plus the
+thread-pool hops of a sync route and its session dependency. ``read_state`` answers the same
+dict from two pre-built Core statements on a plain connection:
+
+1. the participant, its study and its trials (one row per trial, by position);
+2. for the current trial: queries asked and answered, the latest clip's query, and the
+   oldest unanswered query's row (LEFT JOIN), in one statement.
+
+The writes a poll makes are the ORM path's: a paused trial is queued again (its participant
+is back) and a query returned for the first time gets ``shown_at``. ``read_state`` does not
+write; it returns them as a ``Writes`` for ``apply_writes`` (the route runs that in a thread,
+since a write may wait on SQLite's lock, and before it answers). The state it returns already
+shows their effect, as the ORM path's does. ``tests/app/test_app_poll.py`` checks both paths
+give the same dict in every phase.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import and_, bindparam, func, select, update
+from sqlalchemy.engine import Connection
+
+from app.models import Participant, Query, Response, Study, Trial, utcnow
+from app.services import protocol
+from app.services.errors import NotFound
+from app.services.flow import FINISHED, OPEN
+
+_p, _s, _t = Participant.__table__, Study.__table__, Trial.__table__
+_q, _r = Query.__table__, Response.__table__
+
+#: participant + study + its trials (ordered by position; one row with NULL trial if none)
+_PARTICIPANT = (
+    select(
+        _p.c.id,
+        _p.c.phase,
+        _p.c.current_position,
+        _s.c.guidance,
+        _s.c.task,
+        _t.c.id.label("trial_id"),
+        _t.c.position,
+        _t.c.status,
+        _t.c.steps_done,
+        _t.c.total_steps,
+    )
+    .select_from(
+        _p.join(_s, _s.c.id == _p.c.study_id).outerjoin(_t, _t.c.participant_id == _p.c.id)
+    )
+    .where(_p.c.token == bindparam("token"))
+    .order_by(_t.c.position)
+)
+
+
+def _trial_statement():  # noqa: ANN202 (a Core select)
+    """Counts, the latest clip's query id and the pending query's row for one trial."""
+    q_pending, r_pending = _q.alias("qp"), _r.alias("rp")
+    pending_id = (
+        select(q_pending.c.id)
+        .select_from(q_pending.outerjoin(r_pending, r_pending.c.query_id == q_pending.c.id))
+        .where(q_pending.c.trial_id == bindparam("trial_id"), r_pending.c.id.is_(None))
+        .order_by(q_pending.c.seq)
+        .limit(1)
+        .correlate(None)
+        .scalar_subquery()
+    )
+    q_latest = _q.alias("ql")
+    latest_id = (
+        select(q_latest.c.id)
+        .where(q_latest.c.trial_id == bindparam("trial_id"), q_latest.c.clip_path.is_not(None))
+        .order_by(q_latest.c.seq.desc())
+        .limit(1)
+        .correlate(None)
+        .scalar_subquery()
+    )
+    q_all, r_all = _q.alias("qa"), _r.alias("ra")
+    agg = (
+        select(
+            func.count(q_all.c.id).label("asked"),
+            func.count(r_all.c.id).label("answered"),
+            latest_id.label("latest"),
+            pending_id.label("pending"),
+        )
+        .select_from(q_all.outerjoin(r_all, r_all.c.query_id == q_all.c.id))
+        .where(q_all.c.trial_id == bindparam("trial_id"))
+        .subquery("agg")
+    )
+    pq = _q.alias("pq")
+    return select(
+        agg.c.asked,
+        agg.c.answered,
+        agg.c.latest,
+        pq.c.id,
+        pq.c.seq,
+        pq.c.kind,
+        pq.c.abstract_state,
+        pq.c.info,
+        pq.c.clip_path_b,
+        pq.c.shown_at,
+    ).select_from(agg.outerjoin(pq, pq.c.id == agg.c.pending))
+
+
+_TRIAL = _trial_statement()
+_REWARD = select(_t.c.theta, _t.c.feature_names).where(_t.c.id == bindparam("trial_id"))
+_RESUME = (
+    update(_t)
+    .where(and_(_t.c.id == bindparam("trial_id"), _t.c.status == "paused"))
+    .values(status="queued")
+)
+_SHOWN = (
+    update(_q)
+    .where(and_(_q.c.id == bindparam("query_id"), _q.c.shown_at.is_(None)))
+    .values(shown_at=bindparam("now"))
+)
+
+
+@dataclass
+class Writes:
+    """What a poll changes: a paused trial to queue again, a query shown the first time."""
+
+    resume_trial: int | None = None
+    shown_query: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.resume_trial is not None or self.shown_query is not None
+
+
+def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None, Writes]:
+    """(the page's state, the current trial's id, the writes to apply); NotFound if unknown."""
+    rows = conn.execute(_PARTICIPANT, {"token": token}).all()
+    if not rows:
+        raise NotFound("unknown participant link; check the address you were given")
+    head = rows[0]
+    guidance = head.guidance
+    n_trials = sum(1 for r in rows if r.trial_id is not None)
+    trial = rows[head.current_position] if head.phase == "trial" else None
+    phase = "trial_done" if trial is not None and trial.status in FINISHED else head.phase
+    state: dict[str, Any] = {
+        "phase": phase,
+        "guidance": guidance,
+        "task": head.task,
+        "n_trials": n_trials,
+        "trial": None,
+        "query": None,
+        "reward": None,
+    }
+    writes = Writes()
+    if trial is None:
+        return state, None, writes
+    status = trial.status
+    if status == "paused":  # the participant is back: resume the robot
+        status = "queued"
+        writes.resume_trial = trial.trial_id
+    agg = conn.execute(_TRIAL, {"trial_id": trial.trial_id}).one()
+    pending = agg.id if status in OPEN else None
+    if pending is not None:
+        waiting = "person"
+    elif status == "queued":
+        waiting = "queue"
+    elif status in FINISHED:
+        waiting = "nobody"
+    else:
+        waiting = "robot"
+    state["trial"] = {
+        "number": trial.position + 1,
+        "status": status,
+        "steps_done": trial.steps_done,
+        "total_steps": trial.total_steps,
+        "unit": protocol.budget_unit(guidance),
+        "queries_asked": agg.asked,
+        "queries_answered": agg.answered,
+        "waiting_on": waiting,
+        "latest_clip": f"/p/{token}/clips/{agg.latest}/a.mp4" if agg.latest else None,
+        "error": "the robot could not finish this trial" if status == "failed" else None,
+    }
+    if pending is not None:
+        if agg.shown_at is None:
+            writes.shown_query = pending
+        clips = [f"/p/{token}/clips/{pending}/a.mp4"]
+        if agg.clip_path_b:
+            clips.append(f"/p/{token}/clips/{pending}/b.mp4")
+        info = agg.info or {}
+        features = None
+        if agg.kind == "preference" and "features_a" in info:
+            features = [info["features_a"], info["features_b"]]
+        state["query"] = {
+            "id": pending,
+            "seq": agg.seq,
+            "kind": agg.kind,
+            "clips": clips,
+            "keys": list(protocol.KEYS[guidance]),
+            "abstract_state": agg.abstract_state,
+            "hint": info.get("hint"),
+            "features": features,
+        }
+    if status == "done" and guidance == "preference":
+        reward = conn.execute(_REWARD, {"trial_id": trial.trial_id}).one()
+        state["reward"] = {
+            "feature_names": reward.feature_names or [],
+            "theta": reward.theta or [],
+        }
+    return state, trial.trial_id, writes
+
+
+def apply_writes(conn: Connection, writes: Writes) -> None:
+    """Apply a poll's writes and commit (each is conditional, so a repeat changes nothing)."""
+    if writes.resume_trial is not None:
+        conn.execute(_RESUME, {"trial_id": writes.resume_trial})
+    if writes.shown_query is not None:
+        conn.execute(_SHOWN, {"query_id": writes.shown_query, "now": utcnow()})
+    conn.commit()
