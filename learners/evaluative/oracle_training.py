@@ -13,6 +13,11 @@ Lunar-Lander trains on the task reward (rl-zoo hyperparameters). Shaping changes
 -Phi(s), the same for every action in a state, so the EF oracle's comparison of Q*(s, a)
 with Q*(s, a*) keeps its order; only the size of the (1 - alpha)|Q*(s, a*)| margin moves.
 Evaluation (and the quality figures in BENCHMARKS.md) always uses the task's own reward.
+
+Placing-Sim trains with the appendix's curriculum (learners/evaluative/placing_curriculum.py):
+phase 1 moves to the release region above the hoop with the gripper held closed, phase 2
+fine-tunes on the real task (release enabled, the shaping above), each phase's buffer
+warm-started with scripted goal-seeking demonstrations. ``resume`` starts at phase 2.
 """
 
 from __future__ import annotations
@@ -186,11 +191,12 @@ def train_oracle(
     th.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    env = PotentialShaping(make_env(task, seed=seed), task, config.gamma, config.reward_scale)
-    if resume is not None:
-        model = SAC.load(resume, env=env, device="cpu")
-    else:
-        model = SAC(
+
+    def shaped_env() -> gym.Env:
+        return PotentialShaping(make_env(task, seed=seed), task, config.gamma, config.reward_scale)
+
+    def make_sac(env: gym.Env) -> Any:
+        return SAC(
             "MlpPolicy",
             env,
             learning_rate=config.learning_rate,
@@ -206,6 +212,17 @@ def train_oracle(
             device="cpu",
             verbose=0,
         )
+
+    if task == "placing-sim":
+        from learners.evaluative.placing_curriculum import run_curriculum
+
+        def judge(model: Any, episodes: int) -> dict[str, float]:
+            return evaluate_oracle(model, task, episodes)
+
+        model, record = run_curriculum(config, out, seed, make_sac, shaped_env, judge, resume)
+        return _finish(task, seed, resume, config, model, record, out, ship)
+    env = shaped_env()
+    model = SAC.load(resume, env=env, device="cpu") if resume is not None else make_sac(env)
     record: dict[str, Any] = {"best": None, "history": []}
     started = time.time()
 
@@ -228,6 +245,20 @@ def train_oracle(
     if record["best"] is None:  # budget below one evaluation period
         record["best"] = evaluate_oracle(model, task, config.eval_episodes)
         model.save(out / "best.zip")
+    return _finish(task, seed, resume, config, model, record, out, ship)
+
+
+def _finish(
+    task: str,
+    seed: int,
+    resume: str | Path | None,
+    config: OracleConfig,
+    model: Any,
+    record: dict[str, Any],
+    out: Path,
+    ship: bool,
+) -> dict[str, Any]:
+    """Write ``provenance.json`` (and ship the best oracle when asked)."""
     provenance = {
         "task": task,
         "seed": seed,
@@ -236,6 +267,10 @@ def train_oracle(
         "trained_steps": int(model.num_timesteps),
         "best": record["best"],
     }
+    if "curriculum" in record:
+        provenance.update(
+            {k: record[k] for k in ("curriculum", "phase1_demos", "phase2_demos") if k in record}
+        )
     (out / "provenance.json").write_text(json.dumps(provenance, indent=2))
     if ship:
         ship_oracle(task, out / "best.zip", provenance)
