@@ -5,18 +5,22 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy import create_engine, event
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.pool import StaticPool
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def make_engine(url: str) -> Engine:
+def make_engine(url: str, **kwargs: Any) -> Engine:
     """An engine for ``url``; SQLite gets WAL, a busy timeout and foreign keys."""
     if url.startswith("sqlite"):
-        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False})
+        engine = create_engine(
+            url, connect_args={"timeout": 30, "check_same_thread": False}, **kwargs
+        )
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_conn, _record) -> None:  # noqa: ANN001
@@ -28,7 +32,24 @@ def make_engine(url: str) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, **kwargs)
+
+
+def poll_engine(engine: Engine) -> Engine:
+    """One connection, for the reads the event loop itself makes (the participant's poll).
+
+    A route answered on the event loop must never wait for the shared pool: its connections
+    are held by thread-pool routes whose clean-up needs the event loop, so a checkout there
+    could stall every request until the pool's timeout. The loop runs one poll at a time, so
+    one connection (``StaticPool``) is enough. It is closed when ``engine`` is disposed.
+    """
+    single = make_engine(engine.url.render_as_string(hide_password=False), poolclass=StaticPool)
+
+    @event.listens_for(engine, "engine_disposed")
+    def _dispose(_engine: Engine) -> None:
+        single.dispose()
+
+    return single
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

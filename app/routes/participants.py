@@ -2,18 +2,30 @@
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.responses import HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy.engine import Engine
+from sqlalchemy.orm import Session
 
+from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.services import flow, poll, protocol
 
 router = APIRouter(tags=["participant"])
+
+#: Held by this process's participant writes from their first write to their commit. SQLite
+#: lets one writer in at a time and makes the others retry with growing sleeps (up to 100 ms
+#: each); queued on this lock instead, a burst of writes (50 participants pressing start in
+#: the same second) goes through one after another without those sleeps, and each write
+#: holds SQLite's lock only for its own statements (committed at once, not after the route's
+#: reads and thread-pool hops).
+_WRITES = threading.Lock()
 
 
 class AnswerIn(BaseModel):
@@ -69,53 +81,101 @@ async def state(token: str, request: Request) -> dict[str, Any]:
     query's ``shown_at``) may wait on SQLite's write lock, so they run in a thread, and are
     committed before the answer is sent, as a ``DbSession`` route's are.
     """
-    engine = request.app.state.engine
-    with engine.connect() as conn:
+    with _poll_engine(request).connect() as conn:
         answer_state, trial_id, writes = poll.read_state(conn, token)
     if writes:
-        await run_in_threadpool(_apply_writes, engine, writes)
+        await run_in_threadpool(_apply_writes, request.app.state.engine, writes)
     supervisor = getattr(request.app.state, "supervisor", None)
     if trial_id is not None and supervisor is not None:
         supervisor.touch(trial_id)
     return JSONResponse(answer_state)
 
 
+def _poll_engine(request: Request) -> Engine:
+    """The app's one-connection engine for polls on the event loop (made on first use)."""
+    state = request.app.state
+    engine = getattr(state, "poll_engine", None)
+    if engine is None:
+        engine = state.poll_engine = poll_engine(state.engine)
+    return engine
+
+
 def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
     """Commit a poll's writes on a connection of its own (runs in the thread pool)."""
-    with engine.connect() as conn:
+    with _WRITES, engine.connect() as conn:
         poll.apply_writes(conn, writes)
 
 
+# The page's four actions: ``async`` routes that run their whole session in one thread-pool
+# call (``_in_session``) instead of a sync route's three hops (session dependency in, the
+# route, the dependency's commit) plus the response check; committed before the answer is
+# sent, as ``DbSession`` routes are, with the same answers and errors.
+
+
 @router.post("/p/{token}/api/start")
-def start(token: str, db: DbSession) -> dict[str, Any]:
+async def start(token: str, request: Request) -> dict[str, Any]:
     """Leave the instructions; the first trial's robot starts."""
-    participant = flow.participant_by_token(db, token)
-    flow.start(db, participant)
-    return flow.participant_state(db, participant)
+
+    def work(db: Session) -> dict[str, Any]:
+        participant = flow.participant_by_token(db, token)
+        with _WRITES:
+            flow.start(db, participant)
+            db.commit()
+        return flow.participant_state(db, participant)
+
+    return await _in_session(request, work)
 
 
 @router.post("/p/{token}/api/answer")
-def answer(token: str, body: AnswerIn, db: DbSession) -> dict[str, Any]:
+async def answer(token: str, body: AnswerIn, request: Request) -> dict[str, Any]:
     """Commit the key pressed for a query; the robot continues."""
-    participant = flow.participant_by_token(db, token)
-    response = flow.answer(db, participant, body.query_id, body.key)
-    return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+
+    def work(db: Session) -> dict[str, Any]:
+        participant = flow.participant_by_token(db, token)
+        with _WRITES:
+            response = flow.answer(db, participant, body.query_id, body.key)
+            db.commit()
+        return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+
+    return await _in_session(request, work)
 
 
 @router.post("/p/{token}/api/next")
-def next_trial(token: str, db: DbSession) -> dict[str, Any]:
+async def next_trial(token: str, request: Request) -> dict[str, Any]:
     """After a finished trial: the next trial, or the survey."""
-    participant = flow.participant_by_token(db, token)
-    flow.advance(db, participant)
-    return flow.participant_state(db, participant)
+
+    def work(db: Session) -> dict[str, Any]:
+        participant = flow.participant_by_token(db, token)
+        with _WRITES:
+            flow.advance(db, participant)
+            db.commit()
+        return flow.participant_state(db, participant)
+
+    return await _in_session(request, work)
 
 
 @router.post("/p/{token}/api/survey")
-def survey(token: str, body: flow.SurveySubmission, db: DbSession) -> dict[str, Any]:
+async def survey(token: str, body: flow.SurveySubmission, request: Request) -> dict[str, Any]:
     """Submit the post-completion survey (every rating at once) and finish."""
-    participant = flow.participant_by_token(db, token)
-    flow.submit_survey(db, participant, body)
-    return flow.participant_state(db, participant)
+
+    def work(db: Session) -> dict[str, Any]:
+        participant = flow.participant_by_token(db, token)
+        with _WRITES:
+            flow.submit_survey(db, participant, body)
+            db.commit()
+        return flow.participant_state(db, participant)
+
+    return await _in_session(request, work)
+
+
+async def _in_session(request: Request, work: Callable[[Session], dict[str, Any]]) -> Response:
+    """``work(db)`` in one thread-pool call, committed (or rolled back) before it answers."""
+
+    def run() -> dict[str, Any]:
+        with session_scope(request.app.state.sessions) as db:
+            return work(db)
+
+    return JSONResponse(await run_in_threadpool(run))
 
 
 def reward_rows(reward: dict[str, Any]) -> list[dict[str, Any]]:
