@@ -6,8 +6,8 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, Request
-from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel
 from sqlalchemy.engine import Engine
@@ -84,7 +84,8 @@ async def state(token: str, request: Request) -> dict[str, Any]:
     with _poll_engine(request).connect() as conn:
         answer_state, trial_id, writes = poll.read_state(conn, token)
     if writes:
-        await run_in_threadpool(_apply_writes, request.app.state.engine, writes)
+        engine = request.app.state.engine
+        await to_thread.run_sync(_apply_writes, engine, writes, limiter=_threads(request))
     supervisor = getattr(request.app.state, "supervisor", None)
     if trial_id is not None and supervisor is not None:
         supervisor.touch(trial_id)
@@ -102,7 +103,7 @@ def _poll_engine(request: Request) -> Engine:
 
 def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
     """Commit a poll's writes on a connection of its own (runs in the thread pool)."""
-    with _WRITES, engine.connect() as conn:
+    with _WRITES, engine.begin() as conn:
         poll.apply_writes(conn, writes)
 
 
@@ -121,7 +122,8 @@ async def start(token: str, request: Request) -> dict[str, Any]:
         with _WRITES:
             flow.start(db, participant)
             db.commit()
-        return flow.participant_state(db, participant)
+        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
+            return poll.state_after_change(db, token)
 
     return await _in_session(request, work)
 
@@ -149,7 +151,8 @@ async def next_trial(token: str, request: Request) -> dict[str, Any]:
         with _WRITES:
             flow.advance(db, participant)
             db.commit()
-        return flow.participant_state(db, participant)
+        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
+            return poll.state_after_change(db, token)
 
     return await _in_session(request, work)
 
@@ -163,7 +166,8 @@ async def survey(token: str, body: flow.SurveySubmission, request: Request) -> d
         with _WRITES:
             flow.submit_survey(db, participant, body)
             db.commit()
-        return flow.participant_state(db, participant)
+        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
+            return poll.state_after_change(db, token)
 
     return await _in_session(request, work)
 
@@ -175,7 +179,22 @@ async def _in_session(request: Request, work: Callable[[Session], dict[str, Any]
         with session_scope(request.app.state.sessions) as db:
             return work(db)
 
-    return JSONResponse(await run_in_threadpool(run))
+    return JSONResponse(await to_thread.run_sync(run, limiter=_threads(request)))
+
+
+def _threads(request: Request) -> CapacityLimiter:
+    """The few threads participant actions run in (made on first use, in the app's loop).
+
+    Fifty pages pressing start at once would otherwise be fifty threads running ORM code
+    at once: they take turns on the GIL with the event loop, which then answers every poll
+    late. Four threads do the same work (their writes are serialized anyway); the rest wait
+    on the loop, which costs nothing.
+    """
+    state = request.app.state
+    limiter = getattr(state, "participant_threads", None)
+    if limiter is None:
+        limiter = state.participant_threads = CapacityLimiter(4)
+    return limiter
 
 
 def reward_rows(reward: dict[str, Any]) -> list[dict[str, Any]]:

@@ -25,6 +25,7 @@ from typing import Any
 
 from sqlalchemy import and_, bindparam, func, select, update
 from sqlalchemy.engine import Connection
+from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, Study, Trial, utcnow
 from app.services import protocol
@@ -207,9 +208,23 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
 
 
 def apply_writes(conn: Connection, writes: Writes) -> None:
-    """Apply a poll's writes and commit (each is conditional, so a repeat changes nothing)."""
+    """Apply a poll's writes in ``conn``'s transaction (the caller commits; each is
+    conditional, so a repeat changes nothing)."""
     if writes.resume_trial is not None:
         conn.execute(_RESUME, {"trial_id": writes.resume_trial})
     if writes.shown_query is not None:
         conn.execute(_SHOWN, {"query_id": writes.shown_query, "now": utcnow()})
-    conn.commit()
+
+
+def state_after_change(db: Session, token: str) -> dict[str, Any]:
+    """The state after an action's commit, read (and its writes made) in ``db``'s connection.
+
+    What ``flow.participant_state`` would answer there, for the fraction of its cost; the
+    writes it reports are made and committed in ``db``'s transaction.
+    """
+    conn = db.connection()
+    state, _, writes = read_state(conn, token)
+    if writes:
+        apply_writes(conn, writes)
+        db.commit()
+    return state

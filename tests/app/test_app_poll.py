@@ -124,7 +124,10 @@ def test_fast_poll_matches_orm_state_and_writes(tmp_path: Path, guidance: str) -
                 shown = sorted(unshown - now_unshown)  # what the ORM path marked shown
                 assert [writes.shown_query] == (shown or [None]), case
                 db.rollback()
-            with engine.connect() as conn:
+            with sessions() as db:  # the actions' path: read in a session's connection
+                assert poll.state_after_change(db, token) == fast, case
+                db.rollback()
+            with engine.begin() as conn:
                 poll.apply_writes(conn, writes)
             with engine.connect() as conn:
                 again, _, repeat = poll.read_state(conn, token)
