@@ -176,12 +176,14 @@ def train_oracle(
     seed: int = 0,
     resume: str | Path | None = None,
     ship: bool = False,
+    curriculum: Any = None,
 ) -> dict[str, Any]:
     """Train an oracle; keeps ``best.zip``/``last.zip`` and ``log.jsonl`` in ``out_dir``.
 
     resume: an SB3 SAC zip to continue from (its replay buffer is not kept: a fresh one
     fills during ``learning_starts``). ship: copy the best into the repository's oracle
-    folder with a provenance JSON beside it.
+    folder with a provenance JSON beside it. curriculum: Placing-Sim's
+    ``PlacingCurriculum`` (default ``PLACING_CURRICULUM``).
     """
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
@@ -214,12 +216,14 @@ def train_oracle(
         )
 
     if task == "placing-sim":
-        from learners.evaluative.placing_curriculum import run_curriculum
+        from learners.evaluative.placing_curriculum import PLACING_CURRICULUM, run_curriculum
 
         def judge(model: Any, episodes: int) -> dict[str, float]:
             return evaluate_oracle(model, task, episodes)
 
-        model, record = run_curriculum(config, out, seed, make_sac, shaped_env, judge, resume)
+        model, record = run_curriculum(
+            config, out, seed, make_sac, shaped_env, judge, resume, curriculum or PLACING_CURRICULUM
+        )
         return _finish(task, seed, resume, config, model, record, out, ship)
     env = shaped_env()
     model = SAC.load(resume, env=env, device="cpu") if resume is not None else make_sac(env)

@@ -11,7 +11,9 @@ never to release.
 - Phase 1 (``HoldGripper``, training only): the gripper command is held closed, so the
   ball can never be dropped; the reward is potential-based shaping toward the release
   region (within ``release_radius`` of the hoop's axis and ``release_margin`` above the
-  no-entry zone) plus ``reward_scale`` x 1 and termination on reaching it.
+  no-entry zone) plus ``reward_scale`` x 1 and termination on reaching it, and
+  ``reward_scale`` x -1 on a step whose command would have opened the gripper (the
+  outcome of such a release, the episode going on), so the policy learns to keep it shut.
 - Phase 2: the real Placing-Sim (release enabled) with the oracle's usual reward (task
   reward x ``reward_scale`` + ``PotentialShaping``), fine-tuning the phase-1 networks with a
   fresh replay buffer (phase-1 transitions belong to another MDP), so the policy learns to
@@ -35,6 +37,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 
 from learners.evaluative.tasks import make_env
 
@@ -49,17 +52,33 @@ class PlacingCurriculum:
     release_margin: height above the no-entry zone's top (metres) of the release region.
     demo_episodes: scripted-controller episodes put into each phase's buffer (0 = none).
     demo_noise: sd of the Gaussian noise on the controller's motion command.
+    premature_penalty: phase 1 subtracts this x ``reward_scale`` on a step whose gripper
+    command is < 0 (the -1 of a release away from the hoop, without the drop): without it
+    the policy's gripper command stays random (it does not matter in phase 1) and phase 2
+    starts by dropping the ball on about half of its steps (measured: fine-tuning then
+    collapsed to 0/10 within 2k steps, in 5 variants of its learning rate and entropy).
+    demo_early_release: share of demo episodes that release at a random step on the way
+    (they show phase 2 the -1 of a release away from the hoop).
+    phase2_demo_episodes: demo episodes put into phase 2's fresh buffer.
+    phase2_learning_rate: SAC's learning rate while fine-tuning.
+    phase2_ent_coef: a fixed entropy coefficient in phase 2 (None keeps SAC's automatic
+    one; fixed 0.02 and 0.005 did no better without the premature-release penalty).
     eval_every: env steps between evaluations in both phases.
     """
 
     phase1_steps: int = 4_000
-    phase2_steps: int = 8_000
+    phase2_steps: int = 6_000
     phase1_target: float = 0.9
     release_radius: float = 0.02
     release_margin: float = 0.02
     demo_episodes: int = 30
     demo_noise: float = 0.3
-    eval_every: int = 1_000
+    demo_early_release: float = 0.3
+    premature_penalty: float = 1.0
+    phase2_demo_episodes: int = 300
+    phase2_learning_rate: float = 1e-3
+    phase2_ent_coef: float | None = None
+    eval_every: int = 500
 
 
 PLACING_CURRICULUM = PlacingCurriculum()
@@ -122,25 +141,40 @@ class HoldGripper(gym.Wrapper):
         held[3] = 1.0  # the gripper command is held closed: no release in phase 1
         obs, _, terminated, truncated, info = self.env.step(held)
         reached = self.reached(obs)
-        info = {**info, "is_success": reached}
+        info = {**info, "is_success": reached, "premature_release": bool(action[3] < 0.0)}
         terminated = bool(terminated or reached)
         phi_next = 0.0 if terminated else self.potential(obs)
         reward = self.reward_scale * float(reached) + self.gamma * phi_next - self._phi
+        if action[3] < 0.0:  # the -1 such a release would get, without ending the episode
+            reward -= self.curriculum.premature_penalty * self.reward_scale
         self._phi = phi_next
         return obs, reward, terminated, truncated, info
 
 
 def fill_with_demos(
-    model: Any, env: gym.Env, curriculum: PlacingCurriculum, seed: int
+    model: Any,
+    env: gym.Env,
+    curriculum: PlacingCurriculum,
+    seed: int,
+    episodes: int | None = None,
+    early_release: float = 0.0,
 ) -> dict[str, float]:
-    """Put ``demo_episodes`` scripted episodes into the model's replay buffer."""
+    """Put scripted episodes (``demo_episodes`` by default) into the model's replay buffer.
+
+    early_release: share of episodes that open the gripper at a random step on the way.
+    """
     rng = np.random.default_rng(seed)
     steps, successes = 0, 0
-    for i in range(curriculum.demo_episodes):
+    episodes = curriculum.demo_episodes if episodes is None else episodes
+    for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
-        done, info = False, {}
+        done, info, t = False, {}, 0
+        drop_at = int(rng.integers(1, 15)) if rng.random() < early_release else -1
         while not done:
             action = scripted_action(obs, env, curriculum, rng)
+            t += 1
+            if t == drop_at:
+                action[3] = rng.uniform(-1.0, -0.2)
             next_obs, reward, terminated, truncated, info = env.step(action)
             done = terminated or truncated
             timeout = {"TimeLimit.truncated": bool(truncated and not terminated)}
@@ -154,8 +188,7 @@ def fill_with_demos(
             )
             obs, steps = next_obs, steps + 1
         successes += int(bool(info.get("is_success", False)))
-    episodes = max(curriculum.demo_episodes, 1)
-    return {"demo_steps": steps, "demo_success": successes / episodes}
+    return {"demo_steps": steps, "demo_success": successes / max(episodes, 1)}
 
 
 def evaluate_reach(model: Any, curriculum: PlacingCurriculum, episodes: int) -> dict[str, float]:
@@ -236,9 +269,27 @@ def run_curriculum(
         resume = out / "phase1.zip"
         record["phase1_steps"] = int(model.num_timesteps)
     env2 = shaped_env()
-    model = SAC.load(resume, env=env2, device="cpu")  # fresh replay buffer
+    lr = curriculum.phase2_learning_rate
+    model = SAC.load(  # fresh replay buffer
+        resume,
+        env=env2,
+        device="cpu",
+        custom_objects={"learning_rate": lr, "lr_schedule": lambda _: lr},
+    )
     model.learning_starts = 0  # act with the phase-1 policy from the first step
-    record["phase2_demos"] = fill_with_demos(model, env2, curriculum, seed + 60_000)
+    if curriculum.phase2_ent_coef is not None:  # fixed: its optimizer stays (zips load as usual)
+        with th.no_grad():
+            model.log_ent_coef.fill_(float(np.log(curriculum.phase2_ent_coef)))
+        for group in model.ent_coef_optimizer.param_groups:
+            group["lr"] = 0.0
+    record["phase2_demos"] = fill_with_demos(
+        model,
+        env2,
+        curriculum,
+        seed + 60_000,
+        curriculum.phase2_demo_episodes,
+        curriculum.demo_early_release,
+    )
     budget = max(min(curriculum.phase2_steps, total - int(model.num_timesteps)), 1)
     judge2 = lambda m: evaluate(m, config.eval_episodes)  # noqa: E731
     model.learn(

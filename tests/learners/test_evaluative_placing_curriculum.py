@@ -60,3 +60,19 @@ def test_demos_land_in_the_sac_replay_buffer() -> None:
     assert np.all(buffer.actions[: buffer.size(), 0, 3] > 0.0)  # the controller holds on the way
     assert buffer.dones[: buffer.size()].sum() == 2  # each episode ends on reaching the region
     env.close()
+
+
+def test_early_release_demos_show_the_failed_drop() -> None:
+    from stable_baselines3 import SAC
+
+    env = make_env("placing-sim")
+    model = SAC("MlpPolicy", env, buffer_size=500, policy_kwargs={"net_arch": [8]}, device="cpu")
+    stats = fill_with_demos(model, env, QUIET, seed=0, episodes=3, early_release=1.0)
+    n = model.replay_buffer.size()
+    ends = model.replay_buffer.rewards[:n][model.replay_buffer.dones[:n] > 0]
+    # a drop is drawn among the first 14 steps: one that comes after the arrival is a success
+    assert stats["demo_success"] < 1.0 and np.sum(ends == -1.0) == round(
+        3 * (1 - stats["demo_success"])
+    )
+    assert set(ends.tolist()) <= {-1.0, 1.0}
+    env.close()
