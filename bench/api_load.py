@@ -35,6 +35,25 @@ from bench.loopback import LoopbackServer, make_study  # noqa: E402
 
 POLL_S = 0.5  # the participant page polls its state about this often
 
+#: What the latest row's code changed, and the figure the same bench gave before that change
+#: on the same machine the same night (``--no-write``, other helpers' jobs running alike).
+NOTES = [
+    "API load, what changed for the `api_load` row (issue 7): the state poll "
+    "`GET /p/<token>/api/state` (93% of the requests) is answered on the event loop by "
+    "`app.services.poll.read_state` - two pre-built SQL Core statements (participant + study "
+    "+ trials; counts, latest clip and the pending query's row) on a one-connection engine - "
+    "instead of ORM loads with lazy relationships in a sync route (3 thread-pool hops); its "
+    "rare writes (shown_at, a paused trial queued) run in a thread. The four actions (start, "
+    "answer, next, survey) run their session in one thread-pool call, at most 4 threads, their "
+    "writes queued on a lock and committed at once (no SQLite busy-retry sleeps). Same answers: "
+    "`tests/app/test_app_poll.py` compares the fast and the ORM state in every phase. "
+    "Before this change, same command with `--no-write`, same machine, 2026-12-13 00:13 UTC: "
+    "90 req/s (5471 requests, 138 answers), p50 27.3 ms, **p99 733.6 ms**, 0 errors (state poll "
+    "p99 711.8 ms, start p99 1340.6 ms); one state poll in-process p50 3.4 ms, p99 7.7 ms. "
+    "The remaining tail is the burst of 50 starts in the first second and moments when the "
+    "shared 2 cores were busy with other helpers' training (two processes at ~75% each).",
+]
+
 
 @dataclass
 class Load:
@@ -222,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {'meets' if ok else 'misses'} | `nice -n 5 .venv/bin/python bench/api_load.py` "
             f"| {machine()} |"
         ],
+        notes=NOTES,
     )
     return 0
 
