@@ -57,6 +57,9 @@ class PlacingCurriculum:
     the policy's gripper command stays random (it does not matter in phase 1) and phase 2
     starts by dropping the ball on about half of its steps (measured: fine-tuning then
     collapsed to 0/10 within 2k steps, in 5 variants of its learning rate and entropy).
+    phase1_terminate: end a phase-1 episode on arrival (the brief's +1 / termination);
+    False pays the +1 on every step spent in the region instead, so the policy learns to
+    stop over the hoop's centre rather than overshoot to the ring's edge.
     demo_early_release: share of demo episodes that release at a random step on the way
     (they show phase 2 the -1 of a release away from the hoop).
     phase2_demo_episodes: demo episodes put into phase 2's fresh buffer.
@@ -75,6 +78,7 @@ class PlacingCurriculum:
     demo_noise: float = 0.3
     demo_early_release: float = 0.3
     premature_penalty: float = 1.0
+    phase1_terminate: bool = True
     phase2_demo_episodes: int = 300
     phase2_learning_rate: float = 1e-3
     phase2_ent_coef: float | None = None
@@ -142,7 +146,7 @@ class HoldGripper(gym.Wrapper):
         obs, _, terminated, truncated, info = self.env.step(held)
         reached = self.reached(obs)
         info = {**info, "is_success": reached, "premature_release": bool(action[3] < 0.0)}
-        terminated = bool(terminated or reached)
+        terminated = bool(terminated or (reached and self.curriculum.phase1_terminate))
         phi_next = 0.0 if terminated else self.potential(obs)
         reward = self.reward_scale * float(reached) + self.gamma * phi_next - self._phi
         if action[3] < 0.0:  # the -1 such a release would get, without ending the episode
