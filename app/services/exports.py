@@ -135,30 +135,28 @@ def trial_rows(db: Session, study_id: int | None = None) -> list[dict[str, Any]]
 
 _BUILDERS = {"survey": survey_rows, "responses": response_rows, "trials": trial_rows}
 
+#: The study / participant / trial columns that begin every export's rows (``_base``).
+BASE_COLUMNS = (
+    "study",
+    "study_id",
+    "participant",
+    "participant_id",
+    "order",
+    "trial",
+    "condition",
+    "algo",
+)
+
 _EMPTY_HEADERS = {
     "survey": [
-        "study",
-        "study_id",
-        "participant",
-        "participant_id",
-        "order",
-        "trial",
-        "condition",
-        "algo",
+        *BASE_COLUMNS,
         "question",
         "value",
         "text",
         "answered_at",
     ],
     "responses": [
-        "study",
-        "study_id",
-        "participant",
-        "participant_id",
-        "order",
-        "trial",
-        "condition",
-        "algo",
+        *BASE_COLUMNS,
         "query_id",
         "query_seq",
         "kind",
@@ -171,14 +169,7 @@ _EMPTY_HEADERS = {
         "abstract_state",
     ],
     "trials": [
-        "study",
-        "study_id",
-        "participant",
-        "participant_id",
-        "order",
-        "trial",
-        "condition",
-        "algo",
+        *BASE_COLUMNS,
         "status",
         "T_seconds",
         "NFC",
