@@ -29,6 +29,7 @@ import torch as th  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
 from learners.evaluative import CPU_PRESETS, PRESETS, EFOracle, build_learner  # noqa: E402
+from learners.evaluative.config import sac_kwargs  # noqa: E402
 from learners.evaluative.tasks import make_env  # noqa: E402
 
 
@@ -49,18 +50,7 @@ def plain_sac(config, seed: int) -> SAC:
     model = SAC(
         "MlpPolicy",
         make_env("lunar-lander", seed=seed),
-        learning_rate=config.learning_rate,
-        buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts,
-        batch_size=config.batch_size,
-        tau=config.tau,
-        gamma=config.gamma,
-        train_freq=1,
-        gradient_steps=config.gradient_steps,
-        policy_kwargs={"net_arch": list(config.net_arch)},
-        seed=seed,
-        device="cpu",
-        verbose=0,
+        **sac_kwargs(config, seed),
     )
     model.learn(config.learning_starts + 1)  # warm-up (random actions) is not timed
     return model

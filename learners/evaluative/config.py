@@ -121,6 +121,28 @@ CPU_PRESETS: dict[str, EvaluativeConfig] = {
 }
 
 
+def sac_kwargs(config: Any, seed: int) -> dict[str, Any]:
+    """SB3 ``SAC`` keyword arguments shared by the learner, the oracles and the speed bench.
+
+    ``config`` is an :class:`EvaluativeConfig` or any object with the same SAC fields (the
+    oracle's training config); one env step, one ``train()`` call, on the CPU.
+    """
+    return {
+        "learning_rate": config.learning_rate,
+        "buffer_size": config.buffer_size,
+        "learning_starts": config.learning_starts,
+        "batch_size": config.batch_size,
+        "tau": config.tau,
+        "gamma": config.gamma,
+        "train_freq": 1,
+        "gradient_steps": config.gradient_steps,
+        "policy_kwargs": {"net_arch": list(config.net_arch)},
+        "seed": seed,
+        "device": "cpu",
+        "verbose": 0,
+    }
+
+
 def check_task(task: str) -> str:
     """The task name if known, else a :class:`ConfigError` naming the known tasks."""
     if task not in TASKS:

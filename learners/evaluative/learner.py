@@ -21,7 +21,13 @@ import torch as th
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from learners.evaluative.config import PRESETS, EvaluativeConfig, check_algo, check_task
+from learners.evaluative.config import (
+    PRESETS,
+    EvaluativeConfig,
+    check_algo,
+    check_task,
+    sac_kwargs,
+)
 from learners.evaluative.feedback_env import FeedbackEnv
 from learners.evaluative.human_critic import FeedbackReplayBuffer, HumanCriticSAC
 from learners.evaluative.strategies import DrefQuery, make_strategy
@@ -75,22 +81,11 @@ class EvaluativeLearner:
         self.model = HumanCriticSAC(
             "MlpPolicy",
             self.vec_env,
-            learning_rate=cfg.learning_rate,
-            buffer_size=cfg.buffer_size,
-            learning_starts=cfg.learning_starts,
-            batch_size=cfg.batch_size,
-            tau=cfg.tau,
-            gamma=cfg.gamma,
-            train_freq=1,
-            gradient_steps=cfg.gradient_steps,
             ent_coef=cfg.ent_coef,
             replay_buffer_class=FeedbackReplayBuffer,
-            policy_kwargs={"net_arch": list(cfg.net_arch)},
             lambda_h=0.0 if algo == "sac" else cfg.lambda_h,
             human_net_arch=list(cfg.human_net_arch) if cfg.human_net_arch else None,
-            seed=seed,
-            device="cpu",
-            verbose=0,
+            **sac_kwargs(cfg, seed),
         )
         # A silent logger of our own: SB3 would only make one inside learn(), and a resumed
         # learner may owe a gradient update before that.

@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
-from learners.evaluative.config import check_task
+from learners.evaluative.config import check_task, sac_kwargs
 from learners.evaluative.tasks import make_env
 from learners.evaluative.teachers import oracle_path
 
@@ -201,18 +201,7 @@ def train_oracle(
         return SAC(
             "MlpPolicy",
             env,
-            learning_rate=config.learning_rate,
-            buffer_size=config.buffer_size,
-            batch_size=config.batch_size,
-            learning_starts=config.learning_starts,
-            tau=config.tau,
-            gamma=config.gamma,
-            train_freq=1,
-            gradient_steps=config.gradient_steps,
-            policy_kwargs={"net_arch": list(config.net_arch)},
-            seed=seed,
-            device="cpu",
-            verbose=0,
+            **sac_kwargs(config, seed),
         )
 
     if task == "placing-sim":
