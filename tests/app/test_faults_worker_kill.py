@@ -185,6 +185,9 @@ def test_faults_worker_killed_resumes_from_checkpoint(tmp_path: Path) -> None:
         )
         person.join(timeout=240)
         assert person.done and not person.errors, person.errors
+        # the person saw "trial_done" from the server; the watcher polls on its own clock,
+        # so let it catch up with that commit before it stops
+        _wait(lambda: watcher.latest()[3] == "done", 10, "the watcher to see the trial done")
     finally:
         watcher.stop.set()
         watcher.join(timeout=5)
