@@ -6,18 +6,30 @@ whole state (answers so far, belief samples, random generator, strategy state) i
 dictionary (:meth:`PreferenceLearner.state_dict`), saved after every answer, from which a
 restarted worker resumes exactly (:meth:`PreferenceLearner.from_state`): the next query is
 the one the interrupted worker would have asked.
+
+Look-ahead (for the study server, so a participant does not wait for the machine):
+while the teacher is being asked (inside ``teacher.compare``), :meth:`PreferenceLearner.look_ahead`
+learns each possible answer on a copy of the learner's state (belief, random generator,
+strategy) and chooses the query that would follow it; when the answer arrives,
+:meth:`step` adopts the matching branch instead of computing it again. A branch is the
+very computation :meth:`step` would do (same random numbers, same order), so the query
+sequence is the same with and without look-ahead; the branch of the other answer is
+dropped. A branch that chose the next query leaves it "planned" (saved in
+:meth:`state_dict`), so a restarted worker asks that query without choosing again.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from learners.preference.belief_models import SamplingBasedBelief
 from learners.preference.config import PreferenceConfig, preset
-from learners.preference.data_types import Preference, PreferenceQuery
+from learners.preference.data_types import FragmentKey, Preference, PreferenceQuery
 from learners.preference.features import TRUE_THETA
 from learners.preference.metrics import alignment
 from learners.preference.pool import load_or_collect_pool
@@ -25,9 +37,28 @@ from learners.preference.query_strategies import make_strategy
 from learners.preference.teachers import QuerySkipped
 from learners.preference.trajectory import TrajectoryPool
 from learners.preference.user_models import SoftmaxUser
-from learners.teacher import Teacher
+from learners.teacher import Segment, Teacher
 
 Progress = Callable[[dict[str, Any]], None]
+
+
+@dataclass
+class LookAheadBranch:
+    """The learner's state after one possible answer to the pending query (not yet adopted).
+
+    k: the index of the pending query; answer: 0 or 1.
+    belief, rng, strategy: copies with the answer learnt (and the next query chosen).
+    next_keys: the query that follows the answer (None when the budget is then spent).
+    next_segments: its two segments, as :meth:`PreferenceLearner.step` will show them.
+    """
+
+    k: int
+    answer: int
+    belief: SamplingBasedBelief
+    rng: np.random.Generator
+    strategy: Any
+    next_keys: tuple[FragmentKey, FragmentKey] | None
+    next_segments: tuple[Segment, Segment] | None
 
 
 class PreferenceLearner:
@@ -81,6 +112,10 @@ class PreferenceLearner:
         )
         self.strategy = make_strategy(method, pool, self.config)
         self.answers: list[dict[str, Any]] = []
+        # look-ahead: the next query when a branch chose it already, the query being asked
+        self.planned: tuple[FragmentKey, FragmentKey] | None = None
+        self.pending: tuple[int, FragmentKey, FragmentKey, Segment, Segment] | None = None
+        self._branches: dict[int, LookAheadBranch] = {}
 
     @property
     def feature_names(self) -> list[str]:
@@ -122,20 +157,87 @@ class PreferenceLearner:
         if self.done:
             raise RuntimeError(f"the budget of {self.config.queries} queries is spent")
         k = self.queries
-        key_a, key_b = self.strategy.select(k, self.belief, self.rng)
-        seg_a = self.pool.segment(*key_a, query=k, method=self.method, side=0)
-        seg_b = self.pool.segment(*key_b, query=k, method=self.method, side=1)
+        if self.planned is not None:  # chosen by the adopted look-ahead branch
+            key_a, key_b = self.planned
+            self.planned = None
+        else:
+            key_a, key_b = self.strategy.select(k, self.belief, self.rng)
+        seg_a, seg_b = self._segments(k, key_a, key_b)
+        self.pending, self._branches = (k, key_a, key_b, seg_a, seg_b), {}
         try:
-            answer: int | None = int(self.teacher.compare(seg_a, seg_b))
-        except QuerySkipped:
-            answer = None
-        if answer not in (0, 1, None):
-            raise ValueError(f"teacher.compare must return 0 or 1, got {answer!r}")
+            try:
+                answer: int | None = int(self.teacher.compare(seg_a, seg_b))
+            except QuerySkipped:
+                answer = None
+            if answer not in (0, 1, None):
+                raise ValueError(f"teacher.compare must return 0 or 1, got {answer!r}")
+            branch = self._branches.get(answer) if answer is not None else None
+        finally:
+            self.pending, self._branches = None, {}
         self.answers.append({"a": list(key_a), "b": list(key_b), "answer": answer})
-        if answer is not None:
+        if branch is not None and branch.k == k:
+            self._adopt(branch)
+        elif answer is not None:
             query = PreferenceQuery(key_a, key_b, seg_a.features, seg_b.features)
             self.belief.update(Preference(query, answer))
         return {**self.report(), "answer": answer, "a": list(key_a), "b": list(key_b)}
+
+    def _segments(self, k: int, key_a: FragmentKey, key_b: FragmentKey) -> tuple[Segment, Segment]:
+        seg_a = self.pool.segment(*key_a, query=k, method=self.method, side=0)
+        seg_b = self.pool.segment(*key_b, query=k, method=self.method, side=1)
+        return seg_a, seg_b
+
+    # -- look-ahead --------------------------------------------------------------------
+    def first_preferred_probability(self) -> float | None:
+        """P(answer 0) to the pending query under the current belief (None if none pending)."""
+        if self.pending is None:
+            return None
+        _, _, _, seg_a, seg_b = self.pending
+        diff = np.asarray(seg_a.features, float) - np.asarray(seg_b.features, float)
+        p = self.belief.user_model.first_preferred_probability(self.belief.samples, diff[None])
+        return float(np.mean(p))
+
+    def look_ahead(self, answer: int) -> LookAheadBranch | None:
+        """While the pending query is asked: learn ``answer`` on a copy, choose what follows.
+
+        The branch is kept until the answer arrives (then :meth:`step` adopts it if it is
+        this answer) and returned, so that the caller can prepare the next query's clips
+        (``next_segments``). None when no query is pending. Computing a branch twice
+        returns the kept one.
+        """
+        if self.pending is None or answer not in (0, 1):
+            return None
+        if answer in self._branches:
+            return self._branches[answer]
+        k, key_a, key_b, seg_a, seg_b = self.pending
+        rng = np.random.Generator(type(self.rng.bit_generator)())
+        rng.bit_generator.state = self.rng.bit_generator.state
+        belief = copy.copy(self.belief)
+        belief.rng = rng
+        belief.dataset = list(self.belief.dataset)
+        belief.samples = self.belief.samples.copy()
+        strategy = copy.copy(self.strategy)
+        strategy.load_state_dict(copy.deepcopy(self.strategy.state_dict()))
+        query = PreferenceQuery(key_a, key_b, seg_a.features, seg_b.features)
+        belief.update(Preference(query, answer))
+        next_keys, next_segments = None, None
+        if k + 1 < self.config.queries:
+            next_keys = strategy.select(k + 1, belief, rng)
+            next_segments = self._segments(k + 1, *next_keys)
+        branch = LookAheadBranch(k, answer, belief, rng, strategy, next_keys, next_segments)
+        if self.pending is not None and self.pending[0] == k:
+            self._branches[answer] = branch
+        return branch
+
+    def _adopt(self, branch: LookAheadBranch) -> None:
+        """Take over a look-ahead branch's state: what learning its answer would have left."""
+        self.belief.dataset = branch.belief.dataset
+        self.belief._diffs = branch.belief._diffs
+        self.belief.samples = branch.belief.samples
+        self.belief.acceptance_rate = branch.belief.acceptance_rate
+        self.rng.bit_generator.state = branch.rng.bit_generator.state
+        self.strategy.load_state_dict(branch.strategy.state_dict())
+        self.planned = branch.next_keys
 
     def run(self, progress: Progress | None = None) -> np.ndarray:
         """Ask queries until the budget is spent; ``progress(dict)`` after each answer."""
@@ -156,6 +258,7 @@ class PreferenceLearner:
             "rng": self.rng.bit_generator.state,
             "samples": self.belief.samples.tolist(),
             "strategy": self.strategy.state_dict(),
+            "planned": None if self.planned is None else [list(k) for k in self.planned],
         }
 
     @classmethod
@@ -191,6 +294,9 @@ class PreferenceLearner:
         learner.belief.samples = np.asarray(state["samples"], dtype=float)
         learner.rng.bit_generator.state = state["rng"]
         learner.strategy.load_state_dict(state.get("strategy", {}))
+        planned = state.get("planned")
+        if planned:
+            learner.planned = (tuple(planned[0]), tuple(planned[1]))
         return learner
 
 

@@ -32,7 +32,8 @@ from learners.preference.goals import GoalSeeker
 from learners.preference.trajectory import Trajectory, TrajectoryPool
 
 log = logging.getLogger(__name__)
-POOL_VERSION = 1
+# 2: robot snapshots carry the gripper command (sim 28def0d); v1 pools cannot be restored
+POOL_VERSION = 2
 
 # policy name -> fraction of the pool's episodes
 POLICY_MIX: dict[str, dict[str, float]] = {

@@ -1,0 +1,134 @@
+"""Look-ahead of the preference learner: the same queries with and without it, and resumable."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from learners.preference import PreferenceLearner, PreferenceOracle, load_or_collect_pool, preset
+from learners.preference.teachers import QuerySkipped
+
+TASK = "lunar-lander"
+
+
+@pytest.fixture(scope="module")
+def pool(tmp_path_factory):
+    # A real (tiny) pool from sim's Lunar-Lander, as in test_preference_learner.py.
+    return load_or_collect_pool(
+        TASK, n=8, seed=0, cache_dir=tmp_path_factory.mktemp("pools"), horizon=120, progress=False
+    )
+
+
+def config(order: str = "index"):
+    return preset(TASK).with_(
+        queries=9,
+        queries_per_dimension=2,
+        candidate_pairs=300,
+        burnin=40,
+        thin=4,
+        num_samples=30,
+        dimension_order=order,
+    )
+
+
+class LookingTeacher(PreferenceOracle):
+    """The oracle, but while "watching" it lets the learner look ahead on the given answers.
+
+    skip_at: query numbers it skips (QuerySkipped), to cover an answer without a branch.
+    """
+
+    def __init__(self, theta, learner_box: list, answers=(0, 1), skip_at=()):
+        super().__init__(theta)
+        self.box, self.answers, self.skip_at = learner_box, answers, set(skip_at)
+        self.asked = 0
+        self.branches: list = []
+
+    def compare(self, a, b):
+        learner = self.box[0]
+        k = self.asked
+        self.asked += 1
+        for answer in self.answers:
+            branch = learner.look_ahead(answer)
+            assert branch is not None and branch.k == k
+            assert learner.look_ahead(answer) is branch  # kept, not computed twice
+            self.branches.append(branch)
+        if k in self.skip_at:
+            raise QuerySkipped()
+        return super().compare(a, b)
+
+
+def run(pool, order: str, answers=None, skip_at=()):
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    box: list = []
+    teacher = (
+        LookingTeacher(theta, box, answers, skip_at)
+        if answers is not None
+        else LookingTeacher(theta, box, (), skip_at)
+    )
+    learner = PreferenceLearner(TASK, "drpl", teacher, config(order), seed=3, pool=pool)
+    box.append(learner)
+    learner.run()
+    return learner, teacher
+
+
+@pytest.mark.parametrize("order", ["index", "variance"])
+@pytest.mark.parametrize("answers", [(0, 1), (1, 0), (1,)])
+def test_look_ahead_asks_the_same_queries(pool, order, answers):
+    plain, _ = run(pool, order, answers=None, skip_at={4})
+    ahead, teacher = run(pool, order, answers=answers, skip_at={4})
+    assert [a["a"] + a["b"] for a in ahead.answers] == [a["a"] + a["b"] for a in plain.answers]
+    assert [a["answer"] for a in ahead.answers] == [a["answer"] for a in plain.answers]
+    assert np.array_equal(ahead.belief.samples, plain.belief.samples)
+    assert ahead.rng.bit_generator.state == plain.rng.bit_generator.state
+    assert ahead.strategy.state_dict() == plain.strategy.state_dict()
+    # the branch of the given answer predicted the query that was then asked
+    used = [b for b in teacher.branches if b.answer == plain.answers[b.k]["answer"]]
+    assert used, "some branch must have matched an answer"
+    for b in used:
+        if b.next_keys is not None:
+            nxt = plain.answers[b.k + 1]
+            assert [list(k) for k in b.next_keys] == [nxt["a"], nxt["b"]]
+            assert b.next_segments[0].meta["query"] == b.k + 1
+
+
+def test_other_answers_branch_differs_and_is_dropped(pool):
+    ahead, teacher = run(pool, "index", answers=(0, 1))
+    # both branches of a query exist; only one is adopted, the other never shows up
+    k0 = [b for b in teacher.branches if b.k == 0]
+    assert {b.answer for b in k0} == {0, 1}
+    assert not np.array_equal(k0[0].belief.samples, k0[1].belief.samples)
+    assert ahead._branches == {} and ahead.pending is None
+
+
+def test_resume_with_a_planned_query(pool):
+    """A checkpoint taken after an adopted branch holds the planned query; resuming asks it."""
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    plain, _ = run(pool, "index", answers=None)
+    box: list = []
+    teacher = LookingTeacher(theta, box, (0, 1))
+    part = PreferenceLearner(TASK, "drpl", teacher, config(), seed=3, pool=pool)
+    box.append(part)
+    for _ in range(4):
+        part.step()
+    assert part.planned is not None
+    state = json.loads(json.dumps(part.state_dict()))  # what a worker stores
+    assert state["planned"] == [plain.answers[4]["a"], plain.answers[4]["b"]]
+    box2: list = []
+    resumed = PreferenceLearner.from_state(state, LookingTeacher(theta, box2, (1,)), pool=pool)
+    box2.append(resumed)
+    resumed.teacher.asked = 4
+    resumed.run()
+    assert [a["a"] + a["b"] for a in resumed.answers] == [a["a"] + a["b"] for a in plain.answers]
+    assert np.array_equal(resumed.belief.samples, plain.belief.samples)
+    # an old checkpoint (no "planned") still loads and chooses the query itself
+    old = {k: v for k, v in state.items() if k != "planned"}
+    assert PreferenceLearner.from_state(old, teacher, pool=pool).planned is None
+
+
+def test_look_ahead_needs_a_pending_query(pool):
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    learner = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=3, pool=pool)
+    assert learner.look_ahead(0) is None
+    assert learner.first_preferred_probability() is None
