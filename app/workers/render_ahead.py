@@ -148,12 +148,12 @@ def render_ahead(inner: ClipRenderer, learner: Any = None, sessions: Any = None)
     """
     if os.environ.get("DUALGUIDE_RENDER_AHEAD", "1") == "0":
         return inner
-    ahead = RenderAhead(inner, spare=_spare_core(sessions) if sessions is not None else None)
+    ahead = RenderAhead(inner, spare=spare_core(sessions) if sessions is not None else None)
     ahead.set_source(pool_snapshots(learner))
     return ahead
 
 
-def _spare_core(sessions: Any) -> Callable[[], bool]:
+def spare_core(sessions: Any) -> Callable[[], bool]:
     """Whether this server's running learners leave a core free (at most half the cores)."""
     from sqlalchemy import func, select
 

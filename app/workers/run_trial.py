@@ -79,7 +79,8 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         pass
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
-    from app.workers.render_ahead import render_ahead
+    from app.workers.look_ahead import look_ahead_for
+    from app.workers.render_ahead import render_ahead, spare_core
     from app.workers.spec import TrialSpec, load_factory
     from app.workers.web_teacher import LeaseLost, WebTeacher
 
@@ -135,6 +136,12 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     try:
         learner = factory.build(spec, teacher)
         built["learner"] = learner
+        teacher.look_ahead = look_ahead_for(
+            learner,
+            teacher,
+            settings.clips_dir / str(trial_id) / "ahead",
+            spare=spare_core(sessions),
+        )
         result = learner.run(progress)
     except LeaseLost:
         return 0

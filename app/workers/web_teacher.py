@@ -6,6 +6,10 @@ per trial (``seq``); when a crashed or interrupted trial is run again, a query w
 number already has an answer is answered from the database at once (never asked
 again), and an unanswered one is reused as it was, so the participant sees the same
 query id and clip.
+
+While it waits, a preference trial's look-ahead (``look_ahead``, see
+:mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
+clip it has ready is moved into place instead of drawn, and the rest is dropped.
 """
 
 from __future__ import annotations
@@ -65,6 +69,7 @@ class WebTeacher:
         self.on_ask = on_ask
         self.asked = 0
         self._parent = os.getppid()
+        self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
 
     @property
     def renderer(self) -> ClipRenderer:
@@ -152,9 +157,17 @@ class WebTeacher:
         paths = []
         for which, snapshots in zip("ab", clips, strict=False):
             rel = f"{self.trial_id}/{seq:05d}-{which}.mp4"
-            frames = self.renderer.frames(list(snapshots)[-self.max_frames :])
-            write_clip(frames, self.clips_dir / rel, self.renderer.fps)
+            moments = list(snapshots)[-self.max_frames :]
+            ready = self.look_ahead.take(moments) if self.look_ahead is not None else None
+            if ready is not None:  # made while the person watched the previous query
+                (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(ready, self.clips_dir / rel)
+            else:
+                frames = self.renderer.frames(moments)
+                write_clip(frames, self.clips_dir / rel, self.renderer.fps)
             paths.append(rel)
+        if self.look_ahead is not None:
+            self.look_ahead.discard()  # the other answer's clips
         row = Query(
             trial_id=self.trial_id,
             seq=seq,
@@ -190,11 +203,14 @@ class WebTeacher:
                 checks += 1
                 if checks % 10 == 0:
                     self.check_lease(db)
+            left = self.poll_s
+            if self.look_ahead is not None:  # the next query, for both answers
+                left = self.look_ahead.work(self.poll_s)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:
-                idle(self.poll_s)
-            else:
-                time.sleep(self.poll_s)
+                idle(left)
+            elif left > 0:
+                time.sleep(left)
 
 
 def _bools(vector: Any) -> list[int] | None:

@@ -1,0 +1,191 @@
+"""Look-ahead for preference queries: the next clips, made for both answers while the person watches.
+
+A preference trial's wait after an answer is the learner's work (belief update by MH
+sampling, DRPL's query choice) plus drawing and encoding the next pair's two clips.
+While the web teacher waits for the answer to query t, :class:`LookAhead` does that
+work ahead, for each possible answer, in small pieces between the teacher's answer
+polls (the worker's own thread, so the GL context never changes threads):
+
+1. the branch of the more likely answer (the belief's P(first preferred)):
+   ``PreferenceLearner.look_ahead(answer)`` learns it on a copy and chooses query t+1;
+2. that branch's two clips, drawn (two frames per piece, through the worker's renderer
+   and so its frame cache) and encoded into ``<clips>/<trial>/ahead/``;
+3. the same for the other answer, but only while the server has a core to spare
+   (``spare``, as render-ahead's rule: at most half the cores run learners). With more
+   learners than that, the other answer's work would be another participant's wait.
+
+When the answer arrives the learner adopts the matching branch (the same query it would
+have chosen; :mod:`learners.preference.learner`), and the web teacher moves the ready clip
+files into place (:meth:`LookAhead.take`) instead of drawing them; what is not ready is
+drawn then as before, from the frames already cached, so an unfinished look-ahead is
+finished on the answer path, never redone. The other branch is dropped: its clip files
+are deleted (:meth:`LookAhead.discard`), and nothing of it reaches the database (a
+query row exists only for the query asked). Look-ahead keeps nothing that a crash could
+lose: its files are scratch (the folder is emptied when a worker starts) and committed
+answers and checkpoints are written exactly as without it.
+
+``DUALGUIDE_LOOK_AHEAD=0`` in the server's environment turns it off (the "before"
+figures of ``bench/participant_wait.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.workers.clips import write_clip
+from app.workers.spec import ClipRenderer
+
+FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
+
+
+class LookAhead:
+    """Prepares the next preference query for both possible answers in the teacher's idle time.
+
+    learner: a :class:`learners.preference.PreferenceLearner` (``pending``, ``look_ahead``,
+        ``first_preferred_probability``).
+    renderer: the worker's clip renderer, or a callable returning it (the web teacher's
+        lazily built one).
+    folder: scratch folder for ready clips (emptied now).
+    max_frames: a clip shows the last ``max_frames`` moments (as the web teacher).
+    spare: whether the server has a core to spare (checked every 2 s); None: always.
+    """
+
+    def __init__(
+        self,
+        learner: Any,
+        renderer: ClipRenderer | Callable[[], ClipRenderer],
+        folder: Path,
+        max_frames: int = 25,
+        spare: Callable[[], bool] | None = None,
+    ) -> None:
+        self.learner = learner
+        self._renderer = renderer
+        self.folder = Path(folder)
+        shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.max_frames = max_frames
+        self._spare = spare
+        self._spare_at, self._spare_ok = 0.0, True
+        self._k: int | None = None
+        self._plan: Iterator[None] | None = None
+        self._ready: dict[tuple[int, ...], Path] = {}
+        self._made = 0
+        self.branches = 0  # branches computed (for the benchmark and tests)
+        self.clips = 0  # clips encoded ahead
+        self.taken = 0  # ready clips used for a query
+
+    @property
+    def renderer(self) -> ClipRenderer:
+        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
+            self._renderer = self._renderer()
+        return self._renderer
+
+    def key(self, snapshots: list[Any]) -> tuple[int, ...]:
+        """What identifies a clip: the moments it shows (the pool's snapshot objects)."""
+        return tuple(id(s) for s in list(snapshots)[-self.max_frames :])
+
+    # -- the web teacher's side ------------------------------------------------------------
+    def work(self, seconds: float) -> float:
+        """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
+        deadline = time.monotonic() + seconds
+        pending = getattr(self.learner, "pending", None)
+        if pending is None:
+            return seconds
+        if pending[0] != self._k:  # a new query is being asked: plan for its answers
+            self.discard()
+            self._k, self._plan = pending[0], self._pieces(pending[0])
+        while self._plan is not None and time.monotonic() < deadline:
+            try:
+                next(self._plan)
+            except StopIteration:
+                self._plan = None
+        return max(0.0, deadline - time.monotonic())
+
+    def take(self, snapshots: list[Any]) -> Path | None:
+        """The ready clip file of these moments (the caller moves it), or None."""
+        path = self._ready.pop(self.key(snapshots), None)
+        if path is not None and path.exists():
+            self.taken += 1
+            return path
+        return None
+
+    def discard(self) -> None:
+        """Drop every ready clip (the branch not chosen) and the plan in progress."""
+        for path in self._ready.values():
+            try:
+                path.unlink()
+            except OSError:
+                pass
+        self._ready.clear()
+        self._k, self._plan = None, None
+
+    # -- the work, in pieces ---------------------------------------------------------------
+    def _pieces(self, k: int) -> Iterator[None]:
+        p0 = self.learner.first_preferred_probability()
+        order = (0, 1) if p0 is None or p0 >= 0.5 else (1, 0)
+        for n, answer in enumerate(order):
+            if n > 0 and not self._has_spare_core():
+                return
+            branch = self.learner.look_ahead(answer)
+            self.branches += 1
+            yield
+            if branch is None or branch.next_segments is None:
+                continue
+            for segment in branch.next_segments:
+                yield from self._clip(k + 1, list(segment.snapshots or []))
+
+    def _clip(self, seq: int, snapshots: list[Any]) -> Iterator[None]:
+        moments = snapshots[-self.max_frames :]
+        key = self.key(moments)
+        if key in self._ready:  # both branches chose this fragment: one file serves both
+            return
+        frames: list[np.ndarray] = []
+        for i in range(0, len(moments), FRAMES_PER_PIECE):
+            frames += self.renderer.frames(moments[i : i + FRAMES_PER_PIECE])
+            yield
+        self._made += 1
+        path = self.folder / f"{seq:05d}-{self._made}.mp4"
+        write_clip(frames, path, self.renderer.fps)
+        self._ready[key] = path
+        self.clips += 1
+        yield
+
+    def _has_spare_core(self) -> bool:
+        if self._spare is None:
+            return True
+        now = time.monotonic()
+        if now - self._spare_at >= 2.0:
+            self._spare_at = now
+            try:
+                self._spare_ok = bool(self._spare())
+            except Exception:  # noqa: BLE001 (no answer: the likely answer only)
+                self._spare_ok = False
+        return self._spare_ok
+
+
+def look_ahead_for(
+    trial_learner: Any, teacher: Any, folder: Path, spare: Callable[[], bool] | None = None
+) -> LookAhead | None:
+    """The worker's look-ahead for a preference trial's learner; None if off or not one.
+
+    ``DUALGUIDE_LOOK_AHEAD=0`` turns it off.
+    """
+    if os.environ.get("DUALGUIDE_LOOK_AHEAD", "1") == "0":
+        return None
+    learner = getattr(trial_learner, "learner", trial_learner)
+    if not callable(getattr(learner, "look_ahead", None)):
+        return None
+    return LookAhead(
+        learner,
+        lambda: teacher.renderer,
+        folder,
+        max_frames=getattr(teacher, "max_frames", 25),
+        spare=spare,
+    )
