@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import random
 import sys
 import tempfile
@@ -24,13 +25,13 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import httpx
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench.http11 import Connection, HTTPFailure  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 
 POLL_S = 0.5  # the participant page polls its state about this often
@@ -61,20 +62,53 @@ class Load:
 
     latencies: list[float] = field(default_factory=list)
     by_endpoint: dict[str, list[float]] = field(default_factory=dict)
+    timeline: list[tuple[float, str, float]] = field(default_factory=list)  # (wall, name, s)
     statuses: Counter = field(default_factory=Counter)
     errors: list[str] = field(default_factory=list)
     answers: int = 0
     finished: int = 0
+    not_modified: int = 0
+    client_lags: list[tuple[float, float]] = field(default_factory=list)  # (wall, ms)
 
 
-async def _call(http: httpx.AsyncClient, load: Load, name: str, method: str, url: str, **kw):  # noqa: ANN003, ANN202
-    began = time.perf_counter()
+async def watch_client_lag(load: Load, stop_at: float) -> None:
+    """Record when this client's own event loop woke > 5 ms late from a 10 ms sleep.
+
+    Such a lag is counted in every request in flight then (the response waited for the
+    client, not the server), so the diagnosis shows it next to the server's own lags.
+    """
+    while time.monotonic() < stop_at:
+        began = time.perf_counter()
+        await asyncio.sleep(0.010)
+        late = (time.perf_counter() - began - 0.010) * 1000
+        if late > 5.0:
+            load.client_lags.append((time.time(), late))
+
+
+class HttpxClient:
+    """The ``--client httpx`` variant: every participant on one shared httpx AsyncClient."""
+
+    def __init__(self, http: Any) -> None:
+        self.http = http
+
+    async def request(self, method: str, path: str, json_body: Any = None, headers=None):  # noqa: ANN001, ANN201
+        import httpx
+
+        try:
+            return await self.http.request(method, path, json=json_body, headers=headers)
+        except httpx.HTTPError as exc:
+            raise HTTPFailure(f"{method} {path}: {exc!r}") from exc
+
+
+async def _call(http: Any, load: Load, name: str, method: str, url: str, **kw):  # noqa: ANN003, ANN202
+    wall, began = time.time(), time.perf_counter()
     try:
         res = await http.request(method, url, **kw)
-    except httpx.HTTPError as exc:
-        load.errors.append(f"{name}: {exc!r}")
+    except HTTPFailure as exc:
+        load.errors.append(f"{name}: {exc}")
         return None
     took = time.perf_counter() - began
+    load.timeline.append((wall, name, took))
     load.latencies.append(took)
     load.by_endpoint.setdefault(name, []).append(took)
     load.statuses[res.status_code] += 1
@@ -84,18 +118,29 @@ async def _call(http: httpx.AsyncClient, load: Load, name: str, method: str, url
 
 
 async def participant(
-    http: httpx.AsyncClient, token: str, load: Load, stop_at: float, rng: random.Random
+    http: Any, token: str, load: Load, stop_at: float, rng: random.Random, etag: bool = True
 ) -> None:
-    """The page's loop for one participant until ``stop_at``."""
+    """The page's loop for one participant until ``stop_at``.
+
+    etag: send the last state's ETag back (``If-None-Match``) as the page does; a 304
+    means the state is the one already read.
+    """
     api = f"/p/{token}/api"
     await asyncio.sleep(rng.uniform(0, POLL_S))
     answered: set[int] = set()
+    state: dict[str, Any] | None = None
+    tag = ""
     while time.monotonic() < stop_at:
-        res = await _call(http, load, "state", "GET", f"{api}/state")
-        if res is None or res.status_code != 200:
+        headers = {"If-None-Match": tag} if etag and tag and state is not None else None
+        res = await _call(http, load, "state", "GET", f"{api}/state", headers=headers)
+        if res is not None and res.status_code == 304 and state is not None:
+            load.not_modified += 1
+        elif res is None or res.status_code != 200:
             await asyncio.sleep(POLL_S)
             continue
-        state = res.json()
+        else:
+            state = res.json()
+            tag = res.headers.get("etag", "")
         phase = state["phase"]
         if phase == "instructions":
             await _call(http, load, "start", "POST", f"{api}/start")
@@ -106,7 +151,7 @@ async def participant(
             await asyncio.sleep(rng.uniform(0.2, 1.0))  # looks at the clip, presses a key
             key = rng.choice(query["keys"])
             body = {"query_id": query["id"], "key": key}
-            res = await _call(http, load, "answer", "POST", f"{api}/answer", json=body)
+            res = await _call(http, load, "answer", "POST", f"{api}/answer", json_body=body)
             if res is not None and res.status_code == 200:
                 answered.add(query["id"])
                 load.answers += 1
@@ -121,7 +166,7 @@ async def participant(
                 for q in ("E", "I", "C")
             ]
             body = {"ratings": ratings, "comment": "load"}
-            await _call(http, load, "survey", "POST", f"{api}/survey", json=body)
+            await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
             continue
         elif phase == "done":
             load.finished += 1
@@ -129,18 +174,43 @@ async def participant(
         await asyncio.sleep(POLL_S)
 
 
-async def drive(url: str, tokens: list[str], seconds: float) -> tuple[Load, float]:
-    """All participants at once for ``seconds``; (figures, wall seconds)."""
+async def drive(
+    url: str, tokens: list[str], seconds: float, client: str = "http11", etag: bool = True
+) -> tuple[Load, float]:
+    """All participants at once for ``seconds``; (figures, wall seconds).
+
+    client: ``http11`` (``bench.http11``: one keep-alive connection per participant, as a
+    browser tab) or ``httpx`` (one shared ``httpx.AsyncClient``, the bench's first client).
+    """
     load = Load()
-    limits = httpx.Limits(max_connections=len(tokens) + 10, max_keepalive_connections=len(tokens))
-    async with httpx.AsyncClient(base_url=url, timeout=10.0, limits=limits) as http:
+    host, port = url.removeprefix("http://").split(":")
+    rngs = [random.Random(i) for i in range(len(tokens))]
+
+    async def run(clients: list[Any]) -> tuple[Load, float]:
         began = time.monotonic()
         stop_at = began + seconds
-        rngs = [random.Random(i) for i in range(len(tokens))]
         await asyncio.gather(
-            *(participant(http, t, load, stop_at, r) for t, r in zip(tokens, rngs, strict=True))
+            watch_client_lag(load, stop_at),
+            *(
+                participant(c, t, load, stop_at, r, etag)
+                for c, t, r in zip(clients, tokens, rngs, strict=True)
+            ),
         )
         return load, time.monotonic() - began
+
+    if client == "httpx":
+        import httpx
+
+        n = len(tokens)
+        limits = httpx.Limits(max_connections=n + 10, max_keepalive_connections=n)
+        async with httpx.AsyncClient(base_url=url, timeout=10.0, limits=limits) as http:
+            return await run([HttpxClient(http)] * n)
+    connections = [Connection(host, int(port)) for _ in tokens]
+    try:
+        return await run(connections)
+    finally:
+        for conn in connections:
+            conn.close()
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -176,6 +246,80 @@ def inprocess_state_ms(calls: int = 300) -> tuple[float, float]:
     return percentile(times, 0.5) * 1000, percentile(times, 0.99) * 1000
 
 
+def _endpoint(path: str) -> str:
+    """The bench's name for a server path (``/p/<t>/api/state`` -> state, clips -> clip)."""
+    if "/clips/" in path:
+        return "clip"
+    return path.rsplit("/", 1)[-1]
+
+
+def diagnose(load: Load, timing_log: Path, first_s: float = 2.0) -> None:
+    """Print where the latency tail is: by endpoint, over time, and app time vs client time.
+
+    timing_log: the server's ``DUALGUIDE_TIMING_LOG`` (``app.core.timing``): each request's
+    time inside the app and the event loop's lags. A slow request whose app time is small
+    waited outside the route (the loop busy with something else, or no core for the process).
+    """
+    if not load.timeline:
+        return
+    t0 = min(w for w, _, _ in load.timeline)
+    server: list[tuple[float, float, str]] = []
+    lags: list[tuple[float, float]] = []
+    for line in timing_log.read_text().splitlines():
+        parts = line.split()
+        if parts and parts[0] == "req":
+            server.append((float(parts[1]), float(parts[2]), _endpoint(parts[4])))
+        elif parts and parts[0] == "lag":
+            lags.append((float(parts[1]), float(parts[2])))
+    early = [t for w, _, t in load.timeline if w - t0 < first_s]
+    late = [t for w, _, t in load.timeline if w - t0 >= first_s]
+    print(f"diagnosis (times from the first request; app time from {timing_log.name}):")
+    for label, values in ((f"first {first_s:.0f} s", early), ("the rest", late)):
+        print(
+            f"  {label:9s} n={len(values):5d}  p50 {percentile(values, 0.5) * 1000:6.1f} ms  "
+            f"p99 {percentile(values, 0.99) * 1000:6.1f} ms  max {max(values or [0]) * 1000:6.1f} ms"
+        )
+    for name, values in sorted(load.by_endpoint.items()):
+        print(f"  {name:7s} max {max(values) * 1000:6.1f} ms")
+    bins: dict[int, list[float]] = {}
+    for w, _, t in load.timeline:
+        bins.setdefault(int((w - t0) // 5), []).append(t)
+    print(
+        "  p99 per 5 s: "
+        + " ".join(f"{percentile(v, 0.99) * 1000:.0f}" for _, v in sorted(bins.items()))
+    )
+    rel = [(w - t0, ms) for w, ms in lags]
+    print(
+        f"  event-loop lags > 5 ms: {len(rel)} (first {first_s:.0f} s: "
+        f"{sum(1 for t, _ in rel if t < first_s)}), > 50 ms: {sum(1 for _, ms in rel if ms > 50)}, "
+        f"max {max((ms for _, ms in rel), default=0):.0f} ms"
+    )
+    srv_by = {}
+    for name in {n for _, _, n in server}:
+        srv_by[name] = [ms for _, ms, n in server if n == name]
+    for name, values in sorted(srv_by.items()):
+        print(
+            f"  in the app: {name:7s} n={len(values):5d} p50 {percentile(values, 0.5):6.1f} ms "
+            f"p99 {percentile(values, 0.99):6.1f} ms max {max(values):6.1f} ms"
+        )
+    crel = [(w - t0, ms) for w, ms in load.client_lags]
+    print(
+        f"  client loop lags > 5 ms: {len(crel)}, > 50 ms: {sum(1 for _, ms in crel if ms > 50)}, "
+        f"max {max((ms for _, ms in crel), default=0):.0f} ms, total {sum(ms for _, ms in crel):.0f} ms"
+    )
+    print(
+        "  slowest requests: at s, endpoint, client ms, app ms, server / client loop lag ms in it"
+    )
+    for w, name, took in sorted(load.timeline, key=lambda r: -r[2])[:15]:
+        inside = [ms for sw, ms, n in server if n == name and w - 0.002 <= sw <= w + took]
+        app_ms = min(inside) if inside else float("nan")
+        lag = sum(ms for lw, ms in lags if w <= lw <= w + took + 0.01)
+        clag = sum(ms for lw, ms in load.client_lags if w <= lw <= w + took + 0.01)
+        print(
+            f"    {w - t0:6.2f}  {name:7s} {took * 1000:7.1f} {app_ms:7.1f} {lag:7.1f} {clag:7.1f}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the load, print and record the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -183,6 +327,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--learners", type=int, default=4, help="max concurrent learners")
     parser.add_argument("--no-write", action="store_true")
+    parser.add_argument(
+        "--client",
+        choices=("http11", "httpx"),
+        default="http11",
+        help="the participants' HTTP client (httpx: the bench's first, CPU-heavy client)",
+    )
+    parser.add_argument(
+        "--no-etag", action="store_true", help="poll without If-None-Match (the page before 304s)"
+    )
+    parser.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="log the server's own request times and loop lags and print where the tail is",
+    )
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="dualguide-load-") as tmp:
         data = Path(tmp) / "data"
@@ -190,12 +348,19 @@ def main(argv: list[str] | None = None) -> int:
             data, "load", guidance="evaluative", budget=40, participants=args.participants
         )
         env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(args.learners)}
+        timing_log = Path(tmp) / "timing.log"
+        if args.diagnose:
+            env["DUALGUIDE_TIMING_LOG"] = str(timing_log)
         server = LoopbackServer(data, env=env)
         server.start()
         try:
-            load, wall = asyncio.run(drive(server.url, tokens, args.seconds))
+            load, wall = asyncio.run(
+                drive(server.url, tokens, args.seconds, args.client, not args.no_etag)
+            )
         finally:
             server.stop()
+        if args.diagnose:
+            diagnose(load, timing_log)
     own50, own99 = inprocess_state_ms()
     print(f"one state poll in-process (no load): p50 {own50:.1f} ms, p99 {own99:.1f} ms")
     n = len(load.latencies)
@@ -206,6 +371,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.participants} participants, {wall:.0f} s: {n} requests, {rps:.1f} req/s, "
         f"p50 {p50:.1f} ms, p99 {p99:.1f} ms, errors {errors}, answers {load.answers}, "
         f"statuses {dict(sorted(load.statuses.items()))}"
+    )
+    lags = [ms for _, ms in load.client_lags]
+    print(
+        f"client {args.client}, etag {not args.no_etag}: its own loop lags > 5 ms: {len(lags)}, "
+        f"max {max(lags, default=0):.0f} ms; load average {os.getloadavg()[0]:.2f}"
     )
     for name, values in sorted(load.by_endpoint.items()):
         print(

@@ -114,10 +114,20 @@
     buttons.forEach((b) => { b.disabled = !q || sending; });
   }
 
+  // The state answer's ETag: a poll sends it back and gets 304 (no body, nothing to
+  // re-draw) while nothing changed. An answer's follow-up read asks unconditionally.
+  let etag = null;
+  async function readState(conditional) {
+    const headers = conditional && etag ? {"If-None-Match": etag} : {};
+    const res = await fetch(api("state"), {cache: "no-store", headers});
+    if (res.status === 304 || !res.ok) return;
+    etag = res.headers.get("ETag");
+    render(await res.json());
+  }
+
   async function poll() {
     try {
-      const res = await fetch(api("state"), {cache: "no-store"});
-      if (res.ok) render(await res.json());
+      await readState(true);
     } catch (e) { /* the server may be restarting: keep polling */ }
     setTimeout(poll, pending ? 700 : 350);
   }
@@ -133,8 +143,7 @@
     pending = null;
     sending = false;
     setTimeout(() => buttons.forEach((b) => b.classList.remove("pressed")), 200);
-    const res = await fetch(api("state"), {cache: "no-store"});
-    if (res.ok) render(await res.json());
+    await readState(false);
   }
 
   document.addEventListener("keydown", (ev) => {

@@ -35,6 +35,9 @@ class Settings(BaseSettings):
     preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
     idle_pause_s: a worker waiting this long on a participant whose page is closed is
         stopped (its slot freed); the trial resumes when the participant comes back.
+    worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
+        their fork server run, so a trial's training never starves the participants' pages
+        (Linux shares a session's CPU by niceness; 0 = the server's own priority).
     """
 
     model_config = SettingsConfigDict(env_prefix="DUALGUIDE_", env_file=".env", extra="ignore")
@@ -52,6 +55,7 @@ class Settings(BaseSettings):
     eval_episodes: int = Field(default=2, ge=0)
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
+    worker_nice: int = Field(default=5, ge=0, le=19)
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -80,6 +81,11 @@ async def state(token: str, request: Request) -> dict[str, Any]:
     same dict ``flow.participant_state`` gives. Its writes (a paused trial queued again, a
     query's ``shown_at``) may wait on SQLite's write lock, so they run in a thread, and are
     committed before the answer is sent, as a ``DbSession`` route's are.
+
+    The answer carries an ``ETag`` (a hash of its body); a poll that sends it back in
+    ``If-None-Match`` while nothing changed gets ``304 Not Modified`` without a body, so a
+    page that waits on the robot re-reads and re-draws nothing. The poll's effects (the
+    participant counts as present, its writes) are the same either way.
     """
     with _poll_engine(request).connect() as conn:
         answer_state, trial_id, writes = poll.read_state(conn, token)
@@ -89,7 +95,24 @@ async def state(token: str, request: Request) -> dict[str, Any]:
     supervisor = getattr(request.app.state, "supervisor", None)
     if trial_id is not None and supervisor is not None:
         supervisor.touch(trial_id)
-    return JSONResponse(answer_state)
+    response = JSONResponse(answer_state, headers={"Cache-Control": "no-cache"})
+    tag = state_etag(response.body)
+    asked = _etags(request.headers.get("if-none-match", ""))
+    if tag in asked or "*" in asked:
+        return Response(status_code=304, headers={"ETag": tag, "Cache-Control": "no-cache"})
+    response.headers["ETag"] = tag
+    return response
+
+
+def state_etag(body: bytes) -> str:
+    """The strong entity tag of a state answer: its body's 128-bit BLAKE2b, quoted."""
+    return '"' + hashlib.blake2b(body, digest_size=16).hexdigest() + '"'
+
+
+def _etags(header: str) -> set[str]:
+    """The entity tags listed in an ``If-None-Match`` header (weak ones compare as strong)."""
+    tags = {t.strip() for t in header.split(",") if t.strip()}
+    return {t[2:] if t.startswith("W/") else t for t in tags}
 
 
 def _poll_engine(request: Request) -> Engine:
@@ -115,17 +138,19 @@ def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
 
 @router.post("/p/{token}/api/start")
 async def start(token: str, request: Request) -> dict[str, Any]:
-    """Leave the instructions; the first trial's robot starts."""
+    """Leave the instructions; the first trial's robot starts.
 
-    def work(db: Session) -> dict[str, Any]:
-        participant = flow.participant_by_token(db, token)
-        with _WRITES:
-            flow.start(db, participant)
-            db.commit()
-        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            return poll.state_after_change(db, token)
+    ``poll.start``: two conditional UPDATEs and the state read, in one transaction on a
+    plain connection (no ORM session), in one thread-pool call: the start of a whole class
+    at once is the burst of writes this server sees.
+    """
+    engine = request.app.state.engine
 
-    return await _in_session(request, work)
+    def work() -> dict[str, Any]:
+        with _WRITES, engine.begin() as conn:
+            return poll.start(conn, token)
+
+    return JSONResponse(await to_thread.run_sync(work, limiter=_threads(request)))
 
 
 @router.post("/p/{token}/api/answer")

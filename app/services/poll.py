@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, Study, Trial, utcnow
 from app.services import protocol
-from app.services.errors import NotFound
+from app.services.errors import Conflict, NotFound
 from app.services.flow import FINISHED, OPEN
 
 _p, _s, _t = Participant.__table__, Study.__table__, Trial.__table__
@@ -116,6 +116,19 @@ _SHOWN = (
     update(_q)
     .where(and_(_q.c.id == bindparam("query_id"), _q.c.shown_at.is_(None)))
     .values(shown_at=bindparam("now"))
+)
+
+
+_START = (
+    update(_p)
+    .where(and_(_p.c.token == bindparam("b_token"), _p.c.phase == "instructions"))
+    .values(phase="trial", current_position=0, started_at=bindparam("b_now"))
+    .returning(_p.c.id)
+)
+_QUEUE_FIRST = (
+    update(_t)
+    .where(and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0))
+    .values(status="queued")
 )
 
 
@@ -227,4 +240,24 @@ def state_after_change(db: Session, token: str) -> dict[str, Any]:
     if writes:
         apply_writes(conn, writes)
         db.commit()
+    return state
+
+
+def start(conn: Connection, token: str) -> dict[str, Any]:
+    """``flow.start`` in two conditional UPDATEs, then the state after it (``conn``'s transaction).
+
+    Leaves the instructions (phase, position 0, ``started_at``) and queues the first trial;
+    NotFound for an unknown token and Conflict when the participant is past the
+    instructions, with ``flow.start``'s messages. Fifty participants pressing start in the
+    same second made fifty ORM sessions (~5 ms of Python each, in turns on the GIL with the
+    event loop); these statements take a fraction of that. The caller commits.
+    """
+    row = conn.execute(_START, {"b_token": token, "b_now": utcnow()}).first()
+    if row is None:
+        now, _, _ = read_state(conn, token)  # (NotFound for an unknown token)
+        raise Conflict(f"the study has already started (now: {now['phase']})")
+    conn.execute(_QUEUE_FIRST, {"b_participant": row.id})
+    state, _, writes = read_state(conn, token)
+    if writes:
+        apply_writes(conn, writes)
     return state

@@ -73,10 +73,7 @@ def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> No
 def run(trial_id: int, token: str, settings: Any) -> int:
     """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc)."""
     _die_with_parent()
-    try:
-        os.nice(5)  # the server's request handlers come first
-    except OSError:
-        pass
+    # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
     from app.workers.look_ahead import look_ahead_for

@@ -9,16 +9,25 @@ stopped and its trial "paused" (the slot goes to someone else); the participant'
 visit queues it again and it resumes from its checkpoint on the same query.
 On start it takes over trials a previous server left "running" (that server's workers
 died with it): they are queued again and resume from their recorded answers.
+
+Workers run ``Settings.worker_nice`` nicer than the server: the fork server is started
+from a thread niced by that much (on Linux niceness is per thread, and a process inherits
+its creating thread's), so importing the learner stack does not compete with the pages
+either, and each worker is set to exactly that niceness when it starts. A trial's training
+then takes only the CPU the web process leaves (Linux shares a session's CPU time by
+niceness), and the participants' polls stay prompt.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import secrets
 import threading
 import time
 from dataclasses import dataclass, field
+from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
 
@@ -63,6 +72,7 @@ class Supervisor:
         self._lock = threading.Lock()
         self.last_seen: dict[int, float] = {}
         self._ctx = _context(preload=not settings.learner_factory)
+        self.worker_priority = min(19, os.getpriority(os.PRIO_PROCESS, 0) + settings.worker_nice)
 
     def start(self) -> None:
         """Take over left-over trials and start the supervising thread."""
@@ -184,15 +194,47 @@ class Supervisor:
             name=f"trial-{trial_id}",
             daemon=False,
         )
+        self._ensure_fork_server()
         process.start()
+        self._renice(process.pid)
         log.info("trial %s: worker pid %s", trial_id, process.pid)
         return _Worker(process=process, token=token)
 
     def warm_up(self) -> None:
         """Start the fork server now (it imports the learner stack once, in the background)."""
+        self._ensure_fork_server()
         process = self._ctx.Process(target=_noop, name="warm-up")
         process.start()
         process.join()
+
+    def _ensure_fork_server(self) -> None:
+        """Start the fork server, if it is not running, from a thread niced by worker_nice."""
+        failed: list[BaseException] = []
+
+        def start() -> None:
+            try:
+                os.setpriority(os.PRIO_PROCESS, 0, self.worker_priority)  # this thread only
+            except OSError:
+                pass
+            try:
+                forkserver.ensure_running()
+            except BaseException as exc:  # re-raised in the caller's thread
+                failed.append(exc)
+
+        thread = threading.Thread(target=start, name="fork-server-start")
+        thread.start()
+        thread.join()
+        if failed:
+            raise failed[0]
+
+    def _renice(self, pid: int | None) -> None:
+        """Give a new worker exactly the workers' niceness (whatever its fork server's)."""
+        if pid is None:
+            return
+        try:
+            os.setpriority(os.PRIO_PROCESS, pid, self.worker_priority)
+        except OSError as exc:  # e.g. the fork server is nicer already (lowering needs root)
+            log.warning("worker %s: cannot set niceness %s (%s)", pid, self.worker_priority, exc)
 
     @staticmethod
     def _kill(worker: _Worker) -> None:
