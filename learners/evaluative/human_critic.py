@@ -14,12 +14,14 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from stable_baselines3.common.utils import polyak_update
-from torch.nn import functional as F
+from torch import nn
+
+from learners.evaluative.ensemble import EnsembleCritic, EnsembleError, sample_actions
 
 
 class FeedbackReplayBuffer(ReplayBuffer):
@@ -83,15 +85,28 @@ class FeedbackReplayBuffer(ReplayBuffer):
 class HumanCriticSAC(SAC):
     """SAC whose actor maximises (Q + lambda_h H) / (1 + lambda_h), H learned from feedback.
 
-    lambda_h: human feedback loss weight (Table 4: 9, i.e. 0.1 Q + 0.9 H). With 0 the
-        human critic is neither trained nor used: plain SAC.
-    human_net_arch: hidden layers of H's twin networks.
+    lambda_h: human feedback loss weight (Table 4: 9, i.e. 0.1 Q + 0.9 H). With 0 at
+        construction there is no human critic and ``train()`` is SB3's own SAC update.
+    human_net_arch: hidden layers of H's twin networks (None: SAC's critic layers).
     step_hook: called after every environment step, once the transition is stored.
-    All other parameters are SB3 SAC's.
+    All other parameters are SB3 SAC's (MlpPolicy on a flat Box observation, no gSDE).
 
     H is a twin network (two heads, as SAC's critic) regressed with MSE on the labels in the
-    buffer; the actor uses the minimum of the twins, as for Q. The entropy term stays SAC's
-    (its coefficient is auto-tuned, so the 0.1 scale on Q is compensated there).
+    buffer, no bootstrapping and no target network; the actor uses the minimum of the twins,
+    as for Q. The entropy term stays SAC's (its coefficient is auto-tuned, so the 0.1 scale
+    on Q is compensated there). ``lambda_h`` may be changed after construction (it only
+    weighs the actor's objective); whether H exists is fixed when the model is built.
+
+    Speed (BENCHMARKS.md "Learner overhead"): with H, ``policy.critic`` is an
+    :class:`~learners.evaluative.ensemble.EnsembleCritic` of four nets, Q's twin (heads 0, 1)
+    and H's twin (heads 2, 3), and ``policy.critic_target`` a two-net ensemble of Q's
+    target. Each is initialised from the SB3 heads SB3 would have built (copied weights),
+    so the networks start as SB3's. One fused Adam steps Q's and H's stacked parameters
+    (Adam is per element: the same as one Adam each), the actor gets a fused Adam too, the
+    actor's pass through Q and H uses the critic weights as constants (SB3 computes those
+    weight gradients and discards them at the next ``zero_grad``), and the target update
+    is one ``_foreach_lerp_``. If ``human_net_arch`` differs from SAC's layers, H is a
+    separate two-net ensemble (``separate_human_critic``) under the same optimiser.
     """
 
     def __init__(
@@ -104,37 +119,78 @@ class HumanCriticSAC(SAC):
         self.lambda_h = float(lambda_h)
         self.human_net_arch = human_net_arch
         self.step_hook: Callable[[], None] | None = None
+        self.separate_human_critic: EnsembleCritic | None = None
         kwargs.setdefault("replay_buffer_class", FeedbackReplayBuffer)
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        kwargs = dict(self.policy.critic_kwargs)
+        self.has_human_critic = self.lambda_h > 0.0
+        if not self.has_human_critic:
+            return  # plain SAC: SB3's networks and update, untouched
+        if self.use_sde or not isinstance(self.observation_space, spaces.Box):
+            raise ValueError("the human-critic learner needs a flat Box observation and no gSDE")
+        policy = self.policy
+        activation = policy.critic_kwargs.get("activation_fn", nn.ReLU)
+        kwargs = dict(policy.critic_kwargs)
         if self.human_net_arch is not None:
             kwargs["net_arch"] = list(self.human_net_arch)
-        kwargs = self.policy._update_features_extractor(kwargs, None)
-        self.human_critic = ContinuousCritic(**kwargs).to(self.device)
-        # foreach: one fused update over H's tensors instead of a Python loop per tensor
-        # (H is what this learner adds per gradient step; SAC's own optimisers stay SB3's).
-        self.human_critic.optimizer = self.policy.optimizer_class(
-            self.human_critic.parameters(),
-            lr=self.lr_schedule(1),
-            **{"foreach": True, **self.policy.optimizer_kwargs},
+        kwargs = policy._update_features_extractor(kwargs, None)
+        # SB3's own heads are built first (same initialisation and RNG draws as SB3 would
+        # make), then stacked.
+        human_heads = ContinuousCritic(**kwargs).q_networks
+        q_heads = policy.critic.q_networks
+        n_q = len(q_heads)
+        try:
+            critic = EnsembleCritic.from_mlps([*q_heads, *human_heads], activation)
+        except EnsembleError:
+            critic = EnsembleCritic.from_mlps(q_heads, activation)
+            self.separate_human_critic = EnsembleCritic.from_mlps(human_heads, activation)
+        target = EnsembleCritic.from_mlps(policy.critic_target.q_networks, activation)
+        target.set_training_mode(False)
+        policy.critic, policy.critic_target = critic, target
+        self._create_aliases()
+        params = list(critic.parameters())
+        if self.separate_human_critic is not None:
+            params += list(self.separate_human_critic.parameters())
+        opt_kwargs = {**policy.optimizer_kwargs, "fused": True}
+        critic.optimizer = policy.optimizer_class(params, lr=self.lr_schedule(1), **opt_kwargs)
+        self.actor.optimizer = policy.optimizer_class(
+            self.actor.parameters(), lr=self.lr_schedule(1), **opt_kwargs
         )
-        self.human_critic.set_training_mode(True)  # no dropout / batch norm: set once
+        self._q_params = critic.net_parameters(slice(0, n_q))
+        self._target_params = target.net_parameters(slice(None))
+        # No dropout or batch norm in these nets: train/eval mode changes nothing.
+        self._mode_matters = any(
+            isinstance(m, (nn.Dropout, nn.modules.batchnorm._BatchNorm)) for m in policy.modules()
+        )
 
     @property
     def uses_human_critic(self) -> bool:
         """Whether H is trained and enters the actor loss."""
-        return self.lambda_h > 0.0
+        return self.has_human_critic
+
+    def q_and_h(
+        self, obs: th.Tensor, actions: th.Tensor, detach_weights: bool = False
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """Q's twin and H's twin values at (obs, scaled actions), each ``[2, B, 1]``."""
+        if not self.has_human_critic:
+            raise RuntimeError("this model has no human critic (built with lambda_h = 0)")
+        values = self.critic(obs, actions, detach_weights)
+        if self.separate_human_critic is None:
+            n_q = len(self._q_params[0])
+            return values[:n_q], values[n_q:]
+        return values, self.separate_human_critic(obs, actions, detach_weights)
 
     def human_value(self, obs: np.ndarray, env_action: np.ndarray) -> float:
-        """H(s, a) (min of the twins) for one env-space action, without gradient."""
+        """H(s, a) (min of the twins) for one env-space action, without gradient (0 if no H)."""
+        if not self.has_human_critic:
+            return 0.0
         action = self.policy.scale_action(np.asarray(env_action, dtype=np.float32))
-        with th.no_grad():
-            obs_t = th.as_tensor(np.asarray(obs, dtype=np.float32)[None], device=self.device)
-            act_t = th.as_tensor(np.asarray(action, dtype=np.float32)[None], device=self.device)
-            values = th.cat(self.human_critic(obs_t, act_t), dim=1)
+        with th.inference_mode():
+            obs_t = th.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+            act_t = th.as_tensor(np.asarray(action, dtype=np.float32).reshape(1, -1))
+            _, values = self.q_and_h(obs_t.to(self.device), act_t.to(self.device))
         return float(values.min())
 
     def _on_step(self) -> None:
@@ -143,101 +199,79 @@ class HumanCriticSAC(SAC):
             self.step_hook()
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SB3 SAC's update plus H's regression and the mixed actor objective."""
-        self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer, self.human_critic.optimizer]
+        """SB3 SAC's update plus H's regression and the mixed actor objective.
+
+        Without a human critic this is SB3's ``SAC.train``. With one, the same update in
+        the same order as SB3's (entropy coefficient, critics, actor, target), Q's and H's
+        losses summed into one backward pass (their parameters are disjoint: each gets
+        only its own gradient).
+        """
+        if not self.has_human_critic:
+            super().train(gradient_steps, batch_size)
+            return
+        if self._mode_matters:
+            self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.ent_coef_optimizer is not None:
             optimizers += [self.ent_coef_optimizer]
         self._update_learning_rate(optimizers)
 
         weight_q = 1.0 / (1.0 + self.lambda_h)
         weight_h = self.lambda_h / (1.0 + self.lambda_h)
-        ent_coef_losses, ent_coefs = [], []
-        actor_losses, critic_losses, human_losses = [], [], []
+        losses = []  # per step: ent_coef, actor, critic, human, ent_coef_loss (tensors)
         assert isinstance(self.replay_buffer, FeedbackReplayBuffer)
+        actor, critic = self.actor, self.critic
 
         for gradient_step in range(gradient_steps):
             replay_data, labels = self.replay_buffer.sample_with_feedback(batch_size)
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
-            if self.use_sde:
-                self.actor.reset_noise()
+            obs = replay_data.observations
+            actions_pi, log_prob = sample_actions(actor, obs)
 
-            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
-            log_prob = log_prob.reshape(-1, 1)
-
-            ent_coef_loss = None
             if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
                 ent_coef = th.exp(self.log_ent_coef.detach())
                 ent_coef_loss = -(
                     self.log_ent_coef * (log_prob + self.target_entropy).detach()
                 ).mean()
-                ent_coef_losses.append(ent_coef_loss.item())
-            else:
-                ent_coef = self.ent_coef_tensor
-            ent_coefs.append(ent_coef.item())
-            if ent_coef_loss is not None and self.ent_coef_optimizer is not None:
                 self.ent_coef_optimizer.zero_grad()
                 ent_coef_loss.backward()
                 self.ent_coef_optimizer.step()
+            else:
+                ent_coef, ent_coef_loss = self.ent_coef_tensor, None
 
             with th.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(
-                    replay_data.next_observations
-                )
-                next_q = th.cat(
-                    self.critic_target(replay_data.next_observations, next_actions), dim=1
-                )
-                next_q, _ = th.min(next_q, dim=1, keepdim=True)
-                next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
+                next_actions, next_log_prob = sample_actions(actor, replay_data.next_observations)
+                next_q = self.critic_target(replay_data.next_observations, next_actions)
+                next_q = next_q.min(dim=0).values - ent_coef * next_log_prob
                 target_q = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q
 
-            current_q = self.critic(replay_data.observations, replay_data.actions)
-            critic_loss = 0.5 * sum(F.mse_loss(q, target_q) for q in current_q)
-            assert isinstance(critic_loss, th.Tensor)
-            critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
-            if self.uses_human_critic:
-                # H's regression on the stored labels; its parameters are disjoint from Q's,
-                # so one backward pass of the summed losses gives each its own gradient.
-                self.human_critic.optimizer.zero_grad()
-                human_loss = self._human_critic_loss(replay_data, labels)
-                human_losses.append(human_loss.item())
-                (critic_loss + human_loss).backward()
-                self.human_critic.optimizer.step()
-            else:
-                critic_loss.backward()
-            self.critic.optimizer.step()
+            q, h = self.q_and_h(obs, replay_data.actions)
+            critic_loss = 0.5 * (q - target_q).square().mean(dim=(1, 2)).sum()
+            human_loss = 0.5 * (h - labels).square().mean(dim=(1, 2)).sum()
+            critic.optimizer.zero_grad()
+            (critic_loss + human_loss).backward()
+            critic.optimizer.step()
 
-            q_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
-            min_q_pi, _ = th.min(q_pi, dim=1, keepdim=True)
-            objective = min_q_pi
-            if self.uses_human_critic:
-                h_pi = th.cat(self.human_critic(replay_data.observations, actions_pi), dim=1)
-                min_h_pi, _ = th.min(h_pi, dim=1, keepdim=True)
-                objective = weight_q * min_q_pi + weight_h * min_h_pi
+            q_pi, h_pi = self.q_and_h(obs, actions_pi, detach_weights=True)
+            objective = weight_q * q_pi.min(dim=0).values + weight_h * h_pi.min(dim=0).values
             actor_loss = (ent_coef * log_prob - objective).mean()
-            actor_losses.append(actor_loss.item())
-            self.actor.optimizer.zero_grad()
+            actor.optimizer.zero_grad()
             actor_loss.backward()
-            self.actor.optimizer.step()
+            actor.optimizer.step()
 
             if gradient_step % self.target_update_interval == 0:
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+                with th.no_grad():
+                    th._foreach_lerp_(self._target_params, self._q_params, self.tau)
+            losses.append((ent_coef, actor_loss, critic_loss, human_loss, ent_coef_loss))
 
         self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/ent_coef", np.mean(ent_coefs))
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        if human_losses:
-            self.logger.record("train/human_critic_loss", np.mean(human_losses))
-        if ent_coef_losses:
-            self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
+        self._record_losses(losses)
 
-    def _human_critic_loss(self, replay_data: ReplayBufferSamples, labels: th.Tensor) -> th.Tensor:
-        """MSE of both H heads against the feedback labels (0 where no query was made)."""
-        current_h = self.human_critic(replay_data.observations, replay_data.actions)
-        human_loss = 0.5 * sum(F.mse_loss(h, labels) for h in current_h)
-        assert isinstance(human_loss, th.Tensor)
-        return human_loss
+    def _record_losses(self, losses: list[tuple[th.Tensor | None, ...]]) -> None:
+        """SB3's train/* logger records (means over this call's gradient steps)."""
+        names = ("ent_coef", "actor_loss", "critic_loss", "human_critic_loss", "ent_coef_loss")
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        with th.no_grad():
+            for name, values in zip(names, zip(*losses, strict=True), strict=True):
+                if values[0] is not None:
+                    self.logger.record(f"train/{name}", float(th.stack(values).mean()))

@@ -34,7 +34,9 @@ from learners.evaluative.strategies import DrefQuery, make_strategy
 from learners.evaluative.tasks import is_success, make_env, scene_graph_fn, supports_snapshots
 from learners.teacher import Teacher
 
-CHECKPOINT_FORMAT = 1
+# 2: Q's and H's twins are one stacked ensemble inside ``policy`` (HumanCriticSAC). Format-1
+# checkpoints (separate SB3 critic modules and H optimiser) are refused: retrain.
+CHECKPOINT_FORMAT = 2
 Progress = Callable[[dict[str, Any]], None]
 
 
@@ -220,10 +222,14 @@ class EvaluativeLearner:
             "config": self.config.to_dict(),
             "nets": {
                 "policy": m.policy.state_dict(),
-                "human_critic": m.human_critic.state_dict(),
+                # Q and H live in policy.critic; only an H of other layers sits apart.
+                "human_critic": (
+                    m.separate_human_critic.state_dict()
+                    if m.separate_human_critic is not None
+                    else None
+                ),
                 "actor_opt": m.actor.optimizer.state_dict(),
                 "critic_opt": m.critic.optimizer.state_dict(),
-                "human_opt": m.human_critic.optimizer.state_dict(),
                 "log_ent_coef": getattr(m, "log_ent_coef", None),
                 "ent_opt": m.ent_coef_optimizer.state_dict() if m.ent_coef_optimizer else None,
             },
@@ -254,10 +260,10 @@ class EvaluativeLearner:
     def _load_state(self, state: dict[str, Any]) -> None:
         m, nets = self.model, state["nets"]
         m.policy.load_state_dict(nets["policy"])
-        m.human_critic.load_state_dict(nets["human_critic"])
+        if m.separate_human_critic is not None:
+            m.separate_human_critic.load_state_dict(nets["human_critic"])
         m.actor.optimizer.load_state_dict(nets["actor_opt"])
         m.critic.optimizer.load_state_dict(nets["critic_opt"])
-        m.human_critic.optimizer.load_state_dict(nets["human_opt"])
         if nets["log_ent_coef"] is not None:
             with th.no_grad():
                 m.log_ent_coef.copy_(nets["log_ent_coef"])
@@ -357,7 +363,8 @@ def load_learner(path: str | os.PathLike[str], teacher: Teacher | None) -> Evalu
         raise CheckpointError(f"cannot read checkpoint {path}: {exc}") from exc
     if state.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(
-            f"checkpoint {path} has format {state.get('format')!r}; this code reads {CHECKPOINT_FORMAT}"
+            f"checkpoint {path} has format {state.get('format')!r}; this code reads "
+            f"{CHECKPOINT_FORMAT} (older checkpoints cannot be resumed: start the learner anew)"
         )
     config = EvaluativeConfig.from_dict(state["config"])
     learner = EvaluativeLearner(state["task"], state["algo"], teacher, config, state["seed"])

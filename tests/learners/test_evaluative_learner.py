@@ -74,20 +74,18 @@ def test_actor_gradient_flows_through_the_human_critic():
     learner.learn(300)  # H learns the teacher's rule: main engine off is good
     model = learner.model
     with th.no_grad():
-        for head in model.critic.q_networks:  # Q(s, a) = 0 everywhere
-            head[-1].weight.zero_()
-            head[-1].bias.zero_()
+        model.critic.weights[-1][:2].zero_()  # Q's twin (heads 0, 1): Q(s, a) = 0 everywhere
+        model.critic.biases[-1][:2].zero_()
         model.actor.mu.weight.zero_()  # start the actor at a = 0, H's slope is steep there
         model.actor.mu.bias.zero_()
     model.critic.optimizer.step = lambda *a, **k: None  # keep Q and H as they are
-    model.human_critic.optimizer.step = lambda *a, **k: None
     model.actor.optimizer.state.clear()  # no Adam momentum left from earlier steps
     obs = th.as_tensor(model.replay_buffer.observations[:300, 0])
 
     def policy_and_h() -> tuple[np.ndarray, float]:
         with th.no_grad():
             actions = model.actor(obs, deterministic=True)
-            h = th.cat(model.human_critic(obs, actions), dim=1).min(dim=1).values.mean()
+            h = model.q_and_h(obs, actions)[1].min(dim=0).values.mean()
         return actions.numpy(), float(h)
 
     actor_before = [p.detach().clone() for p in model.actor.parameters()]
