@@ -2,6 +2,8 @@
 
     nice -n 5 .venv/bin/python bench/participant_wait.py            # all four settings
     nice -n 5 .venv/bin/python bench/participant_wait.py --only evaluative-1 --label after
+    nice -n 5 .venv/bin/python bench/participant_wait.py --only preference-1 --label before \
+        --env DUALGUIDE_RENDER_AHEAD=0 DUALGUIDE_LOOK_AHEAD=0
 
 A real ``dualguide serve`` on loopback with the real learners (Reaching-Sim; evaluative:
 EF-50%, preference: DRPL), one study condition per run so a participant trains one
@@ -13,14 +15,24 @@ own motion in it: (steps between the two queries) / decision_hz for evaluative q
 queries (the robot does not move between them). p50 / p95 / max over all answers, for 1
 and for 4 concurrent participants (each with its own worker process).
 
+The scripted participant behaves like the page (``static/participant.js``): the page
+enables the answer keys as soon as a query is on screen and does not make the person
+watch the clips to the end, so the participant here watches each query for ``--look``
+seconds (default 1.5 s, shorter than a person watching two 2 s clips and choosing)
+and then presses a key; ``--look 0`` is the hardest case for the machine. Its key is
+the one ``dualguide bot --teacher oracle`` presses (``app.bot.choose_key``): a
+preference query by the task's true reward weights on the two segments' features, an
+evaluative query by the learner's hint or "good". The page polls its state every
+0.35 s while the robot works (up to 0.35 s more on a real page); this bench polls every
+20 ms, so it measures the machine, not the page's poll period.
+
 Budgets are bench-sized (stated in the row): evaluative trials of ``--steps`` steps stay
 below Reaching's ``learning_starts`` (500), so they measure stepping, rendering and
 encoding, not SAC's gradient steps; preference trials ask ``--queries`` queries from a
-pool of ``--pool`` trajectories (Table 5: 120). A participant watches each query for
-``--look`` seconds (default 1.5 s, shorter than a person watching a clip and choosing)
-before pressing a key; ``--look 0`` is the hardest case for the machine. "Before" runs
-set ``DUALGUIDE_RENDER_AHEAD=0`` (the plain renderer); the answer poll of the worker is
-0.05 s (server default 0.1 s) in both.
+pool of ``--pool`` trajectories (Table 5: 120). "Before" runs set
+``DUALGUIDE_RENDER_AHEAD=0`` (the plain renderer) and ``DUALGUIDE_LOOK_AHEAD=0`` (no
+preference look-ahead, :mod:`app.workers.look_ahead`); the answer poll of the worker is
+0.05 s (server default 0.1 s) in both. Each row's command is the one that ran.
 """
 
 from __future__ import annotations
@@ -41,6 +53,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from app.bot import choose_key  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 
 TASK = "reaching-sim"
@@ -71,8 +84,13 @@ def participant(
     url: str, token: str, db_file: Path, hz: float, out: Waits, timeout: float, look: float = 0.0
 ) -> None:
     """Go through one trial, recording the wait after every answer."""
+    import random
+
+    from learners.preference import true_theta
+
     api = f"/p/{token}/api"
     deadline = time.monotonic() + timeout
+    rng, theta = random.Random(0), list(true_theta(TASK))
     try:
         with httpx.Client(base_url=url, timeout=30.0) as http:
             http.post(f"{api}/start").raise_for_status()
@@ -101,7 +119,7 @@ def participant(
                     out.motion.append(motion)
                     out.excess.append(ready - answered_at - motion)
                 time.sleep(look)  # the person watches the clip(s) before pressing a key
-                key = query["keys"][0]
+                key = choose_key(query, "oracle", rng, theta)
                 res = http.post(f"{api}/answer", json={"query_id": query["id"], "key": key})
                 answered_at = time.monotonic()
                 prev_id, prev_step = query["id"], step
@@ -212,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="*", choices=sorted(SETTINGS), default=None)
     parser.add_argument("--steps", type=int, default=100, help="evaluative trial budget")
-    parser.add_argument("--queries", type=int, default=6, help="preference trial budget")
+    parser.add_argument("--queries", type=int, default=21, help="preference trial budget")
     parser.add_argument("--pool", type=int, default=10, help="preference pool size")
     parser.add_argument("--timeout", type=float, default=300.0, help="per setting")
     parser.add_argument("--label", default="after", choices=["before", "after"])
@@ -230,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
             guidance, n, args.steps, args.queries, args.pool, args.timeout, env, args.look
         )
         r["look_s"] = args.look
+        r["env"] = env
+        r["pool"] = args.pool
         results[name] = r
         print(
             f"{name}: {r['answers']} answers  wait beyond motion p50 {r['p50_s']:.3f} s  "
@@ -253,7 +273,6 @@ def record(label: str, results: dict, pool: int) -> None:
     if label == "after" and "evaluative-1" in results:
         values["participant_wait_p95_s"] = round(results["evaluative-1"]["p95_s"], 3)
     update_results(values)
-    flag = " --env DUALGUIDE_RENDER_AHEAD=0" if label == "before" else ""
     rows = []
     for name in SETTINGS:
         if name not in stored:
@@ -265,7 +284,7 @@ def record(label: str, results: dict, pool: int) -> None:
         budget = (
             f"{r['budget']} steps {r['algo']}"
             if r["guidance"] == "evaluative"
-            else f"{r['budget']} queries {r['algo']}, pool {pool}"
+            else f"{r['budget']} queries {r['algo']}, pool {r.get('pool', pool)}"
         )
         rows.append(
             f"| Participant wait, {label} render-ahead: {r['guidance']}, "
@@ -274,9 +293,23 @@ def record(label: str, results: dict, pool: int) -> None:
             f"max {r['max_s']:.3f} s ({r['answers']} answers; first query after "
             f"{r['first_query_s']:.1f} s; look {r.get('look_s', 0)} s) | {target} | {verdict} "
             f"| `nice -n 5 .venv/bin/python bench/participant_wait.py --label {label} --only "
-            f"{name}{flag}` | {machine()} |"
+            f"{name}{_flags(r, label)}` | {machine()} |"
         )
     write_rows(f"participant_wait_{label}", rows)
+
+
+def _flags(r: dict, label: str) -> str:
+    """The command-line flags a stored result ran with (older results: the label's)."""
+    if "env" not in r:  # recorded before the flags were stored
+        return " --env DUALGUIDE_RENDER_AHEAD=0" if label == "before" else ""
+    out = ""
+    if r["guidance"] == "preference":
+        out += f" --queries {r['budget']} --pool {r['pool']}"
+    if r.get("look_s", 1.5) != 1.5:
+        out += f" --look {r['look_s']}"
+    if r["env"]:
+        out += " --env " + " ".join(f"{k}={v}" for k, v in sorted(r["env"].items()))
+    return out
 
 
 if __name__ == "__main__":

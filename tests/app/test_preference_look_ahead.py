@@ -6,11 +6,15 @@ thread answers through the participant API after the worker has prepared the nex
 query for both answers. Checked: every later query's clips were on disk before the
 answer that led to it was sent (made ahead, then moved into place); the query sequence
 is the one the plain learner asks for the same seed and answers; the branch not chosen
-leaves no file and no query row behind.
+leaves no file and no query row behind. Once, with the look-ahead's clips ready, the
+worker is SIGKILLed: the restarted worker (from its checkpoint) asks the same query,
+prepares again, and no committed answer is lost or asked again.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import sqlite3
 import threading
 import time
@@ -22,7 +26,7 @@ import numpy as np
 from app.workers.look_ahead import look_ahead_for
 
 ROOT = Path(__file__).resolve().parents[2]
-TASK, BUDGET, POOL = "lunar-lander", 4, 4
+TASK, BUDGET, POOL, KILL_AT = "lunar-lander", 4, 4, 2
 
 
 def _loopback():  # noqa: ANN202 (a module)
@@ -38,16 +42,23 @@ def _loopback():  # noqa: ANN202 (a module)
     return sys.modules[name]
 
 
-def _ahead_files(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.glob("*.mp4") if ".tmp" not in p.name)
+def _ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
+    out = []
+    for path in folder.glob("*.mp4"):
+        try:
+            if ".tmp" not in path.name and path.stat().st_mtime > after:
+                out.append(path)
+        except FileNotFoundError:  # moved into place or discarded meanwhile
+            pass
+    return sorted(out)
 
 
-def _wait_until_prepared(folder: Path, timeout: float = 30.0) -> int:
-    """Until the look-ahead folder holds >= 2 clips and stops growing for 1 s."""
+def _wait_until_prepared(folder: Path, after: float = 0.0, timeout: float = 60.0) -> int:
+    """Until the look-ahead folder holds >= 2 clips (made after ``after``), stable for 1 s."""
     deadline = time.monotonic() + timeout
     last, since = -1, time.monotonic()
     while time.monotonic() < deadline:
-        n = len(_ahead_files(folder))
+        n = len(_ahead_files(folder, after))
         if n != last:
             last, since = n, time.monotonic()
         elif n >= 2 and time.monotonic() - since > 1.0:
@@ -72,6 +83,7 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
     sent: dict[int, float] = {}  # seq -> wall time just before its answer was sent
     prepared: dict[int, int] = {}
     errors: list[str] = []
+    killed: list[tuple[int, int]] = []
 
     def participant() -> None:
         api = f"/p/{token}/api"
@@ -92,6 +104,9 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
                     if q["seq"] < BUDGET - 1:
                         folder = next((data / "clips").glob("*/ahead"))
                         prepared[q["seq"]] = _wait_until_prepared(folder)
+                    if q["seq"] == KILL_AT:
+                        killed.append(_kill_worker(data / "dualguide.db"))
+                        prepared[q["seq"]] = _wait_until_prepared(folder, after=time.time() - 0.5)
                     key = "1" if q["seq"] % 2 == 0 else "2"
                     sent[q["seq"]] = time.time()
                     http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
@@ -121,6 +136,7 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
     finally:
         con.close()
     assert status == "done"
+    assert len(killed) == 1 and killed[0][0] != killed[0][1], killed  # a new worker took over
     assert n_queries == BUDGET and [r[0] for r in rows] == list(range(BUDGET))
     clips = data / "clips"
     # every later query's clips existed before the answer leading to it was sent
@@ -164,6 +180,23 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
         asked.append([[info[s]["trajectory"], info[s]["start"], info[s]["end"]] for s in "ab"])
     assert asked == [[a["a"], a["b"]] for a in plain.answers]
     assert np.isfinite(plain.estimate()).all()
+
+
+def _kill_worker(db_file: Path) -> tuple[int, int]:
+    """SIGKILL the trial's worker; (old pid, new pid) once the supervisor restarted it."""
+    con = sqlite3.connect(db_file, timeout=30)
+    try:
+        (pid,) = con.execute("select worker_pid from trial").fetchone()
+        os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            (now,) = con.execute("select worker_pid from trial").fetchone()
+            if now is not None and now != pid:
+                return pid, now
+            time.sleep(0.05)
+        return pid, pid
+    finally:
+        con.close()
 
 
 def test_look_ahead_switch_and_non_preference_learners(monkeypatch, tmp_path: Path) -> None:
