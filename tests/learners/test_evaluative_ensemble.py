@@ -247,3 +247,29 @@ def test_human_value_is_the_min_of_hs_heads_and_plain_sac_has_none():
     assert not plain.uses_human_critic
     assert plain.human_value(obs, env_action) == 0.0
     assert type(plain.critic).__name__ == "ContinuousCritic"  # SB3's own networks and update
+
+
+def test_a_human_critic_with_other_layers_trains_and_resumes(tmp_path):
+    """human_net_arch unlike SAC's: H is its own two-net ensemble, saved and restored."""
+    from learners.evaluative import load_learner
+
+    config = TINY.replace(human_net_arch=(16,))
+    learner = build_learner("lunar-lander", "ef-100", _Teacher(), config, seed=1)
+    model = learner.model
+    assert model.critic.n_nets == 2 and model.separate_human_critic.net_arch == (16,)
+    before = model.separate_human_critic.weights[0].detach().clone()
+    learner.learn(130)
+    assert not th.allclose(model.separate_human_critic.weights[0], before)  # H is trained
+    learner.save(tmp_path / "ckpt.pt")
+    obs, env_action = np.zeros(OBS, dtype=np.float32), np.array([0.5, 0.1])
+    h_saved = model.human_value(obs, env_action)
+    learner.learn(140)  # before loading: building a learner draws from the global RNGs
+    resumed = load_learner(tmp_path / "ckpt.pt", _Teacher())
+    assert resumed.model.separate_human_critic is not None
+    assert resumed.model.human_value(obs, env_action) == h_saved
+    resumed.learn(140)
+    a = learner.model.replay_buffer.actions[130:140, 0]
+    b = resumed.model.replay_buffer.actions[130:140, 0]
+    np.testing.assert_array_equal(a[0], b[0])  # the very next action: bit-identical
+    # Later steps agree to float rounding (plain SB3 SAC drifts by ~1e-6 after a resume too).
+    np.testing.assert_allclose(a, b, atol=1e-3)
