@@ -8,15 +8,18 @@ learner's figure includes everything it adds per step: the scene graph, the quer
 the teacher's answer (EF-100%: every step), the human critic's regression and the mixed
 actor loss. Each algorithm runs with the SAC oracle as teacher (``/oracle``, the synthetic
 human's own cost included) and with a scripted teacher that costs nothing (``/scripted``:
-the learner's overhead alone, what a study with a person adds to the machine). Prints one JSON line: steps/s of each and its ratio to plain SB3 SAC.
+the learner's overhead alone, what a study with a person adds to the machine). Prints one
+JSON line: steps/s of each, its ratio to plain SB3 SAC, and the machine's 1-minute load
+average before and after the timed part.
 
-    .venv/bin/python bench/learners.py --steps 2000 --chunk 50
+    nice -n 5 .venv/bin/python -P bench/learners.py --steps 1000 --chunk 50
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -75,6 +78,7 @@ def main() -> None:
             learners[f"{algo}/{name}"] = learner
     # Turns of `chunk` steps, round robin: load on the shared machine hits all alike.
     seconds = {"sac (SB3)": 0.0, **{k: 0.0 for k in learners}}
+    load_before = os.getloadavg()[0]
     for _ in range(args.steps // args.chunk):
         start = time.perf_counter()
         base.learn(args.chunk, reset_num_timesteps=False)
@@ -93,6 +97,7 @@ def main() -> None:
         "chunk": args.chunk,
         "steps_per_s": {k: round(v, 1) for k, v in rate.items()},
         "ratio_to_sb3_sac": {k: round(v / rate["sac (SB3)"], 3) for k, v in rate.items()},
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }
     print(json.dumps(summary))
 
