@@ -14,10 +14,12 @@ Lunar-Lander trains on the task reward (rl-zoo hyperparameters). Shaping changes
 with Q*(s, a*) keeps its order; only the size of the (1 - alpha)|Q*(s, a*)| margin moves.
 Evaluation (and the quality figures in BENCHMARKS.md) always uses the task's own reward.
 
-Placing-Sim trains with the appendix's curriculum (learners/evaluative/placing_curriculum.py):
-phase 1 moves to the release region above the hoop with the gripper held closed, phase 2
-fine-tunes on the real task (release enabled, the shaping above), each phase's buffer
-warm-started with scripted goal-seeking demonstrations. ``resume`` starts at phase 2.
+Placing-Sim trains with SAC from demonstrations (learners/evaluative/placing_oracle.py and
+sacfd.py): scripted goal-seeking demonstrations in a separate buffer that makes up a fixed
+share of every minibatch, a Q-filtered behaviour-cloning term in the actor's loss, and
+pretraining on the demos before the online steps. The earlier two-phase curriculum
+(learners/evaluative/placing_curriculum.py: gripper held, then released) stays available by
+passing a ``PlacingCurriculum`` as ``curriculum`` (``resume`` then starts at its phase 2).
 """
 
 from __future__ import annotations
@@ -182,8 +184,8 @@ def train_oracle(
 
     resume: an SB3 SAC zip to continue from (its replay buffer is not kept: a fresh one
     fills during ``learning_starts``). ship: copy the best into the repository's oracle
-    folder with a provenance JSON beside it. curriculum: Placing-Sim's
-    ``PlacingCurriculum`` (default ``PLACING_CURRICULUM``).
+    folder with a provenance JSON beside it. curriculum: Placing-Sim's training settings, a
+    ``PlacingSACfD`` (default ``PLACING_SACFD``) or the older ``PlacingCurriculum``.
     """
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
@@ -205,14 +207,23 @@ def train_oracle(
         )
 
     if task == "placing-sim":
-        from learners.evaluative.placing_curriculum import PLACING_CURRICULUM, run_curriculum
+        from learners.evaluative.placing_curriculum import PlacingCurriculum, run_curriculum
+        from learners.evaluative.placing_oracle import PLACING_SACFD, run_sacfd
 
         def judge(model: Any, episodes: int) -> dict[str, float]:
             return evaluate_oracle(model, task, episodes)
 
-        model, record = run_curriculum(
-            config, out, seed, make_sac, shaped_env, judge, resume, curriculum or PLACING_CURRICULUM
-        )
+        if isinstance(curriculum, PlacingCurriculum):
+            model, record = run_curriculum(
+                config, out, seed, make_sac, shaped_env, judge, resume, curriculum
+            )
+        else:
+            if resume is not None:
+                raise ValueError("placing-sim's SACfD training starts afresh: drop --resume")
+            settings = curriculum or PLACING_SACFD
+            model, record = run_sacfd(
+                config, out, seed, sac_kwargs(config, seed), shaped_env, judge, settings
+            )
         return _finish(task, seed, resume, config, model, record, out, ship)
     env = shaped_env()
     model = SAC.load(resume, env=env, device="cpu") if resume is not None else make_sac(env)
@@ -260,10 +271,8 @@ def _finish(
         "trained_steps": int(model.num_timesteps),
         "best": record["best"],
     }
-    if "curriculum" in record:
-        provenance.update(
-            {k: record[k] for k in ("curriculum", "phase1_demos", "phase2_demos") if k in record}
-        )
+    keys = ("curriculum", "phase1_demos", "phase2_demos", "sacfd", "demos", "pretrain_s")
+    provenance.update({k: record[k] for k in keys if k in record})
     (out / "provenance.json").write_text(json.dumps(provenance, indent=2))
     if ship:
         ship_oracle(task, out / "best.zip", provenance)
