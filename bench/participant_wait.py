@@ -286,8 +286,9 @@ def record(label: str, results: dict, pool: int) -> None:
             if r["guidance"] == "evaluative"
             else f"{r['budget']} queries {r['algo']}, pool {r.get('pool', pool)}"
         )
+        what = "render-ahead and look-ahead" if r["guidance"] == "preference" else "render-ahead"
         rows.append(
-            f"| Participant wait, {label} render-ahead: {r['guidance']}, "
+            f"| Participant wait, {label} {what}: {r['guidance']}, "
             f"{r['participants']} participant(s) ({budget}, Reaching-Sim) | answer -> next "
             f"clip playable, minus motion | p50 {r['p50_s']:.3f} s, **p95 {r['p95_s']:.3f} s**, "
             f"max {r['max_s']:.3f} s ({r['answers']} answers; first query after "
