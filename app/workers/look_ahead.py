@@ -25,7 +25,8 @@ lose: its files are scratch (the folder is emptied when a worker starts) and com
 answers and checkpoints are written exactly as without it.
 
 ``DUALGUIDE_LOOK_AHEAD=0`` in the server's environment turns it off (the "before"
-figures of ``bench/participant_wait.py``).
+figures of ``bench/participant_wait.py``); ``DUALGUIDE_LOOK_AHEAD=both`` prepares both
+answers even without a spare core (measured in BENCHMARKS.md's server notes).
 """
 
 from __future__ import annotations
@@ -175,10 +176,13 @@ def look_ahead_for(
 ) -> LookAhead | None:
     """The worker's look-ahead for a preference trial's learner; None if off or not one.
 
-    ``DUALGUIDE_LOOK_AHEAD=0`` turns it off.
+    ``DUALGUIDE_LOOK_AHEAD=0`` turns it off; ``both``: both answers without a spare core.
     """
-    if os.environ.get("DUALGUIDE_LOOK_AHEAD", "1") == "0":
+    mode = os.environ.get("DUALGUIDE_LOOK_AHEAD", "1")
+    if mode == "0":
         return None
+    if mode == "both":
+        spare = None
     learner = getattr(trial_learner, "learner", trial_learner)
     if not callable(getattr(learner, "look_ahead", None)):
         return None

@@ -213,7 +213,10 @@ def test_look_ahead_switch_and_non_preference_learners(monkeypatch, tmp_path: Pa
         renderer = None
         max_frames = 5
 
-    assert look_ahead_for(Trial(), Teacher(), tmp_path / "a") is not None
+    spare = lambda: False  # noqa: E731
+    assert look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare)._has_spare_core() is False
+    monkeypatch.setenv("DUALGUIDE_LOOK_AHEAD", "both")
+    assert look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare)._has_spare_core() is True
     assert look_ahead_for(object(), Teacher(), tmp_path / "b") is None  # evaluative: none
     monkeypatch.setenv("DUALGUIDE_LOOK_AHEAD", "0")
     assert look_ahead_for(Trial(), Teacher(), tmp_path / "c") is None
