@@ -158,6 +158,8 @@ class HumanCriticSAC(SAC):
         self.actor.optimizer = policy.optimizer_class(
             self.actor.parameters(), lr=self.lr_schedule(1), **opt_kwargs
         )
+        # Views into the stacked tensors, made once: optimiser steps and load_state_dict
+        # write in place, so they stay valid (build the model on its final device).
         self._q_params = critic.net_parameters(slice(0, n_q))
         self._target_params = target.net_parameters(slice(None))
         # No dropout or batch norm in these nets: train/eval mode changes nothing.
