@@ -46,7 +46,10 @@ class PlacingSACfD:
     steps: online env steps (capped by the oracle config's ``total_steps``).
     demo_episodes / demo_noise / demo_early_release: the scripted demonstrations.
     demo_share: share of each minibatch from the demo buffer.
-    bc_weight / q_filter: the behaviour-cloning term of the actor's loss.
+    bc_weight / q_filter: the behaviour-cloning term of the actor's loss (measured, 10-episode
+    checks: 1.0 lost the release at 500-1000 online steps and 20.0 never got it back, 0/10
+    to 4k steps; 5.0 dipped at 500 steps and held 10/10 from 1.5k on; 5.0 without the
+    Q-filter also held 10/10).
     bc_pretrain_steps / critic_pretrain_steps: gradient steps on the demos before env steps
     (behaviour cloning of the actor, then the critics with the actor held).
     learning_starts: online env steps (policy actions, not random) before updates resume.
@@ -62,9 +65,9 @@ class PlacingSACfD:
     demo_noise: float = 0.3
     demo_early_release: float = 0.2
     demo_share: float = 0.25
-    bc_weight: float = 1.0
+    bc_weight: float = 5.0
     q_filter: bool = True
-    bc_pretrain_steps: int = 2_000
+    bc_pretrain_steps: int = 3_000
     critic_pretrain_steps: int = 2_000
     learning_starts: int = 200
     ent_coef: str | float = "auto_0.1"
