@@ -39,20 +39,40 @@ POLL_S = 0.5  # the participant page polls its state about this often
 #: What the latest row's code changed, and the figure the same bench gave before that change
 #: on the same machine the same night (``--no-write``, other helpers' jobs running alike).
 NOTES = [
-    "API load, what changed for the `api_load` row (issue 7): the state poll "
-    "`GET /p/<token>/api/state` (93% of the requests) is answered on the event loop by "
-    "`app.services.poll.read_state` - two pre-built SQL Core statements (participant + study "
-    "+ trials; counts, latest clip and the pending query's row) on a one-connection engine - "
-    "instead of ORM loads with lazy relationships in a sync route (3 thread-pool hops); its "
-    "rare writes (shown_at, a paused trial queued) run in a thread. The four actions (start, "
-    "answer, next, survey) run their session in one thread-pool call, at most 4 threads, their "
-    "writes queued on a lock and committed at once (no SQLite busy-retry sleeps). Same answers: "
-    "`tests/app/test_app_poll.py` compares the fast and the ORM state in every phase. "
-    "Before this change, same command with `--no-write`, same machine, 2026-12-13 00:13 UTC: "
-    "90 req/s (5471 requests, 138 answers), p50 27.3 ms, **p99 733.6 ms**, 0 errors (state poll "
-    "p99 711.8 ms, start p99 1340.6 ms); one state poll in-process p50 3.4 ms, p99 7.7 ms. "
-    "The remaining tail is the burst of 50 starts in the first second and moments when the "
-    "shared 2 cores were busy with other helpers' training (two processes at ~75% each).",
+    "API load, how the p99 was found (issue 7, 2026-12-13 01:25-01:55 UTC): `--diagnose` logs "
+    "each request's time inside the app and the server's event-loop lags "
+    "(`DUALGUIDE_TIMING_LOG`, `app/core/timing.py`) next to the client's own loop lags, and "
+    "py-spy sampled both processes. On the previous code the slowest polls (400-960 ms) had "
+    "spent 0.3-0.6 ms in the app; 600-730 ms of each was the *client's* event loop running "
+    "late, and the rest the server's loop waiting for a core. The bench's shared httpx "
+    "`AsyncClient` cost ~2.5-6 ms of CPU per request (connection-pool bookkeeping, anyio "
+    "wrappers, an import look-up per call) - the client was the heaviest process of the run - "
+    "and the 50 starts of the first second queued on the write lock, each holding it for an ORM "
+    "flush, commit and state read (start p50 200-370 ms, p99 1.2-2.0 s in today's before runs). "
+    "The machine shares CPU by session (`sched_autogroup_enabled=1`): other helpers' nice-19 "
+    "training in their own sessions got ~50% of a core each while the bench ran, so niceness "
+    "orders only processes of the same session (the server and its workers).",
+    "What changed: (1) the page's state poll carries an `ETag` and answers `304` without a "
+    "body to `If-None-Match` while nothing changed (`static/participant.js` sends it; 85% of "
+    "the polls are 304s: 46 of 50 participants wait in the queue); (2) `start` is two "
+    "conditional UPDATEs and the state read in one transaction on a plain connection "
+    "(`poll.start`, same answers and errors as `flow.start`), holding the write lock ~1 ms; "
+    "(3) trial workers and their fork server run `DUALGUIDE_WORKER_NICE` (default 5) nicer "
+    "than the server (the fork server is started from a niced thread, each worker is set to "
+    "exactly that niceness), so training takes only what the web process leaves; (4) the "
+    "bench's participants use `bench/http11.py` (one keep-alive HTTP/1.1 connection each, as a "
+    "browser tab; ~0.3 ms of client CPU per request) so that the client's own lag is not "
+    "counted as the server's; `--client httpx --no-etag` runs the old client and polling. "
+    "uvicorn already ran uvloop + httptools (both installed; `--loop`/`--http` auto).",
+    "API load runs (same command, `--no-write`, alternating, load average from `uptime` at "
+    "the start-end of each run). **Before** (the previous commit, 851c745~1, same command): "
+    "p99 763.8 ms (load 6.1-8.1), 231.0 ms (7.0-5.0); 0 errors. **After**: p99 130.5 ms "
+    "(load 8.1-7.0; start p99 189 ms under that load), 24.2 ms (5.0-4.8), 23.3 ms (4.8-4.1), "
+    "15.4 ms (2.8-2.2, `--diagnose`: in the app a poll took p50 0.7 ms, p99 4.3 ms; CPU in "
+    "60 s: client 1.8 s, server 6.6 s, fork server + scripted workers 17.7 s); 0 errors in "
+    "every run. After with the old client and polling (`--client httpx --no-etag`): p99 "
+    "41.6 ms (load 4.1-2.9). The target is met except when the shared 2 cores are loaded ~8 "
+    "by other sessions, where the server and the client wait for a core.",
 ]
 
 
@@ -246,6 +266,33 @@ def inprocess_state_ms(calls: int = 300) -> tuple[float, float]:
     return percentile(times, 0.5) * 1000, percentile(times, 0.99) * 1000
 
 
+def tree_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds (user + system, with reaped children's) of ``pid`` and of its live
+    descendants, by kind: ``server`` (pid itself) and ``workers`` (everything below it:
+    fork server, trial workers)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    stats: dict[int, tuple[int, float]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        cpu = sum(int(f) for f in fields[11:15]) / tick  # utime stime cutime cstime
+        stats[int(entry.name)] = (int(fields[1]), cpu)
+    below, todo = set(), [pid]
+    while todo:
+        parent = todo.pop()
+        kids = [p for p, (pp, _) in stats.items() if pp == parent and p not in below]
+        below.update(kids)
+        todo += kids
+    return {
+        "server": stats.get(pid, (0, 0.0))[1],
+        "workers": sum(stats[p][1] for p in below),
+    }
+
+
 def _endpoint(path: str) -> str:
     """The bench's name for a server path (``/p/<t>/api/state`` -> state, clips -> clip)."""
     if "/clips/" in path:
@@ -353,14 +400,22 @@ def main(argv: list[str] | None = None) -> int:
             env["DUALGUIDE_TIMING_LOG"] = str(timing_log)
         server = LoopbackServer(data, env=env)
         server.start()
+        pid = server.process.pid if server.process is not None else 0
+        cpu0, own0 = tree_cpu_s(pid), time.process_time()
         try:
             load, wall = asyncio.run(
                 drive(server.url, tokens, args.seconds, args.client, not args.no_etag)
             )
+            cpu1, own1 = tree_cpu_s(pid), time.process_time()
         finally:
             server.stop()
         if args.diagnose:
             diagnose(load, timing_log)
+            print(
+                f"  CPU during the load (s, of {wall:.0f} s wall): client {own1 - own0:.1f}, "
+                f"server {cpu1['server'] - cpu0['server']:.1f}, "
+                f"fork server + workers {cpu1['workers'] - cpu0['workers']:.1f}"
+            )
     own50, own99 = inprocess_state_ms()
     print(f"one state poll in-process (no load): p50 {own50:.1f} ms, p99 {own99:.1f} ms")
     n = len(load.latencies)

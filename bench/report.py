@@ -26,6 +26,7 @@ ORDER = [
     "participant_wait_before",
     "participant_wait_after",
     "api_load_before",
+    "api_load_prev",
     "api_load",
     "clips",
     "fuzz",
