@@ -109,3 +109,33 @@ def test_training_needs_demos() -> None:
     with pytest.raises(DemoBufferError):
         m.train(1, 8)
     env.close()
+
+
+def test_placing_sacfd_run_keeps_no_check_before_select_after(tmp_path) -> None:
+    from learners.evaluative.config import sac_kwargs
+    from learners.evaluative.oracle_training import OracleConfig, PotentialShaping, evaluate_oracle
+    from learners.evaluative.placing_oracle import PlacingSACfD, run_sacfd
+
+    config = OracleConfig(total_steps=60, net_arch=(16,), batch_size=32, reward_scale=10.0)
+    settings = PlacingSACfD(
+        steps=60,
+        demo_episodes=3,
+        bc_pretrain_steps=20,
+        critic_pretrain_steps=5,
+        learning_starts=10,
+        eval_every=30,
+        eval_episodes=1,
+        select_after=60,
+    )
+
+    def shaped():
+        return PotentialShaping(make_env("placing-sim", seed=0), "placing-sim", 0.99, 10.0)
+
+    def judge(m, n):
+        return evaluate_oracle(m, "placing-sim", n)
+
+    model, record = run_sacfd(config, tmp_path, 0, sac_kwargs(config, 0), shaped, judge, settings)
+    assert [h["step"] for h in record["history"]] == [0, 30, 60]
+    assert record["best"]["step"] == 60  # the demo-only critic at step 0 is never shipped
+    assert record["demos"]["transitions"] == model.demo_buffer.size() > 0
+    assert (tmp_path / "best.zip").exists() and model.num_timesteps == 60
