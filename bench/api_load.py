@@ -45,9 +45,9 @@ NOTES = [
     "py-spy sampled both processes. On the previous code the slowest polls (400-960 ms) had "
     "spent 0.3-0.6 ms in the app; 600-730 ms of each was the *client's* event loop running "
     "late, and the rest the server's loop waiting for a core. The bench's shared httpx "
-    "`AsyncClient` cost ~2.5-6 ms of CPU per request (connection-pool bookkeeping, anyio "
-    "wrappers, an import look-up per call) - the client was the heaviest process of the run - "
-    "and the 50 starts of the first second queued on the write lock, each holding it for an ORM "
+    "`AsyncClient` cost 1.5 ms of CPU per request (9.6 s in a 60 s run, more than the "
+    "server's 7.2 s; py-spy: connection-pool bookkeeping, anyio wrappers, an import look-up "
+    "per call) and its loop fell behind in bursts, and the 50 starts of the first second queued on the write lock, each holding it for an ORM "
     "flush, commit and state read (start p50 200-370 ms, p99 1.2-2.0 s in today's before runs). "
     "The machine shares CPU by session (`sched_autogroup_enabled=1`): other helpers' nice-19 "
     "training in their own sessions got ~50% of a core each while the bench ran, so niceness "
@@ -61,7 +61,7 @@ NOTES = [
     "than the server (the fork server is started from a niced thread, each worker is set to "
     "exactly that niceness), so training takes only what the web process leaves; (4) the "
     "bench's participants use `bench/http11.py` (one keep-alive HTTP/1.1 connection each, as a "
-    "browser tab; ~0.3 ms of client CPU per request) so that the client's own lag is not "
+    "browser tab; 0.3 ms of client CPU per request, 1.8 s per run) so that the client's own lag is not "
     "counted as the server's; `--client httpx --no-etag` runs the old client and polling. "
     "uvicorn already ran uvloop + httptools (both installed; `--loop`/`--http` auto).",
     "API load runs (same command, `--no-write`, alternating, load average from `uptime` at "
@@ -70,8 +70,9 @@ NOTES = [
     "(load 8.1-7.0; start p99 189 ms under that load), 24.2 ms (5.0-4.8), 23.3 ms (4.8-4.1), "
     "15.4 ms (2.8-2.2, `--diagnose`: in the app a poll took p50 0.7 ms, p99 4.3 ms; CPU in "
     "60 s: client 1.8 s, server 6.6 s, fork server + scripted workers 17.7 s); 0 errors in "
-    "every run. After with the old client and polling (`--client httpx --no-etag`): p99 "
-    "41.6 ms (load 4.1-2.9). The target is met except when the shared 2 cores are loaded ~8 "
+    "every run; the recorded row's run: p99 27.9 ms at load 6.5-6.7 (start p99 142.5 ms). "
+    "After with the old client and polling (`--client httpx --no-etag`): p99 41.6 ms (load "
+    "4.1-2.9), 29.6 ms (2.5-5.1). The target is met except when the shared 2 cores are loaded ~8 "
     "by other sessions, where the server and the client wait for a core.",
 ]
 
