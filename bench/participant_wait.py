@@ -22,9 +22,11 @@ seconds (default 1.5 s, shorter than a person watching two 2 s clips and choosin
 and then presses a key; ``--look 0`` is the hardest case for the machine. Its key is
 the one ``dualguide bot --teacher oracle`` presses (``app.bot.choose_key``): a
 preference query by the task's true reward weights on the two segments' features, an
-evaluative query by the learner's hint or "good". The page polls its state every
-0.35 s while the robot works (up to 0.35 s more on a real page); this bench polls every
-20 ms, so it measures the machine, not the page's poll period.
+evaluative query by the learner's hint or "good". The page reads its state every
+0.35 s while the robot works, every 0.7 s while a query is shown, and once right after
+an answer; this bench reads every 20 ms, so it measures the machine, not the page's
+poll period. ``--page-poll`` reads on the page's schedule instead: what a person on the
+real page waits.
 
 Budgets are bench-sized (stated in the row): evaluative trials of ``--steps`` steps stay
 below Reaching's ``learning_starts`` (500), so they measure stepping, rendering and
@@ -81,9 +83,22 @@ def _step_of(db_file: Path, query_id: int) -> int:
 
 
 def participant(
-    url: str, token: str, db_file: Path, hz: float, out: Waits, timeout: float, look: float = 0.0
+    url: str,
+    token: str,
+    db_file: Path,
+    hz: float,
+    out: Waits,
+    timeout: float,
+    look: float = 0.0,
+    page_poll: bool = False,
 ) -> None:
-    """Go through one trial, recording the wait after every answer."""
+    """Go through one trial, recording the wait after every answer.
+
+    page_poll: read the state on the page's schedule (``static/participant.js``) instead
+    of every 20 ms: its poll loop reads 0.7 s after a read that saw a query and 0.35 s
+    after one that saw none, and an answer is followed by a read at once and then one
+    every 0.1 s for up to 1.5 s until a query shows.
+    """
     import random
 
     from learners.preference import true_theta
@@ -97,14 +112,27 @@ def participant(
             began = time.monotonic()
             answered_at: float | None = None
             prev_id, prev_step = None, None
+            loop_tick: float | None = None  # page_poll: the page's next poll-loop read
+            follow: list[float] = []  # page_poll: the reads that follow an answer
             while time.monotonic() < deadline:
+                from_loop = True
+                if page_poll and loop_tick is not None:
+                    if follow and follow[0] <= loop_tick:
+                        from_loop, at = False, follow.pop(0)
+                    else:
+                        at = loop_tick
+                    time.sleep(max(0.0, at - time.monotonic()))
                 state = http.get(f"{api}/state").json()
                 if state["phase"] != "trial":
                     return
                 query = state["query"]
+                if page_poll and from_loop:
+                    loop_tick = time.monotonic() + (0.7 if query is not None else 0.35)
                 if query is None or query["id"] == prev_id:
-                    time.sleep(0.02)
+                    if not page_poll:
+                        time.sleep(0.02)
                     continue
+                follow = []
                 for clip in query["clips"]:
                     res = http.get(clip)
                     if res.status_code != 200 or len(res.content) < 100:
@@ -123,6 +151,10 @@ def participant(
                 res = http.post(f"{api}/answer", json={"query_id": query["id"], "key": key})
                 answered_at = time.monotonic()
                 prev_id, prev_step = query["id"], step
+                if page_poll:  # the loop kept reading every 0.7 s while the query was shown
+                    while loop_tick is not None and loop_tick <= answered_at:
+                        loop_tick += 0.7
+                    follow = [answered_at + 0.1 * i for i in range(16)]
             out.error = "timed out"
     except Exception as exc:  # noqa: BLE001 (reported in the figures)
         out.error = repr(exc)
@@ -147,6 +179,7 @@ def run_setting(
     timeout: float,
     env: dict,
     look: float = 0.0,
+    page_poll: bool = False,
 ) -> dict:
     """One setting (guidance, n participants) on a fresh server; its figures."""
     with tempfile.TemporaryDirectory(prefix="dualguide-wait-") as tmp:
@@ -184,6 +217,7 @@ def run_setting(
                         w,
                         timeout,
                         look,
+                        page_poll,
                     ),
                 )
                 for t, w in zip(tokens, waits, strict=True)
@@ -236,6 +270,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--label", default="after", choices=["before", "after"])
     parser.add_argument("--look", type=float, default=1.5, help="seconds a person watches")
     parser.add_argument("--env", nargs="*", default=[], help="extra DUALGUIDE_X=v settings")
+    parser.add_argument(
+        "--page-poll", action="store_true", help="read the state on the page's schedule"
+    )
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
     env = dict(item.split("=", 1) for item in args.env)
@@ -245,11 +282,20 @@ def main(argv: list[str] | None = None) -> int:
         guidance, n = SETTINGS[name]
         print(f"{name}: running ...", flush=True)
         r = run_setting(
-            guidance, n, args.steps, args.queries, args.pool, args.timeout, env, args.look
+            guidance,
+            n,
+            args.steps,
+            args.queries,
+            args.pool,
+            args.timeout,
+            env,
+            args.look,
+            args.page_poll,
         )
         r["look_s"] = args.look
         r["env"] = env
         r["pool"] = args.pool
+        r["page_poll"] = args.page_poll
         results[name] = r
         print(
             f"{name}: {r['answers']} answers  wait beyond motion p50 {r['p50_s']:.3f} s  "
@@ -306,6 +352,8 @@ def _flags(r: dict, label: str) -> str:
     out = ""
     if r["guidance"] == "preference":
         out += f" --queries {r['budget']} --pool {r['pool']}"
+    if r.get("page_poll"):
+        out += " --page-poll"
     if r.get("look_s", 1.5) != 1.5:
         out += f" --look {r['look_s']}"
     if r["env"]:
