@@ -13,7 +13,7 @@ online data swamping the demos (best 0.35 of 20). Here the demonstrations stay:
 2. ``SACfD.pretrain``: behaviour cloning of the actor, then critic updates with the actor
    held, on the demos alone;
 3. online SACfD on the real Placing-Sim: ``demo_share`` of every minibatch from the demos,
-   the Q-filtered BC term (``bc_weight``) in the actor's loss, for ``steps`` env steps,
+   the BC term (``bc_weight``; Q-filter optional, off by default) in the actor's loss, for ``steps`` env steps,
    evaluating the deterministic policy (task reward) every ``eval_every`` steps and keeping
    the best as ``best.zip``.
 
@@ -46,10 +46,13 @@ class PlacingSACfD:
     steps: online env steps (capped by the oracle config's ``total_steps``).
     demo_episodes / demo_noise / demo_early_release: the scripted demonstrations.
     demo_share: share of each minibatch from the demo buffer.
-    bc_weight / q_filter: the behaviour-cloning term of the actor's loss (measured, 10-episode
-    checks: 1.0 lost the release at 500-1000 online steps and 20.0 never got it back, 0/10
-    to 4k steps; 5.0 dipped at 500 steps and held 10/10 from 1.5k on; 5.0 without the
-    Q-filter also held 10/10).
+    bc_weight / q_filter: the behaviour-cloning term of the actor's loss. Measured (10-episode
+    checks, Q-filtered, seed 0): weight 1.0 lost the release at 500-1000 online steps, 20.0
+    never got it back (0/10 to 4k steps), 5.0 dipped at 500 and held 10/10 from 1.5k on. The
+    Q-filter then failed on seeds 1 and 2 (0/10 from 1k to 4k steps: where a noisy critic
+    rates holding above the demo's release it switches the cloning off exactly there), while
+    weight 5.0 without it held 10/10 at every check on seeds 0, 1 and 2; so the filter is off
+    by default (departure from Nair et al.: the demonstrator here is near-optimal).
     bc_pretrain_steps / critic_pretrain_steps: gradient steps on the demos before env steps
     (behaviour cloning of the actor, then the critics with the actor held).
     learning_starts: online env steps (policy actions, not random) before updates resume.
@@ -66,7 +69,7 @@ class PlacingSACfD:
     demo_early_release: float = 0.2
     demo_share: float = 0.25
     bc_weight: float = 5.0
-    q_filter: bool = True
+    q_filter: bool = False
     bc_pretrain_steps: int = 3_000
     critic_pretrain_steps: int = 2_000
     learning_starts: int = 200
