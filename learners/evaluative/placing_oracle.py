@@ -13,9 +13,9 @@ online data swamping the demos (best 0.35 of 20). Here the demonstrations stay:
 2. ``SACfD.pretrain``: behaviour cloning of the actor, then critic updates with the actor
    held, on the demos alone;
 3. online SACfD on the real Placing-Sim: ``demo_share`` of every minibatch from the demos,
-   the BC term (``bc_weight``; Q-filter optional, off by default) in the actor's loss, for ``steps`` env steps,
-   evaluating the deterministic policy (task reward) every ``eval_every`` steps and keeping
-   the best as ``best.zip``.
+   the BC term (``bc_weight``; Q-filter optional, off by default) in the actor's loss, for
+   ``steps`` env steps, evaluating the deterministic policy (task reward) every
+   ``eval_every`` steps and keeping the best as ``best.zip``.
 
 The appendix's curriculum (gripper held, then released) is not used: the demos already
 show where to release.

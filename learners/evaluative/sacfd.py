@@ -10,7 +10,8 @@ applied to SB3's SAC (their DDPG rules carried over to SAC's actor):
   ``bc_weight`` x mean(1[Q(s, a_demo) > Q(s, pi(s))] ||pi(s) - a_demo||^2), with pi(s) the
   deterministic (squashed mean) action and Q the minimum of the twin critics: the
   *Q-filter* switches the term off wherever the critic already rates the policy's own
-  action above the demonstrator's;
+  action above the demonstrator's (``q_filter``; the Placing oracle turns it off, see
+  ``placing_oracle.PlacingSACfD``);
 - ``pretrain`` runs gradient steps on the demo buffer alone before any env step (unfiltered
   behaviour cloning of the actor first, then the full SACfD update with critics), so online
   training starts from the demonstrator's behaviour instead of a random policy (Nair et al.
