@@ -144,6 +144,13 @@
     sending = false;
     setTimeout(() => buttons.forEach((b) => b.classList.remove("pressed")), 200);
     await readState(false);
+    // The next query often follows within ~0.1 s (a preference worker prepares it while
+    // the person watches): look again every 0.1 s for 1.5 s rather than wait for the
+    // poll loop's next read (up to 0.7 s away). Conditional reads: 304 until it changes.
+    for (let i = 0; i < 15 && !pending && !sending; i++) {
+      await new Promise((resolve) => setTimeout(resolve, 100));
+      try { await readState(true); } catch (e) { break; }
+    }
   }
 
   document.addEventListener("keydown", (ev) => {
