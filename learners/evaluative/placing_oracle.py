@@ -90,8 +90,12 @@ def run_sacfd(
     shaped_env: Callable[[], gym.Env],
     evaluate: Callable[[Any, int], dict[str, float]],
     settings: PlacingSACfD = PLACING_SACFD,
+    progress: bool = True,
 ) -> tuple[Any, dict[str, Any]]:
-    """Demos, pretraining, online SACfD; returns the model and a record (best, history)."""
+    """Demos, pretraining, online SACfD; returns the model and a record (best, history).
+
+    progress: show SB3's progress bar over the online steps.
+    """
     env = shaped_env()
     kwargs = {**sac_kwargs, "learning_starts": settings.learning_starts}
     kwargs["ent_coef"] = settings.ent_coef
@@ -150,7 +154,7 @@ def run_sacfd(
 
     budget = max(min(settings.steps, config.total_steps), 1)
     if check(0):
-        model.learn(budget, callback=_Eval(), progress_bar=True)
+        model.learn(budget, callback=_Eval(), progress_bar=progress)
     if record["best"] is None:  # stopped before select_after (budget below a check period)
         check(budget)
     return model, record

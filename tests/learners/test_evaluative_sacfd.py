@@ -134,7 +134,8 @@ def test_placing_sacfd_run_keeps_no_check_before_select_after(tmp_path) -> None:
     def judge(m, n):
         return evaluate_oracle(m, "placing-sim", n)
 
-    model, record = run_sacfd(config, tmp_path, 0, sac_kwargs(config, 0), shaped, judge, settings)
+    kwargs = sac_kwargs(config, 0)
+    model, record = run_sacfd(config, tmp_path, 0, kwargs, shaped, judge, settings, progress=False)
     assert [h["step"] for h in record["history"]] == [0, 30, 60]
     assert record["best"]["step"] == 60  # the demo-only critic at step 0 is never shipped
     assert record["demos"]["transitions"] == model.demo_buffer.size() > 0
