@@ -6,8 +6,9 @@ A real ``dualguide serve`` on 127.0.0.1 (its own data folder, SQLite WAL) with t
 test-only scripted learners (``tests/app/scripted_learners.py``: they ask through the real
 web teacher from real worker processes, without training a network, so the load is the
 server's, not SAC's). 50 participants each run the page's loop in an asyncio task of
-one httpx ``AsyncClient``: poll ``/p/<token>/api/state`` every 0.5 s as the page does,
-fetch each query's clip, answer it, go to the next trial and fill in the survey at the
+one client: poll ``/p/<token>/api/state`` every 0.5 s as the page does (after an answer,
+every 0.1 s up to 15 times until the next query shows, as the page does since its
+catch-up reads), fetch each query's clip, answer it, go to the next trial and fill in the survey at the
 end. It stops by itself after ``--seconds``. Figures: requests/s, latency p50/p99 of every
 request, and errors (transport errors, timeouts and any 5xx; 4xx answers the protocol
 expects — 409 when a query closed before the answer — are counted apart).
@@ -35,6 +36,9 @@ from bench.http11 import Connection, HTTPFailure  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 
 POLL_S = 0.5  # the participant page polls its state about this often
+# after an answer the page reads again every 0.1 s, up to 15 times, until the next query
+# shows (static/participant.js, so a query prepared ahead is seen at once)
+FAST_S, FAST_READS = 0.1, 15
 
 #: What the latest row's code changed, and the figure the same bench gave before that change
 #: on the same machine the same night (``--no-write``, other helpers' jobs running alike).
@@ -74,6 +78,13 @@ NOTES = [
     "After with the old client and polling (`--client httpx --no-etag`): p99 41.6 ms (load "
     "4.1-2.9), 29.6 ms (2.5-5.1). The target is met except when the shared 2 cores are loaded ~8 "
     "by other sessions, where the server and the client wait for a core.",
+    "Since the page reads its state every 0.1 s for up to 1.5 s after an answer (so a query "
+    "prepared ahead shows at once), the bench's participants do the same. Recorded run with "
+    "those catch-up reads (2026-12-13 02:28 UTC, load 3.3-3.6, a Placing sweep running in "
+    "another session whose autogroup was set to nice 19, `echo 19 > /proc/<pid>/autogroup`): "
+    "111 req/s (6738 requests, 78% of them 304s), p50 1.4 ms, p99 8.5 ms, 0 errors "
+    "(state p99 5.8 ms, start p99 14.5 ms, answer p99 14.6 ms). Read it beside the runs above: "
+    "what moved the tail most between runs was how busy the shared cores were.",
 ]
 
 
@@ -151,6 +162,7 @@ async def participant(
     answered: set[int] = set()
     state: dict[str, Any] | None = None
     tag = ""
+    fast = 0  # reads left at FAST_S after an answer (the page's catch-up reads)
     while time.monotonic() < stop_at:
         headers = {"If-None-Match": tag} if etag and tag and state is not None else None
         res = await _call(http, load, "state", "GET", f"{api}/state", headers=headers)
@@ -167,6 +179,7 @@ async def participant(
             await _call(http, load, "start", "POST", f"{api}/start")
         elif phase == "trial" and state["query"] and state["query"]["id"] not in answered:
             query = state["query"]
+            fast = 0
             for clip in query["clips"]:
                 await _call(http, load, "clip", "GET", clip)
             await asyncio.sleep(rng.uniform(0.2, 1.0))  # looks at the clip, presses a key
@@ -176,6 +189,7 @@ async def participant(
             if res is not None and res.status_code == 200:
                 answered.add(query["id"])
                 load.answers += 1
+                fast = FAST_READS
             continue
         elif phase == "trial_done":
             await _call(http, load, "next", "POST", f"{api}/next")
@@ -192,7 +206,11 @@ async def participant(
         elif phase == "done":
             load.finished += 1
             return
-        await asyncio.sleep(POLL_S)
+        if fast > 0:
+            fast -= 1
+            await asyncio.sleep(FAST_S)
+        else:
+            await asyncio.sleep(POLL_S)
 
 
 async def drive(
@@ -459,7 +477,7 @@ def main(argv: list[str] | None = None) -> int:
         "api_load",
         [
             f"| API load: {args.participants} concurrent scripted participants, "
-            f"{args.seconds:.0f} s (page loop: state poll every {POLL_S} s, clip, answer, "
+            f"{args.seconds:.0f} s (page loop: state poll every {POLL_S} s, {FAST_S} s after an answer, clip, answer, "
             f"next, survey; scripted learners, {args.learners} workers) | req/s, latency, "
             f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers), p50 "
             f"{p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} errors**; one state poll in-process "
