@@ -1,4 +1,8 @@
-"""Two-phase curriculum that trains the Placing-Sim oracle (``train-oracle --task placing-sim``).
+"""Two-phase curriculum for the Placing-Sim oracle, and the scripted demonstrator it shares.
+
+``train-oracle --task placing-sim`` now uses SAC from demonstrations (``placing_oracle``);
+this curriculum (best 7/20) stays available: pass a ``PlacingCurriculum`` as
+``train_oracle(..., curriculum=...)``. ``scripted_action`` and ``fill_with_demos`` feed both.
 
 Appendix section 2: "To speed up training in the challenging Placing-Real task, we train
 the robot to move to the target area first, then train the gripper to release the ball."
