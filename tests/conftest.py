@@ -6,6 +6,10 @@
   ``start()``). Every server is stopped at the end of the test.
 - ``browser``: one headless Debian Chromium per session, driven by Playwright.
 - ``run_cli``: runs ``dualguide ARGS`` in a subprocess and returns the completed process.
+- ``app_study``: a factory; ``with app_study(data_dir, name, n_participants, **settings) as
+  (client, tokens, web)`` runs the app in-process (``TestClient``, its real supervisor and
+  worker processes, the scripted learners) with one study made by an experimenter;
+  ``client`` is logged out again, ``tokens`` are the participants' link tokens.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 
 import httpx
@@ -134,6 +139,34 @@ def live_server() -> Iterator[Callable[..., LiveServer]]:
     yield make
     for server in made:
         server.stop()
+
+
+@pytest.fixture(scope="session")
+def app_study() -> Callable[..., AbstractContextManager[tuple]]:
+    from fastapi.testclient import TestClient
+
+    from app.core.config import Settings
+    from app.main import create_app
+    from app.services.studies import create_experimenter
+
+    @contextmanager
+    def open_study(data: Path, name: str, n_participants: int, **settings):  # noqa: ANN003, ANN202
+        settings.setdefault("learner_factory", SCRIPTED_FACTORY)
+        web = create_app(Settings(data_dir=data, **settings))
+        with web.state.sessions() as db:
+            create_experimenter(db, "exp", "password1")
+            db.commit()
+        with TestClient(web) as client:
+            client.post("/admin/login", data={"username": "exp", "password": "password1"})
+            res = client.post(
+                "/admin/api/studies",
+                json={"name": name, "budget": 400, "n_participants": n_participants},
+            )
+            tokens = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
+            client.cookies.clear()
+            yield client, tokens, web
+
+    return open_study
 
 
 @pytest.fixture

@@ -41,12 +41,13 @@ from typing import Any
 import numpy as np
 
 from app.workers.clips import write_clip
+from app.workers.render_ahead import SpareCoreGate
 from app.workers.spec import ClipRenderer
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 
 
-class LookAhead:
+class LookAhead(SpareCoreGate):
     """Prepares the next preference query for both possible answers in the teacher's idle time.
 
     learner: a :class:`learners.preference.PreferenceLearner` (``pending``, ``look_ahead``,
@@ -72,8 +73,7 @@ class LookAhead:
         shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
         self.folder.mkdir(parents=True, exist_ok=True)
         self.max_frames = max_frames
-        self._spare = spare
-        self._spare_at, self._spare_ok = 0.0, True
+        self._init_spare(spare)
         self._k: int | None = None
         self._plan: Iterator[None] | None = None
         self._ready: dict[tuple[int, ...], Path] = {}
@@ -157,18 +157,6 @@ class LookAhead:
         self._ready[key] = path
         self.clips += 1
         yield
-
-    def _has_spare_core(self) -> bool:
-        if self._spare is None:
-            return True
-        now = time.monotonic()
-        if now - self._spare_at >= 2.0:
-            self._spare_at = now
-            try:
-                self._spare_ok = bool(self._spare())
-            except Exception:  # noqa: BLE001 (no answer: the likely answer only)
-                self._spare_ok = False
-        return self._spare_ok
 
 
 def look_ahead_for(

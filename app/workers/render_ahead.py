@@ -38,7 +38,32 @@ import numpy as np
 from app.workers.spec import ClipRenderer
 
 
-class RenderAhead:
+class SpareCoreGate:
+    """Work done ahead only while the server has a core to spare, asked at most every 2 s.
+
+    ``spare`` (e.g. :func:`spare_core`) answers whether there is one; None: always. A check
+    that fails counts as "no spare core". Shared by render-ahead and the preference
+    look-ahead (:mod:`app.workers.look_ahead`).
+    """
+
+    def _init_spare(self, spare: Callable[[], bool] | None) -> None:
+        self._spare = spare
+        self._spare_at, self._spare_ok = 0.0, True
+
+    def _has_spare_core(self) -> bool:
+        if self._spare is None:
+            return True
+        now = time.monotonic()
+        if now - self._spare_at >= 2.0:
+            self._spare_at = now
+            try:
+                self._spare_ok = bool(self._spare())
+            except Exception:  # noqa: BLE001 (no answer: do no work ahead)
+                self._spare_ok = False
+        return self._spare_ok
+
+
+class RenderAhead(SpareCoreGate):
     """A :class:`ClipRenderer` with a frame cache and rendering in the participant's idle time."""
 
     def __init__(
@@ -48,8 +73,7 @@ class RenderAhead:
         spare: Callable[[], bool] | None = None,
     ) -> None:
         self.inner = inner
-        self._spare = spare
-        self._spare_at, self._spare_ok = 0.0, True
+        self._init_spare(spare)
         self.fps = inner.fps
         self.capacity = capacity
         self._cache: OrderedDict[int, tuple[Any, np.ndarray]] = OrderedDict()
@@ -104,18 +128,6 @@ class RenderAhead:
         left = deadline - time.monotonic()
         if left > 0:
             time.sleep(left)
-
-    def _has_spare_core(self) -> bool:
-        if self._spare is None:
-            return True
-        now = time.monotonic()
-        if now - self._spare_at >= 2.0:
-            self._spare_at = now
-            try:
-                self._spare_ok = bool(self._spare())
-            except Exception:  # noqa: BLE001 (no answer: do not draw ahead)
-                self._spare_ok = False
-        return self._spare_ok
 
     def _next_batch(self, n: int) -> list[Any]:
         out: list[Any] = []

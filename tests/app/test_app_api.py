@@ -14,28 +14,11 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.core.config import Settings
-from app.main import create_app
-from app.services.studies import create_experimenter
-
-ROOT = Path(__file__).resolve().parents[2]
-FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
-
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):  # noqa: ANN201
+def server(tmp_path_factory, app_study):  # noqa: ANN001, ANN201
     data = tmp_path_factory.mktemp("api")
-    web = create_app(Settings(data_dir=data, learner_factory=FACTORY, max_concurrent_learners=4))
-    with web.state.sessions() as db:
-        create_experimenter(db, "exp", "password1")
-        db.commit()
-    with TestClient(web) as client:
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
-        res = client.post(
-            "/admin/api/studies", json={"name": "api", "budget": 400, "n_participants": 3}
-        )
-        tokens = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
-        client.cookies.clear()
+    with app_study(data, "api", 3, max_concurrent_learners=4) as (client, tokens, _web):
         yield {"client": client, "tokens": tokens, "db": data / "dualguide.db", "data": data}
 
 

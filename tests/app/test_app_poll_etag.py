@@ -10,37 +10,21 @@ from __future__ import annotations
 import os
 import sqlite3
 import time
-from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
 from app.main import create_app
-from app.services.studies import create_experimenter
 
-ROOT = Path(__file__).resolve().parents[2]
-FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
 WORKER_NICE = 7  # above the default 5, so setting it never needs privileges
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):  # noqa: ANN201
+def server(tmp_path_factory, app_study):  # noqa: ANN001, ANN201
     data = tmp_path_factory.mktemp("etag")
-    settings = Settings(
-        data_dir=data, learner_factory=FACTORY, max_concurrent_learners=2, worker_nice=WORKER_NICE
-    )
-    web = create_app(settings)
-    with web.state.sessions() as db:
-        create_experimenter(db, "exp", "password1")
-        db.commit()
-    with TestClient(web) as client:
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
-        res = client.post(
-            "/admin/api/studies", json={"name": "etag", "budget": 400, "n_participants": 2}
-        )
-        tokens = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
-        client.cookies.clear()
+    settings = {"max_concurrent_learners": 2, "worker_nice": WORKER_NICE}
+    with app_study(data, "etag", 2, **settings) as (client, tokens, web):
         yield {"client": client, "tokens": tokens, "web": web, "db": data / "dualguide.db"}
 
 
