@@ -74,6 +74,21 @@ def frames_per_second(render, frames: int) -> float:
     return frames / (time.perf_counter() - start)
 
 
+def _encode_and_time(frames: list, fps: float, start: float) -> dict[str, float]:
+    """Encode ``frames`` as an MP4 and time everything since ``start`` against play time."""
+    with tempfile.TemporaryDirectory() as tmp:
+        encode_mp4(frames, Path(tmp) / "clip.mp4", fps=fps)
+    took = time.perf_counter() - start
+    plays = len(frames) / fps
+    return {
+        "fps": fps,
+        "frames": len(frames),
+        "production_s": took,
+        "play_s": plays,
+        "real_time_factor": plays / took,
+    }
+
+
 def clip_production(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> dict[str, float]:
     """Time to roll + render + encode a clip of ``steps`` decisions, against its play time."""
     env.reset(seed=seed)
@@ -86,17 +101,7 @@ def clip_production(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> 
         frames.append(env.render())
         if terminated or truncated:
             env.reset()
-    with tempfile.TemporaryDirectory() as tmp:
-        encode_mp4(frames, Path(tmp) / "clip.mp4", fps=fps)
-    took = time.perf_counter() - start
-    plays = len(frames) / fps
-    return {
-        "fps": fps,
-        "frames": len(frames),
-        "production_s": took,
-        "play_s": plays,
-        "real_time_factor": plays / took,
-    }
+    return _encode_and_time(frames, fps, start)
 
 
 def clip_from_snapshots(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> dict:
@@ -114,17 +119,7 @@ def clip_from_snapshots(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0)
     env.render()
     start = time.perf_counter()
     frames = render_snapshots(env, snaps)
-    with tempfile.TemporaryDirectory() as tmp:
-        encode_mp4(frames, Path(tmp) / "clip.mp4", fps=fps)
-    took = time.perf_counter() - start
-    plays = len(frames) / fps
-    return {
-        "fps": fps,
-        "frames": len(frames),
-        "production_s": took,
-        "play_s": plays,
-        "real_time_factor": plays / took,
-    }
+    return _encode_and_time(frames, fps, start)
 
 
 def stock_env(name: str) -> sim.TaskEnv:

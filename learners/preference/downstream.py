@@ -25,7 +25,7 @@ import numpy as np
 from learners.preference.config import PreferenceConfig, preset
 from learners.preference.features import TRUE_THETA, feature_spec
 from learners.preference.learner import PreferenceLearner
-from learners.preference.pool import load_or_collect_pool, make_env
+from learners.preference.pool import config_pool, make_env
 from learners.preference.teachers import PreferenceOracle
 from learners.preference.trajectory import TrajectoryPool
 
@@ -160,13 +160,7 @@ def run_downstream(
     have = {(d["reward"], d["seed"], d["steps"]) for d in done}
     config = config or preset(task)
     if pool is None:
-        pool = load_or_collect_pool(
-            task,
-            config.pool_size,
-            config.pool_seed,
-            config.resolved_cache_dir(),
-            config.pool_horizon,
-        )
+        pool = config_pool(task, config)
     truth = TRUE_THETA[task]
     for seed in seeds:
         learner = PreferenceLearner(

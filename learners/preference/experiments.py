@@ -75,7 +75,7 @@ def run_sweep(
     show_progress: bool = True,
 ) -> pd.DataFrame:
     """Run every (method, seed) not yet finished in ``out`` and write the merged outputs."""
-    from learners.preference.pool import load_or_collect_pool
+    from learners.preference.pool import config_pool
 
     config = config or preset(task)
     out = Path(out)
@@ -88,14 +88,7 @@ def run_sweep(
         if not (runs / f"{m}_seed{s}_q{config.queries}.csv").exists()
     ]
     if todo and pool is None:
-        pool = load_or_collect_pool(
-            task,
-            config.pool_size,
-            config.pool_seed,
-            config.resolved_cache_dir(),
-            config.pool_horizon,
-            progress=show_progress,
-        )
+        pool = config_pool(task, config, progress=show_progress)
     bar = tqdm(
         total=len(todo) * config.queries, desc=f"preference {task}", disable=not show_progress
     )

@@ -32,7 +32,7 @@ from learners.preference.config import PreferenceConfig, preset
 from learners.preference.data_types import FragmentKey, Preference, PreferenceQuery
 from learners.preference.features import TRUE_THETA
 from learners.preference.metrics import alignment
-from learners.preference.pool import load_or_collect_pool
+from learners.preference.pool import config_pool
 from learners.preference.query_strategies import make_strategy
 from learners.preference.teachers import QuerySkipped
 from learners.preference.trajectory import TrajectoryPool
@@ -87,13 +87,7 @@ class PreferenceLearner:
         self.task, self.method, self.teacher, self.seed = task, method, teacher, seed
         self.config = config or preset(task)
         if pool is None:
-            pool = load_or_collect_pool(
-                task,
-                n=self.config.pool_size,
-                seed=self.config.pool_seed,
-                cache_dir=self.config.resolved_cache_dir(),
-                horizon=self.config.pool_horizon,
-            )
+            pool = config_pool(task, self.config)
         if pool.task != task:
             raise ValueError(f"the pool is of task {pool.task!r}, not {task!r}")
         self.pool = pool

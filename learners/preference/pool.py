@@ -194,3 +194,15 @@ def load_or_collect_pool(
     pool = collect_pool(task, n, seed, horizon, progress=progress)
     pool.save(path)
     return pool
+
+
+def config_pool(task: str, config: Any, progress: bool = True) -> TrajectoryPool:
+    """The cached pool a :class:`~learners.preference.config.PreferenceConfig` names."""
+    return load_or_collect_pool(
+        task,
+        n=config.pool_size,
+        seed=config.pool_seed,
+        cache_dir=config.resolved_cache_dir(),
+        horizon=config.pool_horizon,
+        progress=progress,
+    )
