@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pandas as pd
+import pytest
 from typer.testing import CliRunner
 
 import app.cli  # noqa: F401  (registers the commands)
@@ -53,7 +54,11 @@ def test_analyze_csv_prints_tables_sentences_and_writes_statistics(tmp_path: Pat
     anova = stats[(stats.kind == "anova") & (stats.analysis == "condition")]
     assert list(anova.measure) == ["retch", "E"]
     retch = anova.iloc[0]
-    assert round(retch.F, 2) == 3.79 and round(retch.p_gg, 3) == 0.063 and retch.n == 8
+    assert (
+        retch.F == pytest.approx(3.79, abs=0.005)
+        and retch.p_gg == pytest.approx(0.063, abs=0.0005)
+        and retch.n == 8
+    )
     assert bool(retch.corrected)
     assert len(stats[(stats.kind == "posthoc") & (stats.analysis == "condition")]) == 12
     assert set(stats[stats.kind == "excluded"].subject) == {"p9"}

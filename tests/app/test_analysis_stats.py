@@ -38,16 +38,16 @@ def test_textbook_bushtucker_matches_published_f_p_and_sphericity() -> None:
     a = result.anova
     assert a is not None and result.n_subjects == 8 and not result.exclusions
     assert (a.df1, a.df2) == (3, 21)
-    assert round(a.f, 2) == 3.79
-    assert round(a.p_unc, 3) == 0.026
-    assert round(a.mauchly_w, 3) == 0.136
-    assert round(a.mauchly_chi2, 2) == 11.41
-    assert round(a.mauchly_p, 3) == 0.047
-    assert round(a.eps, 3) == 0.533
+    assert a.f == pytest.approx(3.79, abs=0.005)
+    assert a.p_unc == pytest.approx(0.026, abs=0.0005)
+    assert a.mauchly_w == pytest.approx(0.136, abs=0.0005)
+    assert a.mauchly_chi2 == pytest.approx(11.41, abs=0.005)
+    assert a.mauchly_p == pytest.approx(0.047, abs=0.0005)
+    assert a.eps == pytest.approx(0.533, abs=0.0005)
     # Sphericity is rejected, so the reported test is the Greenhouse-Geisser one.
     assert a.corrected
     assert (round(a.df1_reported, 2), round(a.df2_reported, 2)) == (1.60, 11.19)
-    assert round(a.p, 3) == 0.063
+    assert a.p == pytest.approx(0.063, abs=0.0005)
     assert not result.significant
 
 
@@ -63,8 +63,10 @@ def test_pingouin_documented_example_with_missing_participants_listed() -> None:
     a = result.anova
     assert a is not None
     assert (a.df1, a.df2) == (3, 24)
-    assert round(a.f, 2) == 5.20 and round(a.p_unc, 4) == 0.0066
-    assert round(a.ng2, 4) == 0.3464 and round(a.eps, 4) == 0.6943
+    assert a.f == pytest.approx(5.20, abs=0.005) and a.p_unc == pytest.approx(0.0066, abs=0.00005)
+    assert a.ng2 == pytest.approx(0.3464, abs=0.00005) and a.eps == pytest.approx(
+        0.6943, abs=0.00005
+    )
     assert result.n_subjects == 9
     missing = {e.subject: e.reason for e in result.exclusions}
     assert set(missing) == set(map(str, wide.index[wide.isna().any(axis=1)]))
@@ -84,7 +86,11 @@ def test_pingouin_documented_long_example_averages_only_when_asked() -> None:
     averaged = analyse_measure(data, measure, "Disgustingness", "Subject", duplicates="mean")
     a = averaged.anova
     assert a is not None and (a.df1, a.df2) == (1, 92)
-    assert round(a.f, 3) == 12.044 and round(a.p_unc, 3) == 0.001 and round(a.np2, 3) == 0.116
+    assert (
+        a.f == pytest.approx(12.044, abs=0.0005)
+        and a.p_unc == pytest.approx(0.001, abs=0.0005)
+        and a.np2 == pytest.approx(0.116, abs=0.0005)
+    )
     assert not a.corrected and not a.sphericity_tested
 
 

@@ -1,6 +1,7 @@
 """The downstream reward wrapper pays theta^T phi(s, a), the arrival included (Eq. 2 per step)."""
 
 import numpy as np
+import pytest
 
 from learners.preference import TRUE_THETA, feature_spec
 from learners.preference.downstream import LinearFeatureReward
@@ -22,7 +23,8 @@ def test_linear_feature_reward_matches_pooled_phi():
     zero = np.zeros(2)
     phi1 = spec.phi(env.unwrapped.scene_graph(obs, zero)[None], obs[None], zero[None], names)[0]
     assert phi1[spec.names.index("inside(gripper, targetArea)")] == 1.0
-    assert r == np.float64(theta @ (phi0 + phi1))
+    # r is summed step by step in the env; theta @ (phi0 + phi1) sums in another order.
+    assert r == pytest.approx(float(theta @ (phi0 + phi1)), rel=1e-9, abs=1e-12)
     assert r > 0 > theta @ phi0  # the arrival pays for the step into it, which costs
     env.close()
 
@@ -40,7 +42,9 @@ def test_run_downstream_writes_one_row_per_reward_and_resumes(tmp_path):
     res = run_downstream(task, "drpl", [0], 150, tmp_path / "out", ("learned", "true"), **kw)
     rows = [json.loads(x) for x in (tmp_path / "out" / "downstream.jsonl").read_text().splitlines()]
     assert [r["reward"] for r in rows] == ["learned (drpl)", "true"]
-    assert rows[1]["alignment"] == 1.0 and -1.0 <= rows[0]["alignment"] <= 1.0
+    assert (
+        rows[1]["alignment"] == pytest.approx(1.0, abs=1e-9) and -1.0 <= rows[0]["alignment"] <= 1.0
+    )
     assert all(0.0 <= r["success_rate"] <= 1.0 and r["steps"] == 150 for r in rows)
     again = run_downstream(task, "drpl", [0], 150, tmp_path / "out", ("learned", "true"), **kw)
     assert len(again) == len(res) == 2  # the rerun trained nothing new

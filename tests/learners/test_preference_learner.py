@@ -57,8 +57,11 @@ def test_pool_features_are_the_scene_graph_summed(pool):
     t = pool.trajectories[0]
     g = np.array([env.scene_graph(s, a) for s, a in zip(t.states, t.actions, strict=True)])
     phi = spec.phi(g, t.states, t.actions, env.scene_graph_names)
-    assert np.array_equal(phi, t.phi)
-    assert np.array_equal(pool.features(0, 3, 17), phi[3:17].sum(axis=0))  # Eq. 2
+    np.testing.assert_allclose(phi, t.phi, rtol=1e-12, atol=1e-12)
+    # features() differences a cumulative sum: another summation order than sum().
+    np.testing.assert_allclose(
+        pool.features(0, 3, 17), phi[3:17].sum(axis=0), rtol=1e-9, atol=1e-9
+    )  # Eq. 2
     assert {tr.policy for tr in pool.trajectories} == {"random", "biased", "scripted"}
 
 
