@@ -53,11 +53,12 @@ def choose_key(
     hint = query.get("hint")
     if isinstance(hint, str) and hint in keys:
         return hint
-    if query["kind"] == "preference" and true_theta is not None and query.get("features"):
+    # a query with two segments' feature sums (a comparison): the first key if its clip wins
+    if true_theta is not None and query.get("features") and len(keys) == 2:
         fa, fb = query["features"]
         ra = sum(t * f for t, f in zip(true_theta, fa, strict=False))
         rb = sum(t * f for t, f in zip(true_theta, fb, strict=False))
-        return "1" if ra > rb else "2"
+        return keys[0] if ra > rb else keys[1]
     return keys[0]
 
 
@@ -122,7 +123,7 @@ def _run_bot(
                     report.clips_fetched += 1
                 if think_s:
                     time.sleep(think_s)
-                if query["kind"] == "preference" and "theta" not in theta_cache:
+                if query.get("features") and "theta" not in theta_cache:
                     theta_cache["theta"] = _true_theta(state.get("task", ""))
                 key = choose_key(query, teacher, rng, theta_cache.get("theta"))
                 res = http.post(f"{api}/answer", json={"query_id": query["id"], "key": key})

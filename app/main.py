@@ -22,7 +22,7 @@ from starlette.middleware.sessions import SessionMiddleware
 
 import app.routes
 from app.core.config import Settings, load_settings
-from app.core.timing import TimingMiddleware, timing_log_path
+from app.core.timing import TimingMiddleware
 from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
 from app.services.errors import StudyError
@@ -72,9 +72,8 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
     install_storage_guard(web, settings.data_dir)
     for router in discover_routers():
         web.include_router(router)
-    timing = timing_log_path()
-    if timing:  # diagnosis only (DUALGUIDE_TIMING_LOG): outermost, so it sees all the app's time
-        web.add_middleware(TimingMiddleware, path=timing)
+    if settings.timing_log:  # diagnosis only: outermost, so it sees all the app's time
+        web.add_middleware(TimingMiddleware, path=settings.timing_log)
     return web
 
 

@@ -57,7 +57,7 @@ class Study(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True)
     task: Mapped[str] = mapped_column(String(40))
-    guidance: Mapped[str] = mapped_column(String(20))  # "evaluative" | "preference"
+    guidance: Mapped[str] = mapped_column(String(20))  # a name of app.guidance.TYPES
     instructions: Mapped[str] = mapped_column(Text)
     seed: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
@@ -70,7 +70,7 @@ class Study(Base):
 
 
 class Condition(Base):
-    """One algorithm of a study (e.g. DREF) with its budget (steps or queries)."""
+    """One algorithm of a study (e.g. DREF) with its budget (steps or queries) and parameters."""
 
     __tablename__ = "condition"
     __table_args__ = (UniqueConstraint("study_id", "index"),)
@@ -80,6 +80,8 @@ class Condition(Base):
     label: Mapped[str] = mapped_column(String(40))
     algo: Mapped[str] = mapped_column(String(40))
     budget: Mapped[int] = mapped_column(Integer)
+    #: the condition's parameters by catalog name ({"k": 3, "c": 0.5}); None: the defaults
+    params: Mapped[dict | None] = mapped_column(JSON)
     study: Mapped[Study] = relationship(back_populates="conditions")
 
 
@@ -149,7 +151,8 @@ class Trial(Base):
 class Query(Base):
     """What the robot asked (seq-th question of its trial), with the clip(s) to show.
 
-    kind: "evaluative" (one clip, U/T/Y) or "preference" (clips a and b, 1/2).
+    kind: the guidance type of the query (``app.guidance``): evaluative (one clip, U/T/Y)
+    or preference (clips a and b, 1/2).
     clip_path / clip_path_b: relative to the data folder's ``clips`` directory.
     """
 

@@ -42,22 +42,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.box2d import lunar_lander as ll
 
+from sim import catalog
 from sim.base import DEFAULT_RENDER_SIZE, TaskEnv, TaskError, check_action
 
-LUNAR_LANDER_SCENE_GRAPH_NAMES: list[str] = [
-    "left(lander, flag1)",
-    "left(lander, flag2)",
-    "above(lander, flags)",
-    "left(lander, pad)",
-    "above(lander, pad)",
-    "upright(lander)",
-    "on(mainEngine)",
-    "on(leftEngine)",
-    "on(rightEngine)",
-    "contact(leftLeg, ground)",
-    "contact(rightLeg, ground)",
-    "fast(lander)",
-]
+LUNAR_LANDER_SCENE_GRAPH_NAMES: list[str] = list(catalog.LUNAR_LANDER.scene_graph_names)
 _W = ll.VIEWPORT_W / ll.SCALE
 _H = ll.VIEWPORT_H / ll.SCALE
 _FLAG_HEIGHT = 50 / ll.SCALE  # gymnasium draws the poles 50 px tall

@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 from robosuite.models.arenas import TableArena
 
+from sim import catalog
 from sim._robosuite import (
     FAST_PHYSICS,
     TABLE_TOP_Z,
@@ -58,14 +59,7 @@ from sim._robosuite import (
 )
 from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
 
-PLACING_SCENE_GRAPH_NAMES: list[str] = [
-    "left(gripper, beam1)",
-    "left(gripper, beam2)",
-    "inFront(gripper, beam3)",
-    "inFront(gripper, beam4)",
-    "above(gripper, hoop)",
-    "inside(gripper, ball)",
-]
+PLACING_SCENE_GRAPH_NAMES: list[str] = list(catalog.PLACING_SIM.scene_graph_names)
 STEP_SIZE = 0.025
 _OBSTACLE_BITS = "3"  # table, floor, hoop: collide with the arm (bit 1) and the ball (bit 2)
 # Physical geoms we add are drawn from group 2: robosuite hides group 0 (its collision

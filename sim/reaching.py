@@ -38,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 from robosuite.models.arenas import TableArena
 
+from sim import catalog
 from sim._robosuite import (
     FAST_PHYSICS,
     TABLE_TOP_Z,
@@ -48,12 +49,7 @@ from sim._robosuite import (
 )
 from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
 
-REACHING_SCENE_GRAPH_NAMES: list[str] = [
-    "left(gripper, redLine)",
-    "left(gripper, greenLine)",
-    "inFront(gripper, blueLine)",
-    "inFront(gripper, blackLine)",
-]
+REACHING_SCENE_GRAPH_NAMES: list[str] = list(catalog.REACHING_SIM.scene_graph_names)
 STEP_SIZE = 0.025
 EEF_HEIGHT = 0.10
 

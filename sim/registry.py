@@ -1,4 +1,7 @@
-"""The task registry: ``make(name, **kwargs)`` builds one of the appendix's simulated tasks."""
+"""The task registry: ``make(name, **kwargs)`` builds one of the appendix's simulated tasks.
+
+The list of tasks is :mod:`sim.catalog` (importable without the simulators).
+"""
 
 from __future__ import annotations
 
@@ -6,9 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sim.base import TaskEnv, TaskError
-
-TASK_NAMES: tuple[str, ...] = ("lunar-lander", "reaching-sim", "placing-sim")
-"""Names ``make`` accepts, in the appendix's order."""
+from sim.catalog import LUNAR_LANDER, PLACING_SIM, REACHING_SIM, TASK_NAMES
 
 
 def _lunar_lander(**kwargs: Any) -> TaskEnv:
@@ -29,11 +30,13 @@ def _placing(**kwargs: Any) -> TaskEnv:
     return PlacingSimEnv(**kwargs)
 
 
+# one builder per catalog entry (sim.catalog is the list of tasks)
 _BUILDERS: dict[str, Callable[..., TaskEnv]] = {
-    "lunar-lander": _lunar_lander,
-    "reaching-sim": _reaching,
-    "placing-sim": _placing,
+    LUNAR_LANDER.name: _lunar_lander,
+    REACHING_SIM.name: _reaching,
+    PLACING_SIM.name: _placing,
 }
+assert tuple(_BUILDERS) == TASK_NAMES, "sim.catalog and the registry's builders differ"
 
 
 def make(name: str, **kwargs: Any) -> TaskEnv:

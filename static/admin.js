@@ -9,9 +9,10 @@
     const task = document.getElementById("task");
     const guidance = document.getElementById("guidance");
     function fillAlgos(keep) {
-      for (let i = 0; i < 3; i++) {
+      const presets = D.conditions[guidance.value];
+      for (let i = 0; i < D.rows; i++) {
         const sel = document.getElementById(`algo_${i}`);
-        const want = keep ? sel.dataset.value : D.conditions[guidance.value][i].algo;
+        const want = keep ? sel.dataset.value : (presets[i] || presets[0]).algo;
         sel.innerHTML = "";
         for (const a of D.algos[guidance.value]) {
           const o = document.createElement("option");
@@ -20,15 +21,24 @@
         }
       }
     }
+    function fillParams(i) {
+      const algo = document.getElementById(`algo_${i}`).value;
+      document.getElementById(`params_${i}`).value = (D.params[task.value] || {})[algo] || "";
+    }
     function applyDefaults() {
-      const g = guidance.value, t = task.value;
-      for (let i = 0; i < 3; i++) {
-        document.getElementById(`label_${i}`).value = D.conditions[g][i].label;
-        document.getElementById(`budget_${i}`).value = D.budgets[t][g];
-      }
+      const g = guidance.value, t = task.value, presets = D.conditions[g];
       fillAlgos(false);
+      for (let i = 0; i < D.rows; i++) {
+        const used = i < presets.length;
+        document.getElementById(`label_${i}`).value = used ? presets[i].label : "";
+        document.getElementById(`budget_${i}`).value = D.budgets[t][g];
+        fillParams(i);
+      }
       document.getElementById("instructions").value = D.instructions[t][g];
-      document.getElementById("unit").textContent = g === "evaluative" ? "steps" : "queries";
+      document.getElementById("unit").textContent = D.units[g];
+    }
+    for (let i = 0; i < D.rows; i++) {
+      document.getElementById(`algo_${i}`).addEventListener("change", () => fillParams(i));
     }
     task.addEventListener("change", applyDefaults);
     guidance.addEventListener("change", applyDefaults);

@@ -67,7 +67,8 @@
   const statusText = document.getElementById("status-text");
   const buttons = Array.from(document.querySelectorAll(".answer"));
   const captionA = document.getElementById("caption-a");
-  const guidance = trialEl.dataset.guidance;
+  // What the guidance type says about its page (app/guidance: page_data)
+  const showsMotion = Boolean(window.DG.shows_motion);
   let pending = null;   // the query on screen
   let sending = false;
 
@@ -83,9 +84,7 @@
 
   const TEXT = {
     robot: "The robot is practising…",
-    person: guidance === "evaluative"
-      ? "The robot has stopped and asks: was what it just did good or bad?"
-      : "Which clip shows better behaviour?",
+    person: window.DG.ask,
     queue: "Waiting for a free robot, it will start shortly…",
     nobody: "Trial finished.",
   };
@@ -106,8 +105,8 @@
     stage.classList.toggle("asking", Boolean(q));
     if (q) {
       q.clips.forEach((url, i) => videos[i] && setClip(videos[i], url));
-      if (captionA && guidance === "evaluative") captionA.textContent = `Question ${q.seq + 1}: what the robot just did`;
-    } else if (t.latest_clip && guidance === "evaluative") {
+      if (captionA && showsMotion) captionA.textContent = `Question ${q.seq + 1}: what the robot just did`;
+    } else if (t.latest_clip && showsMotion) {
       setClip(videos[0], t.latest_clip);
       if (captionA) captionA.textContent = "Latest motion";
     }

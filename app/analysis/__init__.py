@@ -9,18 +9,36 @@ Public interface:
 - ``format_p`` (APA p), ``describe`` / ``bullet`` (the sentences).
 """
 
-from app.analysis.complete_cases import AnalysisInputError, Exclusion
-from app.analysis.measures import (
-    EVALUATIVE_MEASURES,
-    PREFERENCE_MEASURES,
-    Measure,
-    measure_for,
-)
-from app.analysis.order_check import OrderCheck, order_check
-from app.analysis.pformat import format_p
-from app.analysis.repeated_measures import MeasureAnalysis, analyse_measure
-from app.analysis.report import Report, analyse
-from app.analysis.sentences import bullet, describe
+from importlib import import_module
+from typing import Any
+
+# Names are loaded on first use (PEP 562): the statistics stack (pandas, pingouin,
+# statsmodels) takes seconds to import, and the server's light modules (the guidance
+# types read ``app.analysis.measures``) must not pay it at start-up.
+_WHERE = {
+    "AnalysisInputError": "complete_cases",
+    "Exclusion": "complete_cases",
+    "EVALUATIVE_MEASURES": "measures",
+    "PREFERENCE_MEASURES": "measures",
+    "Measure": "measures",
+    "measure_for": "measures",
+    "OrderCheck": "order_check",
+    "order_check": "order_check",
+    "format_p": "pformat",
+    "MeasureAnalysis": "repeated_measures",
+    "analyse_measure": "repeated_measures",
+    "Report": "report",
+    "analyse": "report",
+    "bullet": "sentences",
+    "describe": "sentences",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(f"app.analysis.{_WHERE[name]}"), name)
+
 
 __all__ = [
     "EVALUATIVE_MEASURES",

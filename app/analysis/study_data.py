@@ -19,7 +19,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from app.analysis.complete_cases import AnalysisInputError
-from app.analysis.measures import EVALUATIVE_MEASURES, PREFERENCE_MEASURES, Measure, measure_for
+from app.analysis.measures import Measure, measure_for
 from app.analysis.repeated_measures import Correction
 from app.analysis.report import Report, analyse
 
@@ -43,7 +43,9 @@ class StudyData:
     @property
     def measures(self) -> tuple[Measure, ...]:
         """The appendix's measures for this study's guidance type."""
-        return EVALUATIVE_MEASURES if self.guidance == "evaluative" else PREFERENCE_MEASURES
+        from app import guidance
+
+        return guidance.get(self.guidance).measures
 
 
 def load_study(db: Session, study_id: int) -> StudyData:

@@ -7,13 +7,14 @@ from pathlib import Path
 import typer
 
 from app.cli._app import cli
+from learners import catalog
 
 
 def _split(value: str) -> list[str]:
     return [v.strip() for v in value.split(",") if v.strip()]
 
 
-@cli.command("preference")
+@cli.command(catalog.PREFERENCE)
 def preference(
     task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim"),
     method: str = typer.Option(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import secrets
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -35,6 +36,12 @@ class Settings(BaseSettings):
     preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
     idle_pause_s: a worker waiting this long on a participant whose page is closed is
         stopped (its slot freed); the trial resumes when the participant comes back.
+    look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
+        answer's branch only with a spare core), "both" (both answers always), "0" off.
+    render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
+    timing_log: a file to log each request's time and event-loop lags to ("" = off).
+    cache: where preference trials cache their trajectory pools (None: the learners'
+        default, ``~/.cache/dualguide``).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -56,6 +63,10 @@ class Settings(BaseSettings):
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
     worker_nice: int = Field(default=5, ge=0, le=19)
+    look_ahead: Literal["0", "1", "both"] = "1"
+    render_ahead: bool = True
+    timing_log: str = ""
+    cache: Path | None = None
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

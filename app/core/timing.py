@@ -1,6 +1,6 @@
 """Request timing for diagnosing latency: each request's time in the app, and event-loop lag.
 
-Off unless ``DUALGUIDE_TIMING_LOG`` names a file. Then every HTTP request appends one
+Off unless the setting ``timing_log`` (``DUALGUIDE_TIMING_LOG``) names a file. Then every HTTP request appends one
 line ``req <wall start> <ms in the app> <method> <path> <status>`` and a watcher task
 appends ``lag <wall time> <ms>`` whenever the event loop woke up more than 5 ms late from
 a 10 ms sleep (something held the loop, or the process waited for a core). Comparing a
@@ -11,7 +11,6 @@ socket) from work (in a route). Used by ``bench/api_load.py --diagnose``.
 from __future__ import annotations
 
 import asyncio
-import os
 import time
 from typing import IO, Any
 
@@ -56,8 +55,3 @@ class TimingMiddleware:
             late = (time.perf_counter() - began - LAG_SLEEP_S) * 1000
             if late > LAG_REPORT_MS:
                 self.out.write(f"lag {time.time():.4f} {late:.1f}\n")
-
-
-def timing_log_path() -> str | None:
-    """Where to log request timings (``DUALGUIDE_TIMING_LOG``), or None when off."""
-    return os.environ.get("DUALGUIDE_TIMING_LOG") or None

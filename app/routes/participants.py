@@ -14,9 +14,11 @@ from pydantic import BaseModel
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
+from app import guidance
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.services import flow, poll, protocol
+from app.status import Phase
 
 router = APIRouter(tags=["participant"])
 
@@ -30,7 +32,7 @@ _WRITES = threading.Lock()
 
 
 class AnswerIn(BaseModel):
-    """A key pressed for a query: U / T / Y (evaluative) or 1 / 2 (preference)."""
+    """A key pressed for a query: one of its guidance type's keys (``app.guidance``)."""
 
     query_id: int
     key: str
@@ -43,20 +45,22 @@ def participant_page(token: str, request: Request, db: DbSession) -> HTMLRespons
     _seen(request, participant)
     state = flow.participant_state(db, participant)
     study = participant.study
+    kind = guidance.get(study.guidance)
     context: dict[str, Any] = {
         "token": token,
         "study": study,
         "participant": participant,
         "state": state,
-        "keys": protocol.KEYS[study.guidance],
+        "guidance": kind,
+        "page_data": {"token": token, **kind.page_data()},
         "task_name": protocol.TASKS.get(study.task, study.task),
     }
     if state["reward"]:
         context["reward_rows"] = reward_rows(state["reward"])
-    if state["phase"] == "survey":
-        context["questions"] = protocol.survey_questions(study.guidance, len(participant.trials))
+    if state["phase"] == Phase.SURVEY:
+        context["questions"] = kind.survey_questions(len(participant.trials))
         context["trials"] = participant.trials
-        if study.guidance == "preference":  # question 2 asks about these (appendix 4.3)
+        if kind.shows_reward:  # question 2 asks about these (appendix 4.3)
             context["rewards"] = [
                 reward_rows({"feature_names": t.feature_names, "theta": t.theta})
                 for t in participant.trials

@@ -9,33 +9,79 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import ValidationError
 from sqlalchemy import select
 
+from app import guidance
 from app.deps import DbSession, require_experimenter, templates
 from app.models import Experimenter, Participant, Study
 from app.services import flow, protocol
-from app.services.errors import NotFound, StudyError
+from app.services.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
-from app.services.studies import ConditionSpec, StudySpec, create_study, get_study
+from app.services.studies import (
+    MAX_CONDITIONS,
+    ConditionSpec,
+    StudySpec,
+    condition_params,
+    create_study,
+    get_study,
+)
+from app.status import Phase
 
 router = APIRouter(tags=["studies"])
 
 
 def _defaults() -> dict[str, Any]:
-    """Defaults the creation form fills in when task or guidance changes."""
+    """Defaults the creation form fills in when task, guidance or an algorithm changes."""
+    kinds = guidance.TYPES.values()
     return {
         "conditions": {
-            g: [{"label": p.label, "algo": p.algo} for p in presets]
-            for g, presets in protocol.DEFAULT_CONDITIONS.items()
+            g.name: [{"label": p.label, "algo": p.algo} for p in g.conditions] for g in kinds
         },
-        "budgets": {
-            t: {g: protocol.default_budget(t, g) for g in protocol.GUIDANCE_TYPES}
+        "budgets": {t: {g.name: g.default_budget(t) for g in kinds} for t in protocol.TASKS},
+        "instructions": {t: {g.name: g.instructions(t) for g in kinds} for t in protocol.TASKS},
+        "algos": {g.name: list(g.algos) for g in kinds},
+        "units": {g.name: g.budget_unit for g in kinds},
+        "params": {
+            t: {a: format_params(g.params(t, a, None)) for g in kinds for a in g.algos}
             for t in protocol.TASKS
         },
-        "instructions": {
-            t: {g: protocol.default_instructions(t, g) for g in protocol.GUIDANCE_TYPES}
-            for t in protocol.TASKS
-        },
-        "algos": {g: list(a) for g, a in protocol.ALGOS.items()},
+        "rows": MAX_CONDITIONS,
     }
+
+
+def format_params(params: dict[str, Any]) -> str:
+    """Parameters as the form shows them: ``k=3, c=0.5``."""
+    return ", ".join(
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()
+    )
+
+
+def parse_params(text: str) -> dict[str, str]:
+    """The form's ``k=3, c=0.5`` as names and values (typed and range-checked by the catalog)."""
+    out: dict[str, str] = {}
+    for part in text.replace(";", ",").split(","):
+        if not part.strip():
+            continue
+        name, sep, value = part.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise Invalid(f"parameters are written name=value, separated by commas (got {part!r})")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _form_conditions(values: dict[str, str]) -> list[ConditionSpec]:
+    """The conditions the form's rows hold (a row without a label is unused)."""
+    conditions = []
+    for i in range(MAX_CONDITIONS):
+        label = values.get(f"label_{i}", "").strip()
+        if label:
+            conditions.append(
+                ConditionSpec(
+                    label=label,
+                    algo=values.get(f"algo_{i}", ""),
+                    budget=int(values.get(f"budget_{i}") or 0),
+                    params=parse_params(values.get(f"params_{i}", "")),
+                )
+            )
+    return conditions
 
 
 @router.get("/admin", response_class=HTMLResponse)
@@ -48,7 +94,7 @@ def study_list(
     studies = db.scalars(select(Study).order_by(Study.id.desc())).all()
     rows = []
     for s in studies:
-        done = sum(1 for p in s.participants if p.phase == "done")
+        done = sum(1 for p in s.participants if p.phase == Phase.DONE)
         rows.append({"study": s, "n": len(s.participants), "done": done})
     return templates.TemplateResponse(request, "admin/studies.html", {"rows": rows, "user": user})
 
@@ -69,6 +115,8 @@ def _form(
         "error": error,
         "values": values,
         "tasks": protocol.TASKS,
+        "kinds": guidance.TYPES,
+        "rows": MAX_CONDITIONS,
         "defaults": _defaults(),
     }
     return templates.TemplateResponse(request, "admin/new_study.html", context, status_code=status)
@@ -84,17 +132,7 @@ async def create_study_from_form(
     form = await request.form()
     values = {k: str(v) for k, v in form.items()}
     try:
-        conditions = []
-        for i in range(3):
-            label = values.get(f"label_{i}", "").strip()
-            if label:
-                conditions.append(
-                    ConditionSpec(
-                        label=label,
-                        algo=values.get(f"algo_{i}", ""),
-                        budget=int(values.get(f"budget_{i}") or 0),
-                    )
-                )
+        conditions = _form_conditions(values)
         spec = StudySpec(
             name=values.get("name", "").strip(),
             task=values.get("task", ""),
@@ -147,8 +185,9 @@ def dashboard(
         "user": user,
         "study": study,
         "progress": progress,
-        "unit": protocol.budget_unit(study.guidance),
+        "unit": guidance.get(study.guidance).budget_unit,
         "task_name": protocol.TASKS[study.task],
+        "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)
 

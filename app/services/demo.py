@@ -19,6 +19,7 @@ from sqlalchemy.orm import Session
 from app.core.config import Settings
 from app.models import Study
 from app.services.studies import StudySpec, create_experimenter, create_study
+from learners import catalog
 
 DEMO_STUDY = "Demo: Reaching-Sim (evaluative)"
 DEMO_USER = "admin"
@@ -48,7 +49,7 @@ def ensure_demo(db: Session, settings: Settings) -> Demo:
         spec = StudySpec(
             name=DEMO_STUDY,
             task="reaching-sim",
-            guidance="evaluative",
+            guidance=catalog.EVALUATIVE,
             budget=settings.demo_budget,
             n_participants=settings.demo_participants,
         )

@@ -4,7 +4,8 @@
 - ``responses``: one row per query (answered or not): query id, shown / answered times,
   key and answer, the learner step and the abstract state of the query.
 - ``trials``: one row per trial: T (total training time, s), NFC (no-feedback count),
-  queries asked / answered, final return and success, learned theta (preference).
+  queries asked / answered, the condition's parameters (``params``, JSON: k, c, p,
+  lambda, ...), final return and success, learned theta (preference).
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app import guidance
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
 from app.services.errors import Invalid
+from app.services.studies import condition_params
 
 EXPORTS = ("survey", "responses", "trials")
 
@@ -104,16 +107,16 @@ def trial_metrics(trial: Trial) -> dict[str, Any]:
     """T, NFC, query counts and outcomes of one trial."""
     started, finished = as_utc(trial.started_at), as_utc(trial.finished_at)
     answered = [q.response for q in trial.queries if q.response is not None]
+    study = trial.condition.study
     return {
         "status": trial.status,
         "T_seconds": round((finished - started).total_seconds(), 3) if started and finished else "",
-        "NFC": sum(1 for r in answered if r.answer == 0)
-        if trial.condition.study.guidance == "evaluative"
-        else "",
+        "NFC": guidance.get(study.guidance).no_feedback_count([r.answer for r in answered]),
         "queries": len(trial.queries),
         "answered": len(answered),
         "steps": trial.steps_done,
         "budget": trial.total_steps,
+        "params": json.dumps(condition_params(study, trial.condition), sort_keys=True),
         "final_return": trial.final_return if trial.final_return is not None else "",
         "final_success": trial.final_success if trial.final_success is not None else "",
         "theta": json.dumps(trial.theta) if trial.theta is not None else "",
@@ -177,6 +180,7 @@ _EMPTY_HEADERS = {
         "answered",
         "steps",
         "budget",
+        "params",
         "final_return",
         "final_success",
         "theta",

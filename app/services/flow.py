@@ -7,19 +7,26 @@ a function here that checks the phase first, so a stale page cannot skip ahead.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from pydantic import BaseModel, Field
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from app import guidance
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
-from app.services import protocol
 from app.services.errors import Conflict, Invalid, NotFound
-
-FINISHED = ("done", "failed")
-#: Trial states in which its stored, unanswered query is shown and may be answered.
-OPEN = ("running", "queued", "paused")
+from app.services.page_state import (
+    FINISHED,
+    OPEN,
+    QueryRow,
+    StateRows,
+    TrialRow,
+    page_state,
+    wants_reward,
+)
+from app.status import Phase, TrialStatus
 
 
 def participant_by_token(db: Session, token: str) -> Participant:
@@ -32,7 +39,7 @@ def participant_by_token(db: Session, token: str) -> Participant:
 
 def current_trial(participant: Participant) -> Trial | None:
     """The trial the participant is on (None before and after the trials)."""
-    if participant.phase != "trial":
+    if participant.phase != Phase.TRIAL:
         return None
     return participant.trials[participant.current_position]
 
@@ -52,32 +59,25 @@ def view_of(participant: Participant) -> str:
     """Which page the participant is on."""
     trial = current_trial(participant)
     if trial is not None and trial.status in FINISHED:
-        return "trial_done"
+        return Phase.TRIAL_DONE
     return participant.phase
-
-
-def clip_url(token: str, query: Query, which: str = "a") -> str:
-    """The participant-scoped address of a query clip."""
-    return f"/p/{token}/clips/{query.id}/{which}.mp4"
 
 
 def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     """What the participant's page shows now (also the bot's view); marks queries shown."""
     study = participant.study
-    state: dict[str, Any] = {
-        "phase": view_of(participant),
-        "guidance": study.guidance,
-        "task": study.task,
-        "n_trials": len(participant.trials),
-        "trial": None,
-        "query": None,
-        "reward": None,
-    }
+    rows = StateRows(
+        token=participant.token,
+        phase=view_of(participant),
+        guidance=study.guidance,
+        task=study.task,
+        n_trials=len(participant.trials),
+    )
     trial = current_trial(participant)
     if trial is None:
-        return state
-    if trial.status == "paused":  # the participant is back: resume the robot
-        trial.status = "queued"
+        return page_state(rows)
+    if trial.status == TrialStatus.PAUSED:  # the participant is back: resume the robot
+        trial.status = TrialStatus.QUEUED
         db.flush()
     # counted in SQL: a page polls this every 0.35 s, and a long trial has hundreds of queries
     asked, answered = db.execute(
@@ -90,79 +90,66 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     # restarted learner finds the answer in the database when it reaches that query.
     query = pending_query(db, trial) if trial.status in OPEN else None
     latest = db.scalar(
-        select(Query)
+        select(Query.id)
         .where(Query.trial_id == trial.id, Query.clip_path.is_not(None))
         .order_by(Query.seq.desc())
         .limit(1)
     )
+    if query is not None and query.shown_at is None:
+        query.shown_at = utcnow()
+        db.flush()
+    pending = None
     if query is not None:
-        waiting = "person"
-    elif trial.status == "queued":
-        waiting = "queue"
-    elif trial.status in FINISHED:
-        waiting = "nobody"
-    else:
-        waiting = "robot"
-    state["trial"] = {
-        "number": trial.position + 1,
-        "status": trial.status,
-        "steps_done": trial.steps_done,
-        "total_steps": trial.total_steps,
-        "unit": protocol.budget_unit(study.guidance),
-        "queries_asked": asked,
-        "queries_answered": answered,
-        "waiting_on": waiting,
-        "latest_clip": clip_url(participant.token, latest) if latest else None,
-        "error": "the robot could not finish this trial" if trial.status == "failed" else None,
-    }
-    if query is not None:
-        if query.shown_at is None:
-            query.shown_at = utcnow()
-            db.flush()
-        clips = [clip_url(participant.token, query, "a")]
-        if query.clip_path_b:
-            clips.append(clip_url(participant.token, query, "b"))
-        state["query"] = {
-            "id": query.id,
-            "seq": query.seq,
-            "kind": query.kind,
-            "clips": clips,
-            "keys": list(protocol.KEYS[study.guidance]),
-            "abstract_state": query.abstract_state,
-            "hint": (query.info or {}).get("hint"),
-            "features": _features(query),
-        }
-    if trial.status == "done" and study.guidance == "preference":
-        state["reward"] = {"feature_names": trial.feature_names or [], "theta": trial.theta or []}
-    return state
+        pending = QueryRow(
+            query.id,
+            query.seq,
+            query.kind,
+            query.abstract_state,
+            query.info,
+            bool(query.clip_path_b),
+        )
+    reward = None
+    if wants_reward(study.guidance, trial.status):
+        reward = (trial.theta, trial.feature_names)
+    return page_state(
+        replace(
+            rows,
+            trial=TrialRow(trial.position, trial.status, trial.steps_done, trial.total_steps),
+            asked=asked,
+            answered=answered,
+            latest=latest,
+            pending=pending,
+            reward=reward,
+        )
+    )
 
 
 def start(db: Session, participant: Participant) -> None:
     """Leave the instructions and queue the first trial."""
-    if participant.phase != "instructions":
+    if participant.phase != Phase.INSTRUCTIONS:
         raise Conflict(f"the study has already started (now: {view_of(participant)})")
-    participant.phase = "trial"
+    participant.phase = Phase.TRIAL
     participant.current_position = 0
     participant.started_at = utcnow()
-    participant.trials[0].status = "queued"
+    participant.trials[0].status = TrialStatus.QUEUED
     db.flush()
 
 
 def advance(db: Session, participant: Participant) -> None:
     """After a finished trial: on to the next trial, or to the survey after the last."""
-    if view_of(participant) != "trial_done":
+    if view_of(participant) != Phase.TRIAL_DONE:
         raise Conflict("the current trial is not finished yet")
     if participant.current_position + 1 < len(participant.trials):
         participant.current_position += 1
-        participant.trials[participant.current_position].status = "queued"
+        participant.trials[participant.current_position].status = TrialStatus.QUEUED
     else:
-        participant.phase = "survey"
+        participant.phase = Phase.SURVEY
     db.flush()
 
 
 def answer(db: Session, participant: Participant, query_id: int, key: str) -> Response:
     """Commit the participant's key for one of their own pending queries."""
-    keys = protocol.KEYS[participant.study.guidance]
+    keys = guidance.get(participant.study.guidance).key_answers()
     query = db.get(Query, query_id)
     if query is None or query.trial.participant_id != participant.id:
         raise NotFound(f"no query {query_id} for this participant")
@@ -197,9 +184,9 @@ class SurveySubmission(BaseModel):
 
 def submit_survey(db: Session, participant: Participant, survey: SurveySubmission) -> None:
     """Store the survey (all or nothing) and finish the participant."""
-    if participant.phase != "survey":
+    if participant.phase != Phase.SURVEY:
         raise Conflict(f"the survey is not open (now: {view_of(participant)})")
-    codes = [q.code for q in protocol.survey_questions(participant.study.guidance)]
+    codes = [q.code for q in guidance.get(participant.study.guidance).survey_questions()]
     expected = {(t.position + 1, c) for t in participant.trials for c in codes}
     given = [(r.trial, r.question) for r in survey.ratings]
     missing = sorted(expected - set(given))
@@ -217,26 +204,18 @@ def submit_survey(db: Session, participant: Participant, survey: SurveySubmissio
             )
         )
     db.add(SurveyAnswer(participant_id=participant.id, question="comment", text=survey.comment))
-    participant.phase = "done"
+    participant.phase = Phase.DONE
     participant.finished_at = utcnow()
     db.flush()
 
 
 def withdraw(db: Session, participant: Participant) -> None:
     """Stop a participant: unfinished trials are cancelled (their workers stop)."""
-    if participant.phase == "withdrawn":
+    if participant.phase == Phase.WITHDRAWN:
         raise Conflict("this participant has already been withdrawn")
-    participant.phase = "withdrawn"
+    participant.phase = Phase.WITHDRAWN
     for trial in participant.trials:
         if trial.status not in FINISHED:
-            trial.status = "cancelled"
+            trial.status = TrialStatus.CANCELLED
             trial.worker_token = None
     db.flush()
-
-
-def _features(query: Query) -> list[list[float]] | None:
-    """The two segments' feature sums of a preference query (for scripted participants)."""
-    info = query.info or {}
-    if query.kind != "preference" or "features_a" not in info:
-        return None
-    return [info["features_a"], info["features_b"]]

@@ -1,5 +1,8 @@
 """The participant page's state poll in two SQL Core statements (``flow.participant_state``'s twin).
 
+Both read the rows their own way and hand them to :func:`app.services.page_state.page_state`,
+the one builder of the page's state.
+
 A page asks ``/p/<token>/api/state`` every 0.35 s; with 50 participants that is ~140 polls/s
 on a 2-core machine. ``flow.participant_state`` answers it from ORM objects (participant,
 lazy-loaded study and trials, three query statements), ~2 ms of Python per poll plus the
@@ -20,7 +23,7 @@ give the same dict in every phase.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from sqlalchemy import and_, bindparam, func, select, update
@@ -28,9 +31,17 @@ from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, Study, Trial, utcnow
-from app.services import protocol
 from app.services.errors import Conflict, NotFound
-from app.services.flow import FINISHED, OPEN
+from app.services.page_state import (
+    FINISHED,
+    OPEN,
+    QueryRow,
+    StateRows,
+    TrialRow,
+    page_state,
+    wants_reward,
+)
+from app.status import Phase, TrialStatus
 
 _p, _s, _t = Participant.__table__, Study.__table__, Trial.__table__
 _q, _r = Query.__table__, Response.__table__
@@ -109,8 +120,8 @@ _TRIAL = _trial_statement()
 _REWARD = select(_t.c.theta, _t.c.feature_names).where(_t.c.id == bindparam("trial_id"))
 _RESUME = (
     update(_t)
-    .where(and_(_t.c.id == bindparam("trial_id"), _t.c.status == "paused"))
-    .values(status="queued")
+    .where(and_(_t.c.id == bindparam("trial_id"), _t.c.status == TrialStatus.PAUSED))
+    .values(status=TrialStatus.QUEUED)
 )
 _SHOWN = (
     update(_q)
@@ -121,14 +132,14 @@ _SHOWN = (
 
 _START = (
     update(_p)
-    .where(and_(_p.c.token == bindparam("b_token"), _p.c.phase == "instructions"))
-    .values(phase="trial", current_position=0, started_at=bindparam("b_now"))
+    .where(and_(_p.c.token == bindparam("b_token"), _p.c.phase == Phase.INSTRUCTIONS))
+    .values(phase=Phase.TRIAL, current_position=0, started_at=bindparam("b_now"))
     .returning(_p.c.id)
 )
 _QUEUE_FIRST = (
     update(_t)
     .where(and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0))
-    .values(status="queued")
+    .values(status=TrialStatus.QUEUED)
 )
 
 
@@ -149,75 +160,44 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
     if not rows:
         raise NotFound("unknown participant link; check the address you were given")
     head = rows[0]
-    guidance = head.guidance
-    n_trials = sum(1 for r in rows if r.trial_id is not None)
-    trial = rows[head.current_position] if head.phase == "trial" else None
-    phase = "trial_done" if trial is not None and trial.status in FINISHED else head.phase
-    state: dict[str, Any] = {
-        "phase": phase,
-        "guidance": guidance,
-        "task": head.task,
-        "n_trials": n_trials,
-        "trial": None,
-        "query": None,
-        "reward": None,
-    }
+    trial = rows[head.current_position] if head.phase == Phase.TRIAL else None
+    phase = Phase.TRIAL_DONE if trial is not None and trial.status in FINISHED else head.phase
+    facts = StateRows(
+        token=token,
+        phase=phase,
+        guidance=head.guidance,
+        task=head.task,
+        n_trials=sum(1 for r in rows if r.trial_id is not None),
+    )
     writes = Writes()
     if trial is None:
-        return state, None, writes
+        return page_state(facts), None, writes
     status = trial.status
-    if status == "paused":  # the participant is back: resume the robot
-        status = "queued"
+    if status == TrialStatus.PAUSED:  # the participant is back: resume the robot
+        status = TrialStatus.QUEUED
         writes.resume_trial = trial.trial_id
     agg = conn.execute(_TRIAL, {"trial_id": trial.trial_id}).one()
-    pending = agg.id if status in OPEN else None
-    if pending is not None:
-        waiting = "person"
-    elif status == "queued":
-        waiting = "queue"
-    elif status in FINISHED:
-        waiting = "nobody"
-    else:
-        waiting = "robot"
-    state["trial"] = {
-        "number": trial.position + 1,
-        "status": status,
-        "steps_done": trial.steps_done,
-        "total_steps": trial.total_steps,
-        "unit": protocol.budget_unit(guidance),
-        "queries_asked": agg.asked,
-        "queries_answered": agg.answered,
-        "waiting_on": waiting,
-        "latest_clip": f"/p/{token}/clips/{agg.latest}/a.mp4" if agg.latest else None,
-        "error": "the robot could not finish this trial" if status == "failed" else None,
-    }
-    if pending is not None:
+    pending = None
+    if agg.id is not None and status in OPEN:
         if agg.shown_at is None:
-            writes.shown_query = pending
-        clips = [f"/p/{token}/clips/{pending}/a.mp4"]
-        if agg.clip_path_b:
-            clips.append(f"/p/{token}/clips/{pending}/b.mp4")
-        info = agg.info or {}
-        features = None
-        if agg.kind == "preference" and "features_a" in info:
-            features = [info["features_a"], info["features_b"]]
-        state["query"] = {
-            "id": pending,
-            "seq": agg.seq,
-            "kind": agg.kind,
-            "clips": clips,
-            "keys": list(protocol.KEYS[guidance]),
-            "abstract_state": agg.abstract_state,
-            "hint": info.get("hint"),
-            "features": features,
-        }
-    if status == "done" and guidance == "preference":
-        reward = conn.execute(_REWARD, {"trial_id": trial.trial_id}).one()
-        state["reward"] = {
-            "feature_names": reward.feature_names or [],
-            "theta": reward.theta or [],
-        }
-    return state, trial.trial_id, writes
+            writes.shown_query = agg.id
+        pending = QueryRow(
+            agg.id, agg.seq, agg.kind, agg.abstract_state, agg.info, bool(agg.clip_path_b)
+        )
+    reward = None
+    if wants_reward(head.guidance, status):
+        row = conn.execute(_REWARD, {"trial_id": trial.trial_id}).one()
+        reward = (row.theta, row.feature_names)
+    facts = replace(
+        facts,
+        trial=TrialRow(trial.position, status, trial.steps_done, trial.total_steps),
+        asked=agg.asked,
+        answered=agg.answered,
+        latest=agg.latest,
+        pending=pending,
+        reward=reward,
+    )
+    return page_state(facts), trial.trial_id, writes
 
 
 def apply_writes(conn: Connection, writes: Writes) -> None:

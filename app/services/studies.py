@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import BaseModel, Field, field_validator, model_validator
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from app import guidance
 from app.core.security import hash_password, new_token, verify_password
 from app.models import Condition, Experimenter, Participant, Study, Trial
-from app.services import protocol
 from app.services.counterbalance import order_for
 from app.services.errors import Conflict, Invalid, NotFound
+from learners import catalog
 
 
 def create_experimenter(db: Session, username: str, password: str) -> Experimenter:
@@ -36,21 +39,35 @@ def authenticate(db: Session, username: str, password: str) -> Experimenter | No
     return user
 
 
+MIN_CONDITIONS, MAX_CONDITIONS = 2, 6
+
+
 class ConditionSpec(BaseModel):
-    """One condition of a new study."""
+    """One condition of a new study: its label, algorithm, budget and own parameters.
+
+    params: by their catalog names (``learners.catalog``), e.g. ``{"k": 3, "c": 0.5}`` for
+    DREF; what is not given gets the Table 4 / 5 value of the study's task.
+    """
 
     label: str = Field(min_length=1, max_length=40)
-    algo: str
+    algo: str = Field(max_length=40)
     budget: int = Field(ge=1, le=1_000_000)
+    params: dict[str, Any] = Field(default_factory=dict, max_length=16)
 
 
 class StudySpec(BaseModel):
-    """What an experimenter fills in to create a study; missing parts get the defaults."""
+    """What an experimenter fills in to create a study; missing parts get the defaults.
+
+    The schema of the API (``POST /admin/api/studies``) and of study files
+    (``dualguide study create --file``); ``study_document`` writes a stored study back in it.
+    """
 
     name: str = Field(min_length=1, max_length=200)
     task: str = "reaching-sim"
-    guidance: str = "evaluative"
-    conditions: list[ConditionSpec] | None = None
+    guidance: str = catalog.EVALUATIVE
+    conditions: list[ConditionSpec] | None = Field(
+        default=None, min_length=MIN_CONDITIONS, max_length=MAX_CONDITIONS
+    )
     budget: int | None = Field(default=None, ge=1, le=1_000_000)
     instructions: str | None = None
     n_participants: int = Field(default=6, ge=0, le=500)
@@ -59,36 +76,36 @@ class StudySpec(BaseModel):
     @field_validator("task")
     @classmethod
     def _known_task(cls, task: str) -> str:
-        if task not in protocol.TASKS:
-            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(protocol.TASKS)}")
+        if task not in catalog.TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(catalog.TASKS)}")
         return task
 
     @field_validator("guidance")
     @classmethod
-    def _known_guidance(cls, guidance: str) -> str:
-        if guidance not in protocol.GUIDANCE_TYPES:
-            raise ValueError("guidance must be 'evaluative' or 'preference'")
-        return guidance
+    def _known_guidance(cls, name: str) -> str:
+        if name not in guidance.TYPES:
+            raise ValueError(f"guidance must be one of {', '.join(guidance.TYPES)}")
+        return name
 
     @model_validator(mode="after")
     def _fill_defaults(self) -> StudySpec:
-        budget = self.budget or protocol.default_budget(self.task, self.guidance)
+        kind = guidance.get(self.guidance)
+        budget = self.budget or kind.default_budget(self.task)
         if not self.conditions:
-            presets = protocol.DEFAULT_CONDITIONS[self.guidance]
             self.conditions = [
-                ConditionSpec(label=p.label, algo=p.algo, budget=budget) for p in presets
+                ConditionSpec(label=p.label, algo=p.algo, budget=budget) for p in kind.conditions
             ]
         for cond in self.conditions:
-            if cond.algo not in protocol.ALGOS[self.guidance]:
-                raise ValueError(
-                    f"algorithm {cond.algo!r} is not a {self.guidance} algorithm; "
-                    f"choose one of {', '.join(protocol.ALGOS[self.guidance])}"
-                )
+            try:
+                kind.check_algo(cond.algo)
+                cond.params = kind.params(self.task, cond.algo, cond.params)
+            except ValueError as exc:
+                raise ValueError(f"condition {cond.label!r}: {exc}") from None
         labels = [c.label for c in self.conditions]
         if len(set(labels)) != len(labels):
             raise ValueError("condition labels must differ")
         if not (self.instructions or "").strip():
-            self.instructions = protocol.default_instructions(self.task, self.guidance)
+            self.instructions = kind.instructions(self.task)
         return self
 
 
@@ -104,13 +121,41 @@ def create_study(db: Session, spec: StudySpec) -> Study:
         seed=spec.seed,
     )
     study.conditions = [
-        Condition(index=i, label=c.label, algo=c.algo, budget=c.budget)
+        Condition(index=i, label=c.label, algo=c.algo, budget=c.budget, params=dict(c.params))
         for i, c in enumerate(spec.conditions or [])
     ]
     db.add(study)
     db.flush()
     add_participants(db, study, spec.n_participants)
     return study
+
+
+def condition_params(study: Study, condition: Condition) -> dict[str, int | float]:
+    """A stored condition's parameters, complete (a row from before they were stored:
+    the defaults of its task)."""
+    return guidance.get(study.guidance).params(study.task, condition.algo, condition.params)
+
+
+def study_document(study: Study) -> dict[str, Any]:
+    """A stored study in the schema it was created from (:class:`StudySpec`): the
+    participants it has now, every condition with its budget and complete parameters."""
+    return {
+        "name": study.name,
+        "task": study.task,
+        "guidance": study.guidance,
+        "conditions": [
+            {
+                "label": c.label,
+                "algo": c.algo,
+                "budget": c.budget,
+                "params": condition_params(study, c),
+            }
+            for c in study.conditions
+        ],
+        "instructions": study.instructions,
+        "n_participants": len(study.participants),
+        "seed": study.seed,
+    }
 
 
 def add_participants(db: Session, study: Study, count: int) -> list[Participant]:

@@ -24,14 +24,13 @@ query row exists only for the query asked). Look-ahead keeps nothing that a cras
 lose: its files are scratch (the folder is emptied when a worker starts) and committed
 answers and checkpoints are written exactly as without it.
 
-``DUALGUIDE_LOOK_AHEAD=0`` in the server's environment turns it off (the "before"
-figures of ``bench/participant_wait.py``); ``DUALGUIDE_LOOK_AHEAD=both`` prepares both
-answers even without a spare core (measured in BENCHMARKS.md's server notes).
+The server setting ``look_ahead`` (``DUALGUIDE_LOOK_AHEAD``) "0" turns it off (the "before"
+figures of ``bench/participant_wait.py``); "both" prepares both answers even without a
+spare core (measured in BENCHMARKS.md's server notes).
 """
 
 from __future__ import annotations
 
-import os
 import shutil
 import time
 from collections.abc import Callable, Iterator
@@ -42,7 +41,7 @@ import numpy as np
 
 from app.workers.clips import write_clip
 from app.workers.render_ahead import SpareCoreGate
-from app.workers.spec import ClipRenderer
+from app.workers.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 
@@ -50,8 +49,8 @@ FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 class LookAhead(SpareCoreGate):
     """Prepares the next preference query for both possible answers in the teacher's idle time.
 
-    learner: a :class:`learners.preference.PreferenceLearner` (``pending``, ``look_ahead``,
-        ``first_preferred_probability``).
+    learner: a :class:`app.workers.spec.LookAheadLearner` (a
+        :class:`learners.preference.PreferenceLearner`).
     renderer: the worker's clip renderer, or a callable returning it (the web teacher's
         lazily built one).
     folder: scratch folder for ready clips (emptied now).
@@ -61,7 +60,7 @@ class LookAhead(SpareCoreGate):
 
     def __init__(
         self,
-        learner: Any,
+        learner: LookAheadLearner,
         renderer: ClipRenderer | Callable[[], ClipRenderer],
         folder: Path,
         max_frames: int = 25,
@@ -96,12 +95,12 @@ class LookAhead(SpareCoreGate):
     def work(self, seconds: float) -> float:
         """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
         deadline = time.monotonic() + seconds
-        pending = getattr(self.learner, "pending", None)
+        pending = self.learner.pending_index()
         if pending is None:
             return seconds
-        if pending[0] != self._k:  # a new query is being asked: plan for its answers
+        if pending != self._k:  # a new query is being asked: plan for its answers
             self.discard()
-            self._k, self._plan = pending[0], self._pieces(pending[0])
+            self._k, self._plan = pending, self._pieces(pending)
         while self._plan is not None and time.monotonic() < deadline:
             try:
                 next(self._plan)
@@ -160,24 +159,26 @@ class LookAhead(SpareCoreGate):
 
 
 def look_ahead_for(
-    trial_learner: Any, teacher: Any, folder: Path, spare: Callable[[], bool] | None = None
+    trial_learner: Any,
+    teacher: Any,
+    folder: Path,
+    spare: Callable[[], bool] | None = None,
+    mode: str = "1",
 ) -> LookAhead | None:
-    """The worker's look-ahead for a preference trial's learner; None if off or not one.
+    """The worker's look-ahead for a trial learner that offers it; None if off or not offered.
 
-    ``DUALGUIDE_LOOK_AHEAD=0`` turns it off; ``both``: both answers without a spare core.
+    ``mode`` is the server setting ``look_ahead``: "0" off; "both": both answers without a
+    spare core. The trial learner offers it through :class:`app.workers.spec.OffersLookAhead`.
     """
-    mode = os.environ.get("DUALGUIDE_LOOK_AHEAD", "1")
-    if mode == "0":
+    if mode == "0" or not isinstance(trial_learner, OffersLookAhead):
         return None
-    if mode == "both":
-        spare = None
-    learner = getattr(trial_learner, "learner", trial_learner)
-    if not callable(getattr(learner, "look_ahead", None)):
+    learner = trial_learner.look_ahead_learner()
+    if not isinstance(learner, LookAheadLearner):
         return None
     return LookAhead(
         learner,
         lambda: teacher.renderer,
         folder,
         max_frames=getattr(teacher, "max_frames", 25),
-        spare=spare,
+        spare=None if mode == "both" else spare,
     )

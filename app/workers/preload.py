@@ -29,6 +29,7 @@ for _name in (
     "sqlalchemy",
     "app.models",
     "app.workers.run_trial",
+    "app.workers.learners",
     "torch",
     "stable_baselines3",
     "robosuite",

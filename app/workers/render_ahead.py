@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from app.workers.spec import ClipRenderer
+from app.workers.spec import ClipRenderer, OffersMoments
 
 
 class SpareCoreGate:
@@ -152,16 +152,18 @@ class RenderAhead(SpareCoreGate):
             self._cache.popitem(last=False)
 
 
-def render_ahead(inner: ClipRenderer, learner: Any = None, sessions: Any = None) -> ClipRenderer:
-    """The worker's renderer wrapped for render-ahead (drawing ``learner``'s pool when idle).
+def render_ahead(
+    inner: ClipRenderer, learner: Any = None, sessions: Any = None, enabled: bool = True
+) -> ClipRenderer:
+    """The worker's renderer wrapped for render-ahead (drawing ``learner``'s moments when idle).
 
-    ``DUALGUIDE_RENDER_AHEAD=0`` in the server's environment turns it off (the plain
-    renderer: the "before" figures of ``bench/participant_wait.py``).
+    ``enabled`` is the server setting ``render_ahead`` (``DUALGUIDE_RENDER_AHEAD=0``: the
+    plain renderer, the "before" figures of ``bench/participant_wait.py``).
     """
-    if os.environ.get("DUALGUIDE_RENDER_AHEAD", "1") == "0":
+    if not enabled:
         return inner
     ahead = RenderAhead(inner, spare=spare_core(sessions) if sessions is not None else None)
-    ahead.set_source(pool_snapshots(learner))
+    ahead.set_source(moments_of(learner))
     return ahead
 
 
@@ -183,15 +185,8 @@ def spare_core(sessions: Any) -> Callable[[], bool]:
     return spare
 
 
-def pool_snapshots(learner: Any) -> Callable[[], Iterable[Any]] | None:
-    """The moments of a preference learner's trajectory pool, one trajectory after another."""
-    pool = getattr(getattr(learner, "learner", learner), "pool", None)
-    trajectories = getattr(pool, "trajectories", None)
-    if not trajectories:
+def moments_of(trial_learner: Any) -> Callable[[], Iterable[Any]] | None:
+    """The recorded moments a trial learner offers (:class:`OffersMoments`), or None."""
+    if not isinstance(trial_learner, OffersMoments):
         return None
-
-    def _all() -> Iterator[Any]:
-        for trajectory in trajectories:
-            yield from getattr(trajectory, "snapshots", None) or []
-
-    return _all
+    return trial_learner.moments

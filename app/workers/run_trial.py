@@ -76,9 +76,9 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
+    from app.workers.factory import load_factory
     from app.workers.look_ahead import look_ahead_for
     from app.workers.render_ahead import render_ahead, spare_core
-    from app.workers.spec import TrialSpec, load_factory
     from app.workers.web_teacher import LeaseLost, WebTeacher
 
     sessions = make_sessionmaker(make_engine(settings.database_url))
@@ -86,18 +86,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         trial = db.get(Trial, trial_id)
         if trial is None or trial.worker_token != token or trial.status != "running":
             return 0
-        cond, participant = trial.condition, trial.participant
-        study = participant.study
-        spec = TrialSpec(
-            task=study.task,
-            guidance=study.guidance,
-            algo=cond.algo,
-            budget=cond.budget,
-            seed=study.seed * 100_000 + participant.number * 10 + trial.position,
-            checkpoint_dir=settings.checkpoints_dir / str(trial_id),
-            eval_episodes=settings.eval_episodes,
-            pool_size=settings.preference_pool_size,
-        )
+        spec = trial_spec(trial, settings)
         if trial.started_at is None:
             trial.started_at = utcnow()
         trial.worker_pid = os.getpid()
@@ -112,7 +101,9 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         trial_id,
         token,
         settings.clips_dir,
-        lambda: render_ahead(factory.renderer(spec), built.get("learner"), sessions),
+        lambda: render_ahead(
+            factory.renderer(spec), built.get("learner"), sessions, settings.render_ahead
+        ),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
     )
@@ -138,6 +129,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
             teacher,
             settings.clips_dir / str(trial_id) / "ahead",
             spare=spare_core(sessions),
+            mode=settings.look_ahead,
         )
         result = learner.run(progress)
     except LeaseLost:
@@ -165,6 +157,32 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
         db.commit()
     return 0
+
+
+def trial_spec(trial: Any, settings: Any) -> Any:
+    """The :class:`~app.workers.spec.TrialSpec` of a stored trial (a ``Trial`` row).
+
+    The condition's stored parameters travel typed (checked again against the catalog,
+    so a row from before parameters existed gets the Table 4 / 5 defaults).
+    """
+    from app import guidance
+    from app.workers.spec import TrialSpec
+
+    cond, participant = trial.condition, trial.participant
+    study = participant.study
+    kind = guidance.get(study.guidance)
+    return TrialSpec(
+        task=study.task,
+        guidance=study.guidance,
+        algo=cond.algo,
+        budget=cond.budget,
+        seed=study.seed * 100_000 + participant.number * 10 + trial.position,
+        checkpoint_dir=settings.checkpoints_dir / str(trial.id),
+        params=kind.params(study.task, cond.algo, cond.params),
+        eval_episodes=settings.eval_episodes,
+        pool_size=settings.preference_pool_size,
+        pool_cache_dir=settings.cache,
+    )
 
 
 def _steps_of(info: dict[str, Any], default: int) -> int:

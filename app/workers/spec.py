@@ -1,29 +1,43 @@
-"""What a worker needs to build a trial's learner, and what it reports back."""
+"""The trial-learner contracts: what a worker runs, what it reports, what it may offer.
+
+One place for the types the worker, the learner factories (the real one in
+:mod:`app.workers.learners`, a test's scripted one) and the guidance types share; it
+imports no learner and no factory, so nothing imports back into it. A factory module is
+found by name in :mod:`app.workers.factory`.
+
+Capabilities beyond ``run`` are typed protocols a trial learner may implement, checked
+with ``isinstance`` (never attribute digging):
+
+- :class:`OffersLookAhead`: its learner can prepare the next query for each possible
+  answer while the person watches (:mod:`app.workers.look_ahead`);
+- :class:`OffersMoments`: it has recorded moments (snapshots) worth drawing ahead in
+  idle time (:mod:`app.workers.render_ahead`).
+"""
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from learners.teacher import Teacher
+from learners.teacher import Segment, Teacher
 
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """One trial to train: task, guidance type, algorithm, budget and seed.
+    """One trial to train: task, guidance type, algorithm, budget, parameters and seed.
 
     budget: environment steps (evaluative) or queries (preference).
     checkpoint_dir: a folder the learner may write checkpoints into.
+    params: the condition's parameters, typed and complete (``learners.catalog``:
+        k, c, lambda for DREF; p, lambda for EF; DRPL's queries_per_dimension and
+        fragment_length), by their catalog names.
     eval_episodes: episodes of the final policy evaluation (evaluative trials).
     pool_size: trajectories in a preference trial's pool (0: the Table 5 preset, 120).
+    pool_cache_dir: where preference pools are cached (None: the learners' default).
     """
 
     task: str
@@ -32,8 +46,10 @@ class TrialSpec:
     budget: int
     seed: int
     checkpoint_dir: Path
+    params: Mapping[str, int | float] = field(default_factory=dict)
     eval_episodes: int = 2
     pool_size: int = 0
+    pool_cache_dir: Path | None = None
 
 
 @dataclass
@@ -51,7 +67,7 @@ Progress = Callable[[dict[str, Any]], None]
 
 
 class TrialLearner(Protocol):
-    """A learner as a worker runs it: train within the budget, asking ``teacher``."""
+    """A learner as a worker runs it: train within the budget, asking its teacher."""
 
     def run(self, progress: Progress) -> TrialResult:
         """Train to the end of the budget and report the trial's metrics."""
@@ -76,17 +92,42 @@ class LearnerFactory(Protocol):
     def renderer(self, spec: TrialSpec) -> ClipRenderer: ...
 
 
-def load_factory(name: str) -> ModuleType:
-    """The factory module ``name``: a module path or a ``.py`` file path ('' = the real one)."""
-    if not name:
-        return importlib.import_module("app.workers.learners")
-    if name.endswith(".py"):
-        path = Path(name).resolve()
-        module_spec = importlib.util.spec_from_file_location(f"_factory_{path.stem}", path)
-        if module_spec is None or module_spec.loader is None:
-            raise ImportError(f"cannot load learner factory {name}")
-        module = importlib.util.module_from_spec(module_spec)
-        sys.modules[module_spec.name] = module
-        module_spec.loader.exec_module(module)
-        return module
-    return importlib.import_module(name)
+class LookAheadBranch(Protocol):
+    """One possible answer's outcome: the query that would follow it (None: budget spent)."""
+
+    next_segments: Sequence[Segment] | None
+
+
+@runtime_checkable
+class LookAheadLearner(Protocol):
+    """A learner that can learn a possible answer ahead, while its query is being asked."""
+
+    def pending_index(self) -> int | None:
+        """The index of the query being asked now (None when none is)."""
+        ...
+
+    def first_preferred_probability(self) -> float | None:
+        """P(answer 0) to the pending query under the learner's current belief."""
+        ...
+
+    def look_ahead(self, answer: int) -> LookAheadBranch | None:
+        """Learn ``answer`` on a copy and choose the next query (adopted if it comes)."""
+        ...
+
+
+@runtime_checkable
+class OffersLookAhead(Protocol):
+    """A trial learner whose learner supports look-ahead."""
+
+    def look_ahead_learner(self) -> LookAheadLearner:
+        """The learner to prepare queries with."""
+        ...
+
+
+@runtime_checkable
+class OffersMoments(Protocol):
+    """A trial learner with recorded moments a renderer may draw ahead of being asked."""
+
+    def moments(self) -> Iterable[Any]:
+        """The snapshots, most useful first (e.g. a preference pool's trajectories)."""
+        ...

@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.models import Query, Trial, utcnow
 from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
+from learners import catalog
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
 
 
@@ -82,11 +83,12 @@ class WebTeacher:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
         info = _jsonable(query.info)
         return self._ask(
-            kind="evaluative",
+            kind=catalog.EVALUATIVE,
             step=int(query.step),
             abstract_state=_bools(query.abstract_state),
             info=info,
             clips=[query.recent_snapshots],
+            stops_at_step=True,
         )
 
     def compare(self, a: Segment, b: Segment) -> int:
@@ -98,7 +100,7 @@ class WebTeacher:
             "features_b": np.asarray(b.features, dtype=float).tolist(),
         }
         return self._ask(
-            kind="preference",
+            kind=catalog.PREFERENCE,
             step=int(a.meta.get("step", 0)) if isinstance(a.meta, dict) else 0,
             abstract_state=None,
             info=info,
@@ -129,6 +131,7 @@ class WebTeacher:
         abstract_state: list[int] | None,
         info: dict[str, Any],
         clips: list[list[Any]],
+        stops_at_step: bool = False,
     ) -> int:
         seq = self.asked
         self.asked += 1
@@ -138,7 +141,7 @@ class WebTeacher:
             if row is not None and row.response is not None:
                 return row.response.answer
             if row is None:
-                row = self._store(db, seq, kind, step, abstract_state, info, clips)
+                row = self._store(db, seq, kind, step, abstract_state, info, clips, stops_at_step)
             query_id = row.id
         if self.on_ask is not None:
             self.on_ask(seq)
@@ -153,6 +156,7 @@ class WebTeacher:
         abstract_state: list[int] | None,
         info: dict[str, Any],
         clips: list[list[Any]],
+        stops_at_step: bool,
     ) -> Query:
         paths = []
         for which, snapshots in zip("ab", clips, strict=False):
@@ -183,7 +187,7 @@ class WebTeacher:
         if trial is not None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
-            if kind == "evaluative":  # the robot stops here: show where it stopped
+            if stops_at_step:  # the robot stopped at this step: progress shows where
                 trial.steps_done = max(trial.steps_done, step)
         try:
             db.commit()

@@ -63,11 +63,22 @@ class SamplingBasedBelief:
         n = np.linalg.norm(m)
         return m / n if n > 0 else m
 
+    def set_dataset(self, data: list[Preference]) -> None:
+        """Replace the answers (e.g. a resumed run's), without resampling."""
+        self.dataset = list(data)
+        self._diffs = np.array([p.signed_difference for p in self.dataset]).reshape(-1, self.dim)
+
+    def adopt(self, other: SamplingBasedBelief) -> None:
+        """Take over ``other``'s answers and samples (a look-ahead copy that learnt one more)."""
+        self.dataset = other.dataset
+        self._diffs = other._diffs
+        self.samples = other.samples
+        self.acceptance_rate = other.acceptance_rate
+
     def update(self, data: Preference | list[Preference]) -> None:
         """Add answers and resample the posterior."""
         data = [data] if isinstance(data, Preference) else list(data)
-        self.dataset.extend(data)
-        self._diffs = np.array([p.signed_difference for p in self.dataset]).reshape(-1, self.dim)
+        self.set_dataset(self.dataset + data)
         start = (
             self.mean if np.linalg.norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
         )

@@ -182,6 +182,10 @@ class PreferenceLearner:
         return seg_a, seg_b
 
     # -- look-ahead --------------------------------------------------------------------
+    def pending_index(self) -> int | None:
+        """The index of the query being asked now (inside ``teacher.compare``), else None."""
+        return None if self.pending is None else self.pending[0]
+
     def first_preferred_probability(self) -> float | None:
         """P(answer 0) to the pending query under the current belief (None if none pending)."""
         if self.pending is None:
@@ -225,10 +229,7 @@ class PreferenceLearner:
 
     def _adopt(self, branch: LookAheadBranch) -> None:
         """Take over a look-ahead branch's state: what learning its answer would have left."""
-        self.belief.dataset = branch.belief.dataset
-        self.belief._diffs = branch.belief._diffs
-        self.belief.samples = branch.belief.samples
-        self.belief.acceptance_rate = branch.belief.acceptance_rate
+        self.belief.adopt(branch.belief)
         self.rng.bit_generator.state = branch.rng.bit_generator.state
         self.strategy.load_state_dict(branch.strategy.state_dict())
         self.planned = branch.next_keys
@@ -281,10 +282,7 @@ class PreferenceLearner:
             a, b = tuple(rec["a"]), tuple(rec["b"])
             q = PreferenceQuery(a, b, learner.pool.features(*a), learner.pool.features(*b))
             data.append(Preference(q, int(rec["answer"])))
-        learner.belief.dataset = data
-        learner.belief._diffs = np.array([p.signed_difference for p in data]).reshape(
-            -1, learner.pool.dim
-        )
+        learner.belief.set_dataset(data)
         learner.belief.samples = np.asarray(state["samples"], dtype=float)
         learner.rng.bit_generator.state = state["rng"]
         learner.strategy.load_state_dict(state.get("strategy", {}))

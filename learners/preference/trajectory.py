@@ -9,7 +9,7 @@ their features matrix, which the query strategies score in one NumPy operation.
 from __future__ import annotations
 
 import pickle
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -92,6 +92,11 @@ class TrajectoryPool:
     def dim(self) -> int:
         """Number of reward features."""
         return len(self.feature_names)
+
+    def snapshots(self) -> Iterator[Any]:
+        """Every recorded moment of the pool, one trajectory after another (for clips)."""
+        for trajectory in self.trajectories:
+            yield from trajectory.snapshots or []
 
     def features(self, traj: int, start: int, end: int) -> np.ndarray:
         """Phi of steps [start, end) of trajectory ``traj`` (Eq. 2)."""

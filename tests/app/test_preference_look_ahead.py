@@ -23,6 +23,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from app.core.config import Settings
 from app.workers.look_ahead import look_ahead_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -199,15 +200,20 @@ def _kill_worker(db_file: Path) -> tuple[int, int]:
         con.close()
 
 
-def test_look_ahead_switch_and_non_preference_learners(monkeypatch, tmp_path: Path) -> None:
+def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:
     class Learner:
-        pending = None
+        def pending_index(self):  # noqa: ANN202
+            return None
+
+        def first_preferred_probability(self):  # noqa: ANN202
+            return None
 
         def look_ahead(self, answer):  # noqa: ANN001, ANN202
             return None
 
     class Trial:
-        learner = Learner()
+        def look_ahead_learner(self):  # noqa: ANN202
+            return Learner()
 
     class Teacher:
         renderer = None
@@ -215,8 +221,9 @@ def test_look_ahead_switch_and_non_preference_learners(monkeypatch, tmp_path: Pa
 
     spare = lambda: False  # noqa: E731
     assert look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare)._has_spare_core() is False
-    monkeypatch.setenv("DUALGUIDE_LOOK_AHEAD", "both")
-    assert look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare)._has_spare_core() is True
+    both = look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare, mode="both")
+    assert both._has_spare_core() is True
     assert look_ahead_for(object(), Teacher(), tmp_path / "b") is None  # evaluative: none
-    monkeypatch.setenv("DUALGUIDE_LOOK_AHEAD", "0")
-    assert look_ahead_for(Trial(), Teacher(), tmp_path / "c") is None
+    assert look_ahead_for(Trial(), Teacher(), tmp_path / "c", mode="0") is None
+    # the setting reaches the worker through Settings (DUALGUIDE_LOOK_AHEAD)
+    assert Settings(data_dir=tmp_path, look_ahead="both").look_ahead == "both"

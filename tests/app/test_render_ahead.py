@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.workers.render_ahead import RenderAhead, pool_snapshots
+from app.workers.render_ahead import RenderAhead, moments_of
 
 
 class Snap:
@@ -52,17 +52,18 @@ def test_render_ahead_uses_idle_time_for_the_pool() -> None:
     class Pool:
         trajectories = [Trajectory(range(0, 4)), Trajectory(range(10, 14))]
 
-    class Learner:
-        pool = Pool()
+    class Learner:  # a trial learner offering its pool's moments (OffersMoments)
+        def moments(self):  # noqa: ANN202
+            return (s for t in Pool.trajectories for s in t.snapshots)
 
-    ahead.set_source(pool_snapshots(Learner()))
+    ahead.set_source(moments_of(Learner()))
     ahead.idle(0.5)  # the person watches: the whole pool gets drawn
     assert sorted(inner.drawn) == [0, 1, 2, 3, 10, 11, 12, 13]
     assert ahead.ahead == 8
     segment = Pool.trajectories[1].snapshots[1:3]
     frames = ahead.frames(segment)  # the next query: nothing left to draw
     assert [f[0, 0, 0] for f in frames] == [11, 12] and len(inner.drawn) == 8
-    assert pool_snapshots(object()) is None
+    assert moments_of(object()) is None
 
 
 def test_render_ahead_cache_is_bounded() -> None:

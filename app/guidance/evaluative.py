@@ -1,0 +1,123 @@
+"""Evaluative feedback as the study server knows it (appendix 2 and 4.1): U / T / Y on one clip.
+
+The robot stops when it asks; the page shows what it just did and the participant presses
+U (good, +1), T (bad, -1) or Y (no feedback, 0). A trial's budget is environment steps
+(Table 4's human-study 1,250 Reaching / 2,500 Placing); its learner is
+``learners.evaluative`` (EF-p%, DREF, SAC) with the task's Table 4 preset, the condition's
+parameters (k, c, lambda; p selects EF's rate) and a replay buffer sized to the budget
+(Table 4's 1e6 would allocate memory a 1,250-step trial never uses). It checkpoints after
+every answered query (once the queried step's transition is stored).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from app.analysis.measures import EVALUATIVE_MEASURES
+from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
+from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
+from app.workers.spec import Progress, TrialResult, TrialSpec
+from app.workers.trial_files import as_float, resume_count, set_aside
+from learners import catalog
+from learners.teacher import Teacher
+
+
+class Evaluative(GuidanceType):
+    """Evaluative feedback: +1 / -1 / 0 on what the robot just did."""
+
+    name = catalog.EVALUATIVE
+    title = "Evaluative feedback (U / T / Y)"
+    keys = (
+        Key("U", 1, "Good: the behaviour is desirable", "Good", "good"),
+        Key("T", -1, "Bad: the behaviour is undesirable", "Bad", "bad"),
+        Key("Y", 0, "No feedback: the question makes no sense", "No feedback", "neutral"),
+    )
+    budget_unit = "steps"
+    conditions = (
+        ConditionPreset("EF-50%", "ef-50"),
+        ConditionPreset("EF-25%", "ef-25"),
+        ConditionPreset("DREF", catalog.DREF),
+    )
+    clips = 1
+    shows_motion = True
+    ask = "The robot has stopped and asks: was what it just did good or bad?"
+    survey_item = SurveyQuestion(
+        "I",
+        "How intelligent was the robot's decision during the training?",
+        "extremely unintelligent",
+        "extremely intelligent",
+    )
+    measures = EVALUATIVE_MEASURES
+    counts_no_feedback = True
+
+    def instructions(self, task: str) -> str:
+        """Appendix 4.1's instructions with the task's description."""
+        return (
+            "Thank you for participating in the human-robot study! In this study, you will "
+            "train a robot to perform a given task, by providing guidance signals.\n\n"
+            f"{TASK_DESCRIPTIONS[task]}\n\n"
+            "You will be watching a robot that is learning to do the task described above. "
+            "The robot will ask for your guidance when it stops, and please provide your "
+            "feedback. Please give positive feedback if observed behavior is desirable by "
+            "pressing the U key, negative feedback if observed behavior is undesirable by "
+            "pressing the T key, no feedback if you think the query does not make sense by "
+            "pressing the Y key."
+        )
+
+    def build_trial(self, spec: TrialSpec, teacher: Teacher) -> EvaluativeTrial:
+        """An EF / DREF / SAC learner for ``spec.budget`` steps."""
+        return EvaluativeTrial(spec, teacher)
+
+
+def learner_algo(spec: TrialSpec) -> str:
+    """The learner's algorithm name: EF's rate comes from the condition's p."""
+    if "p" in spec.params:
+        return catalog.ef_name(float(spec.params["p"]))
+    return spec.algo
+
+
+class EvaluativeTrial:
+    """An EF / DREF learner trained for ``budget`` environment steps, checkpointed per answer."""
+
+    def __init__(self, spec: TrialSpec, teacher: Teacher) -> None:
+        from learners.evaluative import PRESETS, build_learner, load_learner
+
+        self.spec = spec
+        self.checkpoint = spec.checkpoint_dir / "evaluative.pt"
+        self.learner = None
+        if self.checkpoint.exists():
+            try:
+                self.learner = load_learner(self.checkpoint, teacher)
+                resume_count(teacher, self.learner.stats()["queries"])
+            except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
+                set_aside(self.checkpoint, exc)
+        if self.learner is None:
+            config = PRESETS[spec.task].replace(
+                total_steps=spec.budget,
+                buffer_size=max(spec.budget + 100, 1000),
+                **config_overrides(spec),
+            )
+            algo = learner_algo(spec)
+            self.learner = build_learner(spec.task, algo, teacher, config, spec.seed)
+
+    def run(self, progress: Progress) -> TrialResult:
+        """Train to the budget, then evaluate the final policy."""
+
+        def on_step(info: dict[str, Any]) -> None:
+            if info.get("queried"):
+                self.learner.save(self.checkpoint)
+            progress(info)
+
+        self.learner.learn(self.spec.budget, progress=on_step)
+        self.learner.save(self.checkpoint)
+        mean_return, success = None, None
+        if self.spec.eval_episodes > 0:
+            mean_return, success = self.learner.evaluate_policy(self.spec.eval_episodes)
+        return TrialResult(
+            final_return=as_float(mean_return),
+            final_success=as_float(success),
+            extra={"stats": self.learner.stats()},
+        )
+
+
+GUIDANCE = Evaluative()

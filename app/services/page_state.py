@@ -1,0 +1,136 @@
+"""The one builder of a participant's page state, whichever path read the rows.
+
+``flow.participant_state`` (ORM objects) and ``poll.read_state`` (two Core statements on
+the fast poll path) read the same facts in different ways; both hand them here as a
+:class:`StateRows`, so what the page (and the bot) sees is built once. The guidance type
+(``app.guidance``) says what its queries and results add (keys, features, the reward).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from app import guidance
+from app.status import TrialStatus
+
+#: Trial states after which nothing more happens in the trial.
+FINISHED = (TrialStatus.DONE, TrialStatus.FAILED)
+#: Trial states in which its stored, unanswered query is shown and may be answered.
+OPEN = (TrialStatus.RUNNING, TrialStatus.QUEUED, TrialStatus.PAUSED)
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """The current trial as the page needs it (status after a poll's writes)."""
+
+    position: int
+    status: str
+    steps_done: int
+    total_steps: int
+
+
+@dataclass(frozen=True)
+class QueryRow:
+    """The query waiting for the participant's answer."""
+
+    id: int
+    seq: int
+    kind: str
+    abstract_state: list[int] | None
+    info: dict[str, Any] | None
+    has_clip_b: bool
+
+
+@dataclass(frozen=True)
+class StateRows:
+    """Everything the page state is made of, however it was read.
+
+    phase: the page (``flow.view_of``); trial: None before and after the trials.
+    asked, answered: the trial's query counts; latest: the id of its latest query with a
+    clip; pending: its open query; reward: (theta, feature names) of a finished trial
+    whose type shows the reward (:func:`wants_reward`).
+    """
+
+    token: str
+    phase: str
+    guidance: str
+    task: str
+    n_trials: int
+    trial: TrialRow | None = None
+    asked: int = 0
+    answered: int = 0
+    latest: int | None = None
+    pending: QueryRow | None = None
+    reward: tuple[list[float] | None, list[str] | None] | None = None
+
+
+def wants_reward(guidance_name: str, status: str) -> bool:
+    """Whether the page shows the learned reward of a trial in this status."""
+    return status == TrialStatus.DONE and guidance.get(guidance_name).shows_reward
+
+
+def clip_url(token: str, query_id: int, which: str = "a") -> str:
+    """The participant-scoped address of a query clip."""
+    return f"/p/{token}/clips/{query_id}/{which}.mp4"
+
+
+def waiting_on(status: str, has_query: bool) -> str:
+    """Who the trial waits for: the person, a free worker (queue), nobody, or the robot."""
+    if has_query:
+        return "person"
+    if status == TrialStatus.QUEUED:
+        return "queue"
+    if status in FINISHED:
+        return "nobody"
+    return "robot"
+
+
+def page_state(rows: StateRows) -> dict[str, Any]:
+    """What the participant's page shows now."""
+    kind = guidance.get(rows.guidance)
+    state: dict[str, Any] = {
+        "phase": rows.phase,
+        "guidance": rows.guidance,
+        "task": rows.task,
+        "n_trials": rows.n_trials,
+        "trial": None,
+        "query": None,
+        "reward": None,
+    }
+    trial = rows.trial
+    if trial is None:
+        return state
+    state["trial"] = {
+        "number": trial.position + 1,
+        "status": trial.status,
+        "steps_done": trial.steps_done,
+        "total_steps": trial.total_steps,
+        "unit": kind.budget_unit,
+        "queries_asked": rows.asked,
+        "queries_answered": rows.answered,
+        "waiting_on": waiting_on(trial.status, rows.pending is not None),
+        "latest_clip": clip_url(rows.token, rows.latest) if rows.latest else None,
+        "error": "the robot could not finish this trial"
+        if trial.status == TrialStatus.FAILED
+        else None,
+    }
+    query = rows.pending
+    if query is not None:
+        clips = [clip_url(rows.token, query.id, "a")]
+        if query.has_clip_b:
+            clips.append(clip_url(rows.token, query.id, "b"))
+        state["query"] = {
+            "id": query.id,
+            "seq": query.seq,
+            "kind": query.kind,
+            "clips": clips,
+            "keys": [k.key for k in kind.keys],
+            "abstract_state": query.abstract_state,
+            "hint": (query.info or {}).get("hint"),
+            "features": kind.query_features(query.info),
+        }
+    if rows.reward is not None:
+        theta, names = rows.reward
+        state["reward"] = {"feature_names": names or [], "theta": theta or []}
+    return state

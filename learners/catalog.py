@@ -1,0 +1,267 @@
+"""The catalog of guidance types, algorithms, default budgets and condition parameters.
+
+Written once and importable without torch or the simulators (it imports only
+:mod:`sim.catalog`), so the learners' configs, the study server's form and its API
+validation read the same lists. What it holds:
+
+- the guidance types (:data:`EVALUATIVE`, :data:`PREFERENCE`) and the algorithms of each:
+  evaluative ``sac``, ``dref`` and ``ef-<p>`` for any rate p in (0, 100] percent (the
+  paper's EF-100/50/25 and the fixed rates EF-1.6/8.4/6.2 of its comparison at DREF's
+  rate are instances); preference ``drpl``, ``drpl-ss``, ``random_fragment``,
+  ``full_trajectory``;
+- the per-trial budgets of a human study: Table 4's human-study training steps
+  (1,250 Reaching, 2,500 Placing; Lunar-Lander was not in the human studies and reuses
+  Reaching's 1,250, a choice) and Table 5's query counts (60, 60, 70);
+- the parameters a study condition may set (:func:`params_of`), with Table 4 / 5 values
+  as defaults: DREF's k and c, EF's p, the human-feedback weight lambda, DRPL's queries
+  per dimension and fragment length.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from sim.catalog import TASK_NAMES, TASKS, UnknownTask, task
+
+EVALUATIVE = "evaluative"
+"""Evaluative feedback on what the robot just did (appendix section 2)."""
+PREFERENCE = "preference"
+"""Pairwise preference between two clips (appendix section 3)."""
+GUIDANCE_TYPES: tuple[str, ...] = (EVALUATIVE, PREFERENCE)
+
+SAC, DREF = "sac", "dref"
+#: The paper's named evaluative algorithms (Table 4 and its figures), in its order.
+EVALUATIVE_ALGOS: tuple[str, ...] = (DREF, "ef-100", "ef-50", "ef-25", SAC)
+DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY = (
+    "drpl",
+    "drpl-ss",
+    "random_fragment",
+    "full_trajectory",
+)
+PREFERENCE_ALGOS: tuple[str, ...] = (DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY)
+
+#: Algorithms offered per guidance type (evaluative: also any ``ef-<p>``).
+ALGOS: dict[str, tuple[str, ...]] = {
+    EVALUATIVE: EVALUATIVE_ALGOS,
+    PREFERENCE: PREFERENCE_ALGOS,
+}
+
+_EF = re.compile(r"^ef-(\d+(?:\.\d+)?)$")
+
+
+class UnknownAlgorithm(ValueError):
+    """An algorithm name that the guidance type does not have."""
+
+
+class ParamError(ValueError):
+    """A condition parameter that is unknown for its algorithm or out of its range."""
+
+
+def ef_percent(algo: str) -> float | None:
+    """The query rate p (percent) of an ``ef-<p>`` name, or None for any other name."""
+    match = _EF.match(algo)
+    if match is None:
+        return None
+    percent = float(match.group(1))
+    return percent if 0.0 < percent <= 100.0 else None
+
+
+def ef_name(percent: float) -> str:
+    """The algorithm name of EF at ``percent`` (50 -> ``ef-50``, 1.6 -> ``ef-1.6``)."""
+    return f"ef-{percent:g}"
+
+
+def is_algo(guidance: str, algo: str) -> bool:
+    """Whether ``algo`` is an algorithm of ``guidance``."""
+    if guidance == EVALUATIVE and ef_percent(algo) is not None:
+        return True
+    return algo in ALGOS.get(guidance, ())
+
+
+def check_algo(guidance: str, algo: str) -> str:
+    """``algo`` if it is one of ``guidance``'s algorithms, else :class:`UnknownAlgorithm`."""
+    if guidance not in ALGOS:
+        raise UnknownAlgorithm(
+            f"unknown guidance type {guidance!r}; choose one of {', '.join(GUIDANCE_TYPES)}"
+        )
+    if not is_algo(guidance, algo):
+        extra = " or ef-<p> with p in (0, 100]" if guidance == EVALUATIVE else ""
+        raise UnknownAlgorithm(
+            f"algorithm {algo!r} is not a {guidance} algorithm; "
+            f"choose one of {', '.join(ALGOS[guidance])}{extra}"
+        )
+    return algo
+
+
+# -- budgets -----------------------------------------------------------------------------
+#: Per-trial budget of a human study: training steps (evaluative), queries (preference).
+STUDY_BUDGETS: dict[str, dict[str, int]] = {
+    EVALUATIVE: {"lunar-lander": 1250, "reaching-sim": 1250, "placing-sim": 2500},
+    PREFERENCE: {"lunar-lander": 60, "reaching-sim": 60, "placing-sim": 70},
+}
+
+
+def study_budget(task_name: str, guidance: str) -> int:
+    """The default per-trial budget of a study of this task and guidance type."""
+    task(task_name)
+    return STUDY_BUDGETS[guidance][task_name]
+
+
+# -- Table 4 / Table 5 values the conditions may change ------------------------------------
+#: DREF's rank threshold k and exploration constant c per task (Table 4).
+DREF_K: dict[str, int] = {"lunar-lander": 60, "reaching-sim": 2, "placing-sim": 4}
+DREF_C: dict[str, float] = {"lunar-lander": 0.2, "reaching-sim": 0.1, "placing-sim": 0.2}
+#: Human-feedback weight: the actor maximises 0.1 Q + 0.9 H, i.e. lambda = 9 (Table 4).
+LAMBDA_H = 9.0
+#: DRPL's queries on one feature dimension before the next (Table 5).
+QUERIES_PER_DIMENSION = 10
+#: Steps of a random_fragment / DRPL fragment (this project's choice; the appendix is silent).
+FRAGMENT_LENGTH: dict[str, int] = {"lunar-lander": 25, "reaching-sim": 10, "placing-sim": 12}
+
+Value = int | float
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter a study condition may set for its algorithm.
+
+    name: its key in a condition's ``params`` ("k").
+    kind: int or float (what the learner receives).
+    low, high: the accepted range (inclusive; ``low_open``: low itself excluded).
+    field: the learner-config field it sets ("" when it selects the algorithm: EF's p).
+    default: its value for (task, algo) when the condition does not give it.
+    doc: one line for the study form and error messages.
+    """
+
+    name: str
+    kind: type
+    low: float
+    high: float
+    field: str
+    default: Callable[[str, str], Value]
+    doc: str
+    low_open: bool = False
+
+    def check(self, value: object) -> Value:
+        """``value`` as this parameter's type, or :class:`ParamError` saying what is wrong."""
+        if isinstance(value, bool) or not isinstance(value, int | float | str):
+            raise ParamError(f"{self.name} must be a number, got {value!r}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise ParamError(f"{self.name} must be a number, got {value!r}") from None
+        if not math.isfinite(number):
+            raise ParamError(f"{self.name} must be a finite number, got {value!r}")
+        if self.kind is int and number != int(number):
+            raise ParamError(f"{self.name} must be a whole number, got {value!r}")
+        below = number <= self.low if self.low_open else number < self.low
+        if below or number > self.high:
+            left = "(" if self.low_open else "["
+            raise ParamError(
+                f"{self.name} = {value!r} is out of range {left}{self.low:g}, {self.high:g}] "
+                f"({self.doc})"
+            )
+        return int(number) if self.kind is int else number
+
+
+K = Param("k", int, 0, 10_000, "rank_threshold", lambda t, a: DREF_K[t], "DREF's rank threshold")
+C = Param("c", float, 0.0, 100.0, "ucb_c", lambda t, a: DREF_C[t], "DREF's UCB constant")
+LAMBDA = Param(
+    "lambda", float, 0.0, 1000.0, "lambda_h", lambda t, a: LAMBDA_H, "human-critic weight"
+)
+P = Param(
+    "p",
+    float,
+    0.0,
+    100.0,
+    "",
+    lambda t, a: ef_percent(a) or 100.0,
+    "EF's query rate in percent",
+    low_open=True,
+)
+QPD = Param(
+    "queries_per_dimension",
+    int,
+    1,
+    10_000,
+    "queries_per_dimension",
+    lambda t, a: QUERIES_PER_DIMENSION,
+    "DRPL's queries per feature dimension",
+)
+FRAGMENT = Param(
+    "fragment_length",
+    int,
+    1,
+    1000,
+    "fragment_length",
+    lambda t, a: FRAGMENT_LENGTH[t],
+    "steps per fragment",
+)
+
+_PREFERENCE_PARAMS: dict[str, tuple[Param, ...]] = {
+    DRPL: (QPD, FRAGMENT),
+    DRPL_SS: (QPD,),
+    RANDOM_FRAGMENT: (FRAGMENT,),
+    FULL_TRAJECTORY: (),
+}
+
+
+def params_of(guidance: str, algo: str) -> tuple[Param, ...]:
+    """The parameters a condition running ``algo`` may set."""
+    check_algo(guidance, algo)
+    if guidance == PREFERENCE:
+        return _PREFERENCE_PARAMS[algo]
+    if algo == DREF:
+        return (K, C, LAMBDA)
+    if ef_percent(algo) is not None:
+        return (P, LAMBDA)
+    return ()
+
+
+def resolve_params(
+    guidance: str, task_name: str, algo: str, given: Mapping[str, object] | None
+) -> dict[str, Value]:
+    """Every parameter of the condition: ``given`` checked and typed, the rest defaulted.
+
+    Raises :class:`ParamError` for a parameter the algorithm does not have or a value out
+    of range, and :class:`UnknownAlgorithm` / :class:`sim.catalog.UnknownTask` for names.
+    """
+    task(task_name)
+    known = params_of(guidance, algo)
+    names = [p.name for p in known]
+    unknown = sorted(set(given or {}) - set(names))
+    if unknown:
+        offer = f"; it has {', '.join(names)}" if names else "; it has none"
+        raise ParamError(f"{algo} has no parameter {', '.join(unknown)}{offer}")
+    given = given or {}
+    return {
+        p.name: p.check(given[p.name]) if p.name in given else p.default(task_name, algo)
+        for p in known
+    }
+
+
+__all__ = [
+    "ALGOS",
+    "DREF",
+    "EVALUATIVE",
+    "GUIDANCE_TYPES",
+    "PREFERENCE",
+    "SAC",
+    "STUDY_BUDGETS",
+    "TASKS",
+    "TASK_NAMES",
+    "Param",
+    "ParamError",
+    "UnknownAlgorithm",
+    "UnknownTask",
+    "check_algo",
+    "ef_name",
+    "ef_percent",
+    "is_algo",
+    "params_of",
+    "resolve_params",
+    "study_budget",
+]
