@@ -10,6 +10,7 @@ from app.cli import (  # noqa: F401  (importing registers the commands)
     preference_commands,
     server_commands,
     sim_commands,
+    study_commands,
 )
 from app.cli._app import cli
 

@@ -12,13 +12,11 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-REAL_FACTORY = "app.workers.learners"
-
 
 def load_factory(name: str) -> ModuleType:
     """The factory module ``name``: a module path or a ``.py`` file path ('' = the real one)."""
     if not name:
-        return importlib.import_module(REAL_FACTORY)
+        return importlib.import_module("app.workers.learners")
     if name.endswith(".py"):
         path = Path(name).resolve()
         module_spec = importlib.util.spec_from_file_location(f"_factory_{path.stem}", path)

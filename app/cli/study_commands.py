@@ -1,0 +1,73 @@
+"""Studies as files: ``study create --file study.json`` and ``study show`` (the same schema).
+
+A study's configuration (task, guidance type, its 2-6 conditions with their budgets and
+parameters, instructions, participants, seed) can be kept in version control and created
+again on another server; the schema is the API's (``POST /admin/api/studies``,
+:class:`app.services.studies.StudySpec`), and ``study show`` prints a stored study in it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from app.cli._app import cli
+from app.cli.server_commands import DATA_DIR_HELP, _sessions
+
+study_cli = typer.Typer(help="Studies as JSON files (the API's schema).", no_args_is_help=True)
+cli.add_typer(study_cli, name="study")
+
+
+@study_cli.command("create")
+def study_create(
+    file: Path = typer.Option(..., exists=True, dir_okay=False, help="Study JSON file."),
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+    base_url: str = typer.Option("http://127.0.0.1:8000", help="Address the server is reached at."),
+) -> None:
+    """Create a study from a JSON file; prints its id and the participant links."""
+    from pydantic import ValidationError
+
+    from app.db import session_scope
+    from app.services.errors import StudyError
+    from app.services.studies import StudySpec, create_study, participant_link
+
+    try:
+        spec = StudySpec.model_validate(json.loads(file.read_text()))
+    except json.JSONDecodeError as exc:
+        raise typer.BadParameter(f"{file} is not JSON: {exc}", param_hint="--file") from None
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or 'study'}: {e['msg']}" for e in exc.errors()
+        )
+        raise typer.BadParameter(problems, param_hint="--file") from None
+    _, sessions = _sessions(data_dir, must_exist=False)
+    try:
+        with session_scope(sessions) as db:
+            study = create_study(db, spec)
+            lines = [f"study {study.id} {study.name!r}: {len(study.participants)} participants"]
+            lines += [
+                f"{p.number + 1}\t{participant_link(base_url, p)}" for p in study.participants
+            ]
+    except StudyError as exc:
+        raise typer.BadParameter(exc.message, param_hint="--file") from None
+    typer.echo("\n".join(lines))  # once committed
+
+
+@study_cli.command("show")
+def study_show(
+    study: str = typer.Option(..., help="Study id or name."),
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+) -> None:
+    """Print a stored study as JSON in the schema ``study create`` reads."""
+    from app.services.errors import StudyError
+    from app.services.studies import find_study, study_document
+
+    _, sessions = _sessions(data_dir)
+    with sessions() as db:
+        try:
+            found = find_study(db, study)
+        except StudyError as exc:
+            raise typer.BadParameter(exc.message, param_hint="--study") from None
+        typer.echo(json.dumps(study_document(found), indent=2))
