@@ -131,7 +131,7 @@ def _python_literals(path: Path) -> list[str]:
     return hits
 
 
-_QUOTED = re.compile(r"""(["'`])(%s)\1""" % "|".join(NAMES))
+_QUOTED = re.compile(r"""(["'`])(""" + "|".join(NAMES) + r""")\1""")
 
 
 def test_guidance_type_names_only_in_their_modules_and_the_catalog() -> None:

@@ -3,7 +3,7 @@
 A study's configuration (task, guidance type, its 2-6 conditions with their budgets and
 parameters, instructions, participants, seed) can be kept in version control and created
 again on another server; the schema is the API's (``POST /admin/api/studies``,
-:class:`app.services.studies.StudySpec`), and ``study show`` prints a stored study in it.
+:class:`app.services.studies.StudyRequest`), and ``study show`` prints a stored study in it.
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ def study_create(
 
     from app.db import session_scope
     from app.services.errors import StudyError
-    from app.services.studies import StudySpec, create_study, participant_link
+    from app.services.studies import StudyRequest, create_study, participant_link
 
     try:
-        spec = StudySpec.model_validate(json.loads(file.read_text()))
+        spec = StudyRequest.model_validate(json.loads(file.read_text()))
     except json.JSONDecodeError as exc:
         raise typer.BadParameter(f"{file} is not JSON: {exc}", param_hint="--file") from None
     except ValidationError as exc:

@@ -17,7 +17,7 @@ from app.analysis.measures import EVALUATIVE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.workers.spec import Progress, TrialResult, TrialSpec
-from app.workers.trial_files import as_float, resume_count, set_aside
+from app.workers.trial_files import as_float, resume
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -84,13 +84,12 @@ class EvaluativeTrial:
 
         self.spec = spec
         self.checkpoint = spec.checkpoint_dir / "evaluative.pt"
-        self.learner = None
-        if self.checkpoint.exists():
-            try:
-                self.learner = load_learner(self.checkpoint, teacher)
-                resume_count(teacher, self.learner.stats()["queries"])
-            except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
-                set_aside(self.checkpoint, exc)
+        self.learner = resume(
+            self.checkpoint,
+            lambda: load_learner(self.checkpoint, teacher),
+            teacher,
+            lambda learner: learner.stats()["queries"],
+        )
         if self.learner is None:
             config = PRESETS[spec.task].replace(
                 total_steps=spec.budget,

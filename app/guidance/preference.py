@@ -22,7 +22,7 @@ from app.analysis.measures import PREFERENCE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.workers.spec import Progress, TrialResult, TrialSpec
-from app.workers.trial_files import resume_count, set_aside, write_json
+from app.workers.trial_files import resume, write_json
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -32,19 +32,13 @@ class Preference(GuidanceType):
 
     name = catalog.PREFERENCE
     title = "Preference (1 / 2)"
-    keys = (
-        Key("1", 0, "The first clip is better", "Clip 1 is better", "good"),
-        Key("2", 1, "The second clip is better", "Clip 2 is better", "good"),
-    )
-    budget_unit = "queries"
+    # what the study compares and asks afterwards (appendix 4.3)
     conditions = (
         ConditionPreset("DRPL", catalog.DRPL),
         ConditionPreset("random_fragment", catalog.RANDOM_FRAGMENT),
         ConditionPreset("DRPL-SS", catalog.DRPL_SS),
     )
-    clips = 2
-    shows_motion = False
-    ask = "Which clip shows better behaviour?"
+    budget_unit = "queries"
     survey_item = SurveyQuestion(
         "I",
         "Does the final learned reward function match your expectation?",
@@ -53,6 +47,14 @@ class Preference(GuidanceType):
     )
     measures = PREFERENCE_MEASURES
     shows_reward = True
+    # what the page shows: two clips side by side, no motion between queries
+    clips = 2
+    shows_motion = False
+    ask = "Which clip shows better behaviour?"
+    keys = (
+        Key("1", 0, "The first clip is better", "Clip 1 is better", "good"),
+        Key("2", 1, "The second clip is better", "Clip 2 is better", "good"),
+    )
 
     def instructions(self, task: str) -> str:
         """Appendix 4.3's instructions with the task's description."""
@@ -91,14 +93,12 @@ class PreferenceTrial:
 
         self.spec = spec
         self.checkpoint = spec.checkpoint_dir / "preference.json"
-        self.learner = None
-        if self.checkpoint.exists():
-            try:
-                state = json.loads(self.checkpoint.read_text())
-                self.learner = PreferenceLearner.from_state(state, teacher)
-                resume_count(teacher, len(self.learner.answers))
-            except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
-                set_aside(self.checkpoint, exc)
+        self.learner = resume(
+            self.checkpoint,
+            lambda: PreferenceLearner.from_state(json.loads(self.checkpoint.read_text()), teacher),
+            teacher,
+            lambda learner: len(learner.answers),
+        )
         if self.learner is None:
             changes: dict[str, Any] = {"queries": spec.budget, **config_overrides(spec)}
             if spec.pool_size:

@@ -18,7 +18,7 @@ from app.services.progress import study_progress
 from app.services.studies import (
     MAX_CONDITIONS,
     ConditionSpec,
-    StudySpec,
+    StudyRequest,
     condition_params,
     create_study,
     get_study,
@@ -133,7 +133,7 @@ async def create_study_from_form(
     values = {k: str(v) for k, v in form.items()}
     try:
         conditions = _form_conditions(values)
-        spec = StudySpec(
+        spec = StudyRequest(
             name=values.get("name", "").strip(),
             task=values.get("task", ""),
             guidance=values.get("guidance", ""),
@@ -157,7 +157,7 @@ async def create_study_from_form(
 
 @router.post("/admin/api/studies")
 def create_study_api(
-    spec: StudySpec,
+    spec: StudyRequest,
     request: Request,
     db: DbSession,
     user: Experimenter = Depends(require_experimenter),

@@ -16,16 +16,9 @@ from sqlalchemy.orm import Session
 
 from app import guidance
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
+from app.services import page_state
 from app.services.errors import Conflict, Invalid, NotFound
-from app.services.page_state import (
-    FINISHED,
-    OPEN,
-    QueryRow,
-    StateRows,
-    TrialRow,
-    page_state,
-    wants_reward,
-)
+from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 
 
@@ -66,7 +59,7 @@ def view_of(participant: Participant) -> str:
 def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     """What the participant's page shows now (also the bot's view); marks queries shown."""
     study = participant.study
-    rows = StateRows(
+    rows = page_state.StateRows(
         token=participant.token,
         phase=view_of(participant),
         guidance=study.guidance,
@@ -75,7 +68,7 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     )
     trial = current_trial(participant)
     if trial is None:
-        return page_state(rows)
+        return page_state.build(rows)
     if trial.status == TrialStatus.PAUSED:  # the participant is back: resume the robot
         trial.status = TrialStatus.QUEUED
         db.flush()
@@ -100,7 +93,7 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
         db.flush()
     pending = None
     if query is not None:
-        pending = QueryRow(
+        pending = page_state.QueryRow(
             query.id,
             query.seq,
             query.kind,
@@ -109,12 +102,14 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
             bool(query.clip_path_b),
         )
     reward = None
-    if wants_reward(study.guidance, trial.status):
+    if page_state.wants_reward(study.guidance, trial.status):
         reward = (trial.theta, trial.feature_names)
-    return page_state(
+    return page_state.build(
         replace(
             rows,
-            trial=TrialRow(trial.position, trial.status, trial.steps_done, trial.total_steps),
+            trial=page_state.TrialRow(
+                trial.position, trial.status, trial.steps_done, trial.total_steps
+            ),
             asked=asked,
             answered=answered,
             latest=latest,

@@ -86,7 +86,7 @@ def waiting_on(status: str, has_query: bool) -> str:
     return "robot"
 
 
-def page_state(rows: StateRows) -> dict[str, Any]:
+def build(rows: StateRows) -> dict[str, Any]:
     """What the participant's page shows now."""
     kind = guidance.get(rows.guidance)
     state: dict[str, Any] = {

@@ -1,6 +1,6 @@
 """The participant page's state poll in two SQL Core statements (``flow.participant_state``'s twin).
 
-Both read the rows their own way and hand them to :func:`app.services.page_state.page_state`,
+Both read the rows their own way and hand them to :func:`app.services.page_state.build`,
 the one builder of the page's state.
 
 A page asks ``/p/<token>/api/state`` every 0.35 s; with 50 participants that is ~140 polls/s
@@ -31,16 +31,9 @@ from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, Study, Trial, utcnow
+from app.services import page_state
 from app.services.errors import Conflict, NotFound
-from app.services.page_state import (
-    FINISHED,
-    OPEN,
-    QueryRow,
-    StateRows,
-    TrialRow,
-    page_state,
-    wants_reward,
-)
+from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 
 _p, _s, _t = Participant.__table__, Study.__table__, Trial.__table__
@@ -162,7 +155,7 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
     head = rows[0]
     trial = rows[head.current_position] if head.phase == Phase.TRIAL else None
     phase = Phase.TRIAL_DONE if trial is not None and trial.status in FINISHED else head.phase
-    facts = StateRows(
+    facts = page_state.StateRows(
         token=token,
         phase=phase,
         guidance=head.guidance,
@@ -171,7 +164,7 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
     )
     writes = Writes()
     if trial is None:
-        return page_state(facts), None, writes
+        return page_state.build(facts), None, writes
     status = trial.status
     if status == TrialStatus.PAUSED:  # the participant is back: resume the robot
         status = TrialStatus.QUEUED
@@ -181,23 +174,23 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
     if agg.id is not None and status in OPEN:
         if agg.shown_at is None:
             writes.shown_query = agg.id
-        pending = QueryRow(
+        pending = page_state.QueryRow(
             agg.id, agg.seq, agg.kind, agg.abstract_state, agg.info, bool(agg.clip_path_b)
         )
     reward = None
-    if wants_reward(head.guidance, status):
+    if page_state.wants_reward(head.guidance, status):
         row = conn.execute(_REWARD, {"trial_id": trial.trial_id}).one()
         reward = (row.theta, row.feature_names)
     facts = replace(
         facts,
-        trial=TrialRow(trial.position, status, trial.steps_done, trial.total_steps),
+        trial=page_state.TrialRow(trial.position, status, trial.steps_done, trial.total_steps),
         asked=agg.asked,
         answered=agg.answered,
         latest=agg.latest,
         pending=pending,
         reward=reward,
     )
-    return page_state(facts), trial.trial_id, writes
+    return page_state.build(facts), trial.trial_id, writes
 
 
 def apply_writes(conn: Connection, writes: Writes) -> None:

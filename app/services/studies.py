@@ -56,17 +56,17 @@ class ConditionSpec(BaseModel):
 
 
 class StudySpec(BaseModel):
-    """What an experimenter fills in to create a study; missing parts get the defaults.
+    """A study to create; missing parts get the defaults (the appendix's three conditions).
 
-    The schema of the API (``POST /admin/api/studies``) and of study files
-    (``dualguide study create --file``); ``study_document`` writes a stored study back in it.
+    One condition is accepted here, for tools that time one learner (``bench/``); what
+    experimenters give (the form, the API, study files) is a :class:`StudyRequest`.
     """
 
     name: str = Field(min_length=1, max_length=200)
     task: str = "reaching-sim"
     guidance: str = catalog.EVALUATIVE
     conditions: list[ConditionSpec] | None = Field(
-        default=None, min_length=MIN_CONDITIONS, max_length=MAX_CONDITIONS
+        default=None, min_length=1, max_length=MAX_CONDITIONS
     )
     budget: int | None = Field(default=None, ge=1, le=1_000_000)
     instructions: str | None = None
@@ -76,9 +76,7 @@ class StudySpec(BaseModel):
     @field_validator("task")
     @classmethod
     def _known_task(cls, task: str) -> str:
-        if task not in catalog.TASKS:
-            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(catalog.TASKS)}")
-        return task
+        return catalog.task(task).name  # (UnknownTask, a ValueError, names the tasks)
 
     @field_validator("guidance")
     @classmethod
@@ -107,6 +105,18 @@ class StudySpec(BaseModel):
         if not (self.instructions or "").strip():
             self.instructions = kind.instructions(self.task)
         return self
+
+
+class StudyRequest(StudySpec):
+    """What an experimenter fills in to create a study: 2 to 6 conditions to compare.
+
+    The schema of the API (``POST /admin/api/studies``) and of study files
+    (``dualguide study create --file``); ``study_document`` writes a stored study back in it.
+    """
+
+    conditions: list[ConditionSpec] | None = Field(
+        default=None, min_length=MIN_CONDITIONS, max_length=MAX_CONDITIONS
+    )
 
 
 def create_study(db: Session, spec: StudySpec) -> Study:

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 def set_aside(path: Path, exc: Exception) -> None:
@@ -26,10 +29,22 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def resume_count(teacher: Any, count: int) -> None:
-    """Tell a resumed trial's teacher how many queries the learner has asked already."""
+def resume(path: Path, load: Callable[[], T], teacher: Any, asked: Callable[[T], int]) -> T | None:
+    """The learner saved at ``path`` (``load``), or None: no checkpoint, or one set aside.
+
+    The resumed trial's teacher is told how many queries the learner has asked already
+    (``asked``), so the next query it numbers is the unanswered one.
+    """
+    if not path.exists():
+        return None
+    try:
+        learner = load()
+    except Exception as exc:  # noqa: BLE001 (any unreadable checkpoint: replay instead)
+        set_aside(path, exc)
+        return None
     if hasattr(teacher, "asked"):
-        teacher.asked = int(count)
+        teacher.asked = int(asked(learner))
+    return learner
 
 
 def as_float(value: Any) -> float | None:

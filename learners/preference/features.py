@@ -25,9 +25,11 @@ and the oracle answers a tie with 1 ("otherwise"), which is misleading evidence.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from sim.catalog import scene_graph_names
 
 # A derived predicate: (abstract_states [T, G] bool, states [T, ds], actions [T, da],
 # scene-graph names) -> [T] bool.
@@ -77,7 +79,7 @@ class FeatureSpec:
     """
 
     names: tuple[str, ...]
-    derived: dict[str, Derived]
+    derived: dict[str, Derived] = field(default_factory=dict)
 
     @property
     def dim(self) -> int:
@@ -104,24 +106,15 @@ class FeatureSpec:
         return np.stack(cols, axis=1).astype(np.float64)
 
 
+# The scene-graph features are read from the task's scene-graph names (sim.catalog), by
+# their column index there; derived ones are named like the scene graph.
 FEATURES: dict[str, FeatureSpec] = {
-    "lunar-lander": FeatureSpec(
-        names=(
-            "above(lander, pad)",
-            "upright(lander)",
-            "on(mainEngine)",
-            "contact(leftLeg, ground)",
-            "contact(rightLeg, ground)",
-            "fast(lander)",
-        ),
-        derived={},
-    ),
+    # above(lander, pad), upright(lander), on(mainEngine), both legs' contact, fast(lander)
+    "lunar-lander": FeatureSpec(names=scene_graph_names("lunar-lander", 4, 5, 6, 9, 10, 11)),
+    # Table 2's four lines, then the target area and effort
     "reaching-sim": FeatureSpec(
         names=(
-            "left(gripper, redLine)",
-            "left(gripper, greenLine)",
-            "inFront(gripper, blueLine)",
-            "inFront(gripper, blackLine)",
+            *scene_graph_names("reaching-sim"),
             "inside(gripper, targetArea)",
             "moving(gripper)",
         ),
@@ -130,16 +123,9 @@ FEATURES: dict[str, FeatureSpec] = {
             "moving(gripper)": moving_gripper,
         },
     ),
+    # Table 3's six predicates, then the release above the hoop
     "placing-sim": FeatureSpec(
-        names=(
-            "left(gripper, beam1)",
-            "left(gripper, beam2)",
-            "inFront(gripper, beam3)",
-            "inFront(gripper, beam4)",
-            "above(gripper, hoop)",
-            "inside(gripper, ball)",
-            "release(ball, hoop)",
-        ),
+        names=(*scene_graph_names("placing-sim"), "release(ball, hoop)"),
         derived={"release(ball, hoop)": release_above_hoop},
     ),
 }
