@@ -87,9 +87,63 @@ def simulate_command(
     lambda_h: float | None = typer.Option(None, help="Override: human feedback weight lambda."),
     rank_threshold: int | None = typer.Option(None, help="Override: DREF rank threshold k."),
     ucb_c: float | None = typer.Option(None, help="Override: DREF exploration constant c."),
+    tau: float | None = typer.Option(None, help="Override: SAC's target smoothing tau."),
+    reward_scale: str | None = typer.Option(
+        None, help="Factor on the task reward SAC learns from: a number, or 'authors'."
+    ),
+    oracle_rule: str = typer.Option(
+        "sign-safe", help="Synthetic human: 'sign-safe' (shipped) or 'authors' (raw Eq. 1)."
+    ),
+    dref_state: str | None = typer.Option(
+        None, help="DREF's g from the obs 'after' the step (authors) or 'before' it."
+    ),
+    dref_no_feedback: str | None = typer.Option(
+        None, help="A 'no feedback' answer: 'count' in n, N, aRPE (authors) or 'ignore'."
+    ),
+    dref_rank_over: str | None = typer.Option(
+        None, help="DREF's rank over states with 'feedback' (authors) or all 'seen'."
+    ),
+    actor_objective: str | None = typer.Option(
+        None, help="'min-of-mix' (authors) or 'mix-of-mins' (earlier)."
+    ),
+    earlier_rules: bool = typer.Option(
+        False, help="This project's rules before the authors' (all four DREF/actor options)."
+    ),
 ) -> None:
-    """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots."""
+    """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots.
+
+    Conditions: dref, sac, ef-<p> (ef-100, ef-1.6 ...), ef-match (EF at the rate the DREF
+    run of the same seed measured; the sweep runs DREF first).
+    """
+    from learners.evaluative.config import AUTHORS_REWARD_SCALE, ConfigError, resolve_preset
     from learners.evaluative.simulate import simulate
+    from learners.evaluative.teachers import ORACLE_RULES
+
+    def choice(name: str, value: str | None, options: dict[str, object]) -> object:
+        if value is None:
+            return None
+        if value not in options:
+            raise typer.BadParameter(f"--{name} must be one of {', '.join(options)}")
+        return options[value]
+
+    if oracle_rule not in ORACLE_RULES:
+        raise typer.BadParameter(f"--oracle-rule must be one of {', '.join(ORACLE_RULES)}")
+    scale: float | None = None
+    if reward_scale == "authors":
+        scale = AUTHORS_REWARD_SCALE[task] if task in AUTHORS_REWARD_SCALE else None
+    elif reward_scale is not None:
+        try:
+            scale = float(reward_scale)
+        except ValueError:
+            raise typer.BadParameter("--reward-scale must be a number or 'authors'") from None
+    rules: dict[str, object] = {}
+    if earlier_rules:
+        rules = dict(
+            dref_state="before",
+            dref_count_no_feedback=False,
+            dref_rank_over_feedback=False,
+            actor_objective="mix-of-mins",
+        )
 
     overrides = _overrides(
         learning_rate=learning_rate,
@@ -102,7 +156,26 @@ def simulate_command(
         lambda_h=lambda_h,
         rank_threshold=rank_threshold,
         ucb_c=ucb_c,
+        tau=tau,
+        reward_scale=scale,
+        dref_state=choice("dref-state", dref_state, {"after": "after", "before": "before"}),
+        dref_count_no_feedback=choice(
+            "dref-no-feedback", dref_no_feedback, {"count": True, "ignore": False}
+        ),
+        dref_rank_over_feedback=choice(
+            "dref-rank-over", dref_rank_over, {"feedback": True, "seen": False}
+        ),
+        actor_objective=choice(
+            "actor-objective",
+            actor_objective,
+            {"min-of-mix": "min-of-mix", "mix-of-mins": "mix-of-mins"},
+        ),
     )
+    overrides = {**rules, **overrides}
+    try:
+        resolve_preset(task, preset).replace(**overrides)  # a bad value fails here, not mid-sweep
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc)) from None
     summary = simulate(
         task,
         [a.strip() for a in algo.split(",") if a.strip()],
@@ -116,6 +189,7 @@ def simulate_command(
         mistake_prob=mistake,
         skip_prob=skip,
         checkpoint_every=checkpoint_every,
+        oracle_rule=oracle_rule,
     )
     typer.echo(f"summary: {summary}")
 

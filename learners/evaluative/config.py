@@ -12,7 +12,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
-ALGOS = ("dref", "ef-100", "ef-50", "ef-25", "sac")
+# The report order. Besides these, any ``ef-<p>`` with 0 < p <= 100 is an algorithm (EF
+# asking with probability p %), and ``ef-match`` is EF at the rate the same task's, seed's
+# and budget's DREF run measured (its rate is resolved by the sweep, see simulate.py).
+ALGOS = ("dref", "ef-100", "ef-50", "ef-25", "ef-match", "ef-1.6", "ef-8.4", "ef-6.2", "sac")
+# The authors' EF runs at DREF's final query rates (DESIGN.md, the paper's figures).
+PAPER_RATE_ALGO = {"reaching-sim": "ef-1.6", "placing-sim": "ef-8.4", "lunar-lander": "ef-6.2"}
+# The authors' robosuite runs used reward_scale 100 at control_freq 20: in their logs a
+# success was worth about 2.5 in Reaching and 25 in Placing (DESIGN.md). ``reward_scale``
+# multiplies the task reward the SAC critic learns from (the logged reward stays in task
+# units); this is the authors' scale as a preset. Lunar-Lander is gymnasium's own reward.
+AUTHORS_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 2.5, "placing-sim": 25.0}
+DREF_STATES = ("after", "before")
+ACTOR_OBJECTIVES = ("min-of-mix", "mix-of-mins")
 
 
 class ConfigError(ValueError):
@@ -37,6 +49,25 @@ class EvaluativeConfig:
     ucb_c: DREF's exploration constant c in UCB(g) = aRPE(g) + c sqrt(2N / (n(g) + 1)).
     tau, gamma, ent_coef: SAC's usual parameters (gamma = 0.99 as in appendix section 1).
     torch_threads: torch intra-op threads (1: these machines are shared).
+    reward_scale: factor on the task reward that SAC's critic learns from (1 = the task's
+        own reward; ``AUTHORS_REWARD_SCALE`` is the authors'). Logs and summaries stay in
+        task units.
+    query_probability: EF's p for ``ef-match`` (set by the sweep from the DREF run); None
+        for every other algorithm (``ef-<p>`` carries p in its name).
+
+    Where the appendix is silent the defaults follow the authors' code (DESIGN.md "Where
+    the authors' code pins what the appendix leaves open"); the earlier behaviour of this
+    project stays reachable for comparison:
+
+    dref_state: ``after`` (authors): DREF's abstract state g = scene_graph(s_{t+1}, a_t),
+        from the observation after the step; ``before``: scene_graph(s_t, a_t).
+    dref_count_no_feedback: True (authors): an answered "no feedback" (h = 0) updates n(g),
+        N and aRPE(g) like a feedback of 0; False: it leaves the state untouched.
+    dref_rank_over_feedback: True (authors): the UCB rank counts only abstract states that
+        have had feedback (n > 0); False: every state seen so far.
+    actor_objective: ``min-of-mix`` (authors): the actor maximises
+        min_i(w_Q Q_i + w_H H_i) over the twin pairs; ``mix-of-mins``:
+        w_Q min_i Q_i + w_H min_i H_i.
     """
 
     total_steps: int
@@ -54,7 +85,26 @@ class EvaluativeConfig:
     gamma: float = 0.99
     ent_coef: str | float = "auto"
     torch_threads: int = 1
+    reward_scale: float = 1.0
+    query_probability: float | None = None
+    dref_state: str = "after"
+    dref_count_no_feedback: bool = True
+    dref_rank_over_feedback: bool = True
+    actor_objective: str = "min-of-mix"
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.dref_state not in DREF_STATES:
+            raise ConfigError(f"dref_state must be one of {DREF_STATES}, got {self.dref_state!r}")
+        if self.actor_objective not in ACTOR_OBJECTIVES:
+            raise ConfigError(
+                f"actor_objective must be one of {ACTOR_OBJECTIVES}, got {self.actor_objective!r}"
+            )
+        if not self.reward_scale > 0:
+            raise ConfigError(f"reward_scale must be > 0, got {self.reward_scale}")
+        p = self.query_probability
+        if p is not None and not 0.0 <= p <= 1.0:
+            raise ConfigError(f"query_probability must be in [0, 1], got {p}")
 
     def replace(self, **overrides: Any) -> EvaluativeConfig:
         """A copy with some fields changed; unknown names raise :class:`ConfigError`."""
@@ -80,7 +130,24 @@ class EvaluativeConfig:
         for key in ("net_arch", "human_net_arch"):
             if data.get(key) is not None:
                 data[key] = tuple(data[key])
+        if "dref_state" not in data:
+            # Written before the authors' rules were the defaults: keep its behaviour.
+            data.update(
+                dref_state="before",
+                dref_count_no_feedback=False,
+                dref_rank_over_feedback=False,
+                actor_objective="mix-of-mins",
+            )
         return cls(**data)
+
+    def with_earlier_rules(self) -> EvaluativeConfig:
+        """This config with the project's rules before the authors' were followed."""
+        return self.replace(
+            dref_state="before",
+            dref_count_no_feedback=False,
+            dref_rank_over_feedback=False,
+            actor_objective="mix-of-mins",
+        )
 
 
 # Table 4 of the appendix. learning_starts, tau and ent_coef are not in the table (SB3-style
@@ -114,10 +181,27 @@ PLACING_SIM_CPU = PLACING_SIM.replace(
     total_steps=3_000, batch_size=128, gradient_steps=1, buffer_size=100_000, learning_starts=200
 )
 
+# The 10k-step fidelity sweep (RESULTS.md): the authors' training settings where their code
+# pins them (tau 0.01, learning_starts 0, gradient_steps 1, batch 512), Table 4's learning
+# rate, lambda, k, c and nets, except Lunar-Lander's nets ([400, 300] -> [64, 64], for CPU
+# time). Reward scale 1 (the task's own): see RESULTS.md for the measured effect of the
+# authors' scale and why it is not the main sweep's.
+_AUTHORS_TRAINING = {
+    "tau": 0.01,
+    "learning_starts": 0,
+    "gradient_steps": 1,
+    "batch_size": 512,
+    "buffer_size": 100_000,
+}
 CPU_PRESETS: dict[str, EvaluativeConfig] = {
     "lunar-lander-cpu": LUNAR_LANDER_CPU,
     "reaching-sim-cpu": REACHING_SIM_CPU,
     "placing-sim-cpu": PLACING_SIM_CPU,
+    "lunar-lander-10k": LUNAR_LANDER.replace(
+        total_steps=10_000, net_arch=(64, 64), **_AUTHORS_TRAINING
+    ),
+    "reaching-sim-10k": REACHING_SIM.replace(total_steps=10_000, **_AUTHORS_TRAINING),
+    "placing-sim-10k": PLACING_SIM.replace(total_steps=10_000, **_AUTHORS_TRAINING),
 }
 
 
@@ -150,11 +234,32 @@ def check_task(task: str) -> str:
     return task
 
 
+def ef_probability(algo: str) -> float | None:
+    """p of an ``ef-<p>`` name as a probability (``ef-1.6`` -> 0.016); None otherwise."""
+    if not algo.startswith("ef-") or algo == "ef-match":
+        return None
+    try:
+        percent = float(algo[3:])
+    except ValueError:
+        return None
+    return percent / 100.0 if 0.0 < percent <= 100.0 else None
+
+
 def check_algo(algo: str) -> str:
     """The algorithm name if known, else a :class:`ConfigError` naming the known ones."""
-    if algo not in ALGOS:
-        raise ConfigError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
-    return algo
+    if algo in ("dref", "sac", "ef-match") or ef_probability(algo) is not None:
+        return algo
+    raise ConfigError(
+        f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)} or ef-<p> with 0 < p <= 100"
+    )
+
+
+def algo_order(algo: str) -> tuple[int, float]:
+    """Sort key of algorithms in reports: ALGOS' order, then other EF rates, high first."""
+    if algo in ALGOS:
+        return (ALGOS.index(algo), 0.0)
+    p = ef_probability(algo)
+    return (len(ALGOS), -(p or 0.0))
 
 
 def resolve_preset(task: str, preset: str | None) -> EvaluativeConfig:

@@ -1,7 +1,8 @@
 """The env wrapper where the evaluative learner asks: the query happens at the env step.
 
-After each step the wrapper computes the abstract state g of (s, a) from the task's scene
-graph, lets the query strategy decide, and if it asks, sends an
+After each step the wrapper computes the abstract state g from the task's scene graph (by
+default from the observation after the step with a_t, as the authors' code does; or from the
+state before it: ``abstract_state_after``), lets the query strategy decide, and if it asks, sends an
 :class:`~learners.teacher.EvaluativeQuery` to the teacher and waits for the answer. The
 label (0 where no query was made) leaves through ``info["feedback"]`` and lands in the
 replay buffer on that step's transition. It also keeps the counts the learner logs.
@@ -17,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from learners.evaluative.strategies import QueryStrategy
-from learners.evaluative.tasks import SceneGraphFn, is_success, supports_snapshots
+from learners.evaluative.tasks import SceneGraphFn, is_miss, is_success, supports_snapshots
 from learners.teacher import BAD, GOOD, NO_FEEDBACK, EvaluativeQuery, Teacher
 
 # A clip never spans more than this many steps (DREF can go long without asking).
@@ -43,6 +44,7 @@ class FeedbackCounts:
     episode_steps: int = 0
     last_episode_return: float = float("nan")
     train_successes: int = 0
+    train_misses: int = 0
 
     @property
     def feedback(self) -> int:
@@ -63,6 +65,10 @@ class FeedbackEnv(gym.Wrapper):
     record_snapshots: keep ``env.snapshot()`` after every step (and after reset) so a query
         carries the clip since the previous query: oldest first, from the state at the
         previous query (or episode start) to the state after the queried action.
+    abstract_state_after: g = scene_graph(s_{t+1}, a_t) (True, the authors' rule) or
+        scene_graph(s_t, a_t) (False, this project's earlier rule).
+    reward_scale: the reward returned to the learner is the task's times this; counts and
+        logs stay in task units.
     """
 
     def __init__(
@@ -73,8 +79,12 @@ class FeedbackEnv(gym.Wrapper):
         strategy: QueryStrategy,
         scene_graph: SceneGraphFn,
         record_snapshots: bool = False,
+        abstract_state_after: bool = True,
+        reward_scale: float = 1.0,
     ) -> None:
         super().__init__(env)
+        self.abstract_state_after = bool(abstract_state_after)
+        self.reward_scale = float(reward_scale)
         self.task = task
         self.teacher = teacher
         self.strategy = strategy
@@ -88,6 +98,8 @@ class FeedbackEnv(gym.Wrapper):
         self.last_label = NO_FEEDBACK
         self.last_reward = 0.0
         self.last_done = False
+        self.last_success = False
+        self.last_miss = False
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode (the clip restarts with it)."""
@@ -112,18 +124,23 @@ class FeedbackEnv(gym.Wrapper):
             del self.snapshots[:-MAX_CLIP_SNAPSHOTS]
         assert state is not None, "step() before reset()"
         info = dict(info)
-        info["feedback"] = self._maybe_query(state, np.asarray(action), info)
+        info["feedback"] = self._maybe_query(state, np.asarray(action), np.asarray(obs), info)
         self.last_label, self.last_reward = info["feedback"], float(reward)
         self.last_done = bool(terminated or truncated)
+        self.last_success = self.last_done and is_success(self.task, info, c.episode_return)
+        self.last_miss = is_miss(self.task, info, bool(terminated))
+        c.train_misses += int(self.last_miss)
         if self.last_done:
             c.episodes += 1
             c.last_episode_return = c.episode_return
-            c.train_successes += int(is_success(self.task, info, c.episode_return))
+            c.train_successes += int(self.last_success)
         self.last_obs = np.asarray(obs)
-        return obs, reward, terminated, truncated, info
+        return obs, float(reward) * self.reward_scale, terminated, truncated, info
 
-    def _maybe_query(self, state: np.ndarray, action: np.ndarray, info: dict[str, Any]) -> int:
-        abstract_state = self.scene_graph(state, action)
+    def _maybe_query(
+        self, state: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
+    ) -> int:
+        abstract_state = self.scene_graph(next_obs if self.abstract_state_after else state, action)
         self.last_queried = self.strategy.should_query(abstract_state)
         if not self.last_queried:
             return NO_FEEDBACK
@@ -149,8 +166,8 @@ class FeedbackEnv(gym.Wrapper):
             c.negative += 1
         else:
             c.no_feedback += 1
-        if answer != NO_FEEDBACK:
-            self.strategy.observe(abstract_state, answer, self.human_value(state, action))
+        # Every answer goes to the strategy; whether a "no feedback" counts is its rule.
+        self.strategy.observe(abstract_state, answer, self.human_value(state, action))
         self.snapshots = self.snapshots[-1:]
         return answer
 

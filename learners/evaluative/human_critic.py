@@ -88,6 +88,10 @@ class HumanCriticSAC(SAC):
     lambda_h: human feedback loss weight (Table 4: 9, i.e. 0.1 Q + 0.9 H). With 0 at
         construction there is no human critic and ``train()`` is SB3's own SAC update.
     human_net_arch: hidden layers of H's twin networks (None: SAC's critic layers).
+    actor_objective: ``min-of-mix`` (the authors' code): the actor maximises
+        min_i(w_Q Q_i + w_H H_i) over the twin pairs (Q_1, H_1), (Q_2, H_2);
+        ``mix-of-mins`` (this project's earlier rule): w_Q min_i Q_i + w_H min_i H_i.
+        w_Q = 1 / (1 + lambda_h), w_H = lambda_h / (1 + lambda_h).
     step_hook: called after every environment step, once the transition is stored.
     All other parameters are SB3 SAC's (MlpPolicy on a flat Box observation, no gSDE).
 
@@ -114,8 +118,12 @@ class HumanCriticSAC(SAC):
         *args: Any,
         lambda_h: float = 9.0,
         human_net_arch: list[int] | None = None,
+        actor_objective: str = "min-of-mix",
         **kwargs: Any,
     ) -> None:
+        if actor_objective not in ("min-of-mix", "mix-of-mins"):
+            raise ValueError(f"unknown actor_objective {actor_objective!r}")
+        self.actor_objective = actor_objective
         self.lambda_h = float(lambda_h)
         self.human_net_arch = human_net_arch
         self.step_hook: Callable[[], None] | None = None
@@ -255,7 +263,10 @@ class HumanCriticSAC(SAC):
             critic.optimizer.step()
 
             q_pi, h_pi = self.q_and_h(obs, actions_pi, detach_weights=True)
-            objective = weight_q * q_pi.min(dim=0).values + weight_h * h_pi.min(dim=0).values
+            if self.actor_objective == "min-of-mix":
+                objective = (weight_q * q_pi + weight_h * h_pi).min(dim=0).values
+            else:
+                objective = weight_q * q_pi.min(dim=0).values + weight_h * h_pi.min(dim=0).values
             actor_loss = (ent_coef * log_prob - objective).mean()
             actor.optimizer.zero_grad()
             actor_loss.backward()

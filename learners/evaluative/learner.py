@@ -48,7 +48,8 @@ class EvaluativeLearner:
     """SAC with a human critic that asks a teacher for good/bad feedback (EF-p%, DREF, SAC).
 
     task: ``lunar-lander``, ``reaching-sim`` or ``placing-sim``.
-    algo: ``sac``, ``ef-100``, ``ef-50``, ``ef-25`` or ``dref``.
+    algo: ``sac``, ``ef-<p>`` (``ef-100``, ``ef-1.6`` ...), ``ef-match`` (p from
+        ``config.query_probability``) or ``dref``.
     teacher: answers queries (None only for ``sac``). If it has ``wants_snapshots = False``
         (synthetic teachers) no clip snapshots are recorded; otherwise they are, where the
         env supports ``snapshot()``.
@@ -77,6 +78,8 @@ class EvaluativeLearner:
             strategy=make_strategy(algo, self.config, seed),
             scene_graph=scene_graph_fn(base_env),
             record_snapshots=wants_snapshots,
+            abstract_state_after=self.config.dref_state == "after",
+            reward_scale=self.config.reward_scale,
         )
         self.vec_env = DummyVecEnv([lambda: self.env])
         cfg = self.config
@@ -86,6 +89,7 @@ class EvaluativeLearner:
             ent_coef=cfg.ent_coef,
             replay_buffer_class=FeedbackReplayBuffer,
             lambda_h=0.0 if algo == "sac" else cfg.lambda_h,
+            actor_objective=cfg.actor_objective,
             human_net_arch=list(cfg.human_net_arch) if cfg.human_net_arch else None,
             **sac_kwargs(cfg, seed),
         )
@@ -153,6 +157,8 @@ class EvaluativeLearner:
             "queried": env.last_queried,
             "label": env.last_label,
             "done": env.last_done,
+            "success": env.last_success,
+            "miss": env.last_miss,
         }
 
     def stats(self) -> dict[str, Any]:
@@ -173,6 +179,7 @@ class EvaluativeLearner:
             "cumulative_reward": c.cumulative_reward,
             "last_episode_return": c.last_episode_return,
             "train_successes": c.train_successes,
+            "train_misses": c.train_misses,
         }
         if isinstance(self.env.strategy, DrefQuery):
             stats["abstract_states_seen"] = len(self.env.strategy.index)

@@ -10,9 +10,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from learners.evaluative.config import ALGOS  # noqa: E402
+from learners.evaluative.config import algo_order  # noqa: E402
 
-LABELS = {"dref": "DREF", "ef-100": "EF-100%", "ef-50": "EF-50%", "ef-25": "EF-25%", "sac": "SAC"}
+
+def label(algo: str) -> str:
+    """How a condition is named in plots and tables: DREF, EF-25%, EF-match, SAC."""
+    if algo in ("dref", "sac"):
+        return algo.upper()
+    if algo == "ef-match":
+        return "EF-match"
+    return f"EF-{algo[3:]}%"
+
+
+def _algos(curves: pd.DataFrame) -> list[str]:
+    return sorted(set(curves["algo"]), key=algo_order)
 
 
 def plot_task(curves_csv: Path, out_dir: Path) -> list[Path]:
@@ -23,10 +34,10 @@ def plot_task(curves_csv: Path, out_dir: Path) -> list[Path]:
     task = out_dir.name
     paths = []
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for algo in [a for a in ALGOS if a in set(curves["algo"])]:
+    for algo in _algos(curves):
         per_step = curves[curves["algo"] == algo].groupby("step")["cumulative_reward"]
         mean, sd, n = per_step.mean(), per_step.std().fillna(0.0), per_step.count().max()
-        ax.plot(mean.index, mean.values, label=f"{LABELS[algo]} (n={n})")
+        ax.plot(mean.index, mean.values, label=f"{label(algo)} (n={n})")
         ax.fill_between(mean.index, mean - sd, mean + sd, alpha=0.2)
     ax.set(xlabel="environment steps", ylabel="cumulative training reward", title=task)
     ax.legend()
@@ -37,19 +48,21 @@ def plot_task(curves_csv: Path, out_dir: Path) -> list[Path]:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for algo in [a for a in ALGOS if a in set(curves["algo"])]:
+    for k, algo in enumerate(_algos(curves)):
         sub = curves[curves["algo"] == algo]
         for i, (_, run) in enumerate(sub.groupby("seed")):
             ax.plot(
                 run["queries"],
                 run["cumulative_reward"],
-                color=f"C{ALGOS.index(algo)}",
+                color=f"C{k % 10}",
                 alpha=0.6,
                 marker="o" if run["queries"].max() == 0 else None,
                 markevery=[len(run) - 1] if run["queries"].max() == 0 else None,
-                label=LABELS[algo] if i == 0 else None,
+                label=label(algo) if i == 0 else None,
             )
-    ax.set(xlabel="number of queries", ylabel="cumulative training reward", title=task)
+    ax.set(
+        xlabel="labels used (number of answers)", ylabel="cumulative training reward", title=task
+    )
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 
 from learners.evaluative.config import ALGOS
-from learners.evaluative.plots import LABELS
+from learners.evaluative.plots import label
 
 # Cumulative training reward (5 seeds) and fraction of steps queried, from DESIGN.md
 # (the authors' logged runs): Table 4 budgets, 150k / 100k / 100k steps.
@@ -54,9 +54,11 @@ def table(summary_csv: Path) -> str:
             continue
         reward, success = sub["cumulative_reward"], sub["success_rate"]
         queried = sub["feedback_fraction"]
+        if algo not in PAPER[task]:
+            continue  # conditions the paper's table has no figure for: see the 10k tables
         paper_q = PAPER_DREF_QUERIED[task] if algo == "dref" else PAPER_QUERIED[algo]
         lines.append(
-            f"| {LABELS[algo]} | {len(sub)} | {int(sub['steps'].iloc[0])} "
+            f"| {label(algo)} | {len(sub)} | {int(sub['steps'].iloc[0])} "
             f"| {reward.mean():.1f} ± {reward.std(ddof=1) if len(sub) > 1 else 0:.1f} "
             f"| {success.mean():.2f} ± {success.std(ddof=1) if len(sub) > 1 else 0:.2f} "
             f"| {100 * queried.mean():.1f} % "

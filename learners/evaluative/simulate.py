@@ -7,20 +7,33 @@ unfinished ones from their last checkpoint, so a sweep can run in chunks; ``summ
 ``curves.csv`` (per-run curves at 1 % resolution) and the plots are rebuilt from whatever
 has finished.
 
-Layout under ``out/<task>/``: ``runs/``, ``logs/`` (per-step CSV), ``checkpoints/``,
-``summary.csv``, ``curves.csv``, ``cumulative_reward.png``, ``reward_vs_queries.png``.
+Layout under ``out/<task>/``: ``runs/``, ``logs/`` (per-step CSV while a run trains,
+gzipped once it has finished), ``checkpoints/``, ``summary.csv``, ``curves.csv``,
+``cumulative_reward.png``, ``reward_vs_queries.png``. ``runs/`` and ``logs/`` are what a
+sweep needs to know what has finished: committed, they let a sweep resume on another
+machine (only unfinished runs start again).
+
+``ef-match`` runs EF at the query fraction that the DREF run of the same task, seed and
+budget measured; the sweep therefore runs DREF first and reads the rate from its row.
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from learners.evaluative.config import ALGOS, check_algo, check_task, resolve_preset
+from learners.evaluative.config import (
+    ConfigError,
+    algo_order,
+    check_algo,
+    check_task,
+    resolve_preset,
+)
 
 SUMMARY_COLUMNS = [
     "task",
@@ -28,6 +41,9 @@ SUMMARY_COLUMNS = [
     "seed",
     "steps",
     "cumulative_reward",
+    "episodes",
+    "successes",
+    "misses",
     "success_rate",
     "feedback_fraction",
     "feedback_count",
@@ -37,9 +53,10 @@ SUMMARY_COLUMNS = [
     "negative_feedback",
     "eval_mean_return",
     "eval_episodes",
-    "episodes",
     "train_successes",
     "abstract_states_seen",
+    "query_probability",
+    "oracle_rule",
     "preset",
     "overrides",
     "teacher",
@@ -56,6 +73,8 @@ LOG_COLUMNS = [
     "queried",
     "label",
     "done",
+    "success",
+    "miss",
 ]
 
 
@@ -67,6 +86,8 @@ class RunSpec:
     overrides: EvaluativeConfig fields changed on top of the preset (from the CLI).
     mistake_prob / skip_prob: make the oracle a noisy teacher (0 = the plain oracle).
     checkpoint_every: env steps between checkpoints of an unfinished run.
+    oracle_rule: the synthetic human's rule, ``sign-safe`` or ``authors`` (teachers.py).
+    query_probability: ``ef-match``'s p (set by :func:`resolve_matched` from the DREF row).
     """
 
     task: str
@@ -80,6 +101,8 @@ class RunSpec:
     mistake_prob: float = 0.0
     skip_prob: float = 0.0
     checkpoint_every: int = 2_000
+    oracle_rule: str = "sign-safe"
+    query_probability: float | None = None
 
     @property
     def key(self) -> str:
@@ -98,8 +121,13 @@ class RunSpec:
 
     @property
     def log_path(self) -> Path:
-        """The per-step CSV log."""
+        """The per-step CSV log of a run that is training."""
         return self.task_dir / "logs" / f"{self.key}.csv"
+
+    @property
+    def finished_log_path(self) -> Path:
+        """The per-step log of a finished run (gzipped)."""
+        return self.task_dir / "logs" / f"{self.key}.csv.gz"
 
     @property
     def checkpoint_path(self) -> Path:
@@ -113,7 +141,7 @@ def make_teacher(spec: RunSpec) -> Any:
 
     if spec.algo == "sac":
         return None
-    oracle = EFOracle.for_task(spec.task)
+    oracle = EFOracle.for_task(spec.task, rule=spec.oracle_rule, seed=spec.seed)
     if spec.mistake_prob or spec.skip_prob:
         return NoisyTeacher(oracle, spec.mistake_prob, spec.skip_prob, seed=spec.seed + 31)
     return oracle
@@ -144,6 +172,8 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         _truncate_log(spec.log_path, learner.num_timesteps)
     else:
         config = resolve_preset(spec.task, spec.preset).replace(**spec.overrides)
+        if spec.algo == "ef-match":
+            config = config.replace(query_probability=spec.query_probability)
         learner = build_learner(spec.task, spec.algo, teacher, config, seed=spec.seed)
         spec.log_path.unlink(missing_ok=True)
     new_log = not spec.log_path.exists()
@@ -153,9 +183,8 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
             writer.writeheader()
 
         def on_step(record: dict[str, Any]) -> None:
-            writer.writerow(
-                {**record, "queried": int(record["queried"]), "done": int(record["done"])}
-            )
+            flags = ("queried", "done", "success", "miss")
+            writer.writerow({**record, **{k: int(record[k]) for k in flags}})
             step = record["step"]
             if step % spec.checkpoint_every == 0 and step < spec.steps:
                 log_file.flush()
@@ -166,8 +195,15 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         learner.learn(spec.steps, progress=on_step)
     mean_return, success_rate = learner.evaluate_policy(spec.eval_episodes)
     stats = learner.stats()
+    with open(spec.log_path, "rb") as raw, gzip.open(spec.finished_log_path, "wb") as packed:
+        packed.write(raw.read())
     row = {
         **{k: stats[k] for k in SUMMARY_COLUMNS if k in stats},
+        **log_totals(spec.finished_log_path),
+        "query_probability": learner.env.strategy.probability
+        if hasattr(learner.env.strategy, "probability")
+        else None,
+        "oracle_rule": "none" if spec.algo == "sac" else spec.oracle_rule,
         "success_rate": success_rate,
         "eval_mean_return": mean_return,
         "eval_episodes": spec.eval_episodes,
@@ -175,7 +211,7 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         "overrides": json.dumps(spec.overrides, sort_keys=True),
         "teacher": "none"
         if spec.algo == "sac"
-        else f"oracle(mistake={spec.mistake_prob}, skip={spec.skip_prob})",
+        else f"oracle(rule={spec.oracle_rule}, mistake={spec.mistake_prob}, skip={spec.skip_prob})",
         "wall_s": round(time.time() - started, 1),
         "config": learner.config.to_dict(),
     }
@@ -183,6 +219,7 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
     tmp.write_text(json.dumps(row, indent=2, default=str))
     tmp.replace(spec.row_path)
     spec.checkpoint_path.unlink(missing_ok=True)
+    spec.log_path.unlink(missing_ok=True)
     if progress is not None:
         progress(spec.key, spec.steps)
     return row
@@ -207,11 +244,69 @@ def plan(
     return [s for s in specs if not s.row_path.exists()], [s for s in specs if s.row_path.exists()]
 
 
+def open_log(task_dir: Path, key: str) -> Any:
+    """A run's per-step log for reading (the finished, gzipped one first), or None."""
+    packed = task_dir / "logs" / f"{key}.csv.gz"
+    if packed.exists():
+        return gzip.open(packed, "rt", newline="")
+    plain = task_dir / "logs" / f"{key}.csv"
+    return open(plain, newline="") if plain.exists() else None
+
+
+def log_totals(path: Path) -> dict[str, int]:
+    """episodes, successes and misses of one run, counted from its per-step log.
+
+    Logs written before the ``success``/``miss`` columns existed fall back to the reward:
+    a positive reward at an episode's end is a success, a negative reward a miss (Placing's
+    +1 / -1 at release; Reaching's +1 on arrival).
+    """
+    opener = gzip.open if path.suffix == ".gz" else open
+    episodes = successes = misses = 0
+    with opener(path, "rt", newline="") as f:
+        for r in csv.DictReader(f):
+            done = r["done"] == "1"
+            episodes += done
+            if "success" in r and r["success"] != "":
+                successes += r["success"] == "1"
+                misses += r["miss"] == "1"
+            elif done:
+                successes += float(r["reward"]) > 0
+                misses += float(r["reward"]) < 0
+    return {"episodes": episodes, "successes": successes, "misses": misses}
+
+
 def read_rows(task_dir: Path) -> list[dict[str, Any]]:
-    """Result rows of the finished runs under ``out/<task>``."""
+    """Result rows of the finished runs under ``out/<task>`` (report order)."""
     rows = [json.loads(p.read_text()) for p in sorted((task_dir / "runs").glob("*.json"))]
-    order = {a: i for i, a in enumerate(ALGOS)}
-    return sorted(rows, key=lambda r: (order.get(r["algo"], 99), r["seed"]))
+    for row in rows:
+        if "successes" not in row:  # a row from before the columns existed
+            key = f"{row['algo']}_seed{row['seed']}"
+            for name in (f"{key}.csv.gz", f"{key}.csv"):
+                if (task_dir / "logs" / name).exists():
+                    row.update(log_totals(task_dir / "logs" / name))
+                    break
+    return sorted(rows, key=lambda r: (algo_order(r["algo"]), r["seed"]))
+
+
+def resolve_matched(spec: RunSpec) -> RunSpec:
+    """An ``ef-match`` spec with p set to its DREF run's measured query fraction.
+
+    The DREF run of the same task, seed and budget must have finished (its row exists);
+    p = queries / steps of that run (``feedback_fraction``).
+    """
+    dref = spec.task_dir / "runs" / f"dref_seed{spec.seed}.json"
+    if not dref.exists():
+        raise ConfigError(
+            f"ef-match seed {spec.seed} needs the finished DREF run {dref}; "
+            "include dref in the sweep (it runs first) or run it before"
+        )
+    row = json.loads(dref.read_text())
+    if int(row["steps"]) != spec.steps:
+        raise ConfigError(
+            f"ef-match at {spec.steps} steps needs a DREF run of the same budget; "
+            f"{dref} has {row['steps']} steps"
+        )
+    return replace(spec, query_probability=float(row["feedback_fraction"]))
 
 
 def write_summary(task_dir: Path) -> Path:
@@ -231,11 +326,11 @@ def write_curves(task_dir: Path, points: int = 100) -> Path:
         writer = csv.writer(out)
         writer.writerow(["algo", "seed", "step", "cumulative_reward", "queries"])
         for row in read_rows(task_dir):
-            log = task_dir / "logs" / f"{row['algo']}_seed{row['seed']}.csv"
-            if not log.exists():
+            f = open_log(task_dir, f"{row['algo']}_seed{row['seed']}")
+            if f is None:
                 continue
             every = max(1, int(row["steps"]) // points)
-            with open(log, newline="") as f:
+            with f:
                 for r in csv.DictReader(f):
                     if int(r["step"]) % every == 0:
                         writer.writerow(
@@ -291,7 +386,12 @@ def simulate(
         )
         report(task_dir)
 
-    make_runner(workers).run(run_one, todo, on_result, on_progress)
+    # DREF first: ef-match runs read their rate from the finished DREF rows.
+    runner = make_runner(workers)
+    dref_runs = [s for s in todo if s.algo == "dref"]
+    runner.run(run_one, dref_runs, on_result, on_progress)
+    rest = [resolve_matched(s) if s.algo == "ef-match" else s for s in todo if s.algo != "dref"]
+    runner.run(run_one, rest, on_result, on_progress)
     bar.close()
     report(task_dir)
     return task_dir / "summary.csv"

@@ -12,7 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from learners.evaluative.config import ConfigError, EvaluativeConfig, check_algo
+from learners.evaluative.config import ConfigError, EvaluativeConfig, check_algo, ef_probability
 
 
 class QueryStrategy(Protocol):
@@ -88,20 +88,35 @@ class DrefQuery:
 
     For every abstract state g seen so far it keeps n(g), the number of feedbacks received
     in g, and aRPE(g), the running mean of |h - H(s, a)| over them; N = sum of n(g). It asks
-    when ``ucb_rank(g) <= rank_threshold``, where the rank is the number of seen abstract
-    states whose UCB(g') = aRPE(g') + c sqrt(2N / (n(g') + 1)) is strictly higher.
+    when ``ucb_rank(g) <= rank_threshold``, where the rank is the number of abstract states
+    whose UCB(g') = aRPE(g') + c sqrt(2N / (n(g') + 1)) is strictly higher.
 
-    Choices where the appendix is silent: a state counts as seen from its first visit (with
-    n = 0, aRPE = 0), so a new state competes at once with the highest exploration bonus;
-    only real feedback (+1/-1) updates n, N and aRPE — a "no feedback" answer leaves the
-    state as uncertain as before, so DREF may ask there again.
+    rank_threshold, ucb_c: k and c (Table 4).
+    count_no_feedback: where the appendix is silent, the authors' code (default True) counts
+        an answered "no feedback" (h = 0) in n(g), N and aRPE(g) like a feedback of 0 (its
+        error is |0 - H(s, a)|): a person's Y tells DREF the state has been asked about.
+        False is this project's earlier rule: a Y leaves the state as uncertain as before.
+    rank_over_feedback: the authors' code (default True) ranks g only among abstract states
+        that have had feedback (n > 0), so an unasked state competes with the told ones
+        only. False is the earlier rule: every state seen so far (n = 0, aRPE = 0 from its
+        first visit) takes part in the rank.
+
+    A state counts as seen from its first visit either way (it gets a row in the table).
     """
 
     name = "dref"
 
-    def __init__(self, rank_threshold: int, ucb_c: float) -> None:
+    def __init__(
+        self,
+        rank_threshold: int,
+        ucb_c: float,
+        count_no_feedback: bool = True,
+        rank_over_feedback: bool = True,
+    ) -> None:
         self.rank_threshold = int(rank_threshold)
         self.ucb_c = float(ucb_c)
+        self.count_no_feedback = bool(count_no_feedback)
+        self.rank_over_feedback = bool(rank_over_feedback)
         self.index: dict[bytes, int] = {}
         self.counts = np.zeros(0, dtype=np.float64)
         self.arpe = np.zeros(0, dtype=np.float64)
@@ -132,18 +147,24 @@ class DrefQuery:
         return self.arpe + self.ucb_c * np.sqrt(2.0 * n_total / (self.counts + 1.0))
 
     def ucb_rank(self, abstract_state: np.ndarray) -> int:
-        """How many seen abstract states score strictly higher than this one (0 = top)."""
+        """How many ranked abstract states score strictly higher than this one (0 = top).
+
+        Ranked: those with feedback (``rank_over_feedback``) or every seen one.
+        """
         slot = self._slot(abstract_state)
         scores = self.ucb()
-        return int(np.count_nonzero(scores > scores[slot]))
+        higher = scores > scores[slot]
+        if self.rank_over_feedback:
+            higher &= self.counts > 0
+        return int(np.count_nonzero(higher))
 
     def should_query(self, abstract_state: np.ndarray) -> bool:
         """Ask when the rank is within the threshold k."""
         return self.ucb_rank(abstract_state) <= self.rank_threshold
 
     def observe(self, abstract_state: np.ndarray, feedback: int, predicted: float) -> None:
-        """Update n(g) and the running mean aRPE(g) with |h - H(s, a)|."""
-        if feedback == 0:
+        """Update n(g) and the running mean aRPE(g) with |h - H(s, a)| (h = 0: see above)."""
+        if feedback == 0 and not self.count_no_feedback:
             return
         slot = self._slot(abstract_state)
         self.counts[slot] += 1.0
@@ -166,15 +187,34 @@ class DrefQuery:
 
 
 def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
-    """The query strategy of an algorithm name (``sac``, ``ef-100|50|25``, ``dref``)."""
+    """The query strategy of an algorithm name (``sac``, ``ef-<p>``, ``ef-match``, ``dref``).
+
+    ``ef-match`` takes p from ``config.query_probability`` (the sweep sets it from the
+    finished DREF run of the same task, seed and budget).
+    """
     check_algo(algo)
     if algo == "sac":
         return NeverQuery()
     if algo == "dref":
-        return DrefQuery(config.rank_threshold, config.ucb_c)
-    percent = int(algo.split("-")[1])
+        return DrefQuery(
+            config.rank_threshold,
+            config.ucb_c,
+            count_no_feedback=config.dref_count_no_feedback,
+            rank_over_feedback=config.dref_rank_over_feedback,
+        )
+    if algo == "ef-match":
+        if config.query_probability is None:
+            raise ConfigError(
+                "ef-match needs query_probability (the DREF run's measured query fraction); "
+                "run it through `dualguide simulate`, which reads it from the DREF run"
+            )
+        probability = config.query_probability
+    else:
+        probability = ef_probability(algo)
     # An own stream, distinct from the env's and SB3's, so asking does not shift them.
-    return ProbabilisticQuery(percent / 100.0, seed=seed + 7919)
+    strategy = ProbabilisticQuery(probability, seed=seed + 7919)
+    strategy.name = algo
+    return strategy
 
 
 def ucb_scores(arpe: np.ndarray, counts: np.ndarray, ucb_c: float) -> np.ndarray:

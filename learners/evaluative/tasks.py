@@ -52,3 +52,17 @@ def is_success(task: str, info: dict[str, Any], episode_return: float) -> bool:
     if "is_success" in info:
         return bool(info["is_success"])
     return task == "lunar-lander" and episode_return >= 200.0
+
+
+def is_miss(task: str, info: dict[str, Any], terminated: bool) -> bool:
+    """Whether this step was a failure the task can name: Placing's ball dropped elsewhere.
+
+    Placing-Sim: a release that did not go through the hoop (``info["released"]`` without
+    success; the appendix's -1). Lunar-Lander: a crash (terminated without landing at
+    rest). Reaching-Sim has no failing end (an episode either arrives or runs out of time).
+    """
+    if task == "placing-sim":
+        return bool(info.get("released")) and not bool(info.get("is_success"))
+    if task == "lunar-lander":
+        return terminated and not bool(info.get("is_success"))
+    return False

@@ -24,6 +24,7 @@ from learners.teacher import (
 )
 
 ORACLE_DIR = Path(__file__).parent / "oracles"
+ORACLE_RULES = ("sign-safe", "authors")
 
 
 class OracleMissingError(FileNotFoundError):
@@ -43,25 +44,40 @@ def oracle_path(task: str) -> Path:
 class EFOracle:
     """The synthetic human of appendix section 2: a fully trained SAC judges each action.
 
-    It answers +1 when Q*(s, a) >= Q*(s, a*) - (1 - alpha) |Q*(s, a*)| and -1 otherwise, with
-    a* the oracle's deterministic action, Q* the minimum of its twin critics and
-    alpha = ``alpha_schedule(T)`` at the learner's step T. This is the sign-safe form of
-    appendix Eq. 1 (Q*(s, a) >= alpha Q*(s, a*)): identical when Q*(s, a*) >= 0, whereas Eq. 1
-    as written inverts when Q*(s, a*) < 0 (alpha Q* is then *above* Q*, so the oracle's own
-    action would be "bad" and slightly worse ones "good"), which is common early in
-    Lunar-Lander.
+    Two rules, Q* being the minimum of the oracle's twin critics and
+    alpha = ``alpha_schedule(T)`` at the learner's step T:
+
+    - ``sign-safe`` (the shipped default): +1 when
+      Q*(s, a) >= Q*(s, a*) - (1 - alpha) |Q*(s, a*)| with a* the oracle's deterministic
+      action, else -1. It equals appendix Eq. 1 (Q*(s, a) >= alpha Q*(s, a*)) when
+      Q*(s, a*) >= 0; when Q*(s, a*) < 0, Eq. 1 only gets stricter (an action must beat
+      a* itself), which this form avoids.
+    - ``authors`` (their code): raw Eq. 1 with a strict ``<`` for -1, i.e. -1 when
+      Q*(s, a) < alpha Q*(s, a*), and a* *sampled* from the oracle's stochastic policy (SB3's
+      ``predict`` with deterministic=False). The sample is drawn from a generator seeded by
+      (seed, T), so a run and its resumption see the same a*. Measured on 400 states their
+      rule says +1 more often (DESIGN.md).
 
     model: a trained SB3 SAC whose observation and action spaces match the task's env.
+    rule: ``sign-safe`` or ``authors``.
+    seed: seeds the authors' rule's draws of a*.
     """
 
     wants_snapshots = False
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, rule: str = "sign-safe", seed: int = 0) -> None:
+        if rule not in ORACLE_RULES:
+            raise ValueError(
+                f"unknown oracle rule {rule!r}; choose one of {', '.join(ORACLE_RULES)}"
+            )
         self.model = model
+        self.rule = rule
+        self.seed = int(seed)
         self.model.policy.set_training_mode(False)
+        self._generator = th.Generator()
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> EFOracle:
+    def load(cls, path: str | os.PathLike[str], rule: str = "sign-safe", seed: int = 0) -> EFOracle:
         """An oracle from an SB3 SAC zip."""
         from stable_baselines3 import SAC
 
@@ -70,12 +86,21 @@ class EFOracle:
             raise OracleMissingError(
                 f"no oracle at {path}; train one with `dualguide train-oracle --task <task>`"
             )
-        return cls(SAC.load(path, device="cpu"))
+        return cls(SAC.load(path, device="cpu"), rule=rule, seed=seed)
 
     @classmethod
-    def for_task(cls, task: str) -> EFOracle:
+    def for_task(cls, task: str, rule: str = "sign-safe", seed: int = 0) -> EFOracle:
         """The oracle shipped in the repository for a task."""
-        return cls.load(oracle_path(task))
+        return cls.load(oracle_path(task), rule=rule, seed=seed)
+
+    def sampled_action(self, state: np.ndarray, step: int) -> th.Tensor:
+        """a* drawn from the oracle's squashed Gaussian (scaled to [-1, 1]), seeded by step."""
+        actor = self.model.policy.actor
+        with th.no_grad():
+            mean, log_std, _ = actor.get_action_dist_params(self._obs(state, 1))
+            self._generator.manual_seed(self.seed * 1_000_003 + int(step))
+            noise = th.randn(mean.shape, generator=self._generator)
+            return th.tanh(mean + log_std.exp() * noise)
 
     def q_values(self, state: np.ndarray, env_actions: np.ndarray) -> np.ndarray:
         """Q*(s, a) (min of the twin critics) for several env-space actions in one state."""
@@ -96,15 +121,20 @@ class EFOracle:
         return th.cat(self.model.policy.critic(obs, scaled_actions), dim=1).min(dim=1).values
 
     def evaluate(self, query: EvaluativeQuery) -> int:
-        """+1 if the action is close enough in Q* to the oracle's own, else -1."""
+        """+1 if the action is close enough in Q* to the oracle's own, else -1 (the rule)."""
         policy = self.model.policy
         obs = self._obs(query.state, 1)
         with th.no_grad():
-            a_star = policy.actor(obs, deterministic=True)  # already in [-1, 1]
+            if self.rule == "authors":
+                a_star = self.sampled_action(query.state, query.step)
+            else:
+                a_star = policy.actor(obs, deterministic=True)  # already in [-1, 1]
             action = th.as_tensor(policy.scale_action(np.asarray(query.action, np.float32)))
             both = th.cat([action.reshape(1, -1).clamp(-1.0, 1.0), a_star], dim=0)
             q_a, q_star = self._q(obs.expand(2, -1), both).tolist()
         alpha = alpha_schedule(query.step)
+        if self.rule == "authors":
+            return BAD if q_a < alpha * q_star else GOOD
         return GOOD if q_a >= q_star - (1.0 - alpha) * abs(q_star) else BAD
 
     def compare(self, a: Segment, b: Segment) -> int:

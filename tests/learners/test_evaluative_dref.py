@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from learners.evaluative.config import PRESETS
 from learners.evaluative.strategies import DrefQuery, ProbabilisticQuery, make_strategy
@@ -23,9 +24,10 @@ def test_new_states_rank_first_until_feedback_arrives():
     assert dref.ucb_rank(G_A) == 0
 
 
-def test_ucb_ranks_match_hand_computation():
+def test_ucb_ranks_match_hand_computation_under_the_earlier_rules():
     c = 0.2
-    dref = DrefQuery(rank_threshold=1, ucb_c=c)
+    # This project's rules before the authors': Y ignored, every seen state ranked.
+    dref = DrefQuery(rank_threshold=1, ucb_c=c, count_no_feedback=False, rank_over_feedback=False)
     for g in (G_A, G_B, G_C):
         dref.ucb_rank(g)  # visit all three
     dref.observe(G_A, +1, predicted=0.9)  # err 0.1
@@ -79,3 +81,113 @@ def test_ef_strategy_probability_and_seed():
     assert 0.22 < np.mean(asks) < 0.28
     again = make_strategy("ef-25", PRESETS["lunar-lander"], seed=3)
     assert [again.should_query(G_A) for _ in range(4000)] == asks
+
+
+def test_no_feedback_counts_as_a_feedback_of_zero():
+    """The authors' rule: an answered Y (h = 0) updates n(g), N and aRPE(g) with |0 - H|."""
+    c = 0.2
+    dref = DrefQuery(rank_threshold=1, ucb_c=c)  # the default: the authors' rules
+    for g in (G_A, G_B, G_C):
+        dref.ucb_rank(g)
+    dref.observe(G_A, +1, predicted=0.9)  # err 0.1
+    dref.observe(G_A, -1, predicted=0.5)  # err 1.5 -> aRPE(A) = 0.8, n = 2
+    dref.observe(G_B, -1, predicted=-0.8)  # err 0.2
+    dref.observe(G_B, 0, predicted=5.0)  # Y: err |0 - 5| = 5 -> aRPE(B) = 2.6, n = 2
+    assert dref.total_feedback == 4
+    np.testing.assert_allclose(dref.counts, [2, 2, 0])
+    np.testing.assert_allclose(dref.arpe, [0.8, 2.6, 0.0])
+    n_total = 4
+    hand = [
+        0.8 + c * math.sqrt(2 * n_total / 3),  # 0.8 + 0.3266 = 1.1266
+        2.6 + c * math.sqrt(2 * n_total / 3),  # 2.9266
+        0.0 + c * math.sqrt(2 * n_total / 1),  # 0.5657
+    ]
+    np.testing.assert_allclose(dref.ucb(), hand, rtol=1e-12)
+    # B now tops A; C (never told) has two told states above it.
+    assert [dref.ucb_rank(g) for g in (G_A, G_B, G_C)] == [1, 0, 2]
+    assert dref.should_query(G_A) and dref.should_query(G_B) and not dref.should_query(G_C)
+
+
+def test_rank_counts_only_states_that_have_had_feedback():
+    """Untold states score c sqrt(2N) each; the authors' rank does not count them."""
+    c = 0.2
+    g_d, g_e = np.array([1, 1, 0], dtype=bool), np.array([0, 1, 1], dtype=bool)
+    rules = {"authors": {}, "seen": {"rank_over_feedback": False}}
+    ranks = {}
+    for name, kw in rules.items():
+        dref = DrefQuery(rank_threshold=2, ucb_c=c, **kw)
+        dref.observe(G_A, +1, predicted=0.0)  # err 1 -> aRPE(A) = 1
+        dref.observe(G_B, -1, predicted=-1.0)  # err 0 -> aRPE(B) = 0
+        dref.ucb_rank(G_C), dref.ucb_rank(g_d), dref.ucb_rank(g_e)  # seen, never told
+        # N = 2: UCB(A) = 1 + 0.2 sqrt(4 / 2) = 1.2828, UCB(B) = 0.2 sqrt(2) = 0.2828,
+        # UCB(C) = UCB(D) = UCB(E) = 0.2 sqrt(4 / 1) = 0.4.
+        r2 = math.sqrt(2)
+        np.testing.assert_allclose(dref.ucb(), [1 + 0.2 * r2, 0.2 * r2, 0.4, 0.4, 0.4], rtol=1e-12)
+        ranks[name] = (dref.ucb_rank(G_B), dref.should_query(G_B))
+    assert ranks["authors"] == (1, True)  # above B: A only
+    assert ranks["seen"] == (4, False)  # above B: A, C, D, E
+
+
+def test_the_abstract_state_comes_from_the_observation_after_the_step():
+    """Reaching-Sim: one step from just in front of the blue line into the target area.
+
+    Table 2's predicates are [x < red, x < green, y < blue, y < black]. At (0, -0.14) the
+    gripper is on the near side of the blue line (y < -0.125): [F, T, T, T]; one +y step
+    (2.5 cm) takes it to y = -0.115, past the blue line: [F, T, F, T]. The authors' rule
+    gives DREF the latter, the earlier rule the former.
+    """
+    from learners.evaluative.feedback_env import FeedbackEnv
+    from learners.evaluative.tasks import make_env, scene_graph_fn
+
+    class Recording:
+        name = "recording"
+
+        def __init__(self):
+            self.seen = []
+
+        def should_query(self, g):
+            self.seen.append(np.asarray(g).tolist())
+            return False
+
+        def observe(self, g, feedback, predicted):
+            pass
+
+        def state_dict(self):
+            return {}
+
+        def load_state_dict(self, state):
+            pass
+
+    seen = {}
+    for after in (True, False):
+        env = make_env("reaching-sim", seed=0)
+        strategy = Recording()
+        wrapper = FeedbackEnv(
+            env, "reaching-sim", None, strategy, scene_graph_fn(env), abstract_state_after=after
+        )
+        wrapper.reset(seed=0)
+        wrapper.last_obs = np.asarray(env.unwrapped.place([0.0, -0.14]), dtype=np.float32)
+        wrapper.step(np.array([0.0, 1.0], dtype=np.float32))
+        seen[after] = strategy.seen[-1]
+        env.close()
+    assert seen[True] == [False, True, False, True]
+    assert seen[False] == [False, True, True, True]
+
+
+def test_ef_rates_parse_from_the_name_and_ef_match_needs_its_rate():
+    from learners.evaluative.config import ConfigError, check_algo, ef_probability
+
+    assert ef_probability("ef-1.6") == pytest.approx(0.016)
+    assert ef_probability("ef-100") == 1.0 and ef_probability("ef-match") is None
+    for bad in ("ef-0", "ef-101", "ef-x", "dref2"):
+        with pytest.raises(ConfigError):
+            check_algo(bad)
+    ef = make_strategy("ef-8.4", PRESETS["placing-sim"], seed=0)
+    assert isinstance(ef, ProbabilisticQuery) and ef.probability == pytest.approx(0.084)
+    assert ef.name == "ef-8.4"
+    with pytest.raises(ConfigError, match="query_probability"):
+        make_strategy("ef-match", PRESETS["placing-sim"], seed=0)
+    matched = make_strategy(
+        "ef-match", PRESETS["placing-sim"].replace(query_probability=0.123), seed=0
+    )
+    assert matched.probability == pytest.approx(0.123) and matched.name == "ef-match"

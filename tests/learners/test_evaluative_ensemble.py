@@ -158,9 +158,15 @@ def _reference_update(ref, data, labels, model) -> None:
     ref["q_opt"].step()
     ref["h_opt"].step()
     x = th.cat([obs, actions_pi], dim=1)
-    min_q = th.cat([q(x) for q in ref["q"]], dim=1).min(dim=1, keepdim=True).values
-    min_h = th.cat([h(x) for h in ref["h"]], dim=1).min(dim=1, keepdim=True).values
-    objective = (min_q + model.lambda_h * min_h) / (1 + model.lambda_h)
+    qs = th.cat([q(x) for q in ref["q"]], dim=1)
+    hs = th.cat([h(x) for h in ref["h"]], dim=1)
+    if model.actor_objective == "min-of-mix":  # the authors': min over the twin pairs
+        mixed = (qs + model.lambda_h * hs) / (1 + model.lambda_h)
+        objective = mixed.min(dim=1, keepdim=True).values
+    else:
+        min_q = qs.min(dim=1, keepdim=True).values
+        min_h = hs.min(dim=1, keepdim=True).values
+        objective = (min_q + model.lambda_h * min_h) / (1 + model.lambda_h)
     actor_loss = (ent_coef * log_prob - objective).mean()
     ref["actor_opt"].zero_grad()
     actor_loss.backward()
@@ -184,9 +190,12 @@ def _unstack(ensemble: EnsembleCritic, nets: range) -> list[nn.Sequential]:
     return out
 
 
-def test_train_steps_equal_the_plain_per_network_update():
+@pytest.mark.parametrize("objective", ["min-of-mix", "mix-of-mins"])
+def test_train_steps_equal_the_plain_per_network_update(objective):
     """The batched update is the algorithm's update: same batch, same noise, same result."""
-    learner = build_learner("lunar-lander", "ef-100", _Teacher(), TINY, seed=0)
+    config = TINY.replace(actor_objective=objective)
+    learner = build_learner("lunar-lander", "ef-100", _Teacher(), config, seed=0)
+    assert learner.model.actor_objective == objective
     learner.learn(160)  # 60 updates from SB3's initialisation, so Adam has state
     model = learner.model
     lr = model.lr_schedule(1)

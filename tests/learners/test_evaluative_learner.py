@@ -132,8 +132,9 @@ def test_save_load_continue_takes_the_same_next_actions(tmp_path):
 def test_unknown_names_are_rejected_with_the_choices():
     from learners.evaluative import ConfigError
 
+    # ef-<p> takes any 0 < p <= 100 (ef-10 is EF-10 %); a name that is no rate is refused.
     with pytest.raises(ConfigError, match="dref"):
-        build_learner("lunar-lander", "ef-10", None, TINY)
+        build_learner("lunar-lander", "ef-ten", None, TINY)
     with pytest.raises(ConfigError, match="reaching-sim"):
         build_learner("lunar", "sac", None, TINY)
     with pytest.raises(ConfigError, match="learning_rate"):

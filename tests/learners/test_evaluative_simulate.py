@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli
-from learners.evaluative.simulate import RunSpec, run_one
+from learners.evaluative.simulate import RunSpec, open_log, run_one
 
 REQUIRED = [
     "task",
@@ -22,6 +22,14 @@ REQUIRED = [
 
 def _rows(path):
     with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _log(task_dir, key):
+    """A finished run's per-step log (gzipped once the run has finished)."""
+    assert (task_dir / "logs" / f"{key}.csv.gz").exists()
+    assert not (task_dir / "logs" / f"{key}.csv").exists()
+    with open_log(task_dir, key) as f:
         return list(csv.DictReader(f))
 
 
@@ -60,8 +68,14 @@ def test_simulate_writes_summary_with_the_required_columns(tmp_path):
     assert float(by_algo["sac"]["feedback_fraction"]) == 0.0
     assert 0.0 < float(by_algo["ef-25"]["feedback_fraction"]) < 0.6
     assert json.loads(by_algo["dref"]["overrides"])["net_arch"] == [16, 16]
-    log = _rows(task_dir / "logs" / "dref_seed0.csv")
+    log = _log(task_dir, "dref_seed0")
     assert [int(r["step"]) for r in log] == list(range(1, 121))
+    for r in rows:  # episodes, successes and misses are the per-step log's counts
+        run_log = _log(task_dir, f"{r['algo']}_seed0")
+        assert int(r["episodes"]) == sum(x["done"] == "1" for x in run_log) > 0
+        assert int(r["successes"]) == sum(x["success"] == "1" for x in run_log)
+        assert int(r["misses"]) == sum(x["miss"] == "1" for x in run_log)
+        assert r["oracle_rule"] == ("none" if r["algo"] == "sac" else "sign-safe")
     assert float(log[-1]["cumulative_reward"]) == pytest.approx(
         float(by_algo["dref"]["cumulative_reward"])
     )
@@ -95,5 +109,39 @@ def test_an_interrupted_run_resumes_from_its_checkpoint(tmp_path):
     assert spec.checkpoint_path.exists() and not spec.row_path.exists()
     row = run_one(spec)
     assert row["steps"] == 150 and not spec.checkpoint_path.exists()
-    steps = [int(r["step"]) for r in _rows(spec.log_path)]
+    steps = [int(r["step"]) for r in _log(spec.task_dir, spec.key)]
     assert steps == list(range(1, 151))  # nothing lost, nothing twice
+
+
+def test_ef_match_asks_at_the_rate_its_dref_run_measured(tmp_path):
+    """ef-match runs after DREF and takes p = DREF's queries / steps of the same seed."""
+    args = [
+        "simulate", "--task", "lunar-lander", "--algo", "ef-match,dref", "--seeds", "2",
+        "--steps", "150", "--out", str(tmp_path), "--preset", "lunar-lander-cpu",
+        "--learning-starts", "50", "--net-arch", "16,16", "--batch-size", "16",
+        "--eval-episodes", "1", "--oracle-rule", "authors", "--rank-threshold", "1",
+    ]  # fmt: skip
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    task_dir = tmp_path / "lunar-lander"
+    rows = {(r["algo"], r["seed"]): r for r in _rows(task_dir / "summary.csv")}
+    for seed in ("0", "1"):
+        dref = json.loads((task_dir / "runs" / f"dref_seed{seed}.json").read_text())
+        rate = dref["queries"] / dref["steps"]
+        assert 0.0 < rate < 1.0
+        match = rows[("ef-match", seed)]
+        assert float(match["query_probability"]) == pytest.approx(rate)
+        assert match["oracle_rule"] == "authors" and "rule=authors" in match["teacher"]
+        # 150 Bernoulli(rate) draws: within 5 binomial sds of the matched rate.
+        sd = (rate * (1 - rate) / 150) ** 0.5
+        assert abs(float(match["feedback_fraction"]) - rate) < 5 * sd + 1e-9
+
+
+def test_ef_match_without_a_finished_dref_run_is_refused(tmp_path):
+    args = [
+        "simulate", "--task", "lunar-lander", "--algo", "ef-match", "--seeds", "1",
+        "--steps", "50", "--out", str(tmp_path), "--preset", "lunar-lander-cpu",
+    ]  # fmt: skip
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code != 0
+    assert "needs the finished DREF run" in str(result.exception)
