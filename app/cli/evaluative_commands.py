@@ -201,8 +201,13 @@ def evaluative_report_command(
     task: list[str] = typer.Option(
         ["lunar-lander", "reaching-sim", "placing-sim"], help="Tasks to publish."
     ),
+    fidelity: bool = typer.Option(
+        False, help="Print the matched-budget tables beside the authors' runs and paired tests."
+    ),
+    steps: int = typer.Option(10_000, help="Budget of the paired tests (--fidelity)."),
 ) -> None:
     """Rebuild a sweep's summary/plots, copy them to results/ and print the Markdown tables."""
+    from learners.evaluative.fidelity import fidelity_section
     from learners.evaluative.report import publish, table
     from learners.evaluative.simulate import report
 
@@ -212,4 +217,7 @@ def evaluative_report_command(
             continue
         report(runs / name)
         summary = publish(runs, results, name)
-        typer.echo(f"\n### {name}\n\n{table(summary)}")
+        if fidelity:
+            typer.echo(f"\n### {name}\n\n{fidelity_section(name, runs / name, steps)}")
+        else:
+            typer.echo(f"\n### {name}\n\n{table(summary)}")

@@ -70,6 +70,8 @@ def table(summary_csv: Path) -> str:
 def publish(runs_dir: Path, results_dir: Path, task: str) -> Path:
     """Copy a task's summary, curves and plots from a sweep folder into results/."""
     src, dst = runs_dir / task, results_dir / task
+    if src.resolve() == dst.resolve():
+        return dst / "summary.csv"  # the sweep ran in results/ itself
     dst.mkdir(parents=True, exist_ok=True)
     for name in ("summary.csv", "curves.csv", "cumulative_reward.png", "reward_vs_queries.png"):
         if (src / name).exists():
