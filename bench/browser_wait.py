@@ -1,0 +1,229 @@
+"""What a participant waits in a real browser: key press -> next clip playing, and more.
+
+    nice -n 5 .venv/bin/python bench/browser_wait.py                  # all settings, writes results
+    nice -n 5 .venv/bin/python bench/browser_wait.py --only evaluative-1 --no-write
+
+A real ``dualguide serve`` on loopback with the real learners (Reaching-Sim; the demo's
+budgets: evaluative trials of ``--steps`` steps, preference trials of ``--queries``
+queries), and real pages in Debian's Chromium driven by Playwright. Each scripted
+participant presses a key as soon as the clip(s) of a query actually play (every video of
+the stage has ``readyState >= 3`` and ``currentTime > 0``), the hardest case for the
+machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a reload):
+
+- per answer: from the key press to the next query's clip(s) playing (the last answer of
+  a trial, which leads to the trial-done page, is not a wait for a clip);
+- per trial after the first: from the click on "Continue" to the next trial's first clip
+  playing;
+- cold: on a fresh data folder and an empty pool cache (``DUALGUIDE_CACHE``), from the
+  click on "Start" to the first clip playing.
+
+Settings: each guidance type with 1 and with 4 concurrent participants (each its own
+browser context, each a trial worker), three trials each (the study's conditions).
+Figures go to ``bench/results.json`` (``browser_wait_p95_s``, ``next_trial_first_clip_p95_s``,
+``cold_first_trial_s``) and to a table in BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from bench.loopback import LoopbackServer, make_study  # noqa: E402
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--autoplay-policy=no-user-gesture-required",
+]
+KEYS = {"evaluative": ["u", "t", "u", "y"], "preference": ["1", "2"]}
+
+# Installed once per page: records when a key goes down and when the stage next plays.
+PROBE = """
+window.__dg = {pressed: null};
+document.addEventListener('keydown', () => { window.__dg.pressed = performance.now(); },
+                          {capture: true});
+"""
+# True once the stage shows query `last`'s successor, or the trial-done page.
+NEXT_PLAYING = """
+(last) => {
+  if (document.getElementById('trial-done')) return {done: true};
+  const stage = document.getElementById('stage');
+  if (!stage || !stage.dataset.query || stage.dataset.query === last) return false;
+  const videos = [...stage.querySelectorAll('video')].filter(v => v.offsetParent !== null);
+  if (!videos.length || !videos.every(v => v.readyState >= 3 && v.currentTime > 0)) return false;
+  const answer = document.querySelector('.answer');
+  if (!answer || answer.disabled) return false;
+  return {query: stage.dataset.query, at: performance.now(), epoch: Date.now()};
+}
+"""
+
+
+@dataclass
+class Waits:
+    """Seconds measured for one setting."""
+
+    answers: list[float] = field(default_factory=list)
+    next_trial: list[float] = field(default_factory=list)
+    first_clip: list[float] = field(default_factory=list)
+
+
+async def _until(page, script: str, arg=None, timeout_s: float = 300.0):  # noqa: ANN001, ANN202
+    handle = await page.wait_for_function(script, arg=arg, timeout=timeout_s * 1000, polling="raf")
+    return await handle.json_value()
+
+
+async def participant(browser, url: str, token: str, guidance: str, waits: Waits) -> None:  # noqa: ANN001
+    """One person: instructions -> every trial, pressing keys as soon as clips play."""
+    context = await browser.new_context(viewport={"width": 1280, "height": 720})
+    page = await context.new_page()
+    await page.add_init_script(PROBE)
+    await page.goto(f"{url}/p/{token}")
+    began = time.time()
+    await page.click("#start")
+    keys, pressed, last = KEYS[guidance], 0, ""
+    first_of_trial = True
+    while True:
+        seen = await _until(page, NEXT_PLAYING, last)
+        if seen.get("done"):
+            if await page.locator("#next").count() == 0:
+                break
+            clicked = time.time()
+            await page.click("#next")
+            try:
+                await page.wait_for_selector("#trial, #survey, #thanks", timeout=60_000)
+            except Exception:  # noqa: BLE001 (the page reloads: retry once)
+                await page.wait_for_load_state()
+            if await page.locator("#trial").count() == 0:
+                break
+            seen = await _until(page, NEXT_PLAYING, "")
+            waits.next_trial.append(seen["epoch"] / 1000 - clicked)
+            last = seen["query"]
+        elif first_of_trial:
+            waits.first_clip.append(seen["epoch"] / 1000 - began)
+            last = seen["query"]
+        else:
+            pressed_at = await page.evaluate("() => window.__dg.pressed")
+            waits.answers.append((seen["at"] - pressed_at) / 1000)
+            last = seen["query"]
+        first_of_trial = False
+        await page.keyboard.press(keys[pressed % len(keys)])
+        pressed += 1
+    await context.close()
+
+
+async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[Waits, float]:
+    """One server, ``n`` participants at once; (waits, load average during the run)."""
+    from playwright.async_api import async_playwright
+
+    with tempfile.TemporaryDirectory(prefix="dg-browser-") as tmp:
+        data = Path(tmp) / "data"
+        budget = args.steps if guidance == "evaluative" else args.queries
+        tokens = make_study(data, f"browser {guidance}", guidance=guidance, budget=budget,
+                            participants=n)  # fmt: skip
+        env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(max(n, 2))}
+        if args.cold:
+            env["DUALGUIDE_CACHE"] = str(Path(tmp) / "cache")
+        server = LoopbackServer(data, learner_factory="", env=env, nice=args.nice)
+        server.start()
+        try:
+            async with async_playwright() as p:
+                browser = await p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                waits = Waits()
+                await asyncio.gather(
+                    *(participant(browser, server.url, t, guidance, waits) for t in tokens)
+                )
+                await browser.close()
+            load = os.getloadavg()[0]
+        finally:
+            server.stop()
+    return waits, load
+
+
+def p95(values: list[float]) -> float:
+    """The 95th percentile (inclusive method; the max below 20 values)."""
+    if len(values) < 2:
+        return values[0] if values else float("nan")
+    return statistics.quantiles(values, n=20, method="inclusive")[-1]
+
+
+def row(name: str, waits: Waits, load: float) -> str:
+    """A Markdown table row for one setting."""
+    a = waits.answers
+    fmt = lambda x: f"{x:.3f}"  # noqa: E731
+    return (
+        f"| {name} | {len(a)} | {fmt(statistics.median(a)) if a else '-'} | "
+        f"{fmt(p95(a)) if a else '-'} | {fmt(max(a)) if a else '-'} | "
+        f"{fmt(p95(waits.next_trial)) if waits.next_trial else '-'} | "
+        f"{fmt(max(waits.first_clip)) if waits.first_clip else '-'} | {load:.1f} |"
+    )
+
+
+def main() -> None:
+    """Run the settings, print the table, store the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", action="append", help="e.g. evaluative-1, preference-4")
+    parser.add_argument("--steps", type=int, default=30, help="evaluative trial budget")
+    parser.add_argument("--queries", type=int, default=6, help="preference trial budget")
+    parser.add_argument("--nice", type=int, default=0, help="niceness of the server")
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args()
+    settings = [(g, n) for g in ("evaluative", "preference") for n in (1, 4)]
+    if args.only:
+        settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]
+    header = [
+        "| setting | answers | key -> next clip p50 (s) | p95 (s) | max (s) "
+        "| Continue -> next trial's clip p95 (s) | first clip after Start, max (s) | load |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    rows, results = [], {"browser_wait_p95_s": {}}
+    all_next: list[float] = []
+    for guidance, n in settings:
+        args.cold = False
+        waits, load = asyncio.run(run_setting(guidance, n, args))
+        rows.append(row(f"{guidance}, {n} participant{'s' * (n > 1)}", waits, load))
+        print(rows[-1], flush=True)
+        # The figure of a guidance type: the worse p95 of its 1- and 4-participant runs.
+        worst = results["browser_wait_p95_s"].get(guidance, 0.0)
+        results["browser_wait_p95_s"][guidance] = max(worst, p95(waits.answers))
+        all_next += waits.next_trial
+    # Cold: a fresh data folder and pool cache, one preference participant (the pool is
+    # the slow part of a first trial when it is not shipped) and one evaluative.
+    cold = []
+    for guidance in ("preference", "evaluative"):
+        if args.only and not any(o.startswith(guidance) for o in args.only):
+            continue
+        args.cold = True
+        waits, load = asyncio.run(run_setting(guidance, 1, args))
+        cold.append(waits.first_clip[0])
+        rows.append(row(f"{guidance}, cold machine", waits, load))
+        print(rows[-1], flush=True)
+    results["next_trial_first_clip_p95_s"] = p95(all_next) if all_next else None
+    results["cold_first_trial_s"] = max(cold) if cold else None
+    print("\n".join(header + rows))
+    print(results)
+    if not args.no_write:
+        from bench.report import update_results, write_rows
+
+        update_results(results)
+        command = "nice -n 5 .venv/bin/python bench/browser_wait.py"
+        write_rows("browser_wait", [f"\n**Browser wait** (`{command}`)\n", *header, *rows])
+
+
+if __name__ == "__main__":
+    main()
