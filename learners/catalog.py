@@ -32,9 +32,27 @@ PREFERENCE = "preference"
 """Pairwise preference between two clips (appendix section 3)."""
 GUIDANCE_TYPES: tuple[str, ...] = (EVALUATIVE, PREFERENCE)
 
-SAC, DREF = "sac", "dref"
-#: The paper's named evaluative algorithms (Table 4 and its figures), in its order.
-EVALUATIVE_ALGOS: tuple[str, ...] = (DREF, "ef-100", "ef-50", "ef-25", SAC)
+SAC, DREF, EF_MATCH = "sac", "dref", "ef-match"
+#: The named evaluative algorithms in report order: the paper's EF-100/50/25, ``ef-match``
+#: (EF at the rate the same task's, seed's and budget's DREF run measured; simulation
+#: only, its rate comes from that run) and the authors' EF at DREF's final rates.
+EVALUATIVE_ALGOS: tuple[str, ...] = (
+    DREF,
+    "ef-100",
+    "ef-50",
+    "ef-25",
+    EF_MATCH,
+    "ef-1.6",
+    "ef-8.4",
+    "ef-6.2",
+    SAC,
+)
+#: The authors' EF runs at DREF's final query rates, per task (DESIGN.md, the paper's figures).
+PAPER_RATE_ALGO: dict[str, str] = {
+    "reaching-sim": "ef-1.6",
+    "placing-sim": "ef-8.4",
+    "lunar-lander": "ef-6.2",
+}
 DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY = (
     "drpl",
     "drpl-ss",
@@ -43,9 +61,14 @@ DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY = (
 )
 PREFERENCE_ALGOS: tuple[str, ...] = (DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY)
 
-#: Algorithms offered per guidance type (evaluative: also any ``ef-<p>``).
+#: Algorithms per guidance type (evaluative: also any ``ef-<p>``).
 ALGOS: dict[str, tuple[str, ...]] = {
     EVALUATIVE: EVALUATIVE_ALGOS,
+    PREFERENCE: PREFERENCE_ALGOS,
+}
+#: Algorithms a study condition may use (``ef-match`` needs a DREF run's rate first).
+STUDY_ALGOS: dict[str, tuple[str, ...]] = {
+    EVALUATIVE: tuple(a for a in EVALUATIVE_ALGOS if a != EF_MATCH),
     PREFERENCE: PREFERENCE_ALGOS,
 }
 
@@ -74,24 +97,25 @@ def ef_name(percent: float) -> str:
     return f"ef-{percent:g}"
 
 
-def is_algo(guidance: str, algo: str) -> bool:
-    """Whether ``algo`` is an algorithm of ``guidance``."""
+def is_algo(guidance: str, algo: str, study: bool = False) -> bool:
+    """Whether ``algo`` is an algorithm of ``guidance`` (``study``: one a condition may use)."""
     if guidance == EVALUATIVE and ef_percent(algo) is not None:
         return True
-    return algo in ALGOS.get(guidance, ())
+    return algo in (STUDY_ALGOS if study else ALGOS).get(guidance, ())
 
 
-def check_algo(guidance: str, algo: str) -> str:
+def check_algo(guidance: str, algo: str, study: bool = False) -> str:
     """``algo`` if it is one of ``guidance``'s algorithms, else :class:`UnknownAlgorithm`."""
     if guidance not in ALGOS:
         raise UnknownAlgorithm(
             f"unknown guidance type {guidance!r}; choose one of {', '.join(GUIDANCE_TYPES)}"
         )
-    if not is_algo(guidance, algo):
+    if not is_algo(guidance, algo, study):
+        names = (STUDY_ALGOS if study else ALGOS)[guidance]
         extra = " or ef-<p> with p in (0, 100]" if guidance == EVALUATIVE else ""
         raise UnknownAlgorithm(
-            f"algorithm {algo!r} is not a {guidance} algorithm; "
-            f"choose one of {', '.join(ALGOS[guidance])}{extra}"
+            f"algorithm {algo!r} is not a {guidance} algorithm"
+            f"{' a study can use' if study else ''}; choose one of {', '.join(names)}{extra}"
         )
     return algo
 
@@ -211,7 +235,7 @@ _PREFERENCE_PARAMS: dict[str, tuple[Param, ...]] = {
 
 def params_of(guidance: str, algo: str) -> tuple[Param, ...]:
     """The parameters a condition running ``algo`` may set."""
-    check_algo(guidance, algo)
+    check_algo(guidance, algo, study=True)
     if guidance == PREFERENCE:
         return _PREFERENCE_PARAMS[algo]
     if algo == DREF:
@@ -246,10 +270,13 @@ def resolve_params(
 __all__ = [
     "ALGOS",
     "DREF",
+    "EF_MATCH",
     "EVALUATIVE",
     "GUIDANCE_TYPES",
     "PREFERENCE",
+    "PAPER_RATE_ALGO",
     "SAC",
+    "STUDY_ALGOS",
     "STUDY_BUDGETS",
     "TASKS",
     "TASK_NAMES",

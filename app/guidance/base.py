@@ -78,7 +78,7 @@ class GuidanceType:
     @property
     def algos(self) -> tuple[str, ...]:
         """The algorithms a condition may use (the catalog's list)."""
-        return catalog.ALGOS[self.name]
+        return catalog.STUDY_ALGOS[self.name]
 
     @property
     def partial(self) -> str:
@@ -91,7 +91,7 @@ class GuidanceType:
 
     def check_algo(self, algo: str) -> str:
         """``algo`` if this type has it (``learners.catalog.UnknownAlgorithm`` if not)."""
-        return catalog.check_algo(self.name, algo)
+        return catalog.check_algo(self.name, algo, study=True)
 
     def params(self, task: str, algo: str, given: Mapping[str, object] | None) -> dict:
         """A condition's parameters, checked and typed, Table 4 / 5 defaults filled in."""

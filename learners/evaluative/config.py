@@ -11,13 +11,16 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
-# The report order. Besides these, any ``ef-<p>`` with 0 < p <= 100 is an algorithm (EF
-# asking with probability p %), and ``ef-match`` is EF at the rate the same task's, seed's
-# and budget's DREF run measured (its rate is resolved by the sweep, see simulate.py).
-ALGOS = ("dref", "ef-100", "ef-50", "ef-25", "ef-match", "ef-1.6", "ef-8.4", "ef-6.2", "sac")
+from learners import catalog
+
+TASKS = catalog.TASK_NAMES
+# The report order (learners.catalog). Besides these, any ``ef-<p>`` with 0 < p <= 100 is an
+# algorithm (EF asking with probability p %), and ``ef-match`` is EF at the rate the same
+# task's, seed's and budget's DREF run measured (its rate is resolved by the sweep, see
+# simulate.py).
+ALGOS = catalog.EVALUATIVE_ALGOS
 # The authors' EF runs at DREF's final query rates (DESIGN.md, the paper's figures).
-PAPER_RATE_ALGO = {"reaching-sim": "ef-1.6", "placing-sim": "ef-8.4", "lunar-lander": "ef-6.2"}
+PAPER_RATE_ALGO = catalog.PAPER_RATE_ALGO
 # The authors' robosuite runs used reward_scale 100 at control_freq 20: in their logs a
 # success was worth about 2.5 in Reaching and 25 in Placing (DESIGN.md). ``reward_scale``
 # multiplies the task reward the SAC critic learns from (the logged reward stays in task
@@ -152,16 +155,20 @@ class EvaluativeConfig:
 
 # Table 4 of the appendix. learning_starts, tau and ent_coef are not in the table (SB3-style
 # defaults, documented here); rank_threshold and ucb_c per task from Table 4 / DESIGN.md.
-LUNAR_LANDER = EvaluativeConfig(
-    total_steps=150_000, net_arch=(400, 300), rank_threshold=60, ucb_c=0.2
-)
-REACHING_SIM = EvaluativeConfig(
-    total_steps=100_000, net_arch=(64, 64), rank_threshold=2, ucb_c=0.1, learning_starts=500
-)
-PLACING_SIM = EvaluativeConfig(
-    total_steps=100_000, net_arch=(128, 128), rank_threshold=4, ucb_c=0.2, learning_starts=500
-)
+def _table4(task: str, **fields: Any) -> EvaluativeConfig:
+    """Table 4's row of a task: k, c and lambda from the catalog (study conditions default
+    to them too), the rest given."""
+    return EvaluativeConfig(
+        rank_threshold=catalog.DREF_K[task],
+        ucb_c=catalog.DREF_C[task],
+        lambda_h=catalog.LAMBDA_H,
+        **fields,
+    )
 
+
+LUNAR_LANDER = _table4("lunar-lander", total_steps=150_000, net_arch=(400, 300))
+REACHING_SIM = _table4("reaching-sim", total_steps=100_000, net_arch=(64, 64), learning_starts=500)
+PLACING_SIM = _table4("placing-sim", total_steps=100_000, net_arch=(128, 128), learning_starts=500)
 PRESETS: dict[str, EvaluativeConfig] = {
     "lunar-lander": LUNAR_LANDER,
     "reaching-sim": REACHING_SIM,
@@ -236,22 +243,16 @@ def check_task(task: str) -> str:
 
 def ef_probability(algo: str) -> float | None:
     """p of an ``ef-<p>`` name as a probability (``ef-1.6`` -> 0.016); None otherwise."""
-    if not algo.startswith("ef-") or algo == "ef-match":
-        return None
-    try:
-        percent = float(algo[3:])
-    except ValueError:
-        return None
-    return percent / 100.0 if 0.0 < percent <= 100.0 else None
+    percent = catalog.ef_percent(algo)
+    return None if percent is None else percent / 100.0
 
 
 def check_algo(algo: str) -> str:
     """The algorithm name if known, else a :class:`ConfigError` naming the known ones."""
-    if algo in ("dref", "sac", "ef-match") or ef_probability(algo) is not None:
-        return algo
-    raise ConfigError(
-        f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)} or ef-<p> with 0 < p <= 100"
-    )
+    try:
+        return catalog.check_algo(catalog.EVALUATIVE, algo)
+    except catalog.UnknownAlgorithm as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def algo_order(algo: str) -> tuple[int, float]:

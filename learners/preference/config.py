@@ -7,8 +7,10 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
-METHODS = ("drpl", "drpl-ss", "random_fragment", "full_trajectory")
+from learners import catalog
+
+TASKS = catalog.TASK_NAMES
+METHODS = catalog.PREFERENCE_ALGOS
 
 
 def default_cache_dir() -> Path:
@@ -93,27 +95,22 @@ class PreferenceConfig:
 
 # Table 5. Horizons and fragment lengths are this project's choices (the appendix is
 # silent): Reaching/Placing decide at 5 Hz, so 50 steps = 10 s of robot time per episode.
-LUNAR_LANDER = PreferenceConfig(
-    queries=60,
-    pool_horizon=400,
-    fragment_length=25,
-    segment_min_length=5,
-    segment_max_length=60,
-)
-REACHING_SIM = PreferenceConfig(
-    queries=60,
-    pool_horizon=50,
-    fragment_length=10,
-    segment_min_length=3,
-    segment_max_length=25,
-)
-PLACING_SIM = PreferenceConfig(
-    queries=70,
-    pool_horizon=50,
-    fragment_length=12,
-    segment_min_length=3,
-    segment_max_length=25,
-)
+# (query budgets, queries per dimension and fragment lengths are the catalog's, which
+# study conditions default to)
+def _table5(task: str, pool_horizon: int, segments: tuple[int, int]) -> PreferenceConfig:
+    return PreferenceConfig(
+        queries=catalog.STUDY_BUDGETS[catalog.PREFERENCE][task],
+        queries_per_dimension=catalog.QUERIES_PER_DIMENSION,
+        pool_horizon=pool_horizon,
+        fragment_length=catalog.FRAGMENT_LENGTH[task],
+        segment_min_length=segments[0],
+        segment_max_length=segments[1],
+    )
+
+
+LUNAR_LANDER = _table5("lunar-lander", pool_horizon=400, segments=(5, 60))
+REACHING_SIM = _table5("reaching-sim", pool_horizon=50, segments=(3, 25))
+PLACING_SIM = _table5("placing-sim", pool_horizon=50, segments=(3, 25))
 PRESETS: dict[str, PreferenceConfig] = {
     "lunar-lander": LUNAR_LANDER,
     "reaching-sim": REACHING_SIM,
