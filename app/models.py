@@ -23,6 +23,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
+from app.status import Phase, TrialStatus
+
 
 def utcnow() -> datetime:
     """The current time in UTC."""
@@ -88,7 +90,7 @@ class Condition(Base):
 class Participant(Base):
     """A person taking part through an unguessable link; ``order`` is fixed at creation.
 
-    phase: "instructions" | "trial" | "trial_done" | "survey" | "done" | "withdrawn".
+    phase: a :class:`app.status.Phase` (instructions, trial, survey, done, withdrawn).
     order: condition indexes in the order this participant trains them.
     """
 
@@ -99,7 +101,7 @@ class Participant(Base):
     number: Mapped[int] = mapped_column(Integer)
     token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
     order: Mapped[list[int]] = mapped_column(JSON)
-    phase: Mapped[str] = mapped_column(String(20), default="instructions")
+    phase: Mapped[str] = mapped_column(String(20), default=Phase.INSTRUCTIONS)
     current_position: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
@@ -113,9 +115,9 @@ class Participant(Base):
 class Trial(Base):
     """One condition trained by one participant, run by a background worker process.
 
-    status: "pending" (not reached) | "queued" (waiting for a worker slot) | "running" |
-    "paused" (its participant went away; resumes on their return) | "done" | "failed" |
-    "cancelled".
+    status: a :class:`app.status.TrialStatus`: pending (not reached), queued (waiting for a
+    worker slot), running, paused (its participant went away; resumes on their return),
+    done, failed, cancelled.
     worker_token: the lease of the worker process allowed to run it; a worker whose
     token no longer matches stops (a restarted server hands out new leases).
     """
@@ -126,7 +128,7 @@ class Trial(Base):
     participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"))
     condition_id: Mapped[int] = mapped_column(ForeignKey("condition.id"))
     position: Mapped[int] = mapped_column(Integer)
-    status: Mapped[str] = mapped_column(String(20), default="pending")
+    status: Mapped[str] = mapped_column(String(20), default=TrialStatus.PENDING)
     steps_done: Mapped[int] = mapped_column(Integer, default=0)
     total_steps: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

@@ -8,6 +8,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Study
 from app.services import flow
+from app.status import Phase, TrialStatus
 
 
 def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
@@ -24,21 +25,21 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
             "order": [labels[i] for i in p.order],
             "phase": view,
             "trial": None,
-            "trials_done": sum(1 for t in p.trials if t.status == "done"),
+            "trials_done": sum(1 for t in p.trials if t.status == TrialStatus.DONE),
         }
         if trial is not None:
             asked = len(trial.queries)
             answered = sum(1 for q in trial.queries if q.response is not None)
-            if trial.status == "queued":
+            if trial.status == TrialStatus.QUEUED:
                 waiting = "queue"
-            elif trial.status == "paused":
+            elif trial.status == TrialStatus.PAUSED:
                 waiting = "away"
-            elif trial.status == "running" and answered < asked:
+            elif trial.status == TrialStatus.RUNNING and answered < asked:
                 waiting = "person"
-            elif trial.status == "running":
+            elif trial.status == TrialStatus.RUNNING:
                 waiting = "robot"
             else:
-                waiting = "person" if view == "trial_done" else "-"
+                waiting = "person" if view == Phase.TRIAL_DONE else "-"
             entry["trial"] = {
                 "number": trial.position + 1,
                 "condition": trial.condition.label,

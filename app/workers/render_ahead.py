@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from app.status import TrialStatus
 from app.workers.spec import ClipRenderer, OffersMoments
 
 
@@ -178,7 +179,7 @@ def spare_core(sessions: Any) -> Callable[[], bool]:
     def spare() -> bool:
         with sessions() as db:
             running = db.scalar(
-                select(func.count()).select_from(Trial).where(Trial.status == "running")
+                select(func.count()).select_from(Trial).where(Trial.status == TrialStatus.RUNNING)
             )
         return int(running or 0) <= max(1, cores // 2)
 

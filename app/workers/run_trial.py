@@ -16,6 +16,8 @@ import time
 import traceback
 from typing import Any
 
+from app.status import TrialStatus
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -84,7 +86,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     sessions = make_sessionmaker(make_engine(settings.database_url))
     with sessions() as db:
         trial = db.get(Trial, trial_id)
-        if trial is None or trial.worker_token != token or trial.status != "running":
+        if trial is None or trial.worker_token != token or trial.status != TrialStatus.RUNNING:
             return 0
         spec = trial_spec(trial, settings)
         if trial.started_at is None:
@@ -151,7 +153,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         row.theta = result.theta
         row.feature_names = result.feature_names
         row.finished_at = utcnow()
-        row.status = "done"
+        row.status = TrialStatus.DONE
         row.error = None
         started = as_utc(row.started_at)
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")

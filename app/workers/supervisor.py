@@ -36,6 +36,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Query, Response, Trial
+from app.status import TrialStatus
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -77,8 +78,8 @@ class Supervisor:
     def start(self) -> None:
         """Take over left-over trials and start the supervising thread."""
         with self.sessions() as db:
-            for trial in db.scalars(select(Trial).where(Trial.status == "running")):
-                trial.status = "queued"
+            for trial in db.scalars(select(Trial).where(Trial.status == TrialStatus.RUNNING)):
+                trial.status = TrialStatus.QUEUED
                 trial.worker_token = None
             db.commit()
         self._thread = threading.Thread(target=self._run, name="supervisor", daemon=True)
@@ -94,8 +95,8 @@ class Supervisor:
                 self._kill(worker)
                 with self.sessions() as db:
                     trial = db.get(Trial, trial_id)
-                    if trial is not None and trial.status == "running":
-                        trial.status = "queued"
+                    if trial is not None and trial.status == TrialStatus.RUNNING:
+                        trial.status = TrialStatus.QUEUED
                         trial.worker_token = None
                     db.commit()
             self.workers.clear()
@@ -148,27 +149,27 @@ class Supervisor:
             owned = trial is not None and trial.worker_token == worker.token
             code = worker.process.exitcode
             if code is None:
-                if not owned or trial.status != "running":
+                if not owned or trial.status != TrialStatus.RUNNING:
                     self._kill(worker)
                     del self.workers[trial_id]
                 elif self._idle(db, trial, worker):
                     # the participant left: free the slot; their next visit resumes the trial
                     self._kill(worker)
                     del self.workers[trial_id]
-                    trial.status = "paused"
+                    trial.status = TrialStatus.PAUSED
                     trial.worker_token = None
                     log.info("trial %s paused: its participant is away", trial_id)
                 continue
             worker.process.close()
             del self.workers[trial_id]
-            if owned and trial.status == "running":
+            if owned and trial.status == TrialStatus.RUNNING:
                 trial.restarts += 1
                 trial.worker_token = None
                 if trial.restarts > self.settings.worker_max_restarts:
-                    trial.status = "failed"
+                    trial.status = TrialStatus.FAILED
                     log.error("trial %s failed after %s restarts", trial_id, trial.restarts - 1)
                 else:
-                    trial.status = "queued"
+                    trial.status = TrialStatus.QUEUED
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
     def _start_queued(self, db: Session) -> None:
@@ -176,11 +177,11 @@ class Supervisor:
         if free <= 0:
             return
         queued = db.scalars(
-            select(Trial).where(Trial.status == "queued").order_by(Trial.id).limit(free)
+            select(Trial).where(Trial.status == TrialStatus.QUEUED).order_by(Trial.id).limit(free)
         ).all()
         for trial in queued:
             token = secrets.token_hex(16)
-            trial.status = "running"
+            trial.status = TrialStatus.RUNNING
             trial.worker_token = token
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)

@@ -26,6 +26,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.models import Query, Trial, utcnow
+from app.status import TrialStatus
 from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
 from learners import catalog
@@ -116,7 +117,7 @@ class WebTeacher:
             trial = own.get(Trial, self.trial_id, populate_existing=True)
             if (
                 trial is None
-                or trial.status != "running"
+                or trial.status != TrialStatus.RUNNING
                 or trial.worker_token != self.worker_token
             ):
                 raise LeaseLost(f"trial {self.trial_id} is no longer run by this worker")
