@@ -79,16 +79,26 @@ def run_bot(
     timeout_s: float = 600.0,
     seed: int = 0,
     think_s: float = 0.0,
+    comment: str | None = None,
 ) -> BotReport:
-    """Go through the whole flow of one participant link; raise BotError if it cannot."""
+    """Go through the whole flow of one participant link; raise BotError if it cannot.
+
+    ``comment``: the survey comment it submits (default ``bot (<teacher>)``).
+    """
     try:
-        return _run_bot(url, link, teacher, timeout_s, seed, think_s)
+        return _run_bot(url, link, teacher, timeout_s, seed, think_s, comment)
     except httpx.HTTPError as exc:
         raise BotError(f"cannot reach the server at {url}: {exc}") from None
 
 
 def _run_bot(
-    url: str, link: str, teacher: str, timeout_s: float, seed: int, think_s: float
+    url: str,
+    link: str,
+    teacher: str,
+    timeout_s: float,
+    seed: int,
+    think_s: float,
+    comment: str | None,
 ) -> BotReport:
     if teacher not in ("oracle", "random"):
         raise BotError("teacher must be 'oracle' or 'random'")
@@ -145,7 +155,11 @@ def _run_bot(
                 ]
                 _json(
                     http.post(
-                        f"{api}/survey", json={"ratings": ratings, "comment": f"bot ({teacher})"}
+                        f"{api}/survey",
+                        json={
+                            "ratings": ratings,
+                            "comment": f"bot ({teacher})" if comment is None else comment,
+                        },
                     )
                 )
             elif phase == "done":

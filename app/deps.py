@@ -8,7 +8,8 @@
 
 ``DbSession`` (``get_db`` with ``scope="function"``) commits when the handler returns,
 before the response is sent, and rolls back on an error.
-``require_experimenter`` answers 401 JSON to API calls and redirects pages to the login.
+``require_experimenter`` answers 401 JSON to API calls and redirects pages to the login;
+the login is a server-side row (``app.core.sessions``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from fastapi.templating import Jinja2Templates
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
+from app.core.csrf import session_token
+from app.core.sessions import request_secret, session_user
 from app.db import ROOT
 from app.models import Experimenter
 
@@ -55,9 +58,13 @@ DbSession = Annotated[Session, Depends(get_db, scope="function")]
 
 
 def require_experimenter(request: Request, db: DbSession) -> Experimenter:
-    """The logged-in experimenter (from the signed session cookie), or NotLoggedIn."""
-    user_id = request.session.get("experimenter_id")
-    user = db.get(Experimenter, user_id) if isinstance(user_id, int) else None
+    """The logged-in experimenter (a live server-side login row), or NotLoggedIn.
+
+    Also puts the login's CSRF token where the pages' templates find it
+    (``request.state.csrf_token``).
+    """
+    user = session_user(db, request_secret(request))
     if user is None:
         raise NotLoggedIn()
+    request.state.csrf_token = session_token(request)
     return user

@@ -12,16 +12,19 @@ import logging
 import pkgutil
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.middleware.sessions import SessionMiddleware
+from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 
 import app.routes
-from app.core.config import Settings, load_settings
+from app.core.config import Settings, load_settings, private_file
+from app.core.headers import SecurityHeadersMiddleware
+from app.core.limits import BodyLimitMiddleware, HashSlots, LoginLimiter
 from app.core.timing import TimingMiddleware, timing_log_path
 from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
@@ -40,6 +43,7 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
         log.error("%s", problem)
         return storage_error_app(problem)
     settings.clips_dir.mkdir(parents=True, exist_ok=True)
+    private_database(settings.database_url)
     upgrade_to_head(settings.database_url)
     engine = make_engine(settings.database_url)
     sessions = make_sessionmaker(engine)
@@ -55,18 +59,24 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
             supervisor.stop()
             engine.dispose()
 
-    web = FastAPI(title="dualguide study server", lifespan=lifespan)
+    # /docs and /openapi.json are routes of app/routes/docs.py (experimenters only)
+    web = FastAPI(
+        title="dualguide study server",
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+        openapi_url=None,
+    )
     web.state.settings = settings
     web.state.engine = engine
     web.state.sessions = sessions
     web.state.supervisor = supervisor
-    web.add_middleware(
-        SessionMiddleware,
-        secret_key=settings.secret_key,
-        session_cookie="dualguide_session",
-        same_site="lax",
-        max_age=12 * 3600,
-    )
+    web.state.login_limiter = LoginLimiter.from_settings(settings)
+    web.state.hash_slots = HashSlots(settings.login_hash_concurrency)
+    if settings.proxies:  # X-Forwarded-For/-Proto believed from these peers only
+        web.add_middleware(ProxyHeadersMiddleware, trusted_hosts=settings.proxies)
+    web.add_middleware(BodyLimitMiddleware, settings=settings)
+    web.add_middleware(SecurityHeadersMiddleware, settings=settings)
     web.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     _add_error_handlers(web)
     install_storage_guard(web, settings.data_dir)
@@ -76,6 +86,15 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
     if timing:  # diagnosis only (DUALGUIDE_TIMING_LOG): outermost, so it sees all the app's time
         web.add_middleware(TimingMiddleware, path=timing)
     return web
+
+
+def private_database(url: str) -> None:
+    """A SQLite database file is created 0600 before SQLite creates it (umask's 0644)."""
+    prefix = "sqlite:///"
+    if url.startswith(prefix) and ":memory:" not in url:
+        path = Path(url[len(prefix) :].split("?", 1)[0])
+        if path.parent.is_dir():
+            private_file(path)
 
 
 def discover_routers() -> list:
@@ -104,6 +123,14 @@ def _validation_message(exc: RequestValidationError) -> str:
     return "invalid request: " + "; ".join(parts)
 
 
+#: An error message longer than this is cut (a huge input must never come back whole).
+MESSAGE_MAX = 500
+
+
+def _short(message: str) -> str:
+    return message if len(message) <= MESSAGE_MAX else message[: MESSAGE_MAX - 1] + "…"
+
+
 def _add_error_handlers(web: FastAPI) -> None:
     @web.exception_handler(StudyError)
     async def _study_error(request: Request, exc: StudyError) -> Response:
@@ -111,14 +138,14 @@ def _add_error_handlers(web: FastAPI) -> None:
             return templates.TemplateResponse(
                 request,
                 "error.html",
-                {"message": exc.message, "status": exc.status},
+                {"message": _short(exc.message), "status": exc.status},
                 status_code=exc.status,
             )
-        return JSONResponse({"detail": exc.message}, status_code=exc.status)
+        return JSONResponse({"detail": _short(exc.message)}, status_code=exc.status)
 
     @web.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> Response:
-        return JSONResponse({"detail": _validation_message(exc)}, status_code=422)
+        return JSONResponse({"detail": _short(_validation_message(exc))}, status_code=422)
 
     @web.exception_handler(NotLoggedIn)
     async def _login(request: Request, exc: NotLoggedIn) -> Response:
@@ -130,7 +157,7 @@ def _add_error_handlers(web: FastAPI) -> None:
 
     @web.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> Response:
-        message = exc.detail if isinstance(exc.detail, str) else "request failed"
+        message = _short(exc.detail) if isinstance(exc.detail, str) else "request failed"
         if exc.status_code == 404 and message == "Not Found":
             message = f"nothing at {request.url.path}"
         if _wants_html(request):

@@ -3,7 +3,9 @@
 Experimenter -> Study -> Condition (the learning algorithms compared) and Participant
 (a link token and a counterbalanced order) -> Trial (one condition run for one
 participant) -> Query (what the robot asked, with its clip) -> Response (the answer).
-SurveyAnswer holds the post-completion survey. Schema changes go through Alembic
+SurveyAnswer holds the post-completion survey. ExperimenterSession rows are the logins
+(the cookie carries only their random id); a study is seen by its owner and the
+experimenters added as its collaborators (StudyCollaborator). Schema changes go through Alembic
 (``migrations/``), never ``create_all``.
 """
 
@@ -61,6 +63,9 @@ class Study(Base):
     instructions: Mapped[str] = mapped_column(Text)
     seed: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # the experimenter who created it; None (studies made before owners existed, or from
+    # the command line without an owner): every experimenter sees it
+    owner_id: Mapped[int | None] = mapped_column(ForeignKey("experimenter.id"))
     conditions: Mapped[list[Condition]] = relationship(
         back_populates="study", order_by="Condition.index", cascade="all, delete-orphan"
     )
@@ -201,3 +206,32 @@ class SurveyAnswer(Base):
     text: Mapped[str | None] = mapped_column(Text)
     answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     trial: Mapped[Trial | None] = relationship()
+
+
+class ExperimenterSession(Base):
+    """A login: the cookie holds a random secret, ``id`` is its SHA-256 (a copy of the
+    database logs nobody in); logout or a new password deletes the row.
+
+    expires_at: after it the row no longer logs anyone in (``session_max_age_s``).
+    """
+
+    __tablename__ = "experimenter_session"
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    experimenter_id: Mapped[int] = mapped_column(
+        ForeignKey("experimenter.id", ondelete="CASCADE"), index=True
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    experimenter: Mapped[Experimenter] = relationship()
+
+
+class StudyCollaborator(Base):
+    """An experimenter the study's owner let in (sees and runs the study like the owner)."""
+
+    __tablename__ = "study_collaborator"
+    __table_args__ = (UniqueConstraint("study_id", "experimenter_id"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"), index=True)
+    experimenter_id: Mapped[int] = mapped_column(ForeignKey("experimenter.id", ondelete="CASCADE"))
+    added_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    experimenter: Mapped[Experimenter] = relationship()

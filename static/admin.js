@@ -1,11 +1,14 @@
 // Experimenter pages: defaults on the study form, live progress on the dashboard.
 (function () {
   "use strict";
+  // page data: a JSON element (CSP allows no inline script)
+  const dataEl = document.getElementById("dg-data");
+  const DG = dataEl ? JSON.parse(dataEl.textContent) : {};
 
   // ---- new study form ----
   const form = document.getElementById("study-form");
   if (form) {
-    const D = window.DG_DEFAULTS;
+    const D = DG.defaults;
     const task = document.getElementById("task");
     const guidance = document.getElementById("guidance");
     function fillAlgos(keep) {
@@ -33,13 +36,13 @@
     task.addEventListener("change", applyDefaults);
     guidance.addEventListener("change", applyDefaults);
     document.getElementById("reset-defaults").addEventListener("click", applyDefaults);
-    if (window.DG_KEEP) fillAlgos(true); else applyDefaults();
+    if (DG.keep) fillAlgos(true); else applyDefaults();
   }
 
   // ---- dashboard ----
   const table = document.getElementById("progress");
   if (!table) return;
-  const study = window.DG_STUDY;
+  const study = DG.study;
   const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;"}[c]));
 
   function row(p) {
@@ -73,7 +76,8 @@
     const btn = ev.target.closest(".withdraw");
     if (!btn) return;
     if (!confirm("Withdraw this participant? Their robot stops and their link closes.")) return;
-    await fetch(`/admin/api/participants/${btn.dataset.id}/withdraw`, {method: "POST"});
+    await fetch(`/admin/api/participants/${btn.dataset.id}/withdraw`,
+      {method: "POST", headers: {"X-CSRF-Token": DG.csrf}});
     refresh();
   });
   refresh();

@@ -2,7 +2,9 @@
 // sends keys / clicks, and reloads when the server says the phase changed.
 (function () {
   "use strict";
-  const token = window.DG.token;
+  // page data: a JSON element (CSP allows no inline script), read once
+  const DG = JSON.parse(document.getElementById("dg-data").textContent);
+  const token = DG.token;
   const api = (path) => `/p/${token}/api/${path}`;
 
   async function post(path, body) {
@@ -35,8 +37,8 @@
     ev.preventDefault();
     const ratings = [];
     const missing = [];
-    for (const code of window.DG.codes) {
-      for (let t = 1; t <= window.DG.nTrials; t++) {
+    for (const code of DG.codes) {
+      for (let t = 1; t <= DG.nTrials; t++) {
         const checked = form.querySelector(`input[name="${code}_${t}"]:checked`);
         if (checked) ratings.push({trial: t, question: code, value: Number(checked.value)});
         else missing.push(`${code}${t}`);
@@ -60,7 +62,7 @@
   const trialEl = document.getElementById("trial");
   if (!trialEl) return;
 
-  const keys = window.DG.keys;
+  const keys = DG.keys;
   const videos = [document.getElementById("clip-a"), document.getElementById("clip-b")].filter(Boolean);
   const stage = document.getElementById("stage");
   const statusEl = document.getElementById("status");

@@ -28,6 +28,9 @@ import httpx
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+# test helper modules beside this file (``from experimenter_login import login``): the
+# importlib import mode puts no test folder on sys.path by itself
+sys.path.insert(0, str(ROOT / "tests"))
 SCRIPTED_FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -143,6 +146,7 @@ def live_server() -> Iterator[Callable[..., LiveServer]]:
 
 @pytest.fixture(scope="session")
 def app_study() -> Callable[..., AbstractContextManager[tuple]]:
+    from experimenter_login import login
     from fastapi.testclient import TestClient
 
     from app.core.config import Settings
@@ -157,7 +161,7 @@ def app_study() -> Callable[..., AbstractContextManager[tuple]]:
             create_experimenter(db, "exp", "password1")
             db.commit()
         with TestClient(web) as client:
-            client.post("/admin/login", data={"username": "exp", "password": "password1"})
+            login(client, "exp", "password1")
             res = client.post(
                 "/admin/api/studies",
                 json={"name": name, "budget": 400, "n_participants": n_participants},

@@ -180,7 +180,8 @@ def analyse_measure(
     )
     if n < 2:
         result.note = (
-            f"not enough complete participants for a repeated-measures ANOVA ({n}; at least 2)"
+            f"not enough complete participants for a repeated-measures ANOVA: {n} of the "
+            f"at least 2 needed ({2 - n} more)"
         )
         return result
     wide = clean.pivot(index="subject", columns="within", values="dv")[conditions]
@@ -192,9 +193,11 @@ def analyse_measure(
         return result
     result.anova = _omnibus(clean, len(conditions), n)
     if not result.anova.sphericity_tested:
+        missing = len(conditions) - n
         result.note = (
-            f"sphericity not tested: Mauchly's test needs at least as many participants "
-            f"({n}) as conditions ({len(conditions)})"
+            f"sphericity not tested: Mauchly's test needs at least as many complete "
+            f"participants as conditions ({len(conditions)}); there are {n}, "
+            f"{missing} more needed; the F test is reported uncorrected"
         )
     result.pairwise = _pairwise(clean, wide, conditions, correction)
     return result
@@ -226,17 +229,26 @@ def _summaries(clean: pd.DataFrame, conditions: list[str]) -> list[ConditionSumm
 
 
 def _omnibus(clean: pd.DataFrame, k: int, n: int) -> AnovaResult:
+    # Mauchly's test (and pingouin's correction=True, which runs it) divides by zero with
+    # fewer participants than conditions (n = 2, k = 3 was a 500): run it only where it is
+    # defined, and take the Greenhouse-Geisser epsilon on its own otherwise.
+    tested = k > 2 and n >= k
     kwargs = dict(data=clean, dv="dv", within="within", subject="subject", detailed=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        table = pg.rm_anova(correction=True, effsize="ng2", **kwargs).iloc[0]
-        np2 = float(pg.rm_anova(effsize="np2", **kwargs).iloc[0]["np2"])
-        sphericity = pg.sphericity(clean, dv="dv", within="within", subject="subject")
-    tested = k > 2 and n >= k
-    eps = float(table.get("eps", 1.0))
+        table = pg.rm_anova(correction=tested, effsize="ng2", **kwargs).iloc[0]
+        np2 = float(pg.rm_anova(correction=False, effsize="np2", **kwargs).iloc[0]["np2"])
+        sphericity = (
+            pg.sphericity(clean, dv="dv", within="within", subject="subject") if tested else None
+        )
+        eps = (
+            float(table.get("eps", 1.0))
+            if tested or k <= 2
+            else float(pg.epsilon(clean, dv="dv", within="within", subject="subject"))
+        )
     p_unc = float(table["p_unc"])
-    p_gg = float(table.get("p_GG_corr", p_unc)) if k > 2 else p_unc
-    mauchly_p = float(sphericity.pval) if tested else math.nan
+    p_gg = float(table.get("p_GG_corr", p_unc)) if tested else p_unc
+    mauchly_p = float(sphericity.pval) if sphericity is not None else math.nan
     return AnovaResult(
         f=float(table["F"]),
         df1=float(table["DF"]),
@@ -246,8 +258,8 @@ def _omnibus(clean: pd.DataFrame, k: int, n: int) -> AnovaResult:
         np2=np2,
         eps=eps,
         p_gg=p_gg,
-        mauchly_w=float(sphericity.W) if tested else math.nan,
-        mauchly_chi2=float(sphericity.chi2) if tested else math.nan,
+        mauchly_w=float(sphericity.W) if sphericity is not None else math.nan,
+        mauchly_chi2=float(sphericity.chi2) if sphericity is not None else math.nan,
         mauchly_p=mauchly_p,
         sphericity_tested=tested,
         corrected=tested and mauchly_p < 0.05,

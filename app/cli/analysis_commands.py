@@ -42,6 +42,7 @@ def analyze(
     from app.analysis.console import print_report
     from app.analysis.measures import measure_for
     from app.analysis.report import analyse
+    from app.services.csv_safe import safe_frame
 
     if (csv is None) == (data_dir is None):
         raise typer.BadParameter("give either --csv or --data-dir with --study")
@@ -76,5 +77,5 @@ def analyze(
         raise typer.Exit(2) from error
     print_report(report)
     if out is not None:
-        report.statistics_frame().to_csv(out, index=False)
+        safe_frame(report.statistics_frame()).to_csv(out, index=False)
         typer.echo(f"statistics written to {out}")

@@ -53,9 +53,18 @@ def serve(
     from app.services.studies import participant_link
 
     settings = _settings(data_dir)
+    listen = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
+    if not settings.public_url:  # links and the CSRF origin: where it listens, never a Host
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            typer.echo(
+                "WARNING: listening beyond loopback without DUALGUIDE_PUBLIC_URL: links "
+                f"will read {listen}; set it to the address participants use",
+                err=True,
+            )
+        settings = settings.model_copy(update={"public_url": listen})
     web = create_app(settings)
-    base = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
-    typer.echo(f"dualguide study server on {base}  (data: {settings.data_dir})")
+    base = settings.public_url
+    typer.echo(f"dualguide study server on {listen}  (links: {base}, data: {settings.data_dir})")
     problem = getattr(web.state, "storage_problem", None)
     if problem:  # every page shows it (503) until the folder is fixed and the server restarted
         typer.echo(f"ERROR: {problem}", err=True)
@@ -72,14 +81,25 @@ def serve(
                 )
                 for p in study.participants:
                     typer.echo(f"  {p.number + 1:>3}  {participant_link(base, p)}")
-    uvicorn.run(web, host=host, port=port, log_level="warning")
+    # no Server banner; X-Forwarded-* only from DUALGUIDE_TRUSTED_PROXIES (the app's own
+    # middleware), never uvicorn's default trust of 127.0.0.1
+    uvicorn.run(
+        web,
+        host=host,
+        port=port,
+        log_level="warning",
+        server_header=False,
+        proxy_headers=False,
+    )
 
 
 @cli.command()
 def links(
     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
     study: str = typer.Option(None, help="Study id or name (default: all studies)."),
-    base_url: str = typer.Option("http://127.0.0.1:8000", help="Address the server is reached at."),
+    base_url: str = typer.Option(
+        None, help="Address the server is reached at (default: DUALGUIDE_PUBLIC_URL)."
+    ),
 ) -> None:
     """Print participant links."""
     from sqlalchemy import select
@@ -88,7 +108,8 @@ def links(
     from app.services.errors import StudyError
     from app.services.studies import find_study, participant_link
 
-    _, sessions = _sessions(data_dir)
+    settings, sessions = _sessions(data_dir)
+    base_url = base_url or settings.link_base()
     with sessions() as db:
         try:
             studies = (
@@ -113,6 +134,9 @@ def bot(
     teacher: str = typer.Option("oracle", help="oracle | random"),
     timeout: float = typer.Option(600.0, help="Give up after this many seconds per participant."),
     seed: int = typer.Option(0, help="Seed of the random teacher."),
+    comment: str = typer.Option(
+        None, help="The survey comment the bot submits (default: 'bot (TEACHER)')."
+    ),
 ) -> None:
     """A scripted participant: does what the page does, through the survey."""
     from concurrent.futures import ThreadPoolExecutor
@@ -124,7 +148,9 @@ def bot(
 
     def one(i_link: tuple[int, str]):  # noqa: ANN202
         i, one_link = i_link
-        return run_bot(url, one_link, teacher=teacher, timeout_s=timeout, seed=seed + i)
+        return run_bot(
+            url, one_link, teacher=teacher, timeout_s=timeout, seed=seed + i, comment=comment
+        )
 
     failed = 0
     with ThreadPoolExecutor(max_workers=max(1, len(link))) as pool:
@@ -177,12 +203,39 @@ def export(
 def admin_create(
     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
     username: str = typer.Option(..., help="Login name."),
-    password: str = typer.Option(..., help="Password (at least 8 characters)."),
+    password_stdin: bool = typer.Option(
+        False, "--password-stdin", help="Read the password from standard input (one line)."
+    ),
+    password: str = typer.Option(
+        None,
+        help="Password on the command line (deprecated: other users see it in the process "
+        "list and it stays in the shell history; use the prompt or --password-stdin).",
+    ),
 ) -> None:
-    """Create an experimenter (or set a new password for an existing one)."""
+    """Create an experimenter (or set a new password for an existing one, logging out
+    every session of theirs).
+
+    The password is asked for (twice, not echoed), or read from standard input with
+    ``--password-stdin``.
+    """
+    import sys
+
     from app.db import session_scope
     from app.services.errors import StudyError
     from app.services.studies import create_experimenter
+
+    if password_stdin and password is not None:
+        raise typer.BadParameter("give either --password-stdin or --password, not both")
+    if password_stdin:
+        password = sys.stdin.readline().rstrip("\r\n")
+    elif password is not None:
+        typer.echo(
+            "WARNING: --password puts the password in the process list and the shell history; "
+            "use the prompt or --password-stdin",
+            err=True,
+        )
+    else:
+        password = typer.prompt("Password", hide_input=True, confirmation_prompt=True)
 
     _, sessions = _sessions(data_dir, must_exist=False)
     try:

@@ -1,17 +1,19 @@
 """Settings of the study server, read from ``DUALGUIDE_*`` environment variables or ``.env``.
 
 Every configurable value lives here (FastAPI full-stack template, ``core/config.py``):
-the database URL, the data folder for clips and checkpoints, the session secret and the
-cap on learners running at once.
+the database URL, the data folder for clips and checkpoints, the session secret, the
+cap on learners running at once, and the security settings of a server on the internet
+(public URL, cookie flags, trusted proxies, login limits, body caps; DESIGN.md "Security").
 """
 
 from __future__ import annotations
 
 import os
+import re
 import secrets
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -38,6 +40,24 @@ class Settings(BaseSettings):
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
+    public_url: the address participants and experimenters reach the server at (e.g.
+        ``https://study.lab.example``); every shown or printed participant link starts with
+        it, and state-changing experimenter requests must come from its origin. Empty: the
+        address ``serve`` listens on (``http://127.0.0.1:8000``), never the request's Host.
+    cookie_secure: send the session cookie with the Secure flag (HTTPS only); default: on
+        when ``public_url`` is https.
+    session_max_age_s: an experimenter session expires this long after its login.
+    trusted_proxies: comma-separated addresses of reverse proxies whose
+        ``X-Forwarded-For`` / ``X-Forwarded-Proto`` are believed (none by default: the
+        client address is the TCP peer's).
+    login_max_per_address / login_max_per_username: login attempts allowed per client
+        address / per username within ``login_window_s``; more get 429 with Retry-After.
+    login_hash_concurrency: argon2 checks running at once (each costs about 64 MiB).
+    participant_body_max: byte cap of a participant's request body (413 over it).
+    admin_body_max: byte cap of an experimenter's request body (study texts included).
+    instructions_max_chars: the longest instructions text a study may have.
+    frame_ancestors: CSP ``frame-ancestors`` sources allowed to frame participant pages
+        (e.g. ``https://survey.example``); empty: no framing anywhere.
     """
 
     model_config = SettingsConfigDict(env_prefix="DUALGUIDE_", env_file=".env", extra="ignore")
@@ -56,16 +76,55 @@ class Settings(BaseSettings):
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
     worker_nice: int = Field(default=5, ge=0, le=19)
+    public_url: str = ""
+    cookie_secure: bool | None = None
+    session_max_age_s: float = Field(default=12 * 3600.0, gt=0)
+    trusted_proxies: str = ""
+    login_max_per_address: int = Field(default=20, ge=1)
+    login_max_per_username: int = Field(default=20, ge=1)
+    login_window_s: float = Field(default=60.0, gt=0)
+    login_hash_concurrency: int = Field(default=2, ge=1)
+    participant_body_max: int = Field(default=24 * 1024, ge=1024)
+    admin_body_max: int = Field(default=256 * 1024, ge=4096)
+    instructions_max_chars: int = Field(default=20_000, ge=100)
+    frame_ancestors: str = ""
+
+    @field_validator("public_url")
+    @classmethod
+    def _plain_base(cls, url: str) -> str:
+        url = url.strip().rstrip("/")
+        if url and not re.fullmatch(r"https?://[^/?#\s]+(/[^?#\s]*)?", url):
+            raise ValueError(
+                f"public_url must look like https://host[:port][/path], not {url[:100]!r}"
+            )
+        return url
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""
         data_dir = self.data_dir.expanduser().resolve()
         data_dir.mkdir(parents=True, exist_ok=True)
+        _make_private(data_dir)
         url = self.database_url or f"sqlite:///{data_dir / 'dualguide.db'}"
         key = self.secret_key or _kept_secret(data_dir / "secret_key")
         return self.model_copy(
             update={"data_dir": data_dir, "database_url": url, "secret_key": key}
         )
+
+    def link_base(self) -> str:
+        """The base of every shown or printed link: ``public_url``, else the default address."""
+        return self.public_url or DEFAULT_BASE_URL
+
+    @property
+    def secure_cookies(self) -> bool:
+        """Whether the session cookies carry the Secure flag."""
+        if self.cookie_secure is not None:
+            return self.cookie_secure
+        return self.public_url.startswith("https://")
+
+    @property
+    def proxies(self) -> list[str]:
+        """The trusted proxy addresses (empty: X-Forwarded-* headers are ignored)."""
+        return [a.strip() for a in self.trusted_proxies.split(",") if a.strip()]
 
     @property
     def clips_dir(self) -> Path:
@@ -76,6 +135,28 @@ class Settings(BaseSettings):
     def checkpoints_dir(self) -> Path:
         """Where learner checkpoints are written."""
         return self.data_dir / "checkpoints"
+
+
+#: Where ``serve`` listens by default; links use it when no ``public_url`` is configured.
+DEFAULT_BASE_URL = "http://127.0.0.1:8000"
+
+
+def _make_private(data_dir: Path) -> None:
+    """Data folder 0700 (it holds the database, the secret and participants' clips)."""
+    try:
+        if data_dir.stat().st_mode & 0o077:
+            data_dir.chmod(0o700)
+    except PermissionError:  # a folder owned by someone else: leave it as its owner set it
+        pass
+
+
+def private_file(path: Path) -> None:
+    """Create ``path`` empty with mode 0600 unless it exists, and make an existing one 0600."""
+    try:
+        os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except FileExistsError:
+        if path.stat().st_mode & 0o077:
+            path.chmod(0o600)
 
 
 def _kept_secret(path: Path) -> str:

@@ -17,6 +17,8 @@ from sqlalchemy.orm import Session
 
 from app.deps import get_db, require_experimenter, templates
 from app.models import Experimenter
+from app.services.access import study_for
+from app.services.csv_safe import safe_frame
 
 if TYPE_CHECKING:  # pingouin/pandas load on the first analysis request, not at server start
     from app.analysis.report import Report
@@ -29,11 +31,12 @@ ExtraParam = Annotated[list[str], Query(description="further numeric columns to 
 
 
 def _analyse(
-    db: Session, study_id: int, correction: CorrectionParam, extra: list[str]
+    db: Session, study_id: int, correction: CorrectionParam, extra: list[str], user: Experimenter
 ) -> tuple[StudyData, Report]:
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.study_data import analyse_study, load_study
 
+    study_for(db, study_id, user)  # 404 for another experimenter's study
     data = load_study(db, study_id)
     try:
         return data, analyse_study(data, extra=extra, correction=correction)
@@ -54,7 +57,7 @@ def analysis_page(
     from app.analysis.study_data import TRIAL_METRICS
     from app.analysis.view import report_view
 
-    data, report = _analyse(db, study_id, correction, extra)
+    data, report = _analyse(db, study_id, correction, extra, user)
     context = {
         "user": user,
         "study_id": study_id,
@@ -77,8 +80,8 @@ def statistics_csv(
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
-    _, report = _analyse(db, study_id, correction, extra)
-    text = report.statistics_frame().to_csv(index=False)
+    _, report = _analyse(db, study_id, correction, extra, user)
+    text = safe_frame(report.statistics_frame()).to_csv(index=False)
     return Response(
         text,
         media_type="text/csv; charset=utf-8",

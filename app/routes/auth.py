@@ -1,14 +1,29 @@
-"""Experimenter login and logout (argon2-checked password, signed session cookie)."""
+"""Experimenter login and logout (argon2-checked password, server-side login rows).
+
+Login is guarded as DESIGN.md "Security" asks: a CSRF token bound to a pre-login cookie
+and an Origin check (``app.core.csrf``), attempts limited per client address and per
+username (429 with Retry-After), argon2 checks run a few at a time, and an unknown
+username costs the same hash as a wrong password.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Form, Request
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi import APIRouter, Depends, Form, Request
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 
+from app.core.csrf import csrf_protect, login_form_token, set_login_cookie
+from app.core.limits import retry_after
+from app.core.sessions import (
+    clear_session_cookie,
+    close_session,
+    open_session,
+    request_secret,
+    set_session_cookie,
+)
 from app.deps import DbSession, templates
 from app.services.studies import authenticate
 
-router = APIRouter(tags=["auth"])
+router = APIRouter(tags=["auth"], dependencies=[Depends(csrf_protect)])
 
 
 def _safe_next(target: str) -> str:
@@ -22,38 +37,57 @@ def home() -> RedirectResponse:
     return RedirectResponse("/admin", status_code=303)
 
 
-@router.get("/admin/login", response_class=HTMLResponse)
-def login_page(request: Request, next: str = "/admin") -> HTMLResponse:
-    """The login form."""
-    return templates.TemplateResponse(
-        request, "admin/login.html", {"next": _safe_next(next), "error": None}
+def _login_form(request: Request, next: str, error: str | None, status: int = 200) -> Response:
+    token, fresh = login_form_token(request)
+    request.state.csrf_token = token
+    response = templates.TemplateResponse(
+        request, "admin/login.html", {"next": _safe_next(next), "error": error}, status_code=status
     )
+    if fresh:
+        set_login_cookie(response, fresh, request.app.state.settings)
+    return response
+
+
+@router.get("/admin/login", response_class=HTMLResponse)
+def login_page(request: Request, next: str = "/admin") -> Response:
+    """The login form."""
+    return _login_form(request, next, None)
 
 
 @router.post("/admin/login")
 def login(
     request: Request,
     db: DbSession,
-    username: str = Form(...),
-    password: str = Form(...),
-    next: str = Form("/admin"),
+    username: str = Form(..., max_length=200),
+    password: str = Form(..., max_length=1000),
+    next: str = Form("/admin", max_length=2000),
 ) -> Response:
-    """Check the password; on success the session cookie carries the experimenter id."""
-    user = authenticate(db, username, password)
+    """Check the password; on success a new login row and its cookie."""
+    address = request.client.host if request.client else "unknown"
+    wait = request.app.state.login_limiter.attempt(address, username)
+    if wait:
+        headers = {"Retry-After": retry_after(wait)}
+        message = f"too many login attempts; try again in {headers['Retry-After']} s"
+        if "text/html" in request.headers.get("accept", ""):
+            response = _login_form(request, next, message, status=429)
+            response.headers.update(headers)
+            return response
+        return JSONResponse({"detail": message}, status_code=429, headers=headers)
+    with request.app.state.hash_slots:
+        user = authenticate(db, username, password)
     if user is None:
-        return templates.TemplateResponse(
-            request,
-            "admin/login.html",
-            {"next": _safe_next(next), "error": "Wrong username or password."},
-            status_code=401,
-        )
-    request.session.clear()
-    request.session["experimenter_id"] = user.id
-    return RedirectResponse(_safe_next(next), status_code=303)
+        return _login_form(request, next, "Wrong username or password.", status=401)
+    settings = request.app.state.settings
+    secret = open_session(db, user, settings)
+    response = RedirectResponse(_safe_next(next), status_code=303)
+    set_session_cookie(response, secret, settings)
+    return response
 
 
 @router.post("/admin/logout")
-def logout(request: Request) -> RedirectResponse:
-    """Forget the login."""
-    request.session.clear()
-    return RedirectResponse("/admin/login", status_code=303)
+def logout(request: Request, db: DbSession) -> RedirectResponse:
+    """End this login: its row is deleted, so the cookie is worthless even if kept."""
+    close_session(db, request_secret(request))
+    response = RedirectResponse("/admin/login", status_code=303)
+    clear_session_cookie(response, request.app.state.settings)
+    return response

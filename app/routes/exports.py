@@ -7,8 +7,8 @@ from fastapi.responses import Response
 
 from app.deps import DbSession, require_experimenter
 from app.models import Experimenter
+from app.services.access import study_for
 from app.services.exports import export_csv
-from app.services.studies import get_study
 
 router = APIRouter(tags=["exports"])
 
@@ -20,8 +20,8 @@ def export(
     db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
-    """``survey``, ``responses`` or ``trials`` of one study as CSV."""
-    study = get_study(db, study_id)
+    """``survey``, ``responses`` or ``trials`` of one study as CSV (formulas neutralised)."""
+    study = study_for(db, study_id, user)
     text = export_csv(db, what, study.id)
     filename = f"study{study.id}-{what}.csv"
     return Response(

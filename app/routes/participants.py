@@ -10,7 +10,7 @@ from typing import Any
 from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
@@ -33,7 +33,7 @@ class AnswerIn(BaseModel):
     """A key pressed for a query: U / T / Y (evaluative) or 1 / 2 (preference)."""
 
     query_id: int
-    key: str
+    key: str = Field(max_length=8)
 
 
 @router.get("/p/{token}", response_class=HTMLResponse)

@@ -1,22 +1,34 @@
-"""Experimenter pages: the study list, creating a study, the live dashboard, withdrawing."""
+"""Experimenter pages: the study list, creating a study, the live dashboard, withdrawing.
+
+Every experimenter sees only their own studies and those they were added to
+(``app.services.access``); every state-changing request carries the CSRF token
+(``app.core.csrf``); links shown use the configured public URL, never the request's Host.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import ValidationError
-from sqlalchemy import select
 
-from app.deps import DbSession, require_experimenter, templates
-from app.models import Experimenter, Participant, Study
+from app.core.csrf import csrf_protect
+from app.deps import DbSession, get_settings, require_experimenter, templates
+from app.models import Experimenter
 from app.services import flow, protocol
-from app.services.errors import NotFound, StudyError
+from app.services.access import (
+    add_collaborator,
+    collaborators,
+    participant_for,
+    study_for,
+    visible_studies,
+)
+from app.services.errors import StudyError
 from app.services.progress import study_progress
-from app.services.studies import ConditionSpec, StudySpec, create_study, get_study
+from app.services.studies import ConditionSpec, StudySpec, create_study, participant_link
 
-router = APIRouter(tags=["studies"])
+router = APIRouter(tags=["studies"], dependencies=[Depends(csrf_protect)])
 
 
 def _defaults() -> dict[str, Any]:
@@ -45,7 +57,7 @@ def study_list(
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """All studies with their participant counts."""
-    studies = db.scalars(select(Study).order_by(Study.id.desc())).all()
+    studies = visible_studies(db, user)
     rows = []
     for s in studies:
         done = sum(1 for p in s.participants if p.phase == "done")
@@ -104,7 +116,7 @@ async def create_study_from_form(
             n_participants=int(values.get("n_participants") or 0),
             seed=int(values.get("seed") or 0),
         )
-        study = create_study(db, spec)
+        study = create_study(db, spec, owner=user)
     except ValidationError as exc:
         message = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'form'}: {e['msg']}" for e in exc.errors()
@@ -125,12 +137,9 @@ def create_study_api(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
-    study = create_study(db, spec)
-    base = str(request.base_url)
-    return {
-        "id": study.id,
-        "links": [f"{base.rstrip('/')}/p/{p.token}" for p in study.participants],
-    }
+    study = create_study(db, spec, owner=user)
+    base = get_settings(request).link_base()
+    return {"id": study.id, "links": [participant_link(base, p) for p in study.participants]}
 
 
 @router.get("/admin/studies/{study_id}", response_class=HTMLResponse)
@@ -141,12 +150,14 @@ def dashboard(
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
     """The study's live dashboard: links, progress per participant, exports."""
-    study = get_study(db, study_id)
-    progress = study_progress(db, study, str(request.base_url))
+    study = study_for(db, study_id, user)
+    progress = study_progress(db, study, get_settings(request).link_base())
     context = {
         "user": user,
         "study": study,
         "progress": progress,
+        "collaborators": collaborators(db, study),
+        "is_owner": study.owner_id in (None, user.id),
         "unit": protocol.budget_unit(study.guidance),
         "task_name": protocol.TASKS[study.task],
     }
@@ -161,7 +172,7 @@ def progress(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Live progress of every participant (the dashboard polls this)."""
-    return study_progress(db, get_study(db, study_id), str(request.base_url))
+    return study_progress(db, study_for(db, study_id, user), get_settings(request).link_base())
 
 
 @router.post("/admin/api/participants/{participant_id}/withdraw")
@@ -171,8 +182,18 @@ def withdraw(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Withdraw a participant: their link shows a notice and their robot stops."""
-    participant = db.get(Participant, participant_id)
-    if participant is None:
-        raise NotFound(f"no participant with id {participant_id}")
+    participant = participant_for(db, participant_id, user)
     flow.withdraw(db, participant)
     return {"id": participant.id, "phase": participant.phase}
+
+
+@router.post("/admin/studies/{study_id}/collaborators")
+def add_collaborator_form(
+    study_id: int,
+    db: DbSession,
+    username: str = Form(..., max_length=80),
+    user: Experimenter = Depends(require_experimenter),
+) -> RedirectResponse:
+    """The owner lets another experimenter open this study (the dashboard's form)."""
+    add_collaborator(db, study_for(db, study_id, user), user, username)
+    return RedirectResponse(f"/admin/studies/{study_id}", status_code=303)

@@ -17,7 +17,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
-from app.models import Study
+from app.models import Experimenter, Study
 from app.services.studies import StudySpec, create_experimenter, create_study
 
 DEMO_STUDY = "Demo: Reaching-Sim (evaluative)"
@@ -52,7 +52,8 @@ def ensure_demo(db: Session, settings: Settings) -> Demo:
             budget=settings.demo_budget,
             n_participants=settings.demo_participants,
         )
-        study = create_study(db, spec)
+        owner = db.scalar(select(Experimenter).where(Experimenter.username == username))
+        study = create_study(db, spec, owner=owner)
         created = True
     if study is None:
         study = db.scalars(select(Study).order_by(Study.id)).first()

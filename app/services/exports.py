@@ -5,6 +5,8 @@
   key and answer, the learner step and the abstract state of the query.
 - ``trials``: one row per trial: T (total training time, s), NFC (no-feedback count),
   queries asked / answered, final return and success, learned theta (preference).
+
+Text cells a spreadsheet would run as formulas are neutralised (``csv_safe``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
+from app.services.csv_safe import safe_row
 from app.services.errors import Invalid
 
 EXPORTS = ("survey", "responses", "trials")
@@ -194,5 +197,5 @@ def export_csv(db: Session, what: str, study_id: int | None = None) -> str:
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=_EMPTY_HEADERS[what], lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(safe_row(row) for row in rows)  # no cell a spreadsheet would run
     return out.getvalue()

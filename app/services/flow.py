@@ -167,7 +167,8 @@ def answer(db: Session, participant: Participant, query_id: int, key: str) -> Re
     if query is None or query.trial.participant_id != participant.id:
         raise NotFound(f"no query {query_id} for this participant")
     if not isinstance(key, str) or key.upper() not in keys:
-        raise Invalid(f"key must be one of {', '.join(keys)} (got {key!r})")
+        shown = key[:8] + "…" if isinstance(key, str) and len(key) > 8 else key
+        raise Invalid(f"key must be one of {', '.join(keys)} (got {shown!r})")
     if query.response is not None:
         raise Conflict(f"query {query_id} has already been answered")
     trial = current_trial(participant)
@@ -226,6 +227,8 @@ def withdraw(db: Session, participant: Participant) -> None:
     """Stop a participant: unfinished trials are cancelled (their workers stop)."""
     if participant.phase == "withdrawn":
         raise Conflict("this participant has already been withdrawn")
+    if participant.phase == "done":  # their data is complete: keep it as given
+        raise Conflict("this participant has finished the study and cannot be withdrawn")
     participant.phase = "withdrawn"
     for trial in participant.trials:
         if trial.status not in FINISHED:

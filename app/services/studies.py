@@ -6,7 +6,8 @@ from pydantic import BaseModel, Field, field_validator, model_validator
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.core.security import hash_password, new_token, verify_password
+from app.core.security import dummy_hash, hash_password, new_token, verify_password
+from app.core.sessions import revoke_all
 from app.models import Condition, Experimenter, Participant, Study, Trial
 from app.services import protocol
 from app.services.counterbalance import order_for
@@ -24,22 +25,41 @@ def create_experimenter(db: Session, username: str, password: str) -> Experiment
         db.add(user)
     else:
         user.password_hash = hash_password(password)
+        revoke_all(db, user.id)  # a new password logs every old login out at once
     db.flush()
     return user
 
 
 def authenticate(db: Session, username: str, password: str) -> Experimenter | None:
-    """The experimenter with these credentials, or None."""
+    """The experimenter with these credentials, or None.
+
+    An unknown username is checked against a dummy hash, so it costs the same argon2 time
+    as a wrong password (the answer's timing does not tell which usernames exist).
+    """
     user = db.scalar(select(Experimenter).where(Experimenter.username == username.strip()))
-    if user is None or not verify_password(user.password_hash, password):
+    if user is None:
+        verify_password(dummy_hash(), password)
+        return None
+    if not verify_password(user.password_hash, password):
         return None
     return user
+
+
+#: The most conditions a study may have (DESIGN.md: 2-6; one is kept for the benches).
+MAX_CONDITIONS = 6
+#: The longest instructions text (characters) a study may have.
+INSTRUCTIONS_MAX = 20_000
+
+
+def _stripped(value: object) -> object:
+    return value.strip() if isinstance(value, str) else value
 
 
 class ConditionSpec(BaseModel):
     """One condition of a new study."""
 
     label: str = Field(min_length=1, max_length=40)
+    _strip_label = field_validator("label", mode="before")(_stripped)
     algo: str
     budget: int = Field(ge=1, le=1_000_000)
 
@@ -48,19 +68,22 @@ class StudySpec(BaseModel):
     """What an experimenter fills in to create a study; missing parts get the defaults."""
 
     name: str = Field(min_length=1, max_length=200)
-    task: str = "reaching-sim"
-    guidance: str = "evaluative"
-    conditions: list[ConditionSpec] | None = None
+    task: str = Field(default="reaching-sim", max_length=40)
+    guidance: str = Field(default="evaluative", max_length=20)
+    conditions: list[ConditionSpec] | None = Field(default=None, max_length=MAX_CONDITIONS)
     budget: int | None = Field(default=None, ge=1, le=1_000_000)
-    instructions: str | None = None
+    instructions: str | None = Field(default=None, max_length=INSTRUCTIONS_MAX)
     n_participants: int = Field(default=6, ge=0, le=500)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+    # a name of spaces is no name (the form strips it; the JSON API does the same)
+    _strip_name = field_validator("name", mode="before")(_stripped)
 
     @field_validator("task")
     @classmethod
     def _known_task(cls, task: str) -> str:
         if task not in protocol.TASKS:
-            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(protocol.TASKS)}")
+            raise ValueError(f"unknown task; choose one of {', '.join(protocol.TASKS)}")
         return task
 
     @field_validator("guidance")
@@ -81,7 +104,7 @@ class StudySpec(BaseModel):
         for cond in self.conditions:
             if cond.algo not in protocol.ALGOS[self.guidance]:
                 raise ValueError(
-                    f"algorithm {cond.algo!r} is not a {self.guidance} algorithm; "
+                    f"algorithm {cond.algo[:40]!r} is not a {self.guidance} algorithm; "
                     f"choose one of {', '.join(protocol.ALGOS[self.guidance])}"
                 )
         labels = [c.label for c in self.conditions]
@@ -92,8 +115,12 @@ class StudySpec(BaseModel):
         return self
 
 
-def create_study(db: Session, spec: StudySpec) -> Study:
-    """Store a study with its conditions and ``spec.n_participants`` participants."""
+def create_study(db: Session, spec: StudySpec, owner: Experimenter | None = None) -> Study:
+    """Store a study with its conditions and ``spec.n_participants`` participants.
+
+    ``owner``: the experimenter it belongs to (others see it only as collaborators); None
+    for a study every experimenter sees (made on the command line).
+    """
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
     study = Study(
@@ -102,6 +129,7 @@ def create_study(db: Session, spec: StudySpec) -> Study:
         guidance=spec.guidance,
         instructions=spec.instructions or "",
         seed=spec.seed,
+        owner_id=owner.id if owner is not None else None,
     )
     study.conditions = [
         Condition(index=i, label=c.label, algo=c.algo, budget=c.budget)

@@ -11,6 +11,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import pandas as pd
+from experimenter_login import login
 from typer.testing import CliRunner
 
 import app.cli  # noqa: F401  (registers the commands)
@@ -140,8 +141,7 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
         anonymous = client.get(page, headers={"accept": "text/html"}, follow_redirects=False)
         assert anonymous.status_code == 303 and "/admin/login" in anonymous.headers["location"]
         assert client.get(page + "/statistics.csv").status_code == 401
-        login = {"username": "ana", "password": "password123", "next": "/admin"}
-        assert client.post("/admin/login", data=login).status_code == 200
+        assert login(client, "ana", "password123", next="/admin").status_code == 200
 
         html = client.get(page).text
         assert "Total training time (T, trial metrics):</strong> There is a significant" in html

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from experimenter_login import login
 from fastapi.testclient import TestClient
 
 
@@ -119,7 +120,7 @@ def test_isolation_login_and_malformed_input_get_4xx_and_change_nothing(server) 
         assert res.status_code == 401 and "log in" in res.json()["detail"]
     assert client.post("/admin/api/participants/1/withdraw").status_code == 401
     assert client.post("/admin/api/studies", json={"name": "x"}).status_code == 401
-    res = client.post("/admin/login", data={"username": "exp", "password": "wrong"})
+    res = login(client, "exp", "wrong")
     assert res.status_code == 401
     assert client.get("/admin/api/studies/1/progress").status_code == 401
     assert _counts(db) == after_one
@@ -150,7 +151,7 @@ def test_survey_validation_and_withdrawal(server) -> None:
     assert _counts(db)[1] == before[1] + 10
 
     # withdrawing stops the participant's robot and closes the link
-    client.post("/admin/login", data={"username": "exp", "password": "password1"})
+    login(client, "exp", "password1")
     a = server["tokens"][0]
     pid = (
         sqlite3.connect(db)

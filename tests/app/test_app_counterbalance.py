@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import sqlite3
 
+from experimenter_login import login
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
@@ -28,7 +29,7 @@ def test_twelve_participants_get_the_appendix_orders_in_turn_and_they_are_stored
         create_experimenter(db, "exp", "password1")
         db.commit()
     with TestClient(web) as client:
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         res = client.post("/admin/api/studies", json={"name": "cb", "n_participants": 12})
         assert res.status_code == 200, res.text
         study = res.json()["id"]

@@ -15,6 +15,7 @@ import sqlite3
 from pathlib import Path
 
 import httpx
+from experimenter_login import login
 from playwright.sync_api import Page, expect
 
 from app.core.config import Settings
@@ -112,7 +113,7 @@ def _fill_survey(page: Page, n_trials: int) -> dict[tuple[int, str], int]:
 
 def _exports(server_url: str, study_id: int) -> dict[str, list[dict[str, str]]]:
     with httpx.Client(base_url=server_url) as http:
-        http.post("/admin/login", data={"username": "exp", "password": PASSWORD})
+        login(http, "exp", PASSWORD)
         out = {}
         for what in ("responses", "survey", "trials"):
             res = http.get(f"/admin/studies/{study_id}/export/{what}.csv")

@@ -1,0 +1,176 @@
+"""Caps that keep one client from taking the server's memory: body sizes and logins.
+
+- ``BodyLimitMiddleware``: every request body has a byte cap (a participant's JSON a few
+  KB, an experimenter's form or JSON larger, for the study texts). A declared
+  ``Content-Length`` over the cap is answered 413 before a byte of the body is read; a
+  body without one (chunked) is counted as it arrives and refused with 413 as soon as it
+  passes the cap, so no more than the cap is ever held.
+- ``LoginLimiter``: login attempts per client address and per username within a sliding
+  window; over either, 429 with ``Retry-After`` (seconds until the oldest attempt of the
+  window expires). Attempts count whether they succeed or not.
+- ``HashSlots``: at most ``login_hash_concurrency`` argon2 checks at once (each takes about
+  64 MiB); further logins wait for a slot rather than allocate in parallel.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable, MutableMapping
+from typing import Any
+
+from starlette.exceptions import HTTPException
+
+from app.core.config import Settings
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+#: The login form is three short fields: its body never needs more than this.
+LOGIN_BODY_MAX = 4096
+
+
+def body_cap(path: str, settings: Settings) -> int:
+    """The byte cap of a request body to ``path``."""
+    if path.startswith("/p/"):
+        return settings.participant_body_max
+    if path == "/admin/login":
+        return LOGIN_BODY_MAX
+    return settings.admin_body_max
+
+
+def _too_large(cap: int) -> HTTPException:
+    return HTTPException(
+        status_code=413, detail=f"request body too large: at most {cap} bytes are accepted here"
+    )
+
+
+class BodyLimitMiddleware:
+    """ASGI middleware: 413 for a body over its path's cap, before it is read whole."""
+
+    def __init__(self, app: ASGIApp, settings: Settings) -> None:
+        self.app, self.settings = app, settings
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        cap = body_cap(scope["path"], self.settings)
+        declared = _content_length(scope)
+        if declared is not None and declared > cap:
+            await _send_413(send, cap)
+            return
+        seen = 0
+
+        async def counted() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > cap:  # the route's body parser sees an HTTP error, not the bytes
+                    raise _too_large(cap)
+            return message
+
+        await self.app(scope, counted, send)
+
+
+def _content_length(scope: Scope) -> int | None:
+    for name, value in scope.get("headers", ()):
+        if name == b"content-length":
+            try:
+                return int(value)
+            except ValueError:
+                return None
+    return None
+
+
+async def _send_413(send: Send, cap: int) -> None:
+    body = (
+        b'{"detail":"request body too large: at most ' + str(cap).encode() + b" bytes are "
+        b'accepted here"}'
+    )
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 413,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+class LoginLimiter:
+    """Sliding-window counts of login attempts per client address and per username."""
+
+    def __init__(self, per_address: int, per_username: int, window_s: float) -> None:
+        self.limits = {"address": per_address, "username": per_username}
+        self.window_s = window_s
+        self._seen: dict[tuple[str, str], deque[float]] = {}
+        self._lock = threading.Lock()
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> LoginLimiter:
+        """The limiter configured by ``login_max_per_*`` and ``login_window_s``."""
+        return cls(
+            settings.login_max_per_address, settings.login_max_per_username, settings.login_window_s
+        )
+
+    def attempt(self, address: str, username: str, now: float | None = None) -> float:
+        """Count one attempt; 0 if allowed, else the seconds until one would be (Retry-After).
+
+        A refused attempt is not counted, so a client that keeps trying is let in again as
+        soon as its window allows, not later.
+        """
+        now = time.monotonic() if now is None else now
+        keys = [("address", address), ("username", username.strip().lower()[:200])]
+        with self._lock:
+            wait = 0.0
+            for kind, value in keys:
+                times = self._window(kind, value, now)
+                if len(times) >= self.limits[kind]:
+                    wait = max(wait, times[0] + self.window_s - now)
+            if wait > 0:
+                return wait
+            for kind, value in keys:
+                self._seen.setdefault((kind, value), deque()).append(now)
+            if len(self._seen) > 100_000:  # many addresses: drop the windows that are empty
+                self._prune(now)
+            return 0.0
+
+    def _window(self, kind: str, value: str, now: float) -> deque[float]:
+        times = self._seen.get((kind, value), deque())
+        while times and times[0] <= now - self.window_s:
+            times.popleft()
+        return times
+
+    def _prune(self, now: float) -> None:
+        for key in [k for k, t in self._seen.items() if not t or t[-1] <= now - self.window_s]:
+            del self._seen[key]
+
+
+def retry_after(seconds: float) -> str:
+    """``Retry-After`` header value: whole seconds, at least 1."""
+    return str(max(1, math.ceil(seconds)))
+
+
+class HashSlots:
+    """A bounded number of password hash checks at once (``with slots: verify(...)``)."""
+
+    def __init__(self, n: int) -> None:
+        self._semaphore = threading.BoundedSemaphore(n)
+
+    def __enter__(self) -> HashSlots:
+        self._semaphore.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._semaphore.release()

@@ -1,0 +1,39 @@
+"""Log a test client in as an experimenter the way a browser does (with the CSRF tokens).
+
+    from experimenter_login import login
+    res = login(client, "exp", "password1")   # the login's answer (redirects followed)
+
+The login page's form carries a token bound to a pre-login cookie; after the login, the
+client sends the login's own token in ``X-CSRF-Token`` on every request (as admin.js
+does), so the state-changing experimenter calls work as before.
+"""
+
+from __future__ import annotations
+
+import re
+
+import httpx
+
+_TOKEN = re.compile(r'name="csrf_token" value="([^"]+)"')
+
+
+def page_token(html: str) -> str:
+    """The CSRF token a page's forms carry."""
+    found = _TOKEN.search(html)
+    if found is None:
+        raise AssertionError("no csrf_token in the page")
+    return found.group(1)
+
+
+def login(client: httpx.Client, username: str, password: str, **fields: str) -> httpx.Response:
+    """Log ``client`` in (form post with the login token) and keep the login's token."""
+    client.headers.pop("X-CSRF-Token", None)
+    token = page_token(client.get("/admin/login").text)
+    res = client.post(
+        "/admin/login",
+        data={"username": username, "password": password, "csrf_token": token, **fields},
+        follow_redirects=True,
+    )
+    if res.status_code == 200 and "csrf_token" in res.text:
+        client.headers["X-CSRF-Token"] = page_token(res.text)
+    return res
