@@ -175,15 +175,20 @@ def app_study() -> Callable[..., AbstractContextManager[tuple]]:
 
 @pytest.fixture
 def run_cli() -> Callable[..., subprocess.CompletedProcess]:
-    """``run_cli(*args, env=None)``: ``dualguide ARGS`` in a subprocess (text output)."""
+    """``run_cli(*args, env=None, input_text=None)``: ``dualguide ARGS`` in a subprocess
+    (text output; ``input_text`` is its standard input)."""
 
     def run(
-        *args: str, env: dict[str, str] | None = None, timeout: float = 300
+        *args: str,
+        env: dict[str, str] | None = None,
+        timeout: float = 300,
+        input_text: str | None = None,
     ) -> subprocess.CompletedProcess:
         return subprocess.run(
             [*CLI, *args],
             cwd=ROOT,
             env=env or server_env(),
+            input=input_text,
             capture_output=True,
             text=True,
             timeout=timeout,

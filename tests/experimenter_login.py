@@ -11,6 +11,9 @@ does), so the state-changing experimenter calls work as before.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import httpx
 
@@ -37,3 +40,29 @@ def login(client: httpx.Client, username: str, password: str, **fields: str) -> 
     if res.status_code == 200 and "csrf_token" in res.text:
         client.headers["X-CSRF-Token"] = page_token(res.text)
     return res
+
+
+def add_experimenter(data_dir: Path, username: str, password: str) -> None:
+    """Create an experimenter in the database of ``data_dir`` (before or while it serves)."""
+    from app.core.config import load_settings
+    from app.db import make_engine, make_sessionmaker, session_scope, upgrade_to_head
+    from app.services.studies import create_experimenter
+
+    settings = load_settings(data_dir=Path(data_dir))
+    upgrade_to_head(settings.database_url)
+    engine = make_engine(settings.database_url)
+    try:
+        with session_scope(make_sessionmaker(engine)) as db:
+            create_experimenter(db, username, password)
+    finally:
+        engine.dispose()
+
+
+@contextmanager
+def logged_in(url: str, username: str, password: str) -> Iterator[httpx.Client]:
+    """``with logged_in(url, user, password) as client``: an HTTP client logged in there."""
+    with httpx.Client(base_url=url, timeout=30.0) as client:
+        res = login(client, username, password)
+        if res.status_code != 200:
+            raise AssertionError(f"login failed: {res.status_code} {res.text[:300]}")
+        yield client
