@@ -200,6 +200,20 @@ def analyse_measure(
             f"{missing} more needed; the F test is reported uncorrected"
         )
     result.pairwise = _pairwise(clean, wide, conditions, correction)
+    untested = [p for p in result.pairwise if not math.isfinite(p.p_unc)]
+    if untested:  # a paired t-test of differences without variance has no p (0/0)
+        result.pairwise = [p for p in result.pairwise if math.isfinite(p.p_unc)]
+        pairs = ", ".join(f"{result.label(p.a)} vs {result.label(p.b)}" for p in untested)
+        result.note = "; ".join(
+            filter(
+                None,
+                [
+                    result.note,
+                    f"post-hoc {pairs} not tested: every participant shows the same "
+                    f"difference, so t is undefined (more participants needed)",
+                ],
+            )
+        )
     return result
 
 

@@ -42,7 +42,12 @@ def test_token_and_origin_are_required(tmp_path, live_server) -> None:
         pid = client.get("/admin/api/studies/1/progress").json()["participants"][0]["id"]
 
         # the form post of the study page: its hidden field is the token
-        form = {"name": "csrf form", "n_participants": "1", "task": "reaching-sim", "guidance": "evaluative"}
+        form = {
+            "name": "csrf form",
+            "n_participants": "1",
+            "task": "reaching-sim",
+            "guidance": "evaluative",
+        }
         assert client.post("/admin/studies", data=form).status_code == 403
         page = client.get("/admin/studies/new").text
         res = client.post("/admin/studies", data={**form, "csrf_token": page_token(page)})

@@ -40,7 +40,13 @@ def test_logout_and_new_password_revoke_logins_at_once(tmp_path, live_server, ru
         kept = httpx.Cookies({"dualguide_session": client.cookies.get("dualguide_session")})
         assert _replay(server.url, kept).status_code == 200
         done = run_cli(
-            "admin", "create", "--data-dir", str(data), "--username", "exp", "--password-stdin",
+            "admin",
+            "create",
+            "--data-dir",
+            str(data),
+            "--username",
+            "exp",
+            "--password-stdin",
             input_text="password2\n",
         )
         assert done.returncode == 0, done.stderr

@@ -1,0 +1,43 @@
+"""The analysis page and statistics CSV answer 200 for a three-condition study with two
+complete participants, and say what is missing (issue 11: it was a 500, a
+ZeroDivisionError in ``pingouin.sphericity``).
+
+Against ``dualguide serve`` on loopback with two scripted participants (``run_bot``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from experimenter_login import add_experimenter, logged_in
+
+from app.bot import run_bot
+
+
+def test_analysis_with_two_participants_of_three_conditions(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(data)
+    with logged_in(server.url, "exp", "password1") as admin:
+        res = admin.post(
+            "/admin/api/studies", json={"name": "two", "budget": 10, "n_participants": 3}
+        )
+        links = res.json()["links"]
+        # one participant: the page already said so
+        run_bot(server.url, links[0], teacher="random", timeout_s=120, seed=1)
+        page = admin.get("/admin/studies/1/analysis")
+        assert page.status_code == 200
+        assert "not enough complete participants" in page.text and "1 more" in page.text
+
+        run_bot(server.url, links[1], teacher="random", timeout_s=120, seed=2)
+        page = admin.get("/admin/studies/1/analysis")
+        assert page.status_code == 200, page.text[-2000:]
+        assert "sphericity not tested" in page.text
+        assert "there are 2, 1 more needed" in page.text
+        assert "F(2, 2)" in page.text  # the omnibus test is reported, uncorrected
+
+        stats = admin.get("/admin/studies/1/analysis/statistics.csv")
+        assert stats.status_code == 200
+        rows = list(csv.DictReader(io.StringIO(stats.text)))
+        assert rows and any(r.get("df2") in ("2", "2.0") for r in rows)

@@ -1,0 +1,126 @@
+"""Login is rate-limited per client address and per username (429 + Retry-After), argon2
+runs a few at a time, and an unknown username costs what a wrong password costs
+(DESIGN.md "Security"; issue 11 "Login").
+
+Against ``dualguide serve`` on loopback. Before this, any number of guesses went through,
+8 parallel logins took about 525 MB more memory, and an unknown username was answered
+in about a millisecond (a wrong password in tens of milliseconds).
+"""
+
+from __future__ import annotations
+
+import statistics
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+from experimenter_login import add_experimenter, page_token
+
+
+@contextmanager
+def _client(url: str) -> Iterator[tuple[httpx.Client, str]]:
+    with httpx.Client(base_url=url, timeout=60) as client:
+        yield client, page_token(client.get("/admin/login").text)
+
+
+def _try(
+    client: httpx.Client, token: str, user: str, password: str, **headers: str
+) -> httpx.Response:
+    return client.post(
+        "/admin/login",
+        data={"username": user, "password": password, "csrf_token": token},
+        headers=headers,
+    )
+
+
+def test_the_21st_wrong_login_in_a_minute_gets_429(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(data)
+    with _client(server.url) as (client, token):
+        codes = [_try(client, token, f"user{i}", "wrong-password").status_code for i in range(20)]
+        assert codes == [401] * 20
+        res = _try(client, token, "exp", "password1")  # even the right password, from here
+        assert res.status_code == 429
+        assert 1 <= int(res.headers["retry-after"]) <= 60
+        assert "too many login attempts" in res.json()["detail"]
+        # X-Forwarded-For is not believed without trusted proxies: still the same address
+        res = _try(client, token, "exp", "password1", **{"X-Forwarded-For": "203.0.113.9"})
+        assert res.status_code == 429
+
+
+def test_per_username_limit_across_addresses_behind_a_trusted_proxy(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(
+        data, trusted_proxies="127.0.0.1", login_max_per_username=5, login_window_s=2
+    )
+    with _client(server.url) as (client, token):
+        for i in range(5):  # five addresses (as the proxy reports them), one username
+            res = _try(client, token, "exp", "nope", **{"X-Forwarded-For": f"198.51.100.{i}"})
+            assert res.status_code == 401
+        res = _try(client, token, "exp", "password1", **{"X-Forwarded-For": "198.51.100.77"})
+        assert res.status_code == 429 and int(res.headers["retry-after"]) <= 2
+        # another username from that address is not limited
+        assert (
+            _try(client, token, "other", "nope", **{"X-Forwarded-For": "198.51.100.77"}).status_code
+            == 401
+        )
+        time.sleep(2.2)  # the window has passed: the right password works again
+        assert _try(client, token, "exp", "password1").status_code == 303
+
+
+def _median_seconds(client: httpx.Client, token: str, user: str, n: int = 5) -> float:
+    times = []
+    for _ in range(n):
+        start = time.perf_counter()
+        assert _try(client, token, user, "wrong-password").status_code == 401
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def test_unknown_username_costs_the_same_as_a_wrong_password(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(data)
+    with _client(server.url) as (client, token):
+        _try(client, token, "warm-up", "x")
+        known = _median_seconds(client, token, "exp")
+        unknown = _median_seconds(client, token, "nobody-here")
+    assert known > 0.005  # an argon2 check, not a dictionary lookup
+    assert 0.5 < unknown / known < 2.0, (known, unknown)
+
+
+def _peak_rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError("no VmHWM")
+
+
+def test_parallel_logins_do_not_multiply_argon2_memory(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(data)  # login_hash_concurrency=2 by default
+    with _client(server.url) as (client, token):
+        _try(client, token, "exp", "wrong-password")  # one check: its 64 MiB are in the peak
+        before = _peak_rss_mib(server.process.pid)
+        codes: list[int] = []
+
+        def one() -> None:
+            with httpx.Client(base_url=server.url, timeout=120) as c:
+                t = page_token(c.get("/admin/login").text)
+                codes.append(_try(c, t, "exp", "wrong-password").status_code)
+
+        threads = [threading.Thread(target=one) for _ in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        grown = _peak_rss_mib(server.process.pid) - before
+    assert codes == [401] * 8
+    # 8 checks at once would add about 7 x 64 MiB; two at a time add at most one more
+    assert grown < 3 * 64, f"peak memory grew by {grown:.0f} MiB"
