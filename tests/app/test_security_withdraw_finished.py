@@ -1,0 +1,40 @@
+"""A participant who finished the study cannot be withdrawn (issue 11 "Smaller ones": the
+API allowed it, turning complete data into a withdrawal).
+
+Against ``dualguide serve`` on loopback, with one scripted participant (``run_bot``).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+
+from experimenter_login import add_experimenter, logged_in
+
+from app.bot import run_bot
+
+
+def test_finished_participant_cannot_be_withdrawn(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    server = live_server(data)
+    with logged_in(server.url, "exp", "password1") as admin:
+        res = admin.post(
+            "/admin/api/studies", json={"name": "w", "budget": 10, "n_participants": 2}
+        )
+        links = res.json()["links"]
+        run_bot(server.url, links[0], teacher="random", timeout_s=120)
+        people = admin.get("/admin/api/studies/1/progress").json()["participants"]
+        done, waiting = people
+        assert done["phase"] == "done" and waiting["phase"] == "instructions"
+
+        res = admin.post(f"/admin/api/participants/{done['id']}/withdraw")
+        assert res.status_code == 409 and "finished" in res.json()["detail"]
+        assert admin.post(f"/admin/api/participants/{waiting['id']}/withdraw").status_code == 200
+    con = sqlite3.connect(data / "dualguide.db")
+    phases = [r[0] for r in con.execute("select phase from participant order by number")]
+    statuses = {
+        r[0]
+        for r in con.execute("select status from trial where participant_id = ?", (done["id"],))
+    }
+    con.close()
+    assert phases == ["done", "withdrawn"] and statuses == {"done"}
