@@ -7,7 +7,8 @@
   passes the cap, so no more than the cap is ever held.
 - ``LoginLimiter``: login attempts per client address and per username within a sliding
   window; over either, 429 with ``Retry-After`` (seconds until the oldest attempt of the
-  window expires). Attempts count whether they succeed or not.
+  window expires). An attempt counts from its start (so parallel guesses count too); a
+  successful one is taken back, so the limits are on wrong logins.
 - ``HashSlots``: at most ``login_hash_concurrency`` argon2 checks at once (each takes about
   64 MiB); further logins wait for a slot rather than allocate in parallel.
 """
@@ -145,6 +146,16 @@ class LoginLimiter:
             if len(self._seen) > 100_000:  # many addresses: drop the windows that are empty
                 self._prune(now)
             return 0.0
+
+    def succeeded(self, address: str, username: str) -> None:
+        """A login succeeded: its attempt is not held against the address or the name
+        (the limits count wrong logins; counting at the start keeps parallel guesses in)."""
+        keys = [("address", address), ("username", username.strip().lower()[:200])]
+        with self._lock:
+            for key in keys:
+                times = self._seen.get(key)
+                if times:
+                    times.pop()
 
     def _window(self, kind: str, value: str, now: float) -> deque[float]:
         times = self._seen.get((kind, value), deque())

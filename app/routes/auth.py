@@ -77,6 +77,7 @@ def login(
         user = authenticate(db, username, password)
     if user is None:
         return _login_form(request, next, "Wrong username or password.", status=401)
+    request.app.state.login_limiter.succeeded(address, username)
     settings = request.app.state.settings
     secret = open_session(db, user, settings)
     response = RedirectResponse(_safe_next(next), status_code=303)

@@ -41,6 +41,8 @@ def test_the_21st_wrong_login_in_a_minute_gets_429(tmp_path, live_server) -> Non
     add_experimenter(data, "exp", "password1")
     server = live_server(data)
     with _client(server.url) as (client, token):
+        # right passwords are not counted: the limit is on wrong ones
+        assert [_try(client, token, "exp", "password1").status_code for _ in range(3)] == [303] * 3
         codes = [_try(client, token, f"user{i}", "wrong-password").status_code for i in range(20)]
         assert codes == [401] * 20
         res = _try(client, token, "exp", "password1")  # even the right password, from here
