@@ -12,6 +12,7 @@ import os
 import re
 import secrets
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -37,6 +38,12 @@ class Settings(BaseSettings):
     preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
     idle_pause_s: a worker waiting this long on a participant whose page is closed is
         stopped (its slot freed); the trial resumes when the participant comes back.
+    look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
+        answer's branch only with a spare core), "both" (both answers always), "0" off.
+    render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
+    timing_log: a file to log each request's time and event-loop lags to ("" = off).
+    cache: where preference trials cache their trajectory pools (None: the learners'
+        default, ``~/.cache/dualguide``).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -55,7 +62,6 @@ class Settings(BaseSettings):
     login_hash_concurrency: argon2 checks running at once (each costs about 64 MiB).
     participant_body_max: byte cap of a participant's request body (413 over it).
     admin_body_max: byte cap of an experimenter's request body (study texts included).
-    instructions_max_chars: the longest instructions text a study may have.
     frame_ancestors: CSP ``frame-ancestors`` sources allowed to frame participant pages
         (e.g. ``https://survey.example``); empty: no framing anywhere.
     """
@@ -86,7 +92,6 @@ class Settings(BaseSettings):
     login_hash_concurrency: int = Field(default=2, ge=1)
     participant_body_max: int = Field(default=24 * 1024, ge=1024)
     admin_body_max: int = Field(default=256 * 1024, ge=4096)
-    instructions_max_chars: int = Field(default=20_000, ge=100)
     frame_ancestors: str = ""
 
     @field_validator("public_url")
@@ -98,6 +103,11 @@ class Settings(BaseSettings):
                 f"public_url must look like https://host[:port][/path], not {url[:100]!r}"
             )
         return url
+
+    look_ahead: Literal["0", "1", "both"] = "1"
+    render_ahead: bool = True
+    timing_log: str = ""
+    cache: Path | None = None
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

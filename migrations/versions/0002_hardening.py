@@ -1,7 +1,7 @@
 """hardening: server-side experimenter sessions, study owners and collaborators
 
 Revision ID: 0002_hardening
-Revises: 0001
+Revises: 0002_arch
 Create Date: 2026-12-14 23:50:00
 """
 
@@ -11,7 +11,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0002_hardening"
-down_revision: str | None = "0001"
+down_revision: str | None = "0002_arch"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
