@@ -15,6 +15,7 @@ from itertools import pairwise
 from pathlib import Path
 
 import pytest
+from experimenter_login import login
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
@@ -130,7 +131,7 @@ def admin(tmp_path: Path):  # noqa: ANN201 (a logged-in TestClient)
         create_experimenter(db, "exp", "password1")
         db.commit()
     with TestClient(web) as client:
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         yield client
 
 
