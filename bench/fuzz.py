@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
@@ -43,6 +44,7 @@ class Seeded:
     study_ids: list[int]
     participant_ids: list[int]
     cookie: dict[str, str] = field(default_factory=dict)
+    csrf: str = ""  # the login's CSRF token, sent with the cookie (X-CSRF-Token)
 
 
 @dataclass
@@ -122,19 +124,29 @@ def make_app(data_dir: Path):  # noqa: ANN201 (FastAPI)
     return create_app(Settings(data_dir=data_dir), start_workers=False)
 
 
-def login_cookie(app: Any) -> dict[str, str]:
-    """The experimenter's session cookie (logged in through the real login form)."""
+_CSRF_FIELD = re.compile(r'name="csrf_token" value="([^"]+)"')
+
+
+def login_cookie(app: Any) -> tuple[dict[str, str], str]:
+    """The experimenter's session cookie and CSRF token (logged in through the real form)."""
     from schemathesis.python import asgi
 
     with asgi.get_client(app) as client:
+        page = client.get("/admin/login")
         res = client.post(
             "/admin/login",
-            data={"username": USERNAME, "password": PASSWORD},
+            data={
+                "username": USERNAME,
+                "password": PASSWORD,
+                "csrf_token": _CSRF_FIELD.search(page.text).group(1),
+            },
             allow_redirects=False,
         )
         if res.status_code != 303:
             raise RuntimeError(f"fuzz login failed: {res.status_code} {res.text[:200]}")
-        return {"dualguide_session": client.cookies.get("dualguide_session")}
+        cookie = {"dualguide_session": client.cookies.get("dualguide_session")}
+        token = _CSRF_FIELD.search(client.get("/admin", cookies=cookie).text).group(1)
+        return cookie, token
 
 
 def fuzz(app: Any, seeded: Seeded, cases_per_operation: int, seed_value: int = 0) -> FuzzReport:
@@ -142,9 +154,10 @@ def fuzz(app: Any, seeded: Seeded, cases_per_operation: int, seed_value: int = 0
     import schemathesis
     from hypothesis import strategies as st
 
-    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     if not seeded.cookie:
-        seeded.cookie = login_cookie(app)
+        seeded.cookie, seeded.csrf = login_cookie(app)
+    # the schema is for logged-in experimenters only
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app, cookies=seeded.cookie)
     report = FuzzReport()
     began = time.monotonic()
     real = {
@@ -189,10 +202,13 @@ def _fuzz_operation(
         for name, value in swap.items():
             if value is not None and name in params:
                 params[name] = value
+        # a logout would revoke the seeded login for every later case: it goes without it
+        logged_in = logged_in and label != "POST /admin/logout"
         cookies = seeded.cookie if logged_in else None
+        headers = {"X-CSRF-Token": seeded.csrf} if logged_in else None
         done[0] += 1
         try:
-            response = case.call(cookies=cookies)
+            response = case.call(cookies=cookies, headers=headers)
         except Exception as exc:  # noqa: BLE001 (an exception out of the app is a failure)
             report.server_errors.append(f"{label}: raised {exc!r}\n{_curl(case)}")
             return
@@ -225,7 +241,9 @@ def main(argv: list[str] | None = None) -> int:
         app = make_app(data)
         import schemathesis
 
-        n_ops = len(list(schemathesis.openapi.from_asgi("/openapi.json", app).get_all_operations()))
+        seeded.cookie, seeded.csrf = login_cookie(app)
+        loaded = schemathesis.openapi.from_asgi("/openapi.json", app, cookies=seeded.cookie)
+        n_ops = len(list(loaded.get_all_operations()))
         per_op = -(-args.cases // n_ops)
         report = fuzz(app, seeded, per_op)
     print(f"{report.cases} cases over {n_ops} operations in {report.seconds:.0f} s")
