@@ -20,8 +20,9 @@ import threading
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable, MutableMapping
-from typing import Any
+from typing import Any, TypeVar
 
+from anyio import CapacityLimiter, to_thread
 from starlette.exceptions import HTTPException
 
 from app.core.config import Settings
@@ -31,6 +32,7 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+T = TypeVar("T")
 
 #: The login form is three short fields: its body never needs more than this.
 LOGIN_BODY_MAX = 4096
@@ -174,14 +176,18 @@ def retry_after(seconds: float) -> str:
 
 
 class HashSlots:
-    """A bounded number of password hash checks at once (``with slots: verify(...)``)."""
+    """At most ``n`` password hash checks at once: ``await slots.run(check, ...)``.
+
+    Further checks wait on the event loop, not in a thread, so a burst of logins holds
+    neither memory nor the thread pool the other routes need.
+    """
 
     def __init__(self, n: int) -> None:
-        self._semaphore = threading.BoundedSemaphore(n)
+        self.n = n
+        self._limiter: CapacityLimiter | None = None
 
-    def __enter__(self) -> HashSlots:
-        self._semaphore.acquire()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._semaphore.release()
+    async def run(self, fn: Callable[..., T], *args: Any) -> T:
+        """``fn(*args)`` in a worker thread once a slot is free."""
+        if self._limiter is None:  # made in the running loop (anyio needs one)
+            self._limiter = CapacityLimiter(self.n)
+        return await to_thread.run_sync(fn, *args, limiter=self._limiter)

@@ -8,6 +8,7 @@ username costs the same hash as a wrong password.
 
 from __future__ import annotations
 
+from anyio import to_thread
 from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 
@@ -55,14 +56,17 @@ def login_page(request: Request, next: str = "/admin") -> Response:
 
 
 @router.post("/admin/login")
-def login(
+async def login(
     request: Request,
     db: DbSession,
     username: str = Form(..., max_length=200),
     password: str = Form(..., max_length=1000),
     next: str = Form("/admin", max_length=2000),
 ) -> Response:
-    """Check the password; on success a new login row and its cookie."""
+    """Check the password; on success a new login row and its cookie.
+
+    ``async``: a login waiting for a hash slot waits on the event loop, holding no thread.
+    """
     address = request.client.host if request.client else "unknown"
     wait = request.app.state.login_limiter.attempt(address, username)
     if wait:
@@ -73,13 +77,12 @@ def login(
             response.headers.update(headers)
             return response
         return JSONResponse({"detail": message}, status_code=429, headers=headers)
-    with request.app.state.hash_slots:
-        user = authenticate(db, username, password)
+    user = await request.app.state.hash_slots.run(authenticate, db, username, password)
     if user is None:
         return _login_form(request, next, "Wrong username or password.", status=401)
     request.app.state.login_limiter.succeeded(address, username)
     settings = request.app.state.settings
-    secret = open_session(db, user, settings)
+    secret = await to_thread.run_sync(open_session, db, user, settings)  # (a DB write)
     response = RedirectResponse(_safe_next(next), status_code=303)
     set_session_cookie(response, secret, settings)
     return response
