@@ -24,7 +24,12 @@ cli.add_typer(study_cli, name="study")
 def study_create(
     file: Path = typer.Option(..., exists=True, dir_okay=False, help="Study JSON file."),
     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
-    base_url: str = typer.Option("http://127.0.0.1:8000", help="Address the server is reached at."),
+    base_url: str = typer.Option(
+        None, help="Address the server is reached at (default: DUALGUIDE_PUBLIC_URL)."
+    ),
+    owner: str = typer.Option(
+        None, help="Username of the experimenter it belongs to (default: every experimenter)."
+    ),
 ) -> None:
     """Create a study from a JSON file; prints its id and the participant links."""
     from pydantic import ValidationError
@@ -42,10 +47,11 @@ def study_create(
             f"{'.'.join(map(str, e['loc'])) or 'study'}: {e['msg']}" for e in exc.errors()
         )
         raise typer.BadParameter(problems, param_hint="--file") from None
-    _, sessions = _sessions(data_dir, must_exist=False)
+    settings, sessions = _sessions(data_dir, must_exist=False)
+    base_url = base_url or settings.link_base()
     try:
         with session_scope(sessions) as db:
-            study = create_study(db, spec)
+            study = create_study(db, spec, owner=_experimenter(db, owner) if owner else None)
             lines = [f"study {study.id} {study.name!r}: {len(study.participants)} participants"]
             lines += [
                 f"{p.number + 1}\t{participant_link(base_url, p)}" for p in study.participants
@@ -53,6 +59,17 @@ def study_create(
     except StudyError as exc:
         raise typer.BadParameter(exc.message, param_hint="--file") from None
     typer.echo("\n".join(lines))  # once committed
+
+
+def _experimenter(db, username: str):  # noqa: ANN001, ANN202 (Session -> Experimenter)
+    from sqlalchemy import select
+
+    from app.models import Experimenter
+
+    user = db.scalar(select(Experimenter).where(Experimenter.username == username))
+    if user is None:
+        raise typer.BadParameter(f"no experimenter {username!r}", param_hint="--owner")
+    return user
 
 
 @study_cli.command("show")

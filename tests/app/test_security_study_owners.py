@@ -73,3 +73,29 @@ def test_api_description_needs_a_login(tmp_path, live_server) -> None:
         assert schema.status_code == 200 and "/p/{token}/api/answer" in schema.json()["paths"]
         docs = ann.get("/docs")
         assert docs.status_code == 200 and "/admin/api/studies" in docs.text
+
+
+def test_study_create_on_the_command_line_takes_an_owner(tmp_path, live_server, run_cli) -> None:
+    import json
+    import os
+
+    data = tmp_path / "data"
+    add_experimenter(data, "ann", "password1")
+    add_experimenter(data, "ben", "password2")
+    spec = tmp_path / "study.json"
+    spec.write_text(json.dumps({"name": "from the shell", "n_participants": 1}))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DUALGUIDE_")}
+    env["DUALGUIDE_PUBLIC_URL"] = "https://study.lab.example"
+    base = ["study", "create", "--file", str(spec), "--data-dir", str(data)]
+    res = run_cli(*base, "--owner", "nobody", env=env)
+    assert res.returncode == 2 and "no experimenter 'nobody'" in res.stderr
+    res = run_cli(*base, "--owner", "ann", env=env)
+    assert res.returncode == 0, res.stderr
+    assert "\thttps://study.lab.example/p/" in res.stdout
+    server = live_server(data)
+    with (
+        logged_in(server.url, "ann", "password1") as ann,
+        logged_in(server.url, "ben", "password2") as ben,
+    ):
+        assert ann.get("/admin/studies/1").status_code == 200
+        assert ben.get("/admin/studies/1").status_code == 404
