@@ -17,7 +17,7 @@ import secrets
 from datetime import timedelta
 
 from fastapi import Request, Response
-from sqlalchemy import delete
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from app.core.config import Settings
@@ -35,6 +35,12 @@ def open_session(db: Session, user: Experimenter, settings: Settings) -> str:
     """Store a new login of ``user``; returns the cookie value (shown to nobody else)."""
     secret = secrets.token_urlsafe(32)
     now = utcnow()
+    # this experimenter's expired logins go now (others' when they are next presented)
+    for old in db.scalars(
+        select(ExperimenterSession).where(ExperimenterSession.experimenter_id == user.id)
+    ):
+        if as_utc(old.expires_at) <= now:
+            db.delete(old)
     db.add(
         ExperimenterSession(
             id=_row_id(secret),
