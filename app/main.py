@@ -111,7 +111,13 @@ def _wants_html(request: Request) -> bool:
     path = request.url.path
     if "/api/" in path or path.endswith(".csv") or path.endswith(".json"):
         return False
-    return request.method == "GET" and "text/html" in request.headers.get("accept", "")
+    if "text/html" not in request.headers.get("accept", ""):
+        return False
+    # a page, or a browser's form post (a refused CSRF token, an unknown collaborator)
+    form = request.headers.get("content-type", "").startswith(
+        ("application/x-www-form-urlencoded", "multipart/form-data")
+    )
+    return request.method == "GET" or (request.method == "POST" and form)
 
 
 def _validation_message(exc: RequestValidationError) -> str:

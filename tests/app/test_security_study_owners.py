@@ -99,3 +99,19 @@ def test_study_create_on_the_command_line_takes_an_owner(tmp_path, live_server, 
     ):
         assert ann.get("/admin/studies/1").status_code == 200
         assert ben.get("/admin/studies/1").status_code == 404
+
+
+def test_a_refused_form_post_answers_a_page_to_a_browser(tmp_path, live_server) -> None:
+    data = tmp_path / "data"
+    add_experimenter(data, "ann", "password1")
+    server = live_server(data)
+    with logged_in(server.url, "ann", "password1") as ann:
+        ann.post("/admin/api/studies", json={"name": "s", "n_participants": 1})
+        page = ann.get("/admin/studies/1").text
+        res = ann.post(
+            "/admin/studies/1/collaborators",
+            data={"username": "nobody", "csrf_token": page_token(page)},
+            headers={"Accept": "text/html"},
+        )
+        assert res.status_code == 404 and "text/html" in res.headers["content-type"]
+        assert "no experimenter with that username" in res.text
