@@ -66,3 +66,11 @@ def logged_in(url: str, username: str, password: str) -> Iterator[httpx.Client]:
         if res.status_code != 200:
             raise AssertionError(f"login failed: {res.status_code} {res.text[:300]}")
         yield client
+
+
+def serve(live_server, tmp_path: Path, **settings: object):  # noqa: ANN001, ANN201
+    """``server, data = serve(live_server, tmp_path, **settings)``: ``dualguide serve`` on
+    a fresh data folder with the experimenter ``exp`` (password ``password1``)."""
+    data = tmp_path / "data"
+    add_experimenter(data, "exp", "password1")
+    return live_server(data, **settings), data

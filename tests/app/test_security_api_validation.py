@@ -7,13 +7,11 @@ Against ``dualguide serve`` on loopback.
 
 from __future__ import annotations
 
-from experimenter_login import add_experimenter, logged_in
+from experimenter_login import logged_in, serve
 
 
 def test_study_api_validates_like_the_form(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     cond = {"algo": "dref", "budget": 5}
     bad = [
         ({"name": "   "}, "name"),

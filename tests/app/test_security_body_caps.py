@@ -13,7 +13,7 @@ import time
 from urllib.parse import urlsplit
 
 import httpx
-from experimenter_login import add_experimenter, logged_in
+from experimenter_login import logged_in, serve
 
 
 def _raw_request(url: str, head: str, body: bytes = b"") -> tuple[str, float]:
@@ -27,9 +27,7 @@ def _raw_request(url: str, head: str, body: bytes = b"") -> tuple[str, float]:
 
 
 def test_participant_and_experimenter_bodies_are_capped(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post("/admin/api/studies", json={"name": "caps", "n_participants": 1})
         token = res.json()["links"][0].rsplit("/p/", 1)[1]

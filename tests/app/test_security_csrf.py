@@ -9,7 +9,7 @@ be made to create studies, withdraw participants or log in from any site.
 from __future__ import annotations
 
 import httpx
-from experimenter_login import add_experimenter, logged_in, page_token
+from experimenter_login import logged_in, page_token, serve
 
 from app.core.csrf import csrf_protect
 from app.main import discover_routers
@@ -18,9 +18,7 @@ STUDY = {"name": "csrf", "budget": 5, "n_participants": 1}
 
 
 def test_token_and_origin_are_required(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     own = server.url
     with logged_in(server.url, "exp", "password1") as client:
         token = client.headers.pop("X-CSRF-Token")
@@ -67,9 +65,7 @@ def test_token_and_origin_are_required(tmp_path, live_server) -> None:
 
 
 def test_login_form_needs_its_token_and_origin(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     creds = {"username": "exp", "password": "password1"}
     with httpx.Client(base_url=server.url, timeout=10) as client:
         # a login posted from elsewhere (no login page fetched, no token): refused

@@ -15,7 +15,7 @@ import csv
 import io
 import sqlite3
 
-from experimenter_login import add_experimenter, logged_in
+from experimenter_login import logged_in, serve
 
 from app.bot import run_bot
 from app.services.csv_safe import FORMULA_STARTS
@@ -44,9 +44,7 @@ def _assert_safe(text: str, where: str) -> list[dict[str, str]]:
 
 
 def test_exports_neutralise_formulas(tmp_path, live_server, run_cli) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     conditions = [
         {"label": label, "algo": algo, "budget": 10}
         for label, algo in zip(LABELS, ["ef-50", "ef-25", "dref"], strict=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 
 import httpx
-from experimenter_login import add_experimenter, logged_in, page_token
+from experimenter_login import logged_in, page_token, serve
 from playwright.sync_api import expect
 
 INLINE_SCRIPT = re.compile(r"<script(?![^>]*\bsrc=)(?![^>]*type=\"application/json\")[^>]*>")
@@ -36,9 +36,7 @@ def _participant_headers(res: httpx.Response) -> None:
 
 
 def test_headers_on_every_kind_of_answer(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post(
             "/admin/api/studies", json={"name": "h", "budget": 10, "n_participants": 1}
@@ -79,9 +77,7 @@ def test_headers_on_every_kind_of_answer(tmp_path, live_server) -> None:
 
 
 def test_pages_work_in_chromium_under_their_csp(tmp_path, live_server, browser) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post(
             "/admin/api/studies", json={"name": "c", "budget": 10, "n_participants": 1}
@@ -117,9 +113,7 @@ def test_pages_work_in_chromium_under_their_csp(tmp_path, live_server, browser) 
 
 
 def test_participant_pages_may_be_framed_where_configured(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data, frame_ancestors="https://survey.example")
+    server, data = serve(live_server, tmp_path, frame_ancestors="https://survey.example")
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post(
             "/admin/api/studies", json={"name": "f", "budget": 10, "n_participants": 1}

@@ -17,7 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
-from experimenter_login import add_experimenter, page_token
+from experimenter_login import add_experimenter, page_token, serve
 
 
 @contextmanager
@@ -37,9 +37,7 @@ def _try(
 
 
 def test_the_21st_wrong_login_in_a_minute_gets_429(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with _client(server.url) as (client, token):
         # right passwords are not counted: the limit is on wrong ones
         assert [_try(client, token, "exp", "password1").status_code for _ in range(3)] == [303] * 3
@@ -85,9 +83,7 @@ def _median_seconds(client: httpx.Client, token: str, user: str, n: int = 5) -> 
 
 
 def test_unknown_username_costs_the_same_as_a_wrong_password(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with _client(server.url) as (client, token):
         _try(client, token, "warm-up", "x")
         known = _median_seconds(client, token, "exp")
@@ -104,9 +100,7 @@ def _peak_rss_mib(pid: int) -> float:
 
 
 def test_parallel_logins_do_not_multiply_argon2_memory(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)  # login_hash_concurrency=2 by default
+    server, _ = serve(live_server, tmp_path)  # login_hash_concurrency=2 by default
     with _client(server.url) as (client, token):
         _try(client, token, "exp", "wrong-password")  # one check: its 64 MiB are in the peak
         before = _peak_rss_mib(server.process.pid)

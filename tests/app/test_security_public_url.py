@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 
-from experimenter_login import add_experimenter, logged_in
+from experimenter_login import add_experimenter, logged_in, serve
 
 PUBLIC = "https://study.lab.example"
 EVIL = {"Host": "evil.example"}
@@ -69,9 +69,7 @@ def _env(**settings: str) -> dict[str, str]:
 
 
 def test_without_public_url_links_use_the_listening_address(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post(
             "/admin/api/studies", json={"name": "l", "n_participants": 1}, headers=EVIL

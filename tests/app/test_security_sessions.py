@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 
 import httpx
-from experimenter_login import add_experimenter, logged_in, page_token
+from experimenter_login import logged_in, page_token, serve
 
 PROGRESS = "/admin/api/studies/1/progress"
 
@@ -21,9 +21,7 @@ def _replay(url: str, cookies: httpx.Cookies) -> httpx.Response:
 
 
 def test_logout_and_new_password_revoke_logins_at_once(tmp_path, live_server, run_cli) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data, session_max_age_s=3)
+    server, data = serve(live_server, tmp_path, session_max_age_s=3)
 
     with logged_in(server.url, "exp", "password1") as client:
         cookie = client.cookies.get("dualguide_session")
@@ -61,9 +59,7 @@ def test_logout_and_new_password_revoke_logins_at_once(tmp_path, live_server, ru
 
 
 def test_session_cookie_flags(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data, cookie_secure="true")
+    server, data = serve(live_server, tmp_path, cookie_secure="true")
     with httpx.Client(base_url=server.url, timeout=10) as client:
         page = client.get("/admin/login")
         assert "secure" in page.headers["set-cookie"].lower()

@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import sqlite3
 
-from experimenter_login import add_experimenter, logged_in
+from experimenter_login import logged_in, serve
 
 from app.bot import run_bot
 
 
 def test_finished_participant_cannot_be_withdrawn(tmp_path, live_server) -> None:
-    data = tmp_path / "data"
-    add_experimenter(data, "exp", "password1")
-    server = live_server(data)
+    server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
         res = admin.post(
             "/admin/api/studies", json={"name": "w", "budget": 10, "n_participants": 2}
