@@ -1,7 +1,8 @@
 """The architecture's rules, checked on the source: layers, no import circle, type names.
 
-- the direction of imports is ``sim`` <- ``learners`` <- ``app`` (and ``experiments``
-  nowhere in ``app``): nothing imports back up, counting imports inside functions;
+- the direction of imports is ``sim`` <- ``learners`` <- ``experiments`` / ``app``
+  (``experiments`` never imports ``app``): nothing imports back up, counting imports
+  inside functions;
 - no import circle between modules of ours, counting imports inside functions and
   ``importlib.import_module("...")`` calls;
 - the guidance types' names appear as string literals only in their modules
@@ -16,9 +17,14 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("sim", "learners", "app")
-#: what each package may import of ours
-ALLOWED = {"sim": {"sim"}, "learners": {"sim", "learners"}, "app": {"sim", "learners", "app"}}
+PACKAGES = ("sim", "learners", "experiments", "app")
+#: what each package may import of ours (experiments: users of the library, never of app)
+ALLOWED = {
+    "sim": {"sim"},
+    "learners": {"sim", "learners"},
+    "experiments": {"sim", "learners", "experiments"},
+    "app": {"sim", "learners", "experiments", "app"},
+}
 NAMES = ("evaluative", "preference")
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from experiments.preference.downstream import LinearFeatureReward
 from learners.preference import TRUE_THETA, feature_spec
-from learners.preference.downstream import LinearFeatureReward
 from learners.preference.pool import make_env
 
 
@@ -32,8 +32,8 @@ def test_linear_feature_reward_matches_pooled_phi():
 def test_run_downstream_writes_one_row_per_reward_and_resumes(tmp_path):
     import json
 
+    from experiments.preference.downstream import run_downstream
     from learners.preference import load_or_collect_pool, preset
-    from learners.preference.downstream import run_downstream
 
     task = "lunar-lander"  # Box2D steps fast; the SAC budget is a smoke-test one
     pool = load_or_collect_pool(task, n=4, seed=0, cache_dir=tmp_path, horizon=60, progress=False)

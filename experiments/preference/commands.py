@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from app.cli._app import cli
+from experiments._app import cli
 from learners import catalog
 
 
@@ -34,8 +34,8 @@ def preference(
     dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
 ) -> None:
     """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
+    from experiments.preference.sweep import oracle_teacher, run_sweep, summary
     from learners.preference import METHODS, TRUE_THETA, ScriptedPreferenceTeacher, preset
-    from learners.preference.experiments import oracle_teacher, run_sweep, summary
 
     methods = _split(method)
     bad = [m for m in methods if m not in METHODS]
@@ -89,8 +89,8 @@ def preference_sac(
     rewards: str = typer.Option("learned,true", help="learned, true and/or task (env reward)"),
 ) -> None:
     """Train SAC on the learned reward and on the true reward; report task success."""
+    from experiments.preference.downstream import run_downstream
     from learners.preference import METHODS
-    from learners.preference.downstream import run_downstream
 
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; choose from {', '.join(METHODS)}")

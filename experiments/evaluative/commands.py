@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from app.cli._app import cli
+from experiments._app import cli
 
 
 @cli.command("train-oracle")
@@ -24,7 +24,7 @@ def train_oracle_command(
     """Train the SAC oracle (synthetic human) of a task; Reaching/Placing use a shaped reward."""
     import dataclasses
 
-    from learners.evaluative.oracle_training import ORACLE_PRESETS, train_oracle
+    from experiments.evaluative.oracle_training import ORACLE_PRESETS, train_oracle
 
     config = ORACLE_PRESETS[task]
     if steps is not None:
@@ -42,7 +42,7 @@ def eval_oracle_command(
     """Mean return and success rate of an oracle's deterministic policy (task reward)."""
     from stable_baselines3 import SAC
 
-    from learners.evaluative.oracle_training import evaluate_oracle
+    from experiments.evaluative.oracle_training import evaluate_oracle
     from learners.evaluative.teachers import oracle_path
 
     model = SAC.load(path or oracle_path(task), device="cpu")
@@ -115,8 +115,8 @@ def simulate_command(
     Conditions: dref, sac, ef-<p> (ef-100, ef-1.6 ...), ef-match (EF at the rate the DREF
     run of the same seed measured; the sweep runs DREF first).
     """
+    from experiments.evaluative.simulate import simulate
     from learners.evaluative.config import AUTHORS_REWARD_SCALE, ConfigError, resolve_preset
-    from learners.evaluative.simulate import simulate
     from learners.evaluative.teachers import ORACLE_RULES
 
     def choice(name: str, value: str | None, options: dict[str, object]) -> object:
@@ -207,9 +207,9 @@ def evaluative_report_command(
     steps: int = typer.Option(10_000, help="Budget of the paired tests (--fidelity)."),
 ) -> None:
     """Rebuild a sweep's summary/plots, copy them to results/ and print the Markdown tables."""
-    from learners.evaluative.fidelity import fidelity_section
-    from learners.evaluative.report import publish, table
-    from learners.evaluative.simulate import report
+    from experiments.evaluative.fidelity import fidelity_section
+    from experiments.evaluative.report import publish, table
+    from experiments.evaluative.simulate import report
 
     for name in task:
         if not (runs / name / "runs").exists():

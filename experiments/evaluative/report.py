@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from experiments.evaluative.plots import label
 from learners.evaluative.config import ALGOS
-from learners.evaluative.plots import label
 
 # Cumulative training reward (5 seeds) and fraction of steps queried, from DESIGN.md
 # (the authors' logged runs): Table 4 budgets, 150k / 100k / 100k steps.

@@ -10,7 +10,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 
-from learners.evaluative.sacfd import DemoBufferError, SACfD
+from experiments.evaluative.sacfd import DemoBufferError, SACfD
 from learners.evaluative.tasks import make_env
 
 DEMO_ACTION = np.array([0.5, -0.5, 0.25, 0.75], dtype=np.float32)
@@ -112,9 +112,13 @@ def test_training_needs_demos() -> None:
 
 
 def test_placing_sacfd_run_keeps_no_check_before_select_after(tmp_path) -> None:
+    from experiments.evaluative.oracle_training import (
+        OracleConfig,
+        PotentialShaping,
+        evaluate_oracle,
+    )
+    from experiments.evaluative.placing_oracle import PlacingSACfD, run_sacfd
     from learners.evaluative.config import sac_kwargs
-    from learners.evaluative.oracle_training import OracleConfig, PotentialShaping, evaluate_oracle
-    from learners.evaluative.placing_oracle import PlacingSACfD, run_sacfd
 
     config = OracleConfig(total_steps=60, net_arch=(16,), batch_size=32, reward_scale=10.0)
     settings = PlacingSACfD(

@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli
-from learners.evaluative.simulate import RunSpec, open_log, run_one
+from experiments.evaluative.simulate import RunSpec, open_log, run_one
 
 REQUIRED = [
     "task",

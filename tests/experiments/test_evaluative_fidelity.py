@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from learners.evaluative.fidelity import (
+from experiments.evaluative.fidelity import (
     authors_reward,
     fidelity_section,
     mean_sd_ci,
@@ -19,7 +19,7 @@ from learners.evaluative.fidelity import (
     query_fraction_table,
     read_curves,
 )
-from learners.evaluative.simulate import LOG_COLUMNS
+from experiments.evaluative.simulate import LOG_COLUMNS
 
 STEPS = 3000
 

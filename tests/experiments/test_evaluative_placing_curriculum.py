@@ -9,7 +9,7 @@ import dataclasses
 
 import numpy as np
 
-from learners.evaluative.placing_curriculum import (
+from experiments.evaluative.placing_curriculum import (
     PLACING_CURRICULUM,
     HoldGripper,
     fill_with_demos,

@@ -347,7 +347,7 @@ def write_curves(task_dir: Path, points: int = 100) -> Path:
 
 def report(task_dir: Path) -> None:
     """Summary, curves and plots of whatever has finished."""
-    from learners.evaluative.plots import plot_task
+    from experiments.evaluative.plots import plot_task
 
     write_summary(task_dir)
     curves = write_curves(task_dir)

@@ -5,8 +5,8 @@ import json
 import pandas as pd
 from PIL import Image
 
+from experiments.preference.sweep import run_sweep, summary
 from learners.preference import load_or_collect_pool, preset
-from learners.preference.experiments import run_sweep, summary
 
 
 def test_sweep_outputs_and_resume(tmp_path):

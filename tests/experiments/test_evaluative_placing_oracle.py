@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 
-from learners.evaluative.oracle_training import evaluate_oracle
+from experiments.evaluative.oracle_training import evaluate_oracle
 from learners.evaluative.tasks import make_env
 from learners.evaluative.teachers import EFOracle, oracle_path
 from learners.teacher import BAD, GOOD, EvaluativeQuery

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from experiments.evaluative.plots import label
+from experiments.evaluative.simulate import open_log, read_rows
 from learners.evaluative.config import PAPER_RATE_ALGO, algo_order
-from learners.evaluative.plots import label
-from learners.evaluative.simulate import open_log, read_rows
 
 # Their mean cumulative training reward at each step count, in DESIGN.md's order
 # DREF / EF-100 / EF-50 / EF-25 / EF-at-paper-rate / SAC.

@@ -35,8 +35,8 @@ import gymnasium as gym
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
-from learners.evaluative.placing_curriculum import PLACING_CURRICULUM, fill_with_demos
-from learners.evaluative.sacfd import SACfD
+from experiments.evaluative.placing_curriculum import PLACING_CURRICULUM, fill_with_demos
+from experiments.evaluative.sacfd import SACfD
 
 
 @dataclass(frozen=True)

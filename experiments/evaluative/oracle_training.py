@@ -14,11 +14,11 @@ Lunar-Lander trains on the task reward (rl-zoo hyperparameters). Shaping changes
 with Q*(s, a*) keeps its order; only the size of the (1 - alpha)|Q*(s, a*)| margin moves.
 Evaluation (and the quality figures in BENCHMARKS.md) always uses the task's own reward.
 
-Placing-Sim trains with SAC from demonstrations (learners/evaluative/placing_oracle.py and
+Placing-Sim trains with SAC from demonstrations (experiments/evaluative/placing_oracle.py and
 sacfd.py): scripted goal-seeking demonstrations in a separate buffer that makes up a fixed
 share of every minibatch, a Q-filtered behaviour-cloning term in the actor's loss, and
 pretraining on the demos before the online steps. The earlier two-phase curriculum
-(learners/evaluative/placing_curriculum.py: gripper held, then released) stays available by
+(experiments/evaluative/placing_curriculum.py: gripper held, then released) stays available by
 passing a ``PlacingCurriculum`` as ``curriculum`` (``resume`` then starts at its phase 2).
 """
 
@@ -207,8 +207,8 @@ def train_oracle(
         )
 
     if task == "placing-sim":
-        from learners.evaluative.placing_curriculum import PlacingCurriculum, run_curriculum
-        from learners.evaluative.placing_oracle import PLACING_SACFD, run_sacfd
+        from experiments.evaluative.placing_curriculum import PlacingCurriculum, run_curriculum
+        from experiments.evaluative.placing_oracle import PLACING_SACFD, run_sacfd
 
         def judge(model: Any, episodes: int) -> dict[str, float]:
             return evaluate_oracle(model, task, episodes)

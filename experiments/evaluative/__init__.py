@@ -1,0 +1,1 @@
+"""Evaluative-feedback experiments: sweeps, reports, plots and the synthetic humans' oracles."""

@@ -1,0 +1,1 @@
+"""Preference-learning experiments: alignment sweeps and the downstream SAC check."""
