@@ -61,25 +61,8 @@ def test_cli_user_mistakes_give_clear_errors(tmp_path, run_cli) -> None:
     )
     res = run_cli("bot", "--url", "http://127.0.0.1:9", "--link", "abc")
     assert res.returncode == 1 and "cannot reach" in res.stderr and "Traceback" not in res.stderr
-    res = run_cli(
-        "admin",
-        "create",
-        "--data-dir",
-        str(tmp_path / "d"),
-        "--username",
-        "a",
-        "--password",
-        "short",
-    )
+    admin = ("admin", "create", "--data-dir", str(tmp_path / "d"), "--username", "a")
+    res = run_cli(*admin, "--password", "short")
     assert res.returncode == 2 and "at least 8 characters" in res.stderr
-    res = run_cli(
-        "admin",
-        "create",
-        "--data-dir",
-        str(tmp_path / "d"),
-        "--username",
-        "a",
-        "--password",
-        "long-enough",
-    )
+    res = run_cli(*admin, "--password", "long-enough")
     assert res.returncode == 0 and "ready" in res.stdout

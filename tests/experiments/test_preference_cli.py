@@ -6,26 +6,16 @@ from typer.testing import CliRunner
 from app.cli import cli
 
 
+def _sweep(tmp_path, out, methods: str, *more: str) -> list[str]:  # noqa: ANN001
+    """``dualguide preference`` on Lunar-Lander with a pool cache of the test's own."""
+    return ["preference", "--task", "lunar-lander", "--method", methods, *more,
+            "--cache-dir", str(tmp_path / "pools"), "--out", str(out)]  # fmt: skip
+
+
 def test_preference_command_writes_alignment_csv(tmp_path):
     out = tmp_path / "out"
-    args = [
-        "preference",
-        "--task",
-        "lunar-lander",
-        "--method",
-        "drpl,full_trajectory",
-        "--seeds",
-        "2",
-        "--queries",
-        "4",
-        "--pool-size",
-        "4",
-        "--cache-dir",
-        str(tmp_path / "pools"),
-        "--out",
-        str(out),
-    ]
-    result = CliRunner().invoke(cli, args)
+    args = _sweep(tmp_path, out, "drpl,full_trajectory", "--seeds", "2", "--queries", "4")
+    result = CliRunner().invoke(cli, [*args, "--pool-size", "4"])
     assert result.exit_code == 0, result.output
     df = pd.read_csv(out / "alignment.csv")
     assert set(df["method"]) == {"drpl", "full_trajectory"}
@@ -45,26 +35,8 @@ def test_preference_command_rejects_unknown_method(tmp_path):
 
 def test_preference_command_with_always_wrong_teacher_learns_the_opposite(tmp_path):
     out = tmp_path / "out"
-    args = [
-        "preference",
-        "--task",
-        "lunar-lander",
-        "--method",
-        "drpl",
-        "--seeds",
-        "1",
-        "--queries",
-        "12",
-        "--pool-size",
-        "6",
-        "--mistake",
-        "1.0",
-        "--cache-dir",
-        str(tmp_path / "pools"),
-        "--out",
-        str(out),
-    ]
-    result = CliRunner().invoke(cli, args)
+    args = _sweep(tmp_path, out, "drpl", "--seeds", "1", "--queries", "12", "--pool-size", "6")
+    result = CliRunner().invoke(cli, [*args, "--mistake", "1.0"])
     assert result.exit_code == 0, result.output
     df = pd.read_csv(out / "alignment.csv")
     assert df[df["queries"] == 12]["alignment"].iloc[0] < -0.5  # every answer was flipped
