@@ -13,9 +13,11 @@ case "$mode" in
 esac
 
 # Debian packages: EGL/Mesa for MuJoCo's off-screen renderer, libGL for robosuite's
-# opencv import, Chromium for the browser tests.
+# opencv import, Chromium for the browser tests, PostgreSQL for the server suite's second
+# database (the tests start their own throwaway cluster; nothing runs as a service) and
+# iproute2 for the private network namespace the Ray tests run in.
 apt_pkgs=(libegl1 libgl1 libgles2 libegl-mesa0 libgl1-mesa-dri libglib2.0-0 fonts-dejavu-core)
-[ "$mode" = test ] && apt_pkgs+=(chromium)
+[ "$mode" = test ] && apt_pkgs+=(chromium postgresql iproute2)
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -10,6 +10,8 @@
   (client, tokens, web)`` runs the app in-process (``TestClient``, its real supervisor and
   worker processes, the scripted learners) with one study made by an experimenter;
   ``client`` is logged out again, ``tokens`` are the participants' link tokens.
+- ``--db postgresql`` runs the servers of these fixtures on a throwaway PostgreSQL cluster
+  (one database per data folder, ``tests/pg.py``) instead of SQLite files.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from tests import pg
+
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTED_FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
 CHROMIUM = "/usr/bin/chromium"
@@ -39,6 +43,23 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 CLI = [sys.executable, "-c", "from app.cli import main; main()"]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--db",
+        choices=("sqlite", "postgresql"),
+        default=os.environ.get(pg.MODE_ENV, "sqlite"),
+        help="database of the servers the tests start (postgresql: a throwaway cluster)",
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    os.environ[pg.MODE_ENV] = config.getoption("--db")
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    pg.shutdown()
 
 
 def free_port() -> int:
@@ -132,6 +153,8 @@ def live_server() -> Iterator[Callable[..., LiveServer]]:
         learner_factory: str | None = SCRIPTED_FACTORY,
         **settings: object,
     ) -> LiveServer:
+        if pg.mode() == "postgresql":
+            settings.setdefault("database_url", pg.url_for(data_dir))
         server = LiveServer(data_dir, demo, server_env(learner_factory, **settings))
         made.append(server)
         return server.start()
@@ -152,6 +175,7 @@ def app_study() -> Callable[..., AbstractContextManager[tuple]]:
     @contextmanager
     def open_study(data: Path, name: str, n_participants: int, **settings):  # noqa: ANN003, ANN202
         settings.setdefault("learner_factory", SCRIPTED_FACTORY)
+        settings.setdefault("database_url", pg.url_for(data))
         web = create_app(Settings(data_dir=data, **settings))
         with web.state.sessions() as db:
             create_experimenter(db, "exp", "password1")
@@ -176,10 +200,13 @@ def run_cli() -> Callable[..., subprocess.CompletedProcess]:
     def run(
         *args: str, env: dict[str, str] | None = None, timeout: float = 300
     ) -> subprocess.CompletedProcess:
+        env = env or server_env()
+        if pg.mode() == "postgresql" and "--data-dir" in args:
+            env["DUALGUIDE_DATABASE_URL"] = pg.url_for(args[args.index("--data-dir") + 1])
         return subprocess.run(
             [*CLI, *args],
             cwd=ROOT,
-            env=env or server_env(),
+            env=env,
             capture_output=True,
             text=True,
             timeout=timeout,

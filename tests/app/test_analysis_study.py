@@ -1,4 +1,4 @@
-"""The analysis of a study in a real SQLite database of the server (schema by Alembic).
+"""The analysis of a study in a real database of the server (SQLite, or PostgreSQL with ``--db``).
 
 The trials' outcomes are written into the database directly (no learner runs here: the
 browser test with ``dualguide bot`` participants covers the real flow); the survey goes
@@ -20,6 +20,7 @@ from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Query, Response, utcnow
 from app.services import flow
 from app.services.studies import StudySpec, create_study
+from tests import pg
 
 # Training time (s) and "no feedback" answers per condition: DREF is faster with fewer Y.
 TIME = {"DREF": 100.0, "EF-50%": 160.0, "EF-25%": 150.0}
@@ -70,7 +71,7 @@ def _rating(trial, question: str, number: int) -> int:
 
 
 def test_study_analysis_from_the_database(tmp_path: Path) -> None:
-    url = f"sqlite:///{tmp_path / 'dualguide.db'}"
+    url = pg.url_for(tmp_path)
     upgrade_to_head(url)
     study_id = _fill_study(url)
     with make_sessionmaker(make_engine(url))() as db:
@@ -103,13 +104,14 @@ def test_study_analysis_from_the_database(tmp_path: Path) -> None:
 
 
 def test_cli_analyses_a_study_in_a_data_dir(tmp_path: Path) -> None:
-    upgrade_to_head(f"sqlite:///{tmp_path / 'dualguide.db'}")
-    _fill_study(f"sqlite:///{tmp_path / 'dualguide.db'}")
+    url = pg.url_for(tmp_path)
+    upgrade_to_head(url)
+    _fill_study(url)
     out = tmp_path / "stats.csv"
     result = CliRunner().invoke(
         cli,
         ["analyze", "--data-dir", str(tmp_path), "--study", "analysed", "--out", str(out)],
-        env={"COLUMNS": "200"},
+        env={"COLUMNS": "200", "DUALGUIDE_DATABASE_URL": url},
     )
     assert result.exit_code == 0, result.output
     assert "Total training time (T): There is a significant difference between three" in (
@@ -118,7 +120,11 @@ def test_cli_analyses_a_study_in_a_data_dir(tmp_path: Path) -> None:
     assert "excluded 7: empty value for" in result.output
     stats = pd.read_csv(out)
     assert (stats.kind == "anova").sum() == 10  # 5 measures + 5 order checks
-    missing = CliRunner().invoke(cli, ["analyze", "--data-dir", str(tmp_path), "--study", "nope"])
+    missing = CliRunner().invoke(
+        cli,
+        ["analyze", "--data-dir", str(tmp_path), "--study", "nope"],
+        env={"DUALGUIDE_DATABASE_URL": url},
+    )
     assert missing.exit_code == 2 and "no study with id or name 'nope'" in missing.output
 
 
@@ -129,7 +135,9 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
     from app.main import create_app
     from app.services.studies import create_experimenter
 
-    web = create_app(Settings(data_dir=tmp_path), start_workers=False)
+    web = create_app(
+        Settings(data_dir=tmp_path, database_url=pg.url_for(tmp_path)), start_workers=False
+    )
     url = web.state.settings.database_url
     study_id = _fill_study(url)
     with make_sessionmaker(make_engine(url))() as db:

@@ -7,12 +7,13 @@ through the real web teacher: these tests are about the server, not about learni
 
 from __future__ import annotations
 
-import sqlite3
 import time
 from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+
+from tests import pg
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +24,7 @@ def server(tmp_path_factory, app_study):  # noqa: ANN001, ANN201
 
 
 def _counts(db: Path) -> tuple[int, int, str]:
-    con = sqlite3.connect(db)
+    con = pg.connect(db)
     try:
         responses = con.execute("select count(*) from response").fetchone()[0]
         survey = con.execute("select count(*) from survey_answer").fetchone()[0]
@@ -98,7 +99,7 @@ def test_isolation_login_and_malformed_input_get_4xx_and_change_nothing(server) 
     assert after_one[0] == before[0] + 1
     res = client.post(f"/p/{a}/api/answer", json={"query_id": qa["id"], "key": "T"})
     assert res.status_code == 409 and "already been answered" in res.json()["detail"]
-    con = sqlite3.connect(db)
+    con = pg.connect(db)
     assert con.execute("select key from response where query_id = ?", (qa["id"],)).fetchone() == (
         "U",
     )
@@ -127,7 +128,7 @@ def test_isolation_login_and_malformed_input_get_4xx_and_change_nothing(server) 
 
 def test_survey_validation_and_withdrawal(server) -> None:
     client, (_, _, c), db = server["client"], server["tokens"], server["db"]
-    con = sqlite3.connect(db)
+    con = pg.connect(db)
     con.execute("update participant set phase = 'survey' where token = ?", (c,))
     con.commit()
     full = [{"trial": t, "question": q, "value": 4} for t in (1, 2, 3) for q in ("E", "I", "C")]
@@ -152,18 +153,14 @@ def test_survey_validation_and_withdrawal(server) -> None:
     # withdrawing stops the participant's robot and closes the link
     client.post("/admin/login", data={"username": "exp", "password": "password1"})
     a = server["tokens"][0]
-    pid = (
-        sqlite3.connect(db)
-        .execute("select id from participant where token = ?", (a,))
-        .fetchone()[0]
-    )
+    pid = pg.connect(db).execute("select id from participant where token = ?", (a,)).fetchone()[0]
     assert client.post(f"/admin/api/participants/{pid}/withdraw").status_code == 200
     assert client.post(f"/admin/api/participants/{pid}/withdraw").status_code == 409
     assert client.post("/admin/api/participants/999/withdraw").status_code == 404
     assert client.get(f"/p/{a}/api/state").json()["phase"] == "withdrawn"
     assert client.post(f"/p/{a}/api/start").status_code == 409
     status = (
-        sqlite3.connect(db)
+        pg.connect(db)
         .execute(
             "select status from trial t join participant p on p.id = t.participant_id where p.token = ? "
             "order by position",

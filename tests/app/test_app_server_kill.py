@@ -7,7 +7,6 @@ trial runs the TEST-ONLY scripted learner (the point is the server and its worke
 from __future__ import annotations
 
 import os
-import sqlite3
 import time
 
 import httpx
@@ -15,6 +14,7 @@ import httpx
 from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_study
+from tests import pg
 
 
 def _pending(http: httpx.Client, token: str, after: int | None = None, timeout: float = 60) -> dict:
@@ -40,7 +40,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     tmp_path, live_server
 ) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data).resolved()
+    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
     upgrade_to_head(settings.database_url)
     with make_sessionmaker(make_engine(settings.database_url))() as db:
         study = create_study(db, StudySpec(name="kill", budget=200, n_participants=1))
@@ -63,7 +63,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
         waiting = _pending(http, token, after=last)  # the robot has stopped on its 4th query
     db_file = data / "dualguide.db"
     worker_pid = (
-        sqlite3.connect(db_file)
+        pg.connect(db_file)
         .execute("select worker_pid from trial where status = 'running'")
         .fetchone()[0]
     )
@@ -73,7 +73,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     while _alive(worker_pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not _alive(worker_pid), "the worker outlived its server"
-    con = sqlite3.connect(db_file)
+    con = pg.connect(db_file)
     stored = con.execute("select query_id, key from response order by query_id").fetchall()
     assert stored == answered
     con.close()
@@ -93,7 +93,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
         )
         nxt = _pending(http, token, after=again["id"])
         assert nxt["seq"] == 4  # it goes on; answered queries are not asked again
-    con = sqlite3.connect(db_file)
+    con = pg.connect(db_file)
     seqs = [r[0] for r in con.execute("select seq from query order by seq")]
     assert seqs == list(range(len(seqs)))  # no duplicates
     assert con.execute("select count(*) from response").fetchone()[0] == 4
@@ -102,7 +102,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
 
 def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, live_server) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data).resolved()
+    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
     upgrade_to_head(settings.database_url)
     with make_sessionmaker(make_engine(settings.database_url))() as db:
         study = create_study(db, StudySpec(name="away", budget=200, n_participants=1))
@@ -114,7 +114,7 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
         http.post(f"/p/{token}/api/start")
         waiting = _pending(http, token)
         pid = (
-            sqlite3.connect(db_file)
+            pg.connect(db_file)
             .execute("select worker_pid from trial where position = 0")
             .fetchone()[0]
         )
@@ -122,7 +122,7 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
         status = None
         while time.monotonic() < deadline:
             status = (
-                sqlite3.connect(db_file)
+                pg.connect(db_file)
                 .execute("select status from trial where position = 0")
                 .fetchone()[0]
             )

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import io
-import sqlite3
 from pathlib import Path
 
 import httpx
@@ -20,13 +19,14 @@ from playwright.sync_api import Page, expect
 from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_experimenter, create_study
+from tests import pg
 
 PASSWORD = "e2e-password"
 
 
 def _make_study(data_dir: Path, guidance: str, budget: int) -> list[str]:
     """A one-participant study created in the data folder's database; its token."""
-    settings = Settings(data_dir=data_dir).resolved()
+    settings = Settings(data_dir=data_dir, database_url=pg.url_for(data_dir)).resolved()
     upgrade_to_head(settings.database_url)
     sessions = make_sessionmaker(make_engine(settings.database_url))
     with sessions() as db:
@@ -157,7 +157,7 @@ def test_participant_completes_evaluative_study_with_keys(tmp_path, live_server,
     expect(page.locator("#thanks")).to_be_visible()  # the server keeps the participant there
     _check_exports(server, pressed, given, "evaluative")
     # every answer is a real clip file in the data folder
-    con = sqlite3.connect(data / "dualguide.db")
+    con = pg.connect(data / "dualguide.db")
     clips = [r[0] for r in con.execute("select clip_path from query")]
     assert clips and all((data / "clips" / c).stat().st_size > 500 for c in clips)
     page.close()
