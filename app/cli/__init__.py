@@ -13,6 +13,25 @@ from app.cli import (  # noqa: F401  (importing registers the commands)
 )
 from app.cli._app import cli
 
+OPTIONAL_VALUE = {"--ray": "local"}  # options whose value may be left out, and its default
+
+
+def with_optional_values(argv: list[str]) -> list[str]:
+    """``argv`` with the default filled in where an option in OPTIONAL_VALUE has no value.
+
+    ``--ray`` alone means a local Ray, ``--ray HOST:PORT`` a cluster (click's options take
+    a value or none, not both, so the missing value is written in before parsing).
+    """
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        out.append(arg)
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if arg in OPTIONAL_VALUE and (nxt is None or nxt.startswith("-")):
+            out.append(OPTIONAL_VALUE[arg])
+    return out
+
 
 def main() -> None:
-    cli()
+    import sys
+
+    cli(args=with_optional_values(sys.argv[1:]))

@@ -73,6 +73,12 @@ def simulate_command(
         None, help="Config preset: the task name (Table 4) or e.g. lunar-lander-cpu."
     ),
     workers: int = typer.Option(1, help="Parallel worker processes."),
+    ray: str | None = typer.Option(
+        None,
+        metavar="[ADDRESS]",
+        help="Run the runs as Ray tasks: --ray alone starts a local Ray; --ray ADDRESS "
+        "(auto, HOST:PORT) joins a cluster. --workers is then ignored (one CPU per run).",
+    ),
     eval_episodes: int = typer.Option(10, help="Episodes to evaluate each final policy."),
     mistake: float = typer.Option(0.0, help="Noisy teacher: probability of a flipped answer."),
     skip: float = typer.Option(0.0, help="Noisy teacher: probability of no feedback."),
@@ -110,6 +116,7 @@ def simulate_command(
         steps,
         out,
         workers=workers,
+        ray_address=ray,
         preset=preset,
         overrides=overrides,
         eval_episodes=eval_episodes,

@@ -31,6 +31,12 @@ def preference(
         None, help="softmax rationality of a ScriptedPreferenceTeacher (default: exact oracle)"
     ),
     dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
+    ray: str | None = typer.Option(
+        None,
+        metavar="[ADDRESS]",
+        help="Run the runs as Ray tasks: --ray alone starts a local Ray; --ray ADDRESS "
+        "(auto, HOST:PORT) joins a cluster.",
+    ),
 ) -> None:
     """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
     from learners.preference import METHODS, TRUE_THETA, ScriptedPreferenceTeacher, preset
@@ -70,7 +76,15 @@ def preference(
         def factory(t: str, seed: int):
             return NoisyTeacher(oracle_teacher(t, seed), mistake_prob=mistake, seed=1000 + seed)
 
-    df = run_sweep(task, methods, list(range(seeds)), out, config=config, teacher_factory=factory)
+    df = run_sweep(
+        task,
+        methods,
+        list(range(seeds)),
+        out,
+        config=config,
+        teacher_factory=factory,
+        ray_address=ray,
+    )
     at = sorted({q for q in (10, 30, config.queries) if q <= config.queries})
     table = summary(df, at)
     for row in table.itertuples():

@@ -1,8 +1,9 @@
-"""Where the runs of a sweep execute: in this process or in parallel worker processes.
+"""Where the runs of a sweep execute: in this process, in parallel worker processes, or on Ray.
 
-The interface is one method, ``run(fn, items, on_result, on_progress)``, small enough that
-a distributed backend (e.g. Ray: ``ray.remote(fn)`` per item, ``ray.wait`` for results and
-an actor for progress) can take its place for larger sweeps.
+The interface is one method, ``run(fn, items, on_result, on_progress)``; the Ray backend
+(``learners/evaluative/ray_runner.py``: ``ray.remote(fn)`` per item with a CPU request,
+``ray.wait`` for results and an actor for progress) takes the pool's place for sweeps on
+a cluster (``make_runner(workers, ray_address)``).
 """
 
 from __future__ import annotations
@@ -81,6 +82,17 @@ def _drain(q: Any, on_progress: ProgressSink) -> None:
         on_progress(key, steps)
 
 
-def make_runner(workers: int) -> Runner:
-    """Serial for one worker, processes otherwise."""
+LOCAL_RAY = "local"  # ``--ray`` without an address: a local Ray started for the sweep
+
+
+def make_runner(workers: int, ray_address: str | None = None) -> Runner:
+    """Serial for one worker, processes otherwise; Ray tasks when ``ray_address`` is given.
+
+    ray_address: ``"local"`` (start a local Ray) or a cluster's address (``auto``,
+    ``HOST:PORT``); None keeps the local pool.
+    """
+    if ray_address:
+        from learners.evaluative.ray_runner import RayRunner
+
+        return RayRunner(None if ray_address == LOCAL_RAY else ray_address)
     return SerialRunner() if workers <= 1 else ProcessRunner(workers)

@@ -266,9 +266,14 @@ def simulate(
     steps: int,
     out_dir: str | Path,
     workers: int = 1,
+    ray_address: str | None = None,
     **spec_fields: Any,
 ) -> Path:
-    """Run a sweep (skipping finished runs) with a progress bar; returns summary.csv's path."""
+    """Run a sweep (skipping finished runs) with a progress bar; returns summary.csv's path.
+
+    ray_address: run the sweep as Ray tasks (``"local"``: a local Ray; else a cluster's
+    address); None: the local pool of ``workers`` processes.
+    """
     from tqdm import tqdm
 
     from learners.evaluative.runner import make_runner
@@ -291,7 +296,7 @@ def simulate(
         )
         report(task_dir)
 
-    make_runner(workers).run(run_one, todo, on_result, on_progress)
+    make_runner(workers, ray_address).run(run_one, todo, on_result, on_progress)
     bar.close()
     report(task_dir)
     return task_dir / "summary.csv"

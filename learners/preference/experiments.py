@@ -73,8 +73,15 @@ def run_sweep(
     pool: TrajectoryPool | None = None,
     teacher_factory: TeacherFactory = oracle_teacher,
     show_progress: bool = True,
+    ray_address: str | None = None,
 ) -> pd.DataFrame:
-    """Run every (method, seed) not yet finished in ``out`` and write the merged outputs."""
+    """Run every (method, seed) not yet finished in ``out`` and write the merged outputs.
+
+    ray_address: run the (method, seed) runs as Ray tasks (``"local"``: a local Ray, else
+    a cluster's address; ``learners/evaluative/ray_runner.py``); the pool travels once
+    through Ray's object store and each finished run's files are written here, by the
+    driver, so no folder needs to be shared. None: one after the other in this process.
+    """
     from learners.preference.pool import config_pool
 
     config = config or preset(task)
@@ -92,9 +99,19 @@ def run_sweep(
     bar = tqdm(
         total=len(todo) * config.queries, desc=f"preference {task}", disable=not show_progress
     )
-    for method, seed in todo:
+
+    def save(item: tuple[str, int], result: tuple[pd.DataFrame, np.ndarray]) -> None:
+        method, seed = item
+        df, theta = result
+        stem = runs / f"{method}_seed{seed}_q{config.queries}"
+        (stem.with_suffix(".json")).write_text(json.dumps({"theta": theta.tolist()}))
+        df.to_csv(stem.with_suffix(".csv"), index=False)  # written last: marks the run done
+
+    if ray_address:
+        _run_on_ray(task, todo, config, pool, teacher_factory, ray_address, save, bar)
+    for method, seed in [] if ray_address else todo:
         bar.set_postfix_str(f"{method} seed {seed}")
-        df, theta = run_one(
+        result = run_one(
             task,
             method,
             seed,
@@ -103,11 +120,53 @@ def run_sweep(
             teacher_factory(task, seed),
             on_query=lambda: bar.update(1),
         )
-        stem = runs / f"{method}_seed{seed}_q{config.queries}"
-        (stem.with_suffix(".json")).write_text(json.dumps({"theta": theta.tolist()}))
-        df.to_csv(stem.with_suffix(".csv"), index=False)  # written last: marks the run done
+        save((method, seed), result)
     bar.close()
     return write_outputs(task, methods, seeds, out, config)
+
+
+def _sweep_item(
+    task: str,
+    config: PreferenceConfig,
+    pool: TrajectoryPool,
+    teacher_factory: TeacherFactory,
+    item: tuple[str, int],
+    progress: Callable[[str, int], None],
+) -> tuple[pd.DataFrame, np.ndarray]:
+    """One (method, seed) run of a sweep as a runner's item (progress: queries so far)."""
+    method, seed = item
+    key, asked = f"{method}_seed{seed}", [0]
+
+    def on_query() -> None:
+        asked[0] += 1
+        progress(key, asked[0])
+
+    return run_one(task, method, seed, config, pool, teacher_factory(task, seed), on_query)
+
+
+def _run_on_ray(
+    task: str,
+    todo: list[tuple[str, int]],
+    config: PreferenceConfig,
+    pool: TrajectoryPool | None,
+    teacher_factory: TeacherFactory,
+    ray_address: str,
+    save: Callable[[tuple[str, int], tuple[pd.DataFrame, np.ndarray]], None],
+    bar: tqdm,
+) -> None:
+    """The sweep's runs as Ray tasks; ``save`` writes each finished run's files here."""
+    from functools import partial
+
+    from learners.evaluative.runner import make_runner
+
+    seen: dict[str, int] = {}
+
+    def on_progress(key: str, queries: int) -> None:
+        bar.update(queries - seen.get(key, 0))
+        seen[key] = queries
+
+    fn = partial(_sweep_item, task, config, pool, teacher_factory)
+    make_runner(1, ray_address).run(fn, todo, save, on_progress)
 
 
 def write_outputs(
