@@ -12,9 +12,11 @@ Files: a run writes its row, log and checkpoints where the local runner does (th
 machines ``out`` must be a folder every node sees at the same path (NFS or the like) for
 the rows to land beside each other and for a rerun to skip finished runs.
 
-Without an address, ``ray.init`` starts a local Ray for the sweep and stops it after;
-with an address (``auto`` or ``ray://…`` / ``host:port``) it joins that cluster. If Ray is
-already initialised in this process (a test's cluster), that one is used and left running.
+Without an address, ``ray.init`` starts a local Ray on the first ``run`` (a sweep may call
+``run`` more than once: DREF's runs before the ef-match runs that read their rate); with an
+address (``auto``, ``HOST:PORT`` or ``ray://HOST:10001``) it joins that cluster. Ray stays
+up until the process exits (Ray's own exit handler stops it); a Ray already initialised
+in this process (a test's cluster) is used as it is.
 """
 
 from __future__ import annotations
@@ -136,9 +138,9 @@ class RayRunner:
         if not items:
             return
         ray = _ray()
-        started = init_ray(self.address, self.num_cpus)
+        init_ray(self.address, self.num_cpus)
+        log = ray.remote(num_cpus=0)(_ProgressLog).remote()
         try:
-            log = ray.remote(num_cpus=0)(_ProgressLog).remote()
             sink = _ActorSink(log)
             task = ray.remote(num_cpus=self.cpus_per_task, max_retries=0)(_call)
             fn_ref = ray.put(fn)
@@ -149,10 +151,8 @@ class RayRunner:
                 for ref in done:
                     on_result(pending.pop(ref), ray.get(ref))
             self._drain(ray, log, on_progress)
-            ray.kill(log)
         finally:
-            if started:
-                ray.shutdown()
+            ray.kill(log)
 
     @staticmethod
     def _drain(ray: Any, log: Any, on_progress: ProgressSink) -> None:
