@@ -116,6 +116,8 @@ class Trial(Base):
     "cancelled".
     worker_token: the lease of the worker process allowed to run it; a worker whose
     token no longer matches stops (a restarted server hands out new leases).
+    seen_at: when a web process that does not supervise (several share one database)
+    last saw the trial's participant; the supervising one reads it before pausing.
     """
 
     __tablename__ = "trial"
@@ -130,6 +132,7 @@ class Trial(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    seen_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     worker_pid: Mapped[int | None] = mapped_column(Integer)
     worker_token: Mapped[str | None] = mapped_column(String(64))
     restarts: Mapped[int] = mapped_column(Integer, default=0)

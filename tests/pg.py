@@ -11,6 +11,7 @@ test sees only its own rows, as it does with a SQLite file per data folder.
 - ``connect(path)``: a connection like ``sqlite3.connect(path)`` (``execute(sql, params)``
   with ``?`` placeholders, ``fetchone``/``fetchall``, ``commit``, ``close``) to the database
   of a data folder, or of the data folder holding the ``dualguide.db`` file ``path``.
+- ``connect_url(url)``: the same for a PostgreSQL database given by URL.
 - ``PgCluster``: the cluster itself (``start``, ``create_database``, ``stop``), for tests
   that need one whatever the mode (several web processes on one PostgreSQL).
 
@@ -179,6 +180,11 @@ class _PgConnection:
 
     def close(self) -> None:
         self._con.close()
+
+
+def connect_url(url: str) -> Any:
+    """A ``sqlite3``-like connection to the PostgreSQL database at ``url``."""
+    return _PgConnection(url)
 
 
 def connect(path: Path | str, timeout: float = 30) -> Any:

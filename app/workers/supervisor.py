@@ -10,6 +10,13 @@ visit queues it again and it resumes from its checkpoint on the same query.
 On start it takes over trials a previous server left "running" (that server's workers
 died with it): they are queued again and resume from their recorded answers.
 
+Several web processes may share one database: only the one holding the supervision lock
+(``app.workers.leadership``: a PostgreSQL advisory lock, or a file lock beside SQLite)
+supervises; the others stand by, try the lock every tick, and the first to get it takes
+over as above (within a tick of the holder's death). A standby still serves participants:
+the presence it sees is written to ``trial.seen_at`` once a second, so the supervising
+process does not pause a trial whose participant is on another process's pages.
+
 Workers run ``Settings.worker_nice`` nicer than the server: the fork server is started
 from a thread niced by that much (on Linux niceness is per thread, and a process inherits
 its creating thread's), so importing the learner stack does not compete with the pages
@@ -31,11 +38,12 @@ from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.models import Query, Response, Trial
+from app.models import Query, Response, Trial, as_utc, utcnow
+from app.workers.leadership import supervision_lock
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -73,16 +81,39 @@ class Supervisor:
         self.last_seen: dict[int, float] = {}
         self._ctx = _context(preload=not settings.learner_factory)
         self.worker_priority = min(19, os.getpriority(os.PRIO_PROCESS, 0) + settings.worker_nice)
+        self.lock = supervision_lock(settings.database_url, settings.data_dir)
+        self.supervising = False
+        self._unflushed: set[int] = set()
+        self._flushed_at = 0.0
 
     def start(self) -> None:
-        """Take over left-over trials and start the supervising thread."""
+        """Take the supervision lock if free (taking over left-over trials); start the thread."""
+        self._lead_or_stand_by()
+        self._thread = threading.Thread(target=self._run, name="supervisor", daemon=True)
+        self._thread.start()
+
+    def _take_over(self) -> None:
+        """Queue the trials the previous supervisor left "running" (its workers are gone)."""
         with self.sessions() as db:
             for trial in db.scalars(select(Trial).where(Trial.status == "running")):
                 trial.status = "queued"
                 trial.worker_token = None
             db.commit()
-        self._thread = threading.Thread(target=self._run, name="supervisor", daemon=True)
-        self._thread.start()
+
+    def _lead_or_stand_by(self) -> None:
+        """Supervise while this process holds the lock; stand by (no workers) otherwise."""
+        held = self.lock.acquire()
+        if held and not self.supervising:
+            self._take_over()
+            self.supervising = True
+            log.info("supervising trials (pid %s)", os.getpid())
+        elif not held and self.supervising:
+            # another process may supervise now: its new leases stop our workers anyway
+            log.warning("supervision lock lost: stopping this process's workers")
+            for worker in self.workers.values():
+                self._kill(worker)
+            self.workers.clear()
+            self.supervising = False
 
     def stop(self) -> None:
         """Stop the thread and the workers; their trials are queued again for the next start."""
@@ -99,15 +130,34 @@ class Supervisor:
                         trial.worker_token = None
                     db.commit()
             self.workers.clear()
+            self.supervising = False
+            self.lock.release()
 
     def touch(self, trial_id: int) -> None:
         """The participant of this trial is looking at it now (their page polled)."""
         self.last_seen[trial_id] = time.monotonic()
+        if not self.supervising:
+            self._unflushed.add(trial_id)
+
+    def _flush_presence(self, every_s: float = 1.0) -> None:
+        """A standby writes the presence it saw to ``trial.seen_at`` (at most once a second)."""
+        if self.supervising or not self._unflushed:
+            return
+        if time.monotonic() - self._flushed_at < every_s:
+            return
+        ids, self._unflushed = self._unflushed, set()
+        with self.sessions() as db:
+            db.execute(update(Trial).where(Trial.id.in_(ids)).values(seen_at=utcnow()))
+            db.commit()
+        self._flushed_at = time.monotonic()
 
     def _idle(self, db: Session, trial: Trial, worker: _Worker) -> bool:
         """Whether the worker waits on a participant who has been away too long."""
         seen = max(self.last_seen.get(trial.id, 0.0), worker.started)
         if time.monotonic() - seen < self.settings.idle_pause_s:
+            return False
+        elsewhere = as_utc(trial.seen_at)  # seen by a standby web process
+        if elsewhere and (utcnow() - elsewhere).total_seconds() < self.settings.idle_pause_s:
             return False
         asked = db.scalar(select(func.count()).select_from(Query).where(Query.trial_id == trial.id))
         answered = db.scalar(
@@ -130,7 +180,10 @@ class Supervisor:
         while not self._stop.is_set():
             try:
                 with self._lock:
-                    self.tick()
+                    self._lead_or_stand_by()
+                    if self.supervising:
+                        self.tick()
+                self._flush_presence()
             except Exception:  # keep supervising; the next tick retries
                 log.exception("supervisor tick failed")
             self._stop.wait(self.tick_s)
