@@ -17,6 +17,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    LargeBinary,
     String,
     Text,
     UniqueConstraint,
@@ -118,6 +119,7 @@ class Trial(Base):
     token no longer matches stops (a restarted server hands out new leases).
     seen_at: when a web process that does not supervise (several share one database)
     last saw the trial's participant; the supervising one reads it before pausing.
+    worker_node: where its worker runs (host name, or the Ray node), for the dashboard.
     """
 
     __tablename__ = "trial"
@@ -133,6 +135,7 @@ class Trial(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     seen_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    worker_node: Mapped[str | None] = mapped_column(String(100))
     worker_pid: Mapped[int | None] = mapped_column(Integer)
     worker_token: Mapped[str | None] = mapped_column(String(64))
     restarts: Mapped[int] = mapped_column(Integer, default=0)
@@ -204,3 +207,24 @@ class SurveyAnswer(Base):
     text: Mapped[str | None] = mapped_column(Text)
     answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     trial: Mapped[Trial | None] = relationship()
+
+
+class StoredClip(Base):
+    """A query clip kept in the database, for workers on other machines (Ray executor).
+
+    path: the clip's path relative to the clips folder (``Query.clip_path``), under which
+    the web server serves it when no file of that name is in its own folder.
+    """
+
+    __tablename__ = "stored_clip"
+    path: Mapped[str] = mapped_column(String(300), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class StoredCheckpoint(Base):
+    """A trial's latest checkpoint folder (a gzipped tar), for resuming on another machine."""
+
+    __tablename__ = "stored_checkpoint"
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id"), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    saved_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

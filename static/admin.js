@@ -62,8 +62,12 @@
       if (res.ok) {
         const data = await res.json();
         table.querySelector("tbody").innerHTML = data.participants.map(row).join("");
+        const learners = data.learners || {running: 0, where: {}};
+        const where = Object.entries(learners.where).map(([n, c]) => `${esc(n)}: ${c}`).join(", ");
         document.getElementById("summary").innerHTML = Object.entries(data.counts)
-          .map(([k, v]) => `<span class="chip">${esc(k)}: <b>${v}</b></span>`).join("");
+          .map(([k, v]) => `<span class="chip">${esc(k)}: <b>${v}</b></span>`).join("") +
+          `<span class="chip" id="learners">learners running: <b>${learners.running}</b>` +
+          `${where ? ` (${where})` : ""}</span>`;
       }
     } catch (e) { /* keep polling */ }
     setTimeout(refresh, 1000);

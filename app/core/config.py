@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import secrets
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -38,6 +39,13 @@ class Settings(BaseSettings):
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
+    executor: where trial learners run: "local" (worker processes of this server, at most
+        ``max_concurrent_learners``) or "ray" (one Ray actor per trial, on any node with a
+        free CPU; as many at once as the cluster has free CPUs).
+    ray_address: the Ray cluster to join with ``executor=ray`` (``auto``, ``HOST:PORT``);
+        empty: a local Ray started by the server.
+    answer_recheck_s: under Ray, answers arrive by call; the database is still read this
+        often by a waiting trial, as a safety net.
     """
 
     model_config = SettingsConfigDict(env_prefix="DUALGUIDE_", env_file=".env", extra="ignore")
@@ -56,6 +64,9 @@ class Settings(BaseSettings):
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
     worker_nice: int = Field(default=5, ge=0, le=19)
+    executor: Literal["local", "ray"] = "local"
+    ray_address: str = ""
+    answer_recheck_s: float = Field(default=2.0, gt=0)
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

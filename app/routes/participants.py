@@ -162,6 +162,10 @@ async def answer(token: str, body: AnswerIn, request: Request) -> dict[str, Any]
         with _WRITES:
             response = flow.answer(db, participant, body.query_id, body.key)
             db.commit()
+        supervisor = getattr(request.app.state, "supervisor", None)
+        if supervisor is not None:  # committed first, then handed to the worker (Ray)
+            trial = response.query.trial
+            supervisor.deliver(trial.id, trial.worker_token, body.query_id, response.answer)
         return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
 
     return await _in_session(request, work)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.models import Study
+from app.models import Study, Trial
 from app.services import flow
 
 
@@ -54,4 +55,20 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
     counts: dict[str, int] = {}
     for entry in people:
         counts[entry["phase"]] = counts.get(entry["phase"], 0) + 1
-    return {"study": study.id, "participants": people, "counts": counts}
+    return {
+        "study": study.id,
+        "participants": people,
+        "counts": counts,
+        "learners": running_learners(db),
+    }
+
+
+def running_learners(db: Session) -> dict[str, Any]:
+    """How many trial learners run now (all studies: they share the CPUs), and where."""
+    rows = db.execute(
+        select(Trial.worker_node, func.count())
+        .where(Trial.status == "running")
+        .group_by(Trial.worker_node)
+    ).all()
+    where = {(node or "starting"): int(n) for node, n in rows}
+    return {"running": sum(where.values()), "where": dict(sorted(where.items()))}

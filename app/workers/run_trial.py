@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import socket
 import sys
 import time
 import traceback
@@ -70,9 +71,14 @@ def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> No
     os._exit(code)
 
 
-def run(trial_id: int, token: str, settings: Any) -> int:
-    """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc)."""
-    _die_with_parent()
+def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
+    """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc).
+
+    remote: a ``RemoteTrial`` (``app.workers.executor``) when this runs in a Ray actor:
+    answers arrive in its inbox, clips and checkpoints go into the database as well.
+    """
+    if remote is None:
+        _die_with_parent()
     # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
@@ -101,11 +107,14 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         if trial.started_at is None:
             trial.started_at = utcnow()
         trial.worker_pid = os.getpid()
+        trial.worker_node = (remote.node if remote is not None else socket.gethostname())[:100]
         trial.heartbeat_at = utcnow()
         db.commit()
 
     factory = load_factory(settings.learner_factory)
     spec.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    if remote is not None:  # resuming on another machine: the checkpoint from the database
+        remote.restore_checkpoint(sessions, trial_id, spec.checkpoint_dir)
     built: dict[str, Any] = {}  # the learner, whose pool render-ahead draws while idle
     teacher = WebTeacher(
         sessions,
@@ -115,6 +124,11 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         lambda: render_ahead(factory.renderer(spec), built.get("learner"), sessions),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
+        on_ask=None
+        if remote is None
+        else remote.checkpoint_saver(sessions, trial_id, spec.checkpoint_dir),
+        inbox=None if remote is None else remote.inbox,
+        clip_sink=None if remote is None else remote.store_clip,
     )
     last = [0.0]
 

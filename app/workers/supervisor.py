@@ -36,13 +36,13 @@ import time
 from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
-from multiprocessing.process import BaseProcess
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Query, Response, Trial, as_utc, utcnow
+from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
 from app.workers.leadership import supervision_lock
 from app.workers.run_trial import process_entry
 
@@ -51,7 +51,7 @@ log = logging.getLogger("dualguide.supervisor")
 
 @dataclass
 class _Worker:
-    process: BaseProcess
+    process: WorkerHandle  # a local process or a Ray actor (app.workers.executor)
     token: str
     started: float = field(default_factory=time.monotonic)
 
@@ -82,6 +82,7 @@ class Supervisor:
         self._ctx = _context(preload=not settings.learner_factory)
         self.worker_priority = min(19, os.getpriority(os.PRIO_PROCESS, 0) + settings.worker_nice)
         self.lock = supervision_lock(settings.database_url, settings.data_dir)
+        self.executor = make_executor(settings)
         self.supervising = False
         self._unflushed: set[int] = set()
         self._flushed_at = 0.0
@@ -132,6 +133,15 @@ class Supervisor:
             self.workers.clear()
             self.supervising = False
             self.lock.release()
+        if self.executor.name == "ray":
+            self.executor.shutdown()
+
+    def deliver(self, trial_id: int, token: str | None, query_id: int, answer: int) -> None:
+        """A committed answer, handed to the trial's worker where it cannot poll (Ray)."""
+        try:
+            self.executor.deliver(trial_id, token, query_id, answer)
+        except Exception:  # the worker reads it from the database instead
+            log.exception("could not deliver the answer to query %s", query_id)
 
     def touch(self, trial_id: int) -> None:
         """The participant of this trial is looking at it now (their page polled)."""
@@ -170,10 +180,11 @@ class Supervisor:
         return len(self.workers)
 
     def _run(self) -> None:
-        try:
-            self.warm_up()
-        except Exception:  # a worker start will report the problem
-            log.exception("fork server warm-up failed")
+        if self.executor.name == "local":
+            try:
+                self.warm_up()
+            except Exception:  # a worker start will report the problem
+                log.exception("fork server warm-up failed")
         self._loop()
 
     def _loop(self) -> None:
@@ -225,20 +236,31 @@ class Supervisor:
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
     def _start_queued(self, db: Session) -> None:
-        free = self.settings.max_concurrent_learners - len(self.workers)
+        free = self.executor.capacity(len(self.workers)) - len(self.workers)
         if free <= 0:
             return
+        # trials already under way first (a participant waits mid-trial: a restart after a
+        # crash or a lost node, a return from a pause), then in the order they were made
         queued = db.scalars(
-            select(Trial).where(Trial.status == "queued").order_by(Trial.id).limit(free)
+            select(Trial)
+            .where(Trial.status == "queued")
+            .order_by(Trial.started_at.is_(None), Trial.id)
+            .limit(free)
         ).all()
         for trial in queued:
             token = secrets.token_hex(16)
             trial.status = "running"
             trial.worker_token = token
+            trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)
 
     def _spawn(self, trial_id: int, token: str) -> _Worker:
+        if self.executor.name == "ray":
+            handle = self.executor.spawn(trial_id, token, self.settings)
+            self.executor.consume()
+            log.info("trial %s: Ray actor started", trial_id)
+            return _Worker(process=handle, token=token)
         logs = self.settings.data_dir / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         process = self._ctx.Process(
@@ -251,7 +273,7 @@ class Supervisor:
         process.start()
         self._renice(process.pid)
         log.info("trial %s: worker pid %s", trial_id, process.pid)
-        return _Worker(process=process, token=token)
+        return _Worker(process=ProcessHandle(process), token=token)
 
     def warm_up(self) -> None:
         """Start the fork server now (it imports the learner stack once, in the background)."""
@@ -291,14 +313,7 @@ class Supervisor:
 
     @staticmethod
     def _kill(worker: _Worker) -> None:
-        process = worker.process
-        if process.exitcode is None:
-            process.terminate()
-            process.join(timeout=3)
-            if process.exitcode is None:
-                process.kill()
-                process.join()
-        process.close()
+        worker.process.stop()
 
 
 def _noop() -> None:

@@ -7,6 +7,12 @@ number already has an answer is answered from the database at once (never asked
 again), and an unanswered one is reused as it was, so the participant sees the same
 query id and clip.
 
+On Ray (``app.workers.executor``) the answer is not polled for: the web process that
+committed it calls the trial's actor, which puts it in the teacher's ``inbox``; the
+database is re-read only every few seconds, as a safety net (an answer committed while
+the actor was being replaced). Its clips also go into the database (``clip_sink``), for
+a web server on another machine.
+
 While it waits, a preference trial's look-ahead (``look_ahead``, see
 :mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
 clip it has ready is moved into place instead of drawn, and the rest is dropped.
@@ -46,6 +52,9 @@ class WebTeacher:
     max_frames: a clip shows at most the last ``max_frames`` snapshots.
     poll_s: how often to look for the answer.
     on_ask: called with the query number before blocking (checkpoint hook).
+    inbox: answers delivered by call (``AnswerInbox``); None: poll the database.
+    clip_sink: ``clip_sink(db, rel_path, file)`` stores a new clip beside its query row,
+        in the same transaction (None: the clips folder is all).
     """
 
     def __init__(
@@ -58,6 +67,8 @@ class WebTeacher:
         max_frames: int = 25,
         poll_s: float = 0.1,
         on_ask: Callable[[int], None] | None = None,
+        inbox: Any = None,
+        clip_sink: Callable[[Session, str, Path], None] | None = None,
     ) -> None:
         self.sessions = sessions
         self.trial_id = trial_id
@@ -67,6 +78,8 @@ class WebTeacher:
         self.max_frames = max_frames
         self.poll_s = poll_s
         self.on_ask = on_ask
+        self.inbox = inbox
+        self.clip_sink = clip_sink
         self.asked = 0
         self._parent = os.getppid()
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
@@ -166,6 +179,8 @@ class WebTeacher:
                 frames = self.renderer.frames(moments)
                 write_clip(frames, self.clips_dir / rel, self.renderer.fps)
             paths.append(rel)
+            if self.clip_sink is not None:
+                self.clip_sink(db, rel, self.clips_dir / rel)
         if self.look_ahead is not None:
             self.look_ahead.discard()  # the other answer's clips
         row = Query(
@@ -193,22 +208,31 @@ class WebTeacher:
         return row
 
     def _wait(self, query_id: int) -> int:
-        """Poll until the answer is committed; stop if the lease is lost."""
-        checks = 0
+        """Wait until the answer is committed (polled, or delivered); stop if the lease is lost."""
+        checks, read_at = 0, 0.0
         while True:
-            with self.sessions() as db:
-                row = db.get(Query, query_id)
-                if row is not None and row.response is not None:
-                    return row.response.answer
-                checks += 1
-                if checks % 10 == 0:
-                    self.check_lease(db)
+            inbox = self.inbox
+            if inbox is not None:
+                answer = inbox.take(query_id)
+                if answer is not None:
+                    return answer
+            if inbox is None or time.monotonic() - read_at >= inbox.recheck_s:
+                read_at = time.monotonic()
+                with self.sessions() as db:
+                    row = db.get(Query, query_id)
+                    if row is not None and row.response is not None:
+                        return row.response.answer
+                    checks += 1
+                    if inbox is not None or checks % 10 == 0:
+                        self.check_lease(db)
             left = self.poll_s
             if self.look_ahead is not None:  # the next query, for both answers
                 left = self.look_ahead.work(self.poll_s)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:
                 idle(left)
+            elif left > 0 and inbox is not None:
+                inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
 

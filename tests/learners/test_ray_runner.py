@@ -16,6 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli, with_optional_values
+from learners.evaluative.simulate import open_log
 from tests.netns import CLI, run_in_netns
 
 MUST_SHOW = ["--task", "reaching-sim", "--algo", "ef-50", "--seeds", "2", "--steps", "200"]
@@ -43,7 +44,9 @@ def test_ray_alone_means_a_local_ray_and_an_address_is_kept() -> None:
 
 
 def test_simulate_on_local_ray_writes_the_pools_files_and_resumes(tmp_path: Path) -> None:
-    done = run_in_netns([*CLI, "simulate", *MUST_SHOW, "--ray", "--out", "out"], cwd=tmp_path)
+    done = run_in_netns(
+        [*CLI, "simulate", *MUST_SHOW, "--ray", "--out", "out"], cwd=tmp_path, timeout=540
+    )
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
     task_dir = tmp_path / "out" / "reaching-sim"
     rows = _rows(task_dir / "summary.csv")
@@ -54,8 +57,8 @@ def test_simulate_on_local_ray_writes_the_pools_files_and_resumes(tmp_path: Path
     assert all(0.0 < float(r["feedback_fraction"]) < 1.0 for r in rows)
     assert "400/400" in done.stderr  # the progress bar saw every run's steps
     for seed in (0, 1):
-        log = _rows(task_dir / "logs" / f"ef-50_seed{seed}.csv")
-        assert [int(r["step"]) for r in log] == list(range(1, 201))
+        with open_log(task_dir, f"ef-50_seed{seed}") as f:
+            assert [int(r["step"]) for r in csv.DictReader(f)] == list(range(1, 201))
 
     # the local pool writes exactly the same files for the same sweep
     local = CliRunner().invoke(cli, ["simulate", *MUST_SHOW, "--out", str(tmp_path / "pool")])
@@ -65,7 +68,9 @@ def test_simulate_on_local_ray_writes_the_pools_files_and_resumes(tmp_path: Path
 
     # a rerun finds both runs finished: nothing runs, the rows stay as they were
     stamps = {p: p.stat().st_mtime_ns for p in (task_dir / "runs").iterdir()}
-    again = run_in_netns([*CLI, "simulate", *MUST_SHOW, "--ray", "--out", "out"], cwd=tmp_path)
+    again = run_in_netns(
+        [*CLI, "simulate", *MUST_SHOW, "--ray", "--out", "out"], cwd=tmp_path, timeout=540
+    )
     assert again.returncode == 0, again.stderr[-3000:]
     assert {p: p.stat().st_mtime_ns for p in (task_dir / "runs").iterdir()} == stamps
 
@@ -106,7 +111,7 @@ RUNNER_AND_PREFERENCE = textwrap.dedent(
 
 def test_ray_runner_and_the_preference_sweep_on_ray(tmp_path: Path) -> None:
     code = [sys.executable, "-c", RUNNER_AND_PREFERENCE, str(tmp_path)]
-    done = run_in_netns(code, cwd=tmp_path, timeout=400)
+    done = run_in_netns(code, cwd=tmp_path, timeout=540)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
     report = json.loads(done.stdout.strip().splitlines()[-1])
     # every item ran once as a task with one CPU; its last progress message arrived
