@@ -58,15 +58,22 @@ def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
 
 
 def upgrade_to_head(url: str) -> None:
-    """Run ``alembic upgrade head`` on ``url`` (the only way the schema is created)."""
+    """Run ``alembic upgrade head`` on ``url`` (the only way the schema is created).
+
+    Several web processes starting at once on one database take turns (a lock held while
+    migrating): the first migrates, the others find the schema at head.
+    """
     from alembic import command
     from alembic.config import Config
+
+    from app.workers.leadership import migration_lock
 
     cfg = Config(str(ROOT / "alembic.ini"))
     cfg.set_main_option("script_location", str(ROOT / "migrations"))
     cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     cfg.attributes["configure_logger"] = False
-    command.upgrade(cfg, "head")
+    with migration_lock(url):
+        command.upgrade(cfg, "head")
 
 
 @contextmanager

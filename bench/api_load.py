@@ -1,6 +1,10 @@
 """API load: 50 concurrent scripted participants for 60 s against one server on loopback.
 
     nice -n 5 .venv/bin/python bench/api_load.py [--participants 50] [--seconds 60]
+        [--database sqlite|postgresql]
+
+``--database postgresql`` runs the same load on a throwaway PostgreSQL cluster on loopback
+(``tests/pg.py``: Debian's postgresql, fsync off as in the tests) instead of SQLite.
 
 A real ``dualguide serve`` on 127.0.0.1 (its own data folder, SQLite WAL) with the
 test-only scripted learners (``tests/app/scripted_learners.py``: they ask through the real
@@ -407,7 +411,29 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="log the server's own request times and loop lags and print where the tail is",
     )
+    parser.add_argument(
+        "--database",
+        choices=("sqlite", "postgresql"),
+        default="sqlite",
+        help="the server's database (postgresql: a throwaway cluster on loopback)",
+    )
     args = parser.parse_args(argv)
+    cluster = None
+    if args.database == "postgresql":
+        from tests.pg import PgCluster
+
+        cluster = PgCluster().start()
+        os.environ["DUALGUIDE_DATABASE_URL"] = cluster.create_database("load")
+    try:
+        return _run(args)
+    finally:
+        if cluster is not None:
+            os.environ.pop("DUALGUIDE_DATABASE_URL", None)
+            cluster.stop()
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The load on the chosen database, its figures printed and recorded."""
     with tempfile.TemporaryDirectory(prefix="dualguide-load-") as tmp:
         data = Path(tmp) / "data"
         tokens = make_study(
@@ -462,6 +488,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from bench.report import machine, update_results, write_rows
 
+    if args.database == "postgresql":
+        return _record_postgresql(args, rps, n, load, p50, p99, errors, own50, own99)
     update_results(
         {
             "api_p99_ms": round(p99, 1),
@@ -486,6 +514,28 @@ def main(argv: list[str] | None = None) -> int:
             f"| {machine()} |"
         ],
         notes=NOTES,
+    )
+    return 0
+
+
+def _record_postgresql(args, rps, n, load, p50, p99, errors, own50, own99) -> int:  # noqa: ANN001
+    """The PostgreSQL run's row, beside the SQLite one (its own key)."""
+    from bench.report import machine, update_results, write_rows
+
+    update_results({"api_pg_p99_ms": round(p99, 1), "api_pg_errors": errors})
+    ok = errors == 0 and p99 <= 50
+    write_rows(
+        "api_load_postgresql",
+        [
+            f"| API load on PostgreSQL 15 (loopback, fsync off): {args.participants} concurrent "
+            f"scripted participants, {args.seconds:.0f} s, the page loop as above, "
+            f"{args.learners} workers | req/s, latency, errors | {rps:.0f} req/s ({n} requests, "
+            f"{load.answers} answers), p50 {p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} "
+            f"errors**; one state poll in-process without load: p50 {own50:.1f} ms, p99 "
+            f"{own99:.1f} ms | 0 errors, p99 <= 50 ms (DESIGN) | {'meets' if ok else 'misses'} "
+            f"| `nice -n 5 .venv/bin/python bench/api_load.py --database postgresql` "
+            f"| {machine()}, load average {os.getloadavg()[0]:.2f} |"
+        ],
     )
     return 0
 

@@ -20,6 +20,8 @@ import fcntl
 import hashlib
 import logging
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -29,6 +31,9 @@ log = logging.getLogger("dualguide.leadership")
 ADVISORY_KEY = int.from_bytes(hashlib.sha256(b"dualguide.supervisor").digest()[:8], "big") - (
     1 << 63
 )
+
+
+MIGRATION_KEY = ADVISORY_KEY + 1  # held (blocking) while one process migrates the schema
 
 
 class SupervisionLock(Protocol):
@@ -136,3 +141,33 @@ def supervision_lock(database_url: str, data_dir: Path) -> SupervisionLock:
     if database_url.startswith("postgresql"):
         return AdvisoryLock(database_url)
     return FileLock(data_dir / "supervisor.lock")
+
+
+@contextmanager
+def migration_lock(database_url: str) -> Iterator[None]:
+    """Held while the schema is migrated, so processes starting together migrate in turn.
+
+    PostgreSQL: a blocking advisory lock; a SQLite file: ``flock`` on ``<file>.migrate-lock``.
+    """
+    if database_url.startswith("postgresql"):
+        import psycopg
+
+        with psycopg.connect(_conninfo(database_url), autocommit=True) as con:
+            con.execute("SELECT pg_advisory_lock(%s)", (MIGRATION_KEY,))
+            try:
+                yield
+            finally:
+                con.execute("SELECT pg_advisory_unlock(%s)", (MIGRATION_KEY,))
+        return
+    from sqlalchemy.engine import make_url
+
+    database = make_url(database_url).database if database_url.startswith("sqlite") else None
+    if not database or database == ":memory:":
+        yield
+        return
+    fd = os.open(f"{database}.migrate-lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)

@@ -7,6 +7,7 @@ Alembic history is checked on both databases in every run.
 
 from __future__ import annotations
 
+import threading
 from datetime import UTC
 from pathlib import Path
 
@@ -58,3 +59,29 @@ def test_alembic_migrates_postgresql_and_the_models_round_trip(tmp_path: Path) -
             assert stored[0].created_at.utcoffset() == UTC.utcoffset(None)
     finally:
         engine.dispose()
+
+
+def test_processes_starting_together_migrate_in_turn(tmp_path: Path) -> None:
+    """Several web processes started at once on one new database: each finds it at head."""
+    urls = [pg.session_cluster().create_database("together"), f"sqlite:///{tmp_path / 'x.db'}"]
+    for url in urls:
+        errors: list[BaseException] = []
+
+        def migrate(url: str = url, errors: list = errors) -> None:
+            try:
+                upgrade_to_head(url)
+            except BaseException as exc:  # noqa: BLE001 (reported below)
+                errors.append(exc)
+
+        threads = [threading.Thread(target=migrate) for _ in range(3)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=120)
+        # (without the lock the three deadlock on PostgreSQL: hung threads fail here)
+        assert not errors and not any(t.is_alive() for t in threads), errors
+        engine = make_engine(url)
+        try:
+            assert "stored_clip" in inspect(engine).get_table_names()
+        finally:
+            engine.dispose()
