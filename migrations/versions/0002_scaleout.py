@@ -6,7 +6,7 @@ stored_clip, stored_checkpoint: clips and checkpoints of trials run on other mac
 (Ray executor), so no file system needs to be shared.
 
 Revision ID: 0002_scaleout
-Revises: 0001
+Revises: 0002_arch
 Create Date: 2026-12-14 23:55:00
 """
 
@@ -16,7 +16,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0002_scaleout"
-down_revision: str | None = "0001"
+down_revision: str | None = "0002_arch"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
