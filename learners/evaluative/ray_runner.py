@@ -25,7 +25,8 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from learners.evaluative.runner import ProgressSink
+# (runner.ProgressSink's shape, not imported: runner.make_runner imports this module)
+ProgressSink = Callable[[str, int], None]
 
 
 class RayNotAvailable(RuntimeError):
