@@ -93,6 +93,7 @@ def test_one_of_two_servers_supervises_and_a_kill_hands_over(tmp_path, live_serv
         answered.append((again["id"], "U"))
         assert _pending(b, tokens[0], after=again["id"])["seq"] == 3
         assert handover_s < 15
+        print(f"supervision handed over and trial resumed {handover_s:.2f} s after the kill")
     stored = pg.connect_url(url)
     try:
         rows = stored.execute(
