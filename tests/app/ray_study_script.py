@@ -37,11 +37,12 @@ SURVEY = {
 
 
 def running_by_node(con) -> dict[str, list[int]]:  # noqa: ANN001
+    """Running trials by node ("starting": given a worker that has not said where yet)."""
     out: dict[str, list[int]] = {}
     for trial_id, node in con.execute(
-        "select id, worker_node from trial where status = 'running' and worker_node is not null"
+        "select id, worker_node from trial where status = 'running'"
     ).fetchall():
-        out.setdefault(node, []).append(trial_id)
+        out.setdefault(node or "starting", []).append(trial_id)
     return out
 
 
@@ -113,8 +114,9 @@ def run_study(out: Path, cluster: Cluster, doomed, database: pg.PgCluster) -> di
             if all(p == "done" for p in phases):
                 break
             by_node = running_by_node(con)
-            nodes_seen |= set(by_node)
             most_running = max(most_running, sum(len(v) for v in by_node.values()))
+            by_node.pop("starting", None)
+            nodes_seen |= set(by_node)
             on_doomed = [t for node, ids in by_node.items() if doomed_node in node for t in ids]
             if killed_at is None and on_doomed and len(by_node) == 2 and len(acked) >= 6:
                 victims = on_doomed
