@@ -43,7 +43,13 @@ def poll_engine(engine: Engine) -> Engine:
     could stall every request until the pool's timeout. The loop runs one poll at a time, so
     one connection (``StaticPool``) is enough. It is closed when ``engine`` is disposed.
     """
-    single = make_engine(engine.url.render_as_string(hide_password=False), poolclass=StaticPool)
+    url = engine.url.render_as_string(hide_password=False)
+    if engine.dialect.name == "postgresql":
+        # each statement is its own transaction (no BEGIN/ROLLBACK round trips), and no
+        # ping before use: the poll's two reads are then two round trips, not five
+        single = create_engine(url, poolclass=StaticPool, isolation_level="AUTOCOMMIT")
+    else:
+        single = make_engine(url, poolclass=StaticPool)
 
     @event.listens_for(engine, "engine_disposed")
     def _dispose(_engine: Engine) -> None:

@@ -1,6 +1,6 @@
 """Ray's overhead on a sweep: the same small sweep on the local pool and on a local Ray.
 
-    .venv/bin/python bench/ray_sweep.py [--task reaching-sim] [--algo ef-50,sac] [--seeds 2]
+    .venv/bin/python -m bench.ray_sweep [--task reaching-sim] [--algo ef-50,sac] [--seeds 2]
         [--steps 300]
 
 Runs ``dualguide simulate`` twice into fresh folders, ``--workers N`` (N = this machine's
