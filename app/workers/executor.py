@@ -212,8 +212,8 @@ class TrialActor:
         local = Path(tempfile.gettempdir()) / "dualguide-ray" / self.node_id[:16]
         settings = settings.model_copy(update={"data_dir": local})
         self.remote.inbox.recheck_s = settings.answer_recheck_s
-        try:
-            os.nice(max(0, int(settings.worker_nice)))
+        try:  # exactly the workers' niceness (Ray starts workers at 15; lowering needs root)
+            os.setpriority(os.PRIO_PROCESS, 0, int(settings.worker_nice))
         except OSError:
             pass
         return run(trial_id, token, settings, remote=self.remote)
@@ -304,6 +304,8 @@ class RayExecutor:
             }
             if self.settings.ray_address:
                 kwargs["address"] = self.settings.ray_address
+            else:  # a local Ray: its workers at the trial workers' niceness, not Ray's 15
+                os.environ.setdefault("RAY_worker_niceness", str(self.settings.worker_nice))
             ray.init(**kwargs)
             self._started = True
         return ray

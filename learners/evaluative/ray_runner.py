@@ -12,7 +12,9 @@ Files: a run writes its row, log and checkpoints where the local runner does (th
 machines ``out`` must be a folder every node sees at the same path (NFS or the like) for
 the rows to land beside each other and for a rerun to skip finished runs.
 
-Without an address, ``ray.init`` starts a local Ray on the first ``run`` (a sweep may call
+A local Ray runs its workers at niceness 0, like the pool's (Ray's default is 15; start a
+cluster's nodes with ``RAY_worker_niceness=0`` for the same). Without an address,
+``ray.init`` starts a local Ray on the first ``run`` (a sweep may call
 ``run`` more than once: DREF's runs before the ef-match runs that read their rate); with an
 address (``auto``, ``HOST:PORT`` or ``ray://HOST:10001``) it joins that cluster. Ray stays
 up until the process exits (Ray's own exit handler stops it); a Ray already initialised
@@ -88,6 +90,9 @@ def init_ray(address: str | None, num_cpus: int | None = None) -> bool:
         kwargs["address"] = address
     else:
         kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
+        # Ray starts its workers at niceness 15 by default: on a busy machine they would
+        # get a sliver of the CPU the local pool's workers (niceness 0) get
+        os.environ.setdefault("RAY_worker_niceness", "0")
         env = {
             k: os.environ[k]
             for k in ("PYTHONPATH", "MUJOCO_GL", "PYOPENGL_PLATFORM")
