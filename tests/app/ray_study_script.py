@@ -123,7 +123,9 @@ def run_study(out: Path, cluster: Cluster, doomed, database: pg.PgCluster) -> di
                 cluster.remove_node(doomed, allow_graceful=False)  # the node dies mid-trial
                 killed_at = time.monotonic()
             if killed_at is not None and resumed_s is None:
+                # back: running on the other node, or already finished there
                 back = [t for node, ids in by_node.items() if doomed_node not in node for t in ids]
+                back += [t for (t,) in con.execute("select id from trial where status = 'done'")]
                 if all(t in back for t in victims):
                     resumed_s = time.monotonic() - killed_at
             time.sleep(0.05)

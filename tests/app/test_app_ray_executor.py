@@ -24,8 +24,8 @@ def test_trials_spread_over_two_nodes_and_survive_a_node_kill(tmp_path: Path) ->
     report = json.loads(done.stdout.strip().splitlines()[-1])
     print(
         f"node killed: its trials {report['victims']} running elsewhere "
-        f"{report['resumed_s']:.1f} s later; answer -> next query median "
-        f"{report['answer_to_next_query_s']:.2f} s"
+        f"{report['resumed_s']} s later; answer -> next query median "
+        f"{report['answer_to_next_query_s']} s"
     )
     assert report["killed"] and report["victims"], report
     # trials ran on both nodes, four at once (2 + 2 CPUs; max_concurrent_learners is 2)
