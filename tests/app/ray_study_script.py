@@ -25,6 +25,7 @@ from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.main import create_app
 from app.services.studies import StudySpec, create_experimenter, create_study
 from tests import pg
+from tests.experimenter_login import login
 
 ROOT = Path(__file__).resolve().parents[2]
 FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
@@ -130,7 +131,7 @@ def run_study(out: Path, cluster: Cluster, doomed, database: pg.PgCluster) -> di
                     resumed_s = time.monotonic() - killed_at
             time.sleep(0.05)
         progress = None
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         progress = client.get(f"/admin/api/studies/{study.id}/progress").json()["learners"]
     stored = dict(con.execute("select query_id, key from response").fetchall())
     trials = con.execute("select id, status, restarts, worker_node from trial").fetchall()

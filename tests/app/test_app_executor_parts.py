@@ -13,6 +13,8 @@ import threading
 import time
 from pathlib import Path
 
+from experimenter_login import login
+
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Query, StoredCheckpoint, StoredClip, Trial
 from app.services.studies import StudySpec, create_study
@@ -99,7 +101,7 @@ def test_a_clip_drawn_elsewhere_is_served_from_the_database(tmp_path: Path, app_
             assert node == socket.gethostname()
             assert db.get(StoredClip, row.clip_path) is not None
         # the dashboard says how many learners run and where
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         learners = client.get("/admin/api/studies/1/progress").json()["learners"]
         assert learners == {"running": 1, "where": {node: 1}}
 
