@@ -43,7 +43,13 @@ def poll_engine(engine: Engine) -> Engine:
     could stall every request until the pool's timeout. The loop runs one poll at a time, so
     one connection (``StaticPool``) is enough. It is closed when ``engine`` is disposed.
     """
-    single = make_engine(engine.url.render_as_string(hide_password=False), poolclass=StaticPool)
+    url = engine.url.render_as_string(hide_password=False)
+    if engine.dialect.name == "postgresql":
+        # each statement is its own transaction (no BEGIN/ROLLBACK round trips), and no
+        # ping before use: the poll's two reads are then two round trips, not five
+        single = create_engine(url, poolclass=StaticPool, isolation_level="AUTOCOMMIT")
+    else:
+        single = make_engine(url, poolclass=StaticPool)
 
     @event.listens_for(engine, "engine_disposed")
     def _dispose(_engine: Engine) -> None:
@@ -58,15 +64,22 @@ def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
 
 
 def upgrade_to_head(url: str) -> None:
-    """Run ``alembic upgrade head`` on ``url`` (the only way the schema is created)."""
+    """Run ``alembic upgrade head`` on ``url`` (the only way the schema is created).
+
+    Several web processes starting at once on one database take turns (a lock held while
+    migrating): the first migrates, the others find the schema at head.
+    """
     from alembic import command
     from alembic.config import Config
+
+    from app.workers.leadership import migration_lock
 
     cfg = Config(str(ROOT / "alembic.ini"))
     cfg.set_main_option("script_location", str(ROOT / "migrations"))
     cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     cfg.attributes["configure_logger"] = False
-    command.upgrade(cfg, "head")
+    with migration_lock(url):
+        command.upgrade(cfg, "head")
 
 
 @contextmanager

@@ -19,6 +19,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    LargeBinary,
     String,
     Text,
     UniqueConstraint,
@@ -125,6 +126,9 @@ class Trial(Base):
     done, failed, cancelled.
     worker_token: the lease of the worker process allowed to run it; a worker whose
     token no longer matches stops (a restarted server hands out new leases).
+    seen_at: when a web process that does not supervise (several share one database)
+    last saw the trial's participant; the supervising one reads it before pausing.
+    worker_node: where its worker runs (host name, or the Ray node), for the dashboard.
     """
 
     __tablename__ = "trial"
@@ -139,6 +143,8 @@ class Trial(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    seen_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    worker_node: Mapped[str | None] = mapped_column(String(100))
     worker_pid: Mapped[int | None] = mapped_column(Integer)
     worker_token: Mapped[str | None] = mapped_column(String(64))
     restarts: Mapped[int] = mapped_column(Integer, default=0)
@@ -211,6 +217,27 @@ class SurveyAnswer(Base):
     text: Mapped[str | None] = mapped_column(Text)
     answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     trial: Mapped[Trial | None] = relationship()
+
+
+class StoredClip(Base):
+    """A query clip kept in the database, for workers on other machines (Ray executor).
+
+    path: the clip's path relative to the clips folder (``Query.clip_path``), under which
+    the web server serves it when no file of that name is in its own folder.
+    """
+
+    __tablename__ = "stored_clip"
+    path: Mapped[str] = mapped_column(String(300), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class StoredCheckpoint(Base):
+    """A trial's latest checkpoint folder (a gzipped tar), for resuming on another machine."""
+
+    __tablename__ = "stored_checkpoint"
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id"), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    saved_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
 class ExperimenterSession(Base):

@@ -361,9 +361,14 @@ def simulate(
     steps: int,
     out_dir: str | Path,
     workers: int = 1,
+    ray_address: str | None = None,
     **spec_fields: Any,
 ) -> Path:
-    """Run a sweep (skipping finished runs) with a progress bar; returns summary.csv's path."""
+    """Run a sweep (skipping finished runs) with a progress bar; returns summary.csv's path.
+
+    ray_address: run the sweep as Ray tasks (``"local"``: a local Ray; else a cluster's
+    address); None: the local pool of ``workers`` processes.
+    """
     from tqdm import tqdm
 
     from learners.evaluative.runner import make_runner
@@ -387,7 +392,7 @@ def simulate(
         report(task_dir)
 
     # DREF first: ef-match runs read their rate from the finished DREF rows.
-    runner = make_runner(workers)
+    runner = make_runner(workers, ray_address)
     dref_runs = [s for s in todo if s.algo == "dref"]
     runner.run(run_one, dref_runs, on_result, on_progress)
     rest = [resolve_matched(s) if s.algo == "ef-match" else s for s in todo if s.algo != "dref"]
