@@ -111,14 +111,27 @@ def preference_pool(
     task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim"),
     size: int | None = typer.Option(None, min=2, help="trajectories (Table 5: 120)"),
     cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
+    ship: bool = typer.Option(
+        False,
+        "--ship",
+        help="collect afresh and write the shipped pool + manifest in learners/preference/pools",
+    ),
 ) -> None:
-    """Collect (or load) the task's cached trajectory pool, so that a study starts at once."""
+    """Load the task's pool (shipped, cached or collected now); ``--ship`` refreshes the shipped one."""
     from learners.preference import load_or_collect_pool, preset
+    from learners.preference.pool import ship_pool
 
     config = preset(task)
-    pool = load_or_collect_pool(
-        task, size or config.pool_size, config.pool_seed, cache_dir, config.pool_horizon
-    )
+    n = size or config.pool_size
+    if ship:
+        entry = ship_pool(task, n, config.pool_seed, config.pool_horizon)
+        typer.echo(
+            f"{task}: shipped {entry['file']} ({entry['bytes']} bytes, sha256 "
+            f"{entry['sha256'][:12]}...): {entry['n']} trajectories, {entry['steps']} steps, "
+            f"{entry['successes']} successful; commit it with manifest.json"
+        )
+        return
+    pool = load_or_collect_pool(task, n, config.pool_seed, cache_dir, config.pool_horizon)
     steps = sum(len(t) for t in pool.trajectories)
     success = sum(t.success for t in pool.trajectories)
     typer.echo(f"{task}: {len(pool)} trajectories, {steps} steps, {success} successful")

@@ -9,16 +9,19 @@ estimate. The likelihood of every answer so far is one matrix product per MH ste
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from learners.preference.data_types import Preference
+from learners.preference.numerics import norm
 from learners.preference.user_models import SoftmaxUser
 
 
 def random_unit_vector(dim: int, rng: np.random.Generator) -> np.ndarray:
     """A direction drawn uniformly on the unit sphere."""
     v = rng.normal(size=dim)
-    return v / np.linalg.norm(v)
+    return v / norm(v)
 
 
 class SamplingBasedBelief:
@@ -53,14 +56,14 @@ class SamplingBasedBelief:
     def _prior_samples(self) -> np.ndarray:
         # Uniform on the unit ball: a direction times radius U^(1/d).
         v = self.rng.normal(size=(self.num_samples, self.dim))
-        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        v /= norm(v, axis=1, keepdims=True)
         return v * self.rng.random((self.num_samples, 1)) ** (1.0 / self.dim)
 
     @property
     def mean(self) -> np.ndarray:
         """The posterior mean of theta, normalised to unit length: the estimate."""
         m = self.samples.mean(axis=0)
-        n = np.linalg.norm(m)
+        n = norm(m)
         return m / n if n > 0 else m
 
     def update(self, data: Preference | list[Preference]) -> None:
@@ -69,7 +72,7 @@ class SamplingBasedBelief:
         self.dataset.extend(data)
         self._diffs = np.array([p.signed_difference for p in self.dataset]).reshape(-1, self.dim)
         start = (
-            self.mean if np.linalg.norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
+            self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
         )
         self.samples = self.create_samples(start)
 
@@ -78,13 +81,13 @@ class SamplingBasedBelief:
         steps = self.burnin + self.thin * self.num_samples
         noise = self.rng.normal(scale=self.proposal_sigma, size=(steps, self.dim))
         log_u = np.log(self.rng.random(steps))
-        cur = np.asarray(initial_point, float) / np.linalg.norm(initial_point)
+        cur = np.asarray(initial_point, float) / norm(initial_point)
         cur_lp = self.user_model.loglikelihood(cur, self._diffs)
         kept = np.empty((self.num_samples, self.dim))
         accepted = 0
         for t in range(steps):
             nxt = cur + noise[t]
-            nxt /= np.linalg.norm(nxt)
+            nxt /= math.sqrt((nxt * nxt).sum())  # = numerics.norm, bit for bit, but faster
             nxt_lp = self.user_model.loglikelihood(nxt, self._diffs)
             if log_u[t] < nxt_lp - cur_lp:
                 cur, cur_lp = nxt, nxt_lp

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from learners.preference.numerics import norm
+
 # A derived predicate: (abstract_states [T, G] bool, states [T, ds], actions [T, da],
 # scene-graph names) -> [T] bool.
 Derived = Callable[[np.ndarray, np.ndarray, np.ndarray, Sequence[str]], np.ndarray]
@@ -147,7 +149,7 @@ FEATURES: dict[str, FeatureSpec] = {
 
 def _unit(v: Sequence[float]) -> np.ndarray:
     v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v)
+    return v / norm(v)
 
 
 # The oracle's weights, in the order of FEATURES[task].names, normalised to unit length.

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from learners.preference.numerics import dot, norm
+
 
 def alignment(estimate: np.ndarray, true: np.ndarray) -> float:
     """Alignment: the cosine similarity between the estimated and the true theta."""
     e, t = np.asarray(estimate, float), np.asarray(true, float)
-    denom = np.linalg.norm(e) * np.linalg.norm(t)
+    denom = norm(e) * norm(t)
     if denom == 0:
         return 0.0
-    return float(e @ t / denom)
+    return float(dot(e, t) / denom)

@@ -11,10 +11,13 @@ a predicate apart. It mixes collection policies (fractions in :data:`POLICY_MIX`
   ``heuristic`` lander), so the pool also holds long episodes on every side of the
   scene graph's lines that still end at the goal.
 
-Pools are cached as pickles in ``config.cache_dir`` with every step's environment
-snapshot, so that any fragment can be rendered later as a clip. A cached pool is reused
-while its feature names match; after a change to the sim tasks or to the collection,
-bump :data:`POOL_VERSION` (or delete the cache) so pools are collected again.
+Pools keep every step's environment snapshot, so that any fragment can be rendered later
+as a clip. The pools of the presets are shipped with the package (``pools/``, see
+:mod:`learners.preference.shipped`); others are cached as pickles in
+``config.cache_dir``. A cached pool is reused while its feature names match. After a
+change to the sim tasks or to the collection, bump :data:`POOL_VERSION` (or delete the
+cache) so pools are collected again, and ship the presets' pools afresh
+(``dualguide preference-pool --task T --ship``, then rerun the preference results).
 """
 
 from __future__ import annotations
@@ -180,20 +183,42 @@ def load_or_collect_pool(
     cache_dir: Path | str | None = None,
     horizon: int | None = None,
     progress: bool = True,
+    shipped: bool = True,
 ) -> TrajectoryPool:
-    """The cached pool of (task, n, seed, horizon), collected and cached on first use."""
+    """The pool of (task, n, seed, horizon): the shipped one if there is one, else cached.
+
+    The pools RESULTS.md and the study use are shipped with the package
+    (:mod:`learners.preference.shipped`): the same trajectories on every machine, with
+    no collection. Any other (task, n, seed, horizon), or ``shipped=False``, is collected
+    on first use and cached in ``cache_dir``. A shipped pool that fails its checksum or
+    has stale feature names raises :class:`~learners.preference.shipped.ShippedPoolError`
+    rather than being collected again quietly, which would change the results.
+    """
     from learners.preference.config import default_cache_dir, preset
+    from learners.preference.shipped import load_shipped, pool_name, shipped_entry
 
     horizon = horizon or preset(task).pool_horizon
+    names = list(feature_spec(task).names)
+    name = pool_name(task, n, seed, horizon, POOL_VERSION)
+    if shipped and shipped_entry(name) is not None:
+        return load_shipped(name, names)
     path = pool_path(task, n, seed, horizon, Path(cache_dir or default_cache_dir()))
     if path.exists():
         pool = TrajectoryPool.load(path)
-        if pool.feature_names == list(feature_spec(task).names):
+        if pool.feature_names == names:
             return pool
         log.warning("pool %s has stale features; collecting it again", path)
     pool = collect_pool(task, n, seed, horizon, progress=progress)
     pool.save(path)
     return pool
+
+
+def ship_pool(task: str, n: int, seed: int, horizon: int, progress: bool = True) -> dict:
+    """Collect the pool of (task, n, seed, horizon) afresh and ship it (its manifest entry)."""
+    from learners.preference.shipped import pool_name, ship
+
+    pool = collect_pool(task, n, seed, horizon, progress=progress)
+    return ship(pool, pool_name(task, n, seed, horizon, POOL_VERSION))
 
 
 def config_pool(task: str, config: Any, progress: bool = True) -> TrajectoryPool:

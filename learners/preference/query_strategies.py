@@ -141,7 +141,11 @@ class DRPL:
         if len(i) == 0:  # no two fragments differ along any queryable dimension
             i, j = rng.integers(len(self.fragments), size=(2, 1))
         diffs = self.fragments.features[i] - self.fragments.features[j]
-        best = int(np.argmax(mutual_information(diffs, belief.samples, belief.user_model)))
+        gain = mutual_information(diffs, belief.samples, belief.user_model)
+        # Rounded before the argmax: gains equal in exact arithmetic (a pair and its mirror
+        # image) differ in the last bits of exp/log2, which NumPy computes with other SIMD
+        # code on another CPU; the first of the tied pairs then wins on every machine.
+        best = int(np.argmax(np.round(gain, 12)))
         return self.fragments.key(int(i[best])), self.fragments.key(int(j[best]))
 
     def state_dict(self) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from learners.preference.features import FeatureSpec
+from learners.preference.numerics import dot, strictly_greater
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
 
 
@@ -35,8 +36,10 @@ class PreferenceOracle:
         self.theta = np.asarray(theta, dtype=float)
 
     def compare(self, a: Segment, b: Segment) -> int:
-        """0 if theta^T Phi(a) > theta^T Phi(b), else 1."""
-        return 0 if float(self.theta @ a.features) > float(self.theta @ b.features) else 1
+        """0 if theta^T Phi(a) > theta^T Phi(b), else 1 (a tie in exact arithmetic: 1)."""
+        ra, rb = float(dot(self.theta, a.features)), float(dot(self.theta, b.features))
+        scale = float(dot(np.abs(self.theta), np.abs(a.features) + np.abs(b.features)))
+        return 0 if strictly_greater(ra, rb, scale) else 1
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         raise TeacherError("the preference oracle answers compare() only, not evaluate()")
@@ -78,7 +81,7 @@ class ScriptedPreferenceTeacher:
     def segment_return(self, seg: Segment) -> float:
         """The teacher's (possibly myopic) return of a segment."""
         if self.gamma >= 1.0:
-            return float(self.theta @ seg.features)
+            return float(dot(self.theta, seg.features))
         phi = self.spec.phi(seg.abstract_states, seg.states, seg.actions, self.names)
         w = self.gamma ** np.arange(len(phi) - 1, -1, -1)
         return float(w @ (phi @ self.theta))

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from learners.preference.numerics import outer_dot
+
 
 def log_sigmoid(x: np.ndarray) -> np.ndarray:
     """log(1 / (1 + exp(-x))) without overflow."""
@@ -27,16 +29,21 @@ class SoftmaxUser:
 
         signed_differences: [n, d] rows Phi(preferred) - Phi(other).
         """
+        if np.ndim(weights) == 1:  # the MH sampler's hot path: one theta, no broadcasting
+            if len(signed_differences) == 0:
+                return np.float64(0.0)
+            z = (signed_differences * weights).sum(axis=1)  # = numerics.dot, bit for bit
+            return log_sigmoid(self.beta * z).sum()
         w = np.atleast_2d(weights)
         if len(signed_differences) == 0:
             out = np.zeros(len(w))
         else:
-            out = log_sigmoid(self.beta * (w @ np.asarray(signed_differences).T)).sum(axis=1)
+            out = log_sigmoid(self.beta * outer_dot(w, signed_differences)).sum(axis=1)
         return out if np.ndim(weights) == 2 else out[0]
 
     def first_preferred_probability(self, weights: np.ndarray, differences: np.ndarray):
         """P(first better) for candidate pairs [C, d] under samples [S, d]: a [C, S] array."""
-        z = self.beta * (np.asarray(differences) @ np.atleast_2d(weights).T)
+        z = self.beta * outer_dot(differences, weights)
         return np.exp(log_sigmoid(z))
 
     def respond(self, theta: np.ndarray, difference: np.ndarray, rng: np.random.Generator) -> int:
