@@ -19,7 +19,8 @@ def preference(
     method: str = typer.Option(
         "drpl,drpl-ss,random_fragment,full_trajectory", help="comma-separated methods"
     ),
-    seeds: int = typer.Option(5, min=1, help="seeds 0..N-1 per method"),
+    seeds: int = typer.Option(5, min=1, help="seeds per method (from --seed-start)"),
+    seed_start: int = typer.Option(0, min=0, help="the first seed (seeds S..S+N-1)"),
     queries: int | None = typer.Option(None, min=1, help="query budget (default: Table 5)"),
     out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
     cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
@@ -30,7 +31,12 @@ def preference(
     beta: float | None = typer.Option(
         None, help="softmax rationality of a ScriptedPreferenceTeacher (default: exact oracle)"
     ),
-    dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
+    dimension_order: str = typer.Option(
+        "index", help="DRPL's dimension order: index, variance or rarest (rarest feature first)"
+    ),
+    drpl_candidates: str = typer.Option(
+        "differ", help="DRPL's candidate pairs: differ (along d) or isolate (along d only)"
+    ),
 ) -> None:
     """Learn theta from a synthetic teacher; write alignment.csv, theta.csv/json and a plot."""
     from learners.preference import METHODS, TRUE_THETA, ScriptedPreferenceTeacher, preset
@@ -51,7 +57,7 @@ def preference(
     if cache_dir is not None:
         config = config.with_(cache_dir=str(cache_dir))
     try:
-        config = config.with_(dimension_order=dimension_order)
+        config = config.with_(dimension_order=dimension_order, drpl_candidates=drpl_candidates)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
     out = out or Path("results/preference") / task
@@ -70,7 +76,8 @@ def preference(
         def factory(t: str, seed: int):
             return NoisyTeacher(oracle_teacher(t, seed), mistake_prob=mistake, seed=1000 + seed)
 
-    df = run_sweep(task, methods, list(range(seeds)), out, config=config, teacher_factory=factory)
+    seed_list = list(range(seed_start, seed_start + seeds))
+    df = run_sweep(task, methods, seed_list, out, config=config, teacher_factory=factory)
     at = sorted({q for q in (10, 30, config.queries) if q <= config.queries})
     table = summary(df, at)
     for row in table.itertuples():

@@ -71,9 +71,7 @@ class SamplingBasedBelief:
         data = [data] if isinstance(data, Preference) else list(data)
         self.dataset.extend(data)
         self._diffs = np.array([p.signed_difference for p in self.dataset]).reshape(-1, self.dim)
-        start = (
-            self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
-        )
+        start = self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
         self.samples = self.create_samples(start)
 
     def create_samples(self, initial_point: np.ndarray) -> np.ndarray:

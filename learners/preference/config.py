@@ -9,6 +9,8 @@ from typing import Any
 
 TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
 METHODS = ("drpl", "drpl-ss", "random_fragment", "full_trajectory")
+DIMENSION_ORDERS = ("index", "variance", "rarest")
+DRPL_CANDIDATES = ("differ", "isolate")
 
 
 def default_cache_dir() -> Path:
@@ -39,8 +41,13 @@ class PreferenceConfig:
     num_samples, burnin, thin, proposal_sigma: the Metropolis-Hastings sampler of the
         belief (APReL's defaults: 100, 200, 20, 0.05).
     dimension_order: DRPL's order over feature dimensions: "index" (0, 1, 2, ... as in
-        the paper's "dimension by dimension") or "variance" (the dimension with the largest
-        posterior variance among those not yet visited in the current cycle).
+        the paper's "dimension by dimension"), "variance" (the dimension with the largest
+        posterior variance among those not yet visited in the current cycle) or "rarest"
+        (the first block on the dimension whose feature holds on the fewest pool steps,
+        then the others in index order).
+    drpl_candidates: which pairs DRPL scores for dimension d: "differ" (Phi differ along
+        d) or "isolate" (Phi differ along d only, topped up with pairs where d is the
+        largest difference; RESULTS.md compares them).
     cache_dir: where pools are cached; None uses :func:`default_cache_dir`.
     """
 
@@ -59,6 +66,7 @@ class PreferenceConfig:
     thin: int = 20
     proposal_sigma: float = 0.05
     dimension_order: str = "index"
+    drpl_candidates: str = "differ"
     cache_dir: str | None = None
 
     def __post_init__(self) -> None:
@@ -66,9 +74,13 @@ class PreferenceConfig:
             raise ValueError(f"queries must be >= 0, got {self.queries}")
         if self.queries_per_dimension < 1:
             raise ValueError("queries_per_dimension must be >= 1")
-        if self.dimension_order not in ("index", "variance"):
+        if self.dimension_order not in DIMENSION_ORDERS:
             raise ValueError(
-                f"dimension_order must be 'index' or 'variance', got {self.dimension_order!r}"
+                f"dimension_order must be one of {DIMENSION_ORDERS}, got {self.dimension_order!r}"
+            )
+        if self.drpl_candidates not in DRPL_CANDIDATES:
+            raise ValueError(
+                f"drpl_candidates must be one of {DRPL_CANDIDATES}, got {self.drpl_candidates!r}"
             )
         if self.fragment_length < 1 or self.segment_min_length < 1:
             raise ValueError("fragment_length and segment_min_length must be >= 1")

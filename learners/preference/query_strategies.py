@@ -105,6 +105,10 @@ class DRPL:
         # Dimensions along which some two fragments differ: others cannot be queried.
         spread = fragments.features.max(axis=0) - fragments.features.min(axis=0)
         self.queryable = [d for d in range(pool.dim) if spread[d] > 0]
+        phi = np.concatenate([t.phi for t in pool.trajectories]) if len(pool) else np.zeros((0, 1))
+        # Steps of the pool on which each feature holds: the "rarest" order starts with
+        # the fewest (Reaching's inside(gripper, targetArea), Placing's release(ball, hoop)).
+        self.support = (phi != 0).sum(axis=0) if len(phi) else np.zeros(pool.dim, dtype=int)
 
     def dimension(self, k: int, belief: SamplingBasedBelief) -> int:
         """The feature dimension the k-th query is about."""
@@ -114,6 +118,9 @@ class DRPL:
         block = k // per
         if self.config.dimension_order == "index":
             return dims[block % len(dims)]
+        if self.config.dimension_order == "rarest":
+            rarest = min(dims, key=lambda d: (self.support[d], d))
+            return [rarest, *(d for d in dims if d != rarest)][block % len(dims)]
         cycle = block % len(dims)
         blocks = self.dims_used[::per]
         visited = set(blocks[len(blocks) - cycle :]) if cycle else set()
@@ -121,7 +128,12 @@ class DRPL:
         return max((d for d in dims if d not in visited), key=lambda d: var[d])
 
     def candidates(self, d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Candidate pairs (index arrays into ``fragments``) whose Phi differ along d."""
+        """Candidate pairs (index arrays into ``fragments``) whose Phi differ along d.
+
+        With ``drpl_candidates="isolate"`` only the strictest kind among the same random
+        draws is kept: the pairs that differ along d only if there are any, else those
+        where d is the largest difference, else any that differ along d.
+        """
         n, want = len(self.fragments), self.config.candidate_pairs
         feats = self.fragments.features[:, d]
         found_i, found_j = [], []
@@ -132,7 +144,15 @@ class DRPL:
             found_j.append(j[ok])
             if sum(map(len, found_i)) >= want:
                 break
-        return np.concatenate(found_i)[:want], np.concatenate(found_j)[:want]
+        i, j = np.concatenate(found_i), np.concatenate(found_j)
+        if self.config.drpl_candidates == "isolate" and len(i):
+            diff = np.abs(self.fragments.features[i] - self.fragments.features[j])
+            others = np.delete(diff, d, axis=1)
+            top = others.max(axis=1) if others.shape[1] else np.zeros(len(i))
+            tier = np.where(top == 0, 0, np.where(diff[:, d] >= top, 1, 2))
+            keep = tier == tier.min()
+            i, j = i[keep], j[keep]
+        return i[:want], j[:want]
 
     def select(self, k, belief, rng):
         d = self.dimension(k, belief)

@@ -171,3 +171,38 @@ def test_drpl_variance_order_visits_each_dimension_once_per_cycle(pool, config):
     )
     learner.run()
     assert sorted(learner.strategy.dims_used) == sorted(strategy.queryable)
+
+
+def test_drpl_rarest_order_starts_with_the_rarest_feature(pool, config):
+    cfg = config.with_(queries_per_dimension=2, dimension_order="rarest")
+    strategy = make_strategy("drpl", pool, cfg)
+    phi = np.concatenate([t.phi for t in pool.trajectories])
+    steps_on = {d: int(np.count_nonzero(phi[:, d])) for d in strategy.queryable}
+    rarest = min(steps_on, key=lambda d: (steps_on[d], d))
+    n = len(strategy.queryable)
+    learner = PreferenceLearner(
+        TASK, "drpl", PreferenceOracle(TRUE_THETA[TASK]), config=cfg.with_(queries=2 * n), pool=pool
+    )
+    learner.run()
+    rest = [d for d in strategy.queryable if d != rarest]
+    assert learner.strategy.dims_used == [d for d in [rarest, *rest] for _ in range(2)]
+
+
+def test_drpl_isolate_candidates_differ_along_their_dimension_only(pool, config):
+    loose = make_strategy("drpl", pool, config)
+    strict = make_strategy("drpl", pool, config.with_(drpl_candidates="isolate"))
+    f = strict.fragments.features
+    isolated_somewhere = False
+    for d in strict.queryable:
+        i, j = strict.candidates(d, np.random.default_rng(3))
+        li, lj = loose.candidates(d, np.random.default_rng(3))
+        diff, ldiff = np.abs(f[i] - f[j]), np.abs(f[li] - f[lj])
+        others, lothers = np.delete(diff, d, axis=1), np.delete(ldiff, d, axis=1)
+        assert len(i) > 0 and np.all(diff[:, d] > 0)
+        if np.any(lothers.max(axis=1) == 0):  # the same draws held an isolating pair
+            assert np.all(others.max(axis=1) == 0)
+            isolated_somewhere = True
+        else:
+            assert np.all(diff[:, d] >= others.max(axis=1)) or len(i) == len(li)
+        assert len(i) <= len(li)
+    assert isolated_somewhere
