@@ -55,14 +55,19 @@ def _ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
 
 
 def _wait_until_prepared(folder: Path, after: float = 0.0, timeout: float = 60.0) -> int:
-    """Until the look-ahead folder holds >= 2 clips (made after ``after``), stable for 1 s."""
+    """Until the look-ahead folder holds both branches' clips (made after ``after``).
+
+    That is 4 clips, or fewer when the branches share a fragment: then >= 2, stable for
+    5 s. (1 s was too short on a loaded machine: the second branch learns its answer on a
+    copy before its first clip appears, and the answer sent may be that branch's.)
+    """
     deadline = time.monotonic() + timeout
     last, since = -1, time.monotonic()
     while time.monotonic() < deadline:
         n = len(_ahead_files(folder, after))
         if n != last:
             last, since = n, time.monotonic()
-        elif n >= 2 and time.monotonic() - since > 1.0:
+        if n >= 4 or (n >= 2 and time.monotonic() - since > 5.0):
             return n
         time.sleep(0.05)
     return last
