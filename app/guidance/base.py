@@ -114,7 +114,7 @@ class GuidanceType:
         return protocol.survey_questions(self.survey_item, n_trials)
 
     def page_data(self) -> dict[str, Any]:
-        """What the participant's page script needs about the type (``window.DG``)."""
+        """What the participant's page script needs about the type (its ``dg-data`` JSON)."""
         return {
             "keys": [k.key for k in self.keys],
             "ask": self.ask,

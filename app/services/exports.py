@@ -6,6 +6,8 @@
 - ``trials``: one row per trial: T (total training time, s), NFC (no-feedback count),
   queries asked / answered, the condition's parameters (``params``, JSON: k, c, p,
   lambda, ...), final return and success, learned theta (preference).
+
+Text cells a spreadsheet would run as formulas are neutralised (``csv_safe``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from sqlalchemy.orm import Session
 
 from app import guidance
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
+from app.services.csv_safe import safe_row
 from app.services.errors import Invalid
 from app.services.studies import condition_params
 
@@ -198,5 +201,5 @@ def export_csv(db: Session, what: str, study_id: int | None = None) -> str:
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=_EMPTY_HEADERS[what], lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(safe_row(row) for row in rows)  # no cell a spreadsheet would run
     return out.getvalue()
