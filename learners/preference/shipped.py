@@ -131,7 +131,7 @@ def encode(pool: TrajectoryPool) -> bytes:
     arrays["lengths"] = np.array([len(t) for t in trajs], dtype=np.int64)
     arrays["success"] = np.array([bool(t.success) for t in trajs])
     arrays["policy"] = np.array([t.policy for t in trajs], dtype=str)
-    snaps = [s for t in trajs for s in t.snapshots]
+    snaps = [s for t in trajs for s in t.snapshots or []]
     structure = None
     if snaps:
         structure = _structure(snaps[0])
