@@ -20,7 +20,8 @@ def preference(
     method: str = typer.Option(
         "drpl,drpl-ss,random_fragment,full_trajectory", help="comma-separated methods"
     ),
-    seeds: int = typer.Option(5, min=1, help="seeds 0..N-1 per method"),
+    seeds: int = typer.Option(5, min=1, help="seeds per method (from --seed-start)"),
+    seed_start: int = typer.Option(0, min=0, help="the first seed (seeds S..S+N-1)"),
     queries: int | None = typer.Option(None, min=1, help="query budget (default: Table 5)"),
     out: Path | None = typer.Option(None, help="output folder (default results/preference/TASK)"),
     cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
@@ -31,7 +32,12 @@ def preference(
     beta: float | None = typer.Option(
         None, help="softmax rationality of a ScriptedPreferenceTeacher (default: exact oracle)"
     ),
-    dimension_order: str = typer.Option("index", help="DRPL's dimension order: index or variance"),
+    dimension_order: str = typer.Option(
+        "index", help="DRPL's dimension order: index, variance or rarest (rarest feature first)"
+    ),
+    drpl_candidates: str = typer.Option(
+        "differ", help="DRPL's candidate pairs: differ (along d) or isolate (along d only)"
+    ),
     ray: str | None = typer.Option(
         None,
         metavar="[ADDRESS]",
@@ -58,7 +64,7 @@ def preference(
     if cache_dir is not None:
         config = config.with_(cache_dir=str(cache_dir))
     try:
-        config = config.with_(dimension_order=dimension_order)
+        config = config.with_(dimension_order=dimension_order, drpl_candidates=drpl_candidates)
     except ValueError as e:
         raise typer.BadParameter(str(e)) from None
     out = out or Path("results/preference") / task
@@ -77,14 +83,9 @@ def preference(
         def factory(t: str, seed: int):
             return NoisyTeacher(oracle_teacher(t, seed), mistake_prob=mistake, seed=1000 + seed)
 
+    seed_list = list(range(seed_start, seed_start + seeds))
     df = run_sweep(
-        task,
-        methods,
-        list(range(seeds)),
-        out,
-        config=config,
-        teacher_factory=factory,
-        ray_address=ray,
+        task, methods, seed_list, out, config=config, teacher_factory=factory, ray_address=ray
     )
     at = sorted({q for q in (10, 30, config.queries) if q <= config.queries})
     table = summary(df, at)
@@ -126,14 +127,27 @@ def preference_pool(
     task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim"),
     size: int | None = typer.Option(None, min=2, help="trajectories (Table 5: 120)"),
     cache_dir: Path | None = typer.Option(None, help="pool cache folder (default ~/.cache)"),
+    ship: bool = typer.Option(
+        False,
+        "--ship",
+        help="collect afresh and write the shipped pool + manifest in learners/preference/pools",
+    ),
 ) -> None:
-    """Collect (or load) the task's cached trajectory pool, so that a study starts at once."""
+    """Load the task's pool (shipped, cached or collected now); ``--ship`` refreshes the shipped one."""
     from learners.preference import load_or_collect_pool, preset
+    from learners.preference.pool import ship_pool
 
     config = preset(task)
-    pool = load_or_collect_pool(
-        task, size or config.pool_size, config.pool_seed, cache_dir, config.pool_horizon
-    )
+    n = size or config.pool_size
+    if ship:
+        entry = ship_pool(task, n, config.pool_seed, config.pool_horizon)
+        typer.echo(
+            f"{task}: shipped {entry['file']} ({entry['bytes']} bytes, sha256 "
+            f"{entry['sha256'][:12]}...): {entry['n']} trajectories, {entry['steps']} steps, "
+            f"{entry['successes']} successful; commit it with manifest.json"
+        )
+        return
+    pool = load_or_collect_pool(task, n, config.pool_seed, cache_dir, config.pool_horizon)
     steps = sum(len(t) for t in pool.trajectories)
     success = sum(t.success for t in pool.trajectories)
     typer.echo(f"{task}: {len(pool)} trajectories, {steps} steps, {success} successful")
