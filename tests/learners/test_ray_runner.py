@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from app.cli import cli, with_optional_values
-from learners.evaluative.simulate import open_log
+from experiments.evaluative.simulate import open_log
 from tests.netns import CLI, run_in_netns
 
 MUST_SHOW = ["--task", "reaching-sim", "--algo", "ef-50", "--seeds", "2", "--steps", "200"]
@@ -82,7 +82,7 @@ RUNNER_AND_PREFERENCE = textwrap.dedent(
     import ray
     from learners.evaluative.ray_runner import RayRunner, init_ray
     from learners.preference import load_or_collect_pool, preset
-    from learners.preference.experiments import run_sweep
+    from experiments.preference.sweep import run_sweep
 
     out = Path(sys.argv[1])
     init_ray(None, num_cpus=2)
