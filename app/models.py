@@ -13,6 +13,7 @@ from datetime import UTC, datetime
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -61,6 +62,17 @@ class Study(Base):
     instructions: Mapped[str] = mapped_column(Text)
     seed: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    #: the public study link ``/s/<slug>`` (online recruitment, ``app.services.recruit``)
+    slug: Mapped[str | None] = mapped_column(String(80), unique=True)
+    #: the query-string name of the recruiter's participant id (PROLIFIC_PID, workerId, ...)
+    external_id_param: Mapped[str | None] = mapped_column(String(40))
+    #: shown on the thanks page; or the address the thanks page sends the participant to
+    completion_code: Mapped[str | None] = mapped_column(String(80))
+    completion_url: Mapped[str | None] = mapped_column(String(500))
+    #: at most this many participants through the public link (None: the study's slots)
+    recruit_cap: Mapped[int | None] = mapped_column(Integer)
+    #: share of a trial's queries that are known-answer catch queries (None / 0: none)
+    catch_rate: Mapped[float | None] = mapped_column(Float)
     conditions: Mapped[list[Condition]] = relationship(
         back_populates="study", order_by="Condition.index", cascade="all, delete-orphan"
     )
@@ -93,10 +105,17 @@ class Participant(Base):
     """
 
     __tablename__ = "participant"
-    __table_args__ = (UniqueConstraint("study_id", "number"),)
+    __table_args__ = (
+        UniqueConstraint("study_id", "number"),
+        UniqueConstraint("study_id", "external_id", name="uq_participant_external"),
+    )
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("study.id"))
     number: Mapped[int] = mapped_column(Integer)
+    #: the recruiter's id of the person (``Study.external_id_param``), if they came by /s/
+    external_id: Mapped[str | None] = mapped_column(String(200))
+    #: when the public study link handed this slot out (None: not through it)
+    recruited_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
     order: Mapped[list[int]] = mapped_column(JSON)
     phase: Mapped[str] = mapped_column(String(20), default="instructions")
@@ -141,6 +160,11 @@ class Trial(Base):
     feature_names: Mapped[list[str] | None] = mapped_column(JSON)
     latest_clip: Mapped[str | None] = mapped_column(String(300))
     error: Mapped[str | None] = mapped_column(Text)
+    #: provenance: the code that ran it (``app.core.version``), its learner's seed and the
+    #: SHA-256 of its final checkpoint
+    code_version: Mapped[str | None] = mapped_column(String(80))
+    learner_seed: Mapped[int | None] = mapped_column(Integer)
+    checkpoint_sha256: Mapped[str | None] = mapped_column(String(64))
     participant: Mapped[Participant] = relationship(back_populates="trials")
     condition: Mapped[Condition] = relationship()
     queries: Mapped[list[Query]] = relationship(
@@ -167,6 +191,12 @@ class Query(Base):
     info: Mapped[dict | None] = mapped_column(JSON)
     clip_path: Mapped[str | None] = mapped_column(String(300))
     clip_path_b: Mapped[str | None] = mapped_column(String(300))
+    clip_sha256: Mapped[str | None] = mapped_column(String(64))
+    clip_sha256_b: Mapped[str | None] = mapped_column(String(64))
+    #: a known-answer query (``app.guidance``: catch queries); never reaches the learner
+    catch: Mapped[bool | None] = mapped_column(Boolean, default=False)
+    #: the answer a catch query expects
+    expected_answer: Mapped[int | None] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     shown_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     trial: Mapped[Trial] = relationship(back_populates="queries")

@@ -58,11 +58,14 @@
     const trial = t ? `${t.number}: ${esc(t.condition)}` : `<span class="muted">${p.trials_done} done</span>`;
     const prog = t ? `<span class="minibar"><div style="width:${t.total_steps ? Math.min(100, 100 * t.steps_done / t.total_steps) : 0}%"></div></span>${t.steps_done}/${t.total_steps}` : "";
     const queries = t ? `${t.queries_answered}/${t.queries_asked}` : "";
+    const c = p.catch;
+    const catchCell = c ? `${c.correct}/${c.answered}` + (c.accuracy === null ? "" : ` (${Math.round(100 * c.accuracy)}%)`) : "";
+    const who = p.external_id ? `${p.number} <span class="muted small">${esc(p.external_id)}</span>` : `${p.number}`;
     const waiting = t && t.waiting_on !== "-" ? `<span class="badge ${esc(t.waiting_on)}">${esc(t.waiting_on)}</span>` : "";
     const canWithdraw = !["done", "withdrawn"].includes(p.phase);
     const action = canWithdraw ? `<button class="linklike withdraw" data-id="${p.id}">Withdraw</button>` : "";
-    return `<tr data-id="${p.id}"><td>${p.number}</td><td>${esc(p.order.join(" → "))}</td><td class="phase">${phase}</td>` +
-      `<td class="trial">${trial}</td><td class="steps">${prog}</td><td class="queries">${queries}</td>` +
+    return `<tr data-id="${p.id}"><td>${who}</td><td>${esc(p.order.join(" → "))}</td><td class="phase">${phase}</td>` +
+      `<td class="trial">${trial}</td><td class="steps">${prog}</td><td class="queries">${queries}</td><td class="catch">${catchCell}</td>` +
       `<td class="waiting">${waiting}</td><td><code class="link">${esc(p.link)}</code></td><td>${action}</td></tr>`;
   }
 

@@ -81,11 +81,12 @@ def links(
     study: str = typer.Option(None, help="Study id or name (default: all studies)."),
     base_url: str = typer.Option("http://127.0.0.1:8000", help="Address the server is reached at."),
 ) -> None:
-    """Print participant links."""
+    """Print each study's public link (online recruitment) and its participant links."""
     from sqlalchemy import select
 
     from app.models import Study
     from app.services.errors import StudyError
+    from app.services.recruit import public_link
     from app.services.studies import find_study, participant_link
 
     _, sessions = _sessions(data_dir)
@@ -102,6 +103,9 @@ def links(
             typer.echo("no studies yet")
         for s in studies:
             typer.echo(f"# study {s.id}: {s.name}")
+            public = public_link(base_url, s)
+            if public:
+                typer.echo(f"public\t{public}")
             for p in s.participants:
                 typer.echo(f"{p.number + 1}\t{p.phase}\t{participant_link(base_url, p)}")
 

@@ -42,6 +42,9 @@ class Settings(BaseSettings):
     timing_log: a file to log each request's time and event-loop lags to ("" = off).
     cache: where preference trials cache their trajectory pools (None: the learners'
         default, ``~/.cache/dualguide``).
+    prestart: start a trial's robot before its participant reaches it (while they read the
+        instructions or the previous trial's result), so its first query is ready when they
+        arrive (``app.services.flow.prestart``); the trial's time T still starts on arrival.
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -65,6 +68,7 @@ class Settings(BaseSettings):
     worker_nice: int = Field(default=5, ge=0, le=19)
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
+    prestart: bool = True
     timing_log: str = ""
     cache: Path | None = None
 

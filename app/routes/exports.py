@@ -1,14 +1,14 @@
-"""CSV downloads of a study (login required)."""
+"""Downloads of a study (login required): its CSV exports and its configuration (study.json)."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, Depends
-from fastapi.responses import Response
+from fastapi.responses import JSONResponse, Response
 
 from app.deps import DbSession, require_experimenter
 from app.models import Experimenter
 from app.services.exports import export_csv
-from app.services.studies import get_study
+from app.services.studies import get_study, study_document
 
 router = APIRouter(tags=["exports"])
 
@@ -28,4 +28,26 @@ def export(
         text,
         media_type="text/csv; charset=utf-8",
         headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )
+
+
+@router.get("/admin/studies/{study_id}/export/study.json")
+def export_study_file(
+    study_id: int,
+    db: DbSession,
+    user: Experimenter = Depends(require_experimenter),
+) -> Response:
+    """The study's configuration in the schema ``dualguide study create --file`` reads.
+
+    Everything needed to run the study again: task, guidance type, conditions with their
+    budgets and complete parameters, instructions, participants, seed, recruitment and
+    catch settings, and the code version that serves it.
+    """
+    from app.core.version import code_version
+
+    study = get_study(db, study_id)
+    document = {**study_document(study), "code_version": code_version()}
+    return JSONResponse(
+        document,
+        headers={"Content-Disposition": f'attachment; filename="study{study.id}.json"'},
     )

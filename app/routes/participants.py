@@ -29,6 +29,8 @@ router = APIRouter(tags=["participant"])
 #: holds SQLite's lock only for its own statements (committed at once, not after the route's
 #: reads and thread-pool hops).
 _WRITES = threading.Lock()
+#: the same lock, for the other routes that write participant rows (``/s/<slug>``)
+WRITES = _WRITES
 
 
 class AnswerIn(BaseModel):
@@ -42,6 +44,10 @@ class AnswerIn(BaseModel):
 def participant_page(token: str, request: Request, db: DbSession) -> HTMLResponse:
     """The page the participant is on now (the server decides which)."""
     participant = flow.participant_by_token(db, token)
+    if request.app.state.settings.prestart:  # its robot starts while they read this page
+        with _WRITES:
+            if flow.prestart(db, flow.upcoming_trial(participant)):
+                db.commit()
     _seen(request, participant)
     state = flow.participant_state(db, participant)
     study = participant.study
@@ -69,11 +75,17 @@ def participant_page(token: str, request: Request, db: DbSession) -> HTMLRespons
 
 
 def _seen(request: Request, participant: Any) -> None:
-    """Tell the supervisor the participant is here (an away participant's robot pauses)."""
-    trial = flow.current_trial(participant)
+    """Tell the supervisor the participant is here (an away participant's robot pauses).
+
+    Also for the trial they reach next (started ahead while they read this page), so its
+    robot is not paused as if they had gone.
+    """
     supervisor = getattr(request.app.state, "supervisor", None)
-    if trial is not None and supervisor is not None:
-        supervisor.touch(trial.id)
+    if supervisor is None:
+        return
+    for trial in (flow.current_trial(participant), flow.upcoming_trial(participant)):
+        if trial is not None:
+            supervisor.touch(trial.id)
 
 
 @router.get("/p/{token}/api/state")

@@ -12,7 +12,7 @@ from sqlalchemy import select
 from app import guidance
 from app.deps import DbSession, require_experimenter, templates
 from app.models import Experimenter, Participant, Study
-from app.services import flow, protocol
+from app.services import flow, protocol, recruit
 from app.services.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
 from app.services.studies import (
@@ -141,6 +141,12 @@ async def create_study_from_form(
             instructions=values.get("instructions", ""),
             n_participants=int(values.get("n_participants") or 0),
             seed=int(values.get("seed") or 0),
+            slug=values.get("slug", "").strip() or None,
+            external_id_param=values.get("external_id_param", "").strip() or "PROLIFIC_PID",
+            recruit_cap=int(values["recruit_cap"]) if values.get("recruit_cap") else None,
+            completion_code=values.get("completion_code", "").strip() or None,
+            completion_url=values.get("completion_url", "").strip() or None,
+            catch_rate=float(values.get("catch_rate") or 0),
         )
         study = create_study(db, spec)
     except ValidationError as exc:
@@ -168,6 +174,7 @@ def create_study_api(
     return {
         "id": study.id,
         "links": [f"{base.rstrip('/')}/p/{p.token}" for p in study.participants],
+        "public_link": recruit.public_link(base, study),
     }
 
 

@@ -2,10 +2,17 @@
 
 - ``survey``: one row per survey answer (ratings E, I, C per trial; the comment).
 - ``responses``: one row per query (answered or not): query id, shown / answered times,
-  key and answer, the learner step and the abstract state of the query.
+  key and answer, the learner step and the abstract state of the query, the clip's
+  SHA-256, and for a catch query (``catch``) the expected answer and whether it was met.
 - ``trials``: one row per trial: T (total training time, s), NFC (no-feedback count),
   queries asked / answered, the condition's parameters (``params``, JSON: k, c, p,
-  lambda, ...), final return and success, learned theta (preference).
+  lambda, ...), final return and success, learned theta (preference), catch queries.
+
+Every row also carries the participant's recruiter id (``external_id``), their catch
+accuracy over all trials (``catch_accuracy``, empty without catch queries) and the
+provenance of its trial: ``code_version`` (package version and git commit that ran it),
+``learner_seed`` and ``checkpoint_sha256`` (its final checkpoint). ``study.json``
+(:func:`app.services.studies.study_document`) holds the study's configuration.
 """
 
 from __future__ import annotations
@@ -21,8 +28,9 @@ from sqlalchemy.orm import Session
 
 from app import guidance
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
+from app.services.catch import catch_score
 from app.services.errors import Invalid
-from app.services.studies import condition_params
+from app.services.studies import condition_params, trial_seed
 
 EXPORTS = ("survey", "responses", "trials")
 
@@ -38,17 +46,28 @@ def _order_labels(participant: Participant) -> str:
 
 
 def _base(participant: Participant, trial: Trial | None) -> dict[str, Any]:
+    score = catch_score(participant.trials)
+    ran = trial or next((t for t in participant.trials if t.code_version), None)
     row: dict[str, Any] = {
         "study": participant.study.name,
         "study_id": participant.study_id,
         "participant": participant.number + 1,
         "participant_id": participant.id,
+        "external_id": participant.external_id or "",
         "order": _order_labels(participant),
         "trial": trial.position + 1 if trial else "",
         "condition": trial.condition.label if trial else "",
         "algo": trial.condition.algo if trial else "",
+        "catch_accuracy": _round(score.accuracy),
+        "code_version": (ran.code_version or "") if ran else "",
+        "learner_seed": trial_seed(trial) if trial else "",
+        "checkpoint_sha256": (trial.checkpoint_sha256 or "") if trial else "",
     }
     return row
+
+
+def _round(value: float | None) -> float | str:
+    return "" if value is None else round(value, 4)
 
 
 def _participants(db: Session, study_id: int | None) -> Iterable[Participant]:
@@ -98,22 +117,36 @@ def response_rows(db: Session, study_id: int | None = None) -> list[dict[str, An
                     key=r.key if r else "",
                     answer=r.answer if r else "",
                     abstract_state="".join(str(int(v)) for v in q.abstract_state or []),
+                    clip_sha256=q.clip_sha256 or "",
+                    clip_sha256_b=q.clip_sha256_b or "",
+                    catch=int(bool(q.catch)),
+                    expected_answer=q.expected_answer if q.catch else "",
+                    correct=_correct(q) if q.catch and r else "",
                 )
                 rows.append(row)
     return rows
 
 
+def _correct(query: Any) -> int:
+    return int(query.response.answer == query.expected_answer)
+
+
 def trial_metrics(trial: Trial) -> dict[str, Any]:
-    """T, NFC, query counts and outcomes of one trial."""
+    """T, NFC, query counts and outcomes of one trial (catch queries counted apart)."""
     started, finished = as_utc(trial.started_at), as_utc(trial.finished_at)
-    answered = [q.response for q in trial.queries if q.response is not None]
+    real = [q for q in trial.queries if not q.catch]
+    answered = [q.response for q in real if q.response is not None]
+    score = catch_score([trial])
     study = trial.condition.study
     return {
         "status": trial.status,
         "T_seconds": round((finished - started).total_seconds(), 3) if started and finished else "",
         "NFC": guidance.get(study.guidance).no_feedback_count([r.answer for r in answered]),
-        "queries": len(trial.queries),
+        "queries": len(real),
         "answered": len(answered),
+        "catch_queries": score.asked,
+        "catch_correct": score.correct,
+        "trial_catch_accuracy": _round(score.accuracy),
         "steps": trial.steps_done,
         "budget": trial.total_steps,
         "params": json.dumps(condition_params(study, trial.condition), sort_keys=True),
@@ -144,10 +177,15 @@ BASE_COLUMNS = (
     "study_id",
     "participant",
     "participant_id",
+    "external_id",
     "order",
     "trial",
     "condition",
     "algo",
+    "catch_accuracy",
+    "code_version",
+    "learner_seed",
+    "checkpoint_sha256",
 )
 
 _EMPTY_HEADERS = {
@@ -170,6 +208,11 @@ _EMPTY_HEADERS = {
         "key",
         "answer",
         "abstract_state",
+        "clip_sha256",
+        "clip_sha256_b",
+        "catch",
+        "expected_answer",
+        "correct",
     ],
     "trials": [
         *BASE_COLUMNS,
@@ -178,6 +221,9 @@ _EMPTY_HEADERS = {
         "NFC",
         "queries",
         "answered",
+        "catch_queries",
+        "catch_correct",
+        "trial_catch_accuracy",
         "steps",
         "budget",
         "params",

@@ -124,14 +124,72 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     )
 
 
+#: Trial states in which a trial started ahead still waits for its participant to arrive.
+#: PAUSED: its worker was stopped while the participant was away; arriving queues it again.
+ARRIVABLE = (TrialStatus.PENDING, TrialStatus.PAUSED)
+
+
+def is_current(trial: Trial) -> bool:
+    """Whether the trial's participant is on it now (not one started ahead of them)."""
+    participant = trial.participant
+    return participant.phase == Phase.TRIAL and participant.current_position == trial.position
+
+
+def upcoming_trial(participant: Participant) -> Trial | None:
+    """The trial the participant reaches next: the first while they read the instructions,
+    the next one while they read a finished trial's result (None otherwise)."""
+    if participant.phase == Phase.INSTRUCTIONS and participant.trials:
+        return participant.trials[0]
+    trial = current_trial(participant)
+    if trial is not None and trial.status in FINISHED:
+        position = trial.position + 1
+        return participant.trials[position] if position < len(participant.trials) else None
+    return None
+
+
+def prestart(db: Session, trial: Trial | None) -> bool:
+    """Queue a trial before its participant reaches it, so its first query waits for them.
+
+    The participant's time still starts when they arrive (``started_at``, set by
+    :func:`start` / :func:`advance`), so the trials export's T is theirs. The supervisor
+    starts current trials before trials started ahead (``Supervisor._start_queued``).
+    Whether a trial was started ahead is in the database (its position is past its
+    participant's), so any web process that supervises sees it. True if it was queued now.
+    """
+    if trial is None or trial.status != TrialStatus.PENDING:
+        return False
+    if trial.participant.phase not in (Phase.INSTRUCTIONS, Phase.TRIAL):
+        return False
+    trial.status = TrialStatus.QUEUED
+    db.flush()
+    return True
+
+
+def prestart_next(db: Session, finished: Trial) -> bool:
+    """After ``finished`` is done: start the participant's next trial ahead (see :func:`prestart`)."""
+    participant = finished.participant
+    position = finished.position + 1
+    if position >= len(participant.trials):
+        return False
+    return prestart(db, participant.trials[position])
+
+
+def _arrive(trial: Trial) -> None:
+    """The participant reaches ``trial``: its robot runs (if not started ahead) and T starts."""
+    if trial.status in ARRIVABLE:
+        trial.status = TrialStatus.QUEUED
+    if trial.started_at is None:
+        trial.started_at = utcnow()
+
+
 def start(db: Session, participant: Participant) -> None:
-    """Leave the instructions and queue the first trial."""
+    """Leave the instructions and queue the first trial (if not started ahead already)."""
     if participant.phase != Phase.INSTRUCTIONS:
         raise Conflict(f"the study has already started (now: {view_of(participant)})")
     participant.phase = Phase.TRIAL
     participant.current_position = 0
     participant.started_at = utcnow()
-    participant.trials[0].status = TrialStatus.QUEUED
+    _arrive(participant.trials[0])
     db.flush()
 
 
@@ -141,7 +199,7 @@ def advance(db: Session, participant: Participant) -> None:
         raise Conflict("the current trial is not finished yet")
     if participant.current_position + 1 < len(participant.trials):
         participant.current_position += 1
-        participant.trials[participant.current_position].status = TrialStatus.QUEUED
+        _arrive(participant.trials[participant.current_position])
     else:
         participant.phase = Phase.SURVEY
     db.flush()

@@ -136,10 +136,15 @@ _START = (
     .values(phase=Phase.TRIAL, current_position=0, started_at=bindparam("b_now"))
     .returning(_p.c.id)
 )
+_FIRST = and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0)
+#: flow.start's arrival: queued unless started ahead (``flow.prestart``), T starts now
 _QUEUE_FIRST = (
     update(_t)
-    .where(and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0))
+    .where(_FIRST, _t.c.status.in_([TrialStatus.PENDING, TrialStatus.PAUSED]))
     .values(status=TrialStatus.QUEUED)
+)
+_START_FIRST = (
+    update(_t).where(_FIRST, _t.c.started_at.is_(None)).values(started_at=bindparam("b_now"))
 )
 
 
@@ -237,6 +242,7 @@ def start(conn: Connection, token: str) -> dict[str, Any]:
         now, _, _ = read_state(conn, token)  # (NotFound for an unknown token)
         raise Conflict(f"the study has already started (now: {now['phase']})")
     conn.execute(_QUEUE_FIRST, {"b_participant": row.id})
+    conn.execute(_START_FIRST, {"b_participant": row.id, "b_now": utcnow()})
     state, _, writes = read_state(conn, token)
     if writes:
         apply_writes(conn, writes)

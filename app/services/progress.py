@@ -7,7 +7,8 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.models import Study
-from app.services import flow
+from app.services import flow, recruit
+from app.services.catch import catch_score
 
 
 def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
@@ -25,6 +26,8 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
             "phase": view,
             "trial": None,
             "trials_done": sum(1 for t in p.trials if t.status == "done"),
+            "external_id": p.external_id,
+            "catch": _catch(p.trials),
         }
         if trial is not None:
             asked = len(trial.queries)
@@ -54,4 +57,21 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
     counts: dict[str, int] = {}
     for entry in people:
         counts[entry["phase"]] = counts.get(entry["phase"], 0) + 1
-    return {"study": study.id, "participants": people, "counts": counts}
+    return {
+        "study": study.id,
+        "participants": people,
+        "counts": counts,
+        "recruitment": {
+            "link": recruit.public_link(base_url, study),
+            "recruited": recruit.recruited_count(db, study),
+            "cap": recruit.cap_of(study),
+        },
+    }
+
+
+def _catch(trials: list) -> dict[str, Any] | None:
+    """A participant's catch queries: answered, correct, accuracy (None if they had none)."""
+    score = catch_score(trials)
+    if not score.asked:
+        return None
+    return {"answered": score.answered, "correct": score.correct, "accuracy": score.accuracy}

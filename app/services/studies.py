@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from pydantic import BaseModel, Field, field_validator, model_validator
@@ -72,6 +73,16 @@ class StudySpec(BaseModel):
     instructions: str | None = None
     n_participants: int = Field(default=6, ge=0, le=500)
     seed: int = 0
+    #: online recruitment (``app.services.recruit``): the public link ``/s/<slug>``
+    #: (default: from the name), the recruiter's id name, the cap, the thanks page's code
+    #: or the address it sends the participant on to
+    slug: str | None = Field(default=None, pattern=r"^[a-z0-9][a-z0-9-]{0,79}$")
+    external_id_param: str = Field(default="PROLIFIC_PID", pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")
+    recruit_cap: int | None = Field(default=None, ge=0, le=100_000)
+    completion_code: str | None = Field(default=None, max_length=80)
+    completion_url: str | None = Field(default=None, max_length=500, pattern=r"^https?://\S+$")
+    #: share of each trial's queries that are known-answer catch queries (0: none)
+    catch_rate: float = Field(default=0.0, ge=0.0, le=0.5)
 
     @field_validator("task")
     @classmethod
@@ -113,12 +124,20 @@ def create_study(db: Session, spec: StudySpec) -> Study:
     """Store a study with its conditions and ``spec.n_participants`` participants."""
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
+    if spec.slug and db.scalar(select(Study).where(Study.slug == spec.slug)) is not None:
+        raise Conflict(f"another study has the public link /s/{spec.slug}; pick another")
     study = Study(
         name=spec.name,
         task=spec.task,
         guidance=spec.guidance,
         instructions=spec.instructions or "",
         seed=spec.seed,
+        slug=spec.slug or free_slug(db, spec.name),
+        external_id_param=spec.external_id_param,
+        recruit_cap=spec.recruit_cap,
+        completion_code=spec.completion_code or None,
+        completion_url=spec.completion_url or None,
+        catch_rate=spec.catch_rate or None,
     )
     study.conditions = [
         Condition(index=i, label=c.label, algo=c.algo, budget=c.budget, params=dict(c.params))
@@ -155,6 +174,12 @@ def study_document(study: Study) -> dict[str, Any]:
         "instructions": study.instructions,
         "n_participants": len(study.participants),
         "seed": study.seed,
+        "slug": study.slug,
+        "external_id_param": study.external_id_param or "PROLIFIC_PID",
+        "recruit_cap": study.recruit_cap,
+        "completion_code": study.completion_code,
+        "completion_url": study.completion_url,
+        "catch_rate": study.catch_rate or 0.0,
     }
 
 
@@ -191,6 +216,35 @@ def find_study(db: Session, key: str) -> Study:
     if study is None:
         raise NotFound(f"no study with id or name {key!r}")
     return study
+
+
+def slugify(name: str) -> str:
+    """A study name as a link part: lower-case letters, digits and dashes."""
+    slug = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
+    return slug[:60] or "study"
+
+
+def free_slug(db: Session, name: str) -> str:
+    """``slugify(name)``, with a number appended if another study has it."""
+    base = slugify(name)
+    slug, n = base, 1
+    while db.scalar(select(Study.id).where(Study.slug == slug)) is not None:
+        n += 1
+        slug = f"{base}-{n}"
+    return slug
+
+
+def trial_seed(trial: Trial) -> int:
+    """The seed of a trial's learner (stored when its worker started; else as it will be)."""
+    if trial.learner_seed is not None:
+        return trial.learner_seed
+    participant = trial.participant
+    return learner_seed(participant.study.seed, participant.number, trial.position)
+
+
+def learner_seed(study_seed: int, participant_number: int, position: int) -> int:
+    """The seed of a trial's learner: one per study seed, participant and position."""
+    return study_seed * 100_000 + participant_number * 10 + position
 
 
 def participant_link(base_url: str, participant: Participant) -> str:

@@ -74,8 +74,10 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc)."""
     _die_with_parent()
     # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
+    from app.core.version import code_version, tree_sha256
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
+    from app.services.flow import is_current, prestart_next
     from app.workers.factory import load_factory
     from app.workers.look_ahead import look_ahead_for
     from app.workers.render_ahead import render_ahead, spare_core
@@ -87,8 +89,13 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         if trial is None or trial.worker_token != token or trial.status != "running":
             return 0
         spec = trial_spec(trial, settings)
-        if trial.started_at is None:
+        # T counts the participant's time on the trial: a trial started ahead (while its
+        # participant reads the instructions or the previous trial's result) gets its
+        # started_at when the participant arrives (flow.start / flow.advance)
+        if trial.started_at is None and is_current(trial):
             trial.started_at = utcnow()
+        trial.code_version = code_version()
+        trial.learner_seed = spec.seed
         trial.worker_pid = os.getpid()
         trial.heartbeat_at = utcnow()
         db.commit()
@@ -153,8 +160,11 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         row.finished_at = utcnow()
         row.status = "done"
         row.error = None
-        started = as_utc(row.started_at)
+        row.checkpoint_sha256 = tree_sha256(spec.checkpoint_dir)
+        started = as_utc(row.started_at) or row.finished_at
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
+        # the next trial's robot starts now, while the participant reads this one's result
+        prestart_next(db, row)
         db.commit()
     return 0
 
@@ -166,6 +176,7 @@ def trial_spec(trial: Any, settings: Any) -> Any:
     so a row from before parameters existed gets the Table 4 / 5 defaults).
     """
     from app import guidance
+    from app.services.studies import learner_seed
     from app.workers.spec import TrialSpec
 
     cond, participant = trial.condition, trial.participant
@@ -176,7 +187,7 @@ def trial_spec(trial: Any, settings: Any) -> Any:
         guidance=study.guidance,
         algo=cond.algo,
         budget=cond.budget,
-        seed=study.seed * 100_000 + participant.number * 10 + trial.position,
+        seed=learner_seed(study.seed, participant.number, trial.position),
         checkpoint_dir=settings.checkpoints_dir / str(trial.id),
         params=kind.params(study.task, cond.algo, cond.params),
         eval_episodes=settings.eval_episodes,

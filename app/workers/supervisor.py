@@ -31,11 +31,12 @@ from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
 
-from sqlalchemy import func, select
+from sqlalchemy import and_, case, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.models import Query, Response, Trial
+from app.models import Participant, Query, Response, Trial
+from app.status import Phase
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -175,8 +176,23 @@ class Supervisor:
         free = self.settings.max_concurrent_learners - len(self.workers)
         if free <= 0:
             return
+        # trials their participants are on first, then those started ahead (flow.prestart)
+        ahead = case(
+            (
+                and_(
+                    Participant.phase == Phase.TRIAL,
+                    Participant.current_position == Trial.position,
+                ),
+                0,
+            ),
+            else_=1,
+        )
         queued = db.scalars(
-            select(Trial).where(Trial.status == "queued").order_by(Trial.id).limit(free)
+            select(Trial)
+            .join(Participant, Participant.id == Trial.participant_id)
+            .where(Trial.status == "queued")
+            .order_by(ahead, Trial.id)
+            .limit(free)
         ).all()
         for trial in queued:
             token = secrets.token_hex(16)
