@@ -52,6 +52,9 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
         try:
             yield
         finally:
+            feed = getattr(web.state, "change_feed", None)  # (app.routes.events)
+            if feed is not None:
+                await feed.stop()
             supervisor.stop()
             engine.dispose()
 

@@ -124,11 +124,24 @@
     render(await res.json());
   }
 
+  // Push: the server sends the state as it changes (server-sent events, /api/events).
+  // While the stream is open the page polls only every 5 s as a safety net; when it drops,
+  // the browser reconnects by itself and the page polls at the old pace meanwhile.
+  let stream = null;
+  const pushing = () => stream !== null && stream.readyState === 1;
+  function listen() {
+    if (!window.EventSource) return;
+    stream = new EventSource(api("events"));
+    stream.addEventListener("state", (ev) => {
+      try { render(JSON.parse(ev.data)); } catch (e) { /* the next event or poll shows it */ }
+    });
+  }
+
   async function poll() {
     try {
       await readState(true);
     } catch (e) { /* the server may be restarting: keep polling */ }
-    setTimeout(poll, pending ? 700 : 350);
+    setTimeout(poll, pushing() ? 5000 : (pending ? 700 : 350));
   }
 
   async function send(key) {
@@ -139,14 +152,17 @@
     try {
       await post("answer", {query_id: q.id, key});
     } catch (e) { /* already answered or closed: the next state shows the truth */ }
-    pending = null;
+    // (a pushed state may already show the next query: keep it answerable)
+    if (pending && pending.id === q.id) pending = null;
     sending = false;
+    buttons.forEach((b) => { b.disabled = !pending; });
     setTimeout(() => buttons.forEach((b) => b.classList.remove("pressed")), 200);
+    if (pushing()) return;  // the stream brings the next query the moment it is stored
     await readState(false);
-    // The next query often follows within ~0.1 s (a preference worker prepares it while
-    // the person watches): look again every 0.1 s for 1.5 s rather than wait for the
-    // poll loop's next read (up to 0.7 s away). Conditional reads: 304 until it changes.
-    for (let i = 0; i < 15 && !pending && !sending; i++) {
+    // Without the stream: the next query often follows within ~0.1 s (a preference worker
+    // prepares it while the person watches): look again every 0.1 s for 1.5 s rather than
+    // wait for the poll loop's next read (up to 0.7 s away). 304 until it changes.
+    for (let i = 0; i < 15 && !pending && !sending && !pushing(); i++) {
       await new Promise((resolve) => setTimeout(resolve, 100));
       try { await readState(true); } catch (e) { break; }
     }
@@ -158,5 +174,6 @@
     if (keys.includes(key)) { ev.preventDefault(); send(key); }
   });
   buttons.forEach((b) => b.addEventListener("click", () => send(b.dataset.key)));
+  listen();
   poll();
 })();

@@ -1,5 +1,8 @@
 """The participant page polls with ``If-None-Match`` and gets 304s while nothing changes.
 
+This is the page's fallback for when the server-sent events stream (``/api/events``) is
+down: the stream is blocked here (the browser's requests to it fail), so the page polls.
+
 A real server (``dualguide serve`` subprocess, SQLite file, worker processes running the
 TEST-ONLY scripted learners of tests/app/scripted_learners.py, which ask through the real
 web teacher) and a real headless Chromium running ``static/participant.js``. While a query
@@ -34,6 +37,7 @@ def test_page_polls_with_etag_and_keeps_showing_the_query(tmp_path, live_server,
             polls.append((response.status, sent, response.headers.get("etag")))
 
     page = browser.new_page()
+    page.route("**/api/events", lambda route: route.abort())  # the stream is down
     page.on("response", seen)
     page.goto(f"{server.url}/p/{token}")
     page.click("#start")
