@@ -8,11 +8,15 @@ One row per participant and trial: ``participant``, ``condition`` (the label, e.
 not done has no T/NFC; a rating not given is empty; so an unfinished participant is
 excluded by the analysis with the reason, to which ``participant_context`` adds where the
 participant is ("phase trial, 1 of 3 trials done").
+
+``min_catch``: participants whose catch-query accuracy (``catch_accuracy`` of the exports)
+is below it are left out, with that reason; participants without answered catch queries
+are kept.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pandas as pd
@@ -39,6 +43,8 @@ class StudyData:
     participants: list[str]
     table: pd.DataFrame
     context: dict[str, str]
+    #: participants left out for their catch accuracy (``load_study(min_catch=...)``)
+    catch_excluded: list[str] = field(default_factory=list)
 
     @property
     def measures(self) -> tuple[Measure, ...]:
@@ -48,8 +54,9 @@ class StudyData:
         return guidance.get(self.guidance).measures
 
 
-def load_study(db: Session, study_id: int) -> StudyData:
-    """Read study ``study_id`` into a StudyData (its trial metrics and survey ratings)."""
+def load_study(db: Session, study_id: int, min_catch: float | None = None) -> StudyData:
+    """Read study ``study_id`` into a StudyData (its trial metrics and survey ratings),
+    without the participants whose catch accuracy is below ``min_catch``."""
     from app.services.exports import survey_rows, trial_rows
     from app.services.studies import get_study
 
@@ -85,6 +92,16 @@ def load_study(db: Session, study_id: int) -> StudyData:
         )
         for p in study.participants
     }
+    excluded = []
+    if min_catch is not None:
+        from app.services.catch import catch_score
+
+        for p in study.participants:
+            accuracy = catch_score(p.trials).accuracy
+            if accuracy is not None and accuracy < min_catch:
+                excluded.append(str(p.number + 1))
+                context[str(p.number + 1)] = f"catch accuracy {accuracy:.0%} below {min_catch:.0%}"
+        table = table[~table["participant"].isin(excluded)]
     return StudyData(
         name=study.name,
         guidance=study.guidance,
@@ -92,6 +109,7 @@ def load_study(db: Session, study_id: int) -> StudyData:
         participants=[str(p.number + 1) for p in study.participants],
         table=table.reset_index(drop=True),
         context=context,
+        catch_excluded=excluded,
     )
 
 

@@ -73,9 +73,7 @@ def tree_sha256(folder: Path) -> str | None:
     if not folder.is_dir():
         return None
     files = sorted(
-        p
-        for p in folder.rglob("*")
-        if p.is_file() and not p.name.endswith((".tmp", ".unloadable"))
+        p for p in folder.rglob("*") if p.is_file() and not p.name.endswith((".tmp", ".unloadable"))
     )
     if not files:
         return None

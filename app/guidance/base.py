@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 from app.analysis.measures import Measure
 from app.services import protocol
-from app.workers.spec import TrialLearner, TrialSpec
+from app.workers.spec import CatchQuery, CatchSource, TrialLearner, TrialSpec
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -132,6 +132,10 @@ class GuidanceType:
 
     def build_trial(self, spec: TrialSpec, teacher: Teacher) -> TrialLearner:
         """The trial's learner (resumed from its checkpoint if there is one)."""
+        raise NotImplementedError
+
+    def catch_query(self, source: CatchSource, rng: Any) -> CatchQuery:
+        """A known-answer query of this type (``app.workers.catch``) from ``source``."""
         raise NotImplementedError
 
 

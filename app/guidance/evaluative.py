@@ -16,7 +16,7 @@ from typing import Any
 from app.analysis.measures import EVALUATIVE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
-from app.workers.spec import Progress, TrialResult, TrialSpec
+from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
 from app.workers.trial_files import as_float, resume_count, set_aside
 from learners import catalog
 from learners.teacher import Teacher
@@ -67,6 +67,16 @@ class Evaluative(GuidanceType):
     def build_trial(self, spec: TrialSpec, teacher: Teacher) -> EvaluativeTrial:
         """An EF / DREF / SAC learner for ``spec.budget`` steps."""
         return EvaluativeTrial(spec, teacher)
+
+    def catch_query(self, source: CatchSource, rng: Any) -> CatchQuery:
+        """The task's scripted controller reaching the goal (expects U, +1) or driving
+        away from it (expects T, -1), each half of the time."""
+        success = bool(rng.random() < 0.5)
+        return CatchQuery(
+            clips=[source.scripted_clip(success, rng)],
+            expected=1 if success else -1,
+            info={"catch": "success" if success else "failure"},
+        )
 
 
 def learner_algo(spec: TrialSpec) -> str:

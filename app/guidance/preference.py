@@ -21,7 +21,7 @@ import numpy as np
 from app.analysis.measures import PREFERENCE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
-from app.workers.spec import Progress, TrialResult, TrialSpec
+from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
 from app.workers.trial_files import resume_count, set_aside, write_json
 from learners import catalog
 from learners.teacher import Teacher
@@ -77,6 +77,22 @@ class Preference(GuidanceType):
     def build_trial(self, spec: TrialSpec, teacher: Teacher) -> PreferenceTrial:
         """A preference learner asking ``spec.budget`` queries."""
         return PreferenceTrial(spec, teacher)
+
+    def catch_query(self, source: CatchSource, rng: Any) -> CatchQuery:
+        """A pair with a clear winner under the true reward, the winner first or second
+        at random (expects its key: 1 -> answer 0, 2 -> answer 1)."""
+        better, worse = source.clear_pair(rng)
+        first_better = bool(rng.random() < 0.5)
+        a, b = (better, worse) if first_better else (worse, better)
+        return CatchQuery(
+            clips=[list(a.snapshots or []), list(b.snapshots or [])],
+            expected=0 if first_better else 1,
+            info={
+                "catch": "clear pair",
+                "features_a": np.asarray(a.features, dtype=float).tolist(),
+                "features_b": np.asarray(b.features, dtype=float).tolist(),
+            },
+        )
 
 
 class PreferenceTrial:

@@ -2,8 +2,9 @@
 
 GET /admin/studies/{id}/analysis                 tables, sentences and charts per measure
 GET /admin/studies/{id}/analysis/statistics.csv  every statistic as one tidy CSV
-Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm)
-and ``?extra=COLUMN`` (repeatable) for further numeric trial metrics (final_return, ...).
+Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm),
+``?extra=COLUMN`` (repeatable) for further numeric trial metrics (final_return, ...) and
+``?min_catch=0.8`` (leave out participants whose catch-query accuracy is below it).
 """
 
 from __future__ import annotations
@@ -26,15 +27,22 @@ router = APIRouter(tags=["analysis"])
 
 CorrectionParam = Literal["holm", "bonferroni", "none"]
 ExtraParam = Annotated[list[str], Query(description="further numeric columns to analyse")]
+MinCatchParam = Annotated[
+    float | None, Query(ge=0, le=1, description="exclude participants below this catch accuracy")
+]
 
 
 def _analyse(
-    db: Session, study_id: int, correction: CorrectionParam, extra: list[str]
+    db: Session,
+    study_id: int,
+    correction: CorrectionParam,
+    extra: list[str],
+    min_catch: float | None = None,
 ) -> tuple[StudyData, Report]:
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.study_data import analyse_study, load_study
 
-    data = load_study(db, study_id)
+    data = load_study(db, study_id, min_catch=min_catch)
     try:
         return data, analyse_study(data, extra=extra, correction=correction)
     except AnalysisInputError as error:
@@ -47,6 +55,7 @@ def analysis_page(
     study_id: int,
     correction: CorrectionParam = "holm",
     extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
+    min_catch: MinCatchParam = None,
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
@@ -54,7 +63,7 @@ def analysis_page(
     from app.analysis.study_data import TRIAL_METRICS
     from app.analysis.view import report_view
 
-    data, report = _analyse(db, study_id, correction, extra)
+    data, report = _analyse(db, study_id, correction, extra, min_catch)
     context = {
         "user": user,
         "study_id": study_id,
@@ -62,7 +71,15 @@ def analysis_page(
         "correction": correction,
         "extra": extra,
         "metrics": TRIAL_METRICS,
-        "query": urlencode([("correction", correction), *(("extra", e) for e in extra)]),
+        "min_catch": min_catch,
+        "catch_excluded": data.catch_excluded,
+        "query": urlencode(
+            [
+                ("correction", correction),
+                *(("extra", e) for e in extra),
+                *([("min_catch", min_catch)] if min_catch is not None else []),
+            ]
+        ),
         **report_view(report),
     }
     return templates.TemplateResponse(request, "analysis.html", context)
@@ -73,11 +90,12 @@ def statistics_csv(
     study_id: int,
     correction: CorrectionParam = "holm",
     extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
+    min_catch: MinCatchParam = None,
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
-    _, report = _analyse(db, study_id, correction, extra)
+    _, report = _analyse(db, study_id, correction, extra, min_catch)
     text = report.statistics_frame().to_csv(index=False)
     return Response(
         text,

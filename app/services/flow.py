@@ -11,7 +11,7 @@ from dataclasses import replace
 from typing import Any
 
 from pydantic import BaseModel, Field
-from sqlalchemy import func, select
+from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
 from app import guidance
@@ -91,7 +91,11 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
     query = pending_query(db, trial) if trial.status in OPEN else None
     latest = db.scalar(
         select(Query.id)
-        .where(Query.trial_id == trial.id, Query.clip_path.is_not(None))
+        .where(
+            Query.trial_id == trial.id,
+            Query.clip_path.is_not(None),
+            or_(Query.catch.is_(None), Query.catch.is_(False)),  # the robot's own motion
+        )
         .order_by(Query.seq.desc())
         .limit(1)
     )

@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from sqlalchemy import and_, bindparam, func, select, update
+from sqlalchemy import and_, bindparam, func, or_, select, update
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
@@ -83,7 +83,11 @@ def _trial_statement():  # noqa: ANN202 (a Core select)
     q_latest = _q.alias("ql")
     latest_id = (
         select(q_latest.c.id)
-        .where(q_latest.c.trial_id == bindparam("trial_id"), q_latest.c.clip_path.is_not(None))
+        .where(
+            q_latest.c.trial_id == bindparam("trial_id"),
+            q_latest.c.clip_path.is_not(None),
+            or_(q_latest.c.catch.is_(None), q_latest.c.catch.is_(False)),  # the robot's own
+        )
         .order_by(q_latest.c.seq.desc())
         .limit(1)
         .correlate(None)

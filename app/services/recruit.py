@@ -52,9 +52,7 @@ def check_external_id(value: str | None) -> str | None:
     if value is None or value == "":
         return None
     if not _EXTERNAL_ID.fullmatch(value):
-        raise Invalid(
-            "the participant id in the link must be 1-200 letters, digits or _ . : @ -"
-        )
+        raise Invalid("the participant id in the link must be 1-200 letters, digits or _ . : @ -")
     return value
 
 

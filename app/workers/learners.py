@@ -60,3 +60,57 @@ def build(spec: TrialSpec, teacher: Teacher) -> TrialLearner:
 def renderer(spec: TrialSpec) -> SimClipRenderer:
     """The clip renderer of the trial's task."""
     return SimClipRenderer(spec.task)
+
+
+class SimCatchSource:
+    """Catch material from a trial's task (:class:`app.workers.spec.CatchSource`).
+
+    Evaluative: a rollout of the task's scripted controller (the preference pool's goal
+    seeker, ``learners.preference.goals.GoalSeeker``, without waypoints) toward its goal,
+    or with its actions reversed (away from the goal; Placing: the gripper opens, the ball
+    drops), from a seeded reset. Preference: of up to 30 pool trajectories drawn at random,
+    the best and the worst under the task's true reward weights (``true_theta``).
+    """
+
+    def __init__(self, spec: TrialSpec, trial_learner: Any) -> None:
+        self.spec = spec
+        self.trial_learner = trial_learner
+        self._env: Any = None
+
+    def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        """Snapshots of one scripted rollout (at most 60 steps; the clip keeps its end)."""
+        import sim
+        from learners.preference.goals import GoalSeeker
+
+        if self._env is None:
+            self._env = sim.make(self.spec.task)
+        env = self._env
+        obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        seeker = GoalSeeker(self.spec.task, env, rng, waypoint=False)
+        snapshots = []
+        for _ in range(60):
+            snapshots.append(env.snapshot())
+            action = np.asarray(seeker(obs), dtype=float)
+            obs, _, terminated, truncated, _ = env.step(action if success else -action)
+            if terminated or truncated:
+                break
+        snapshots.append(env.snapshot())
+        return snapshots
+
+    def clear_pair(self, rng: np.random.Generator) -> tuple[Any, Any]:
+        """(the better, the worse) full trajectory of a random draw from the pool."""
+        from learners.preference import true_theta
+
+        pool = self.trial_learner.learner.pool
+        theta = np.asarray(true_theta(self.spec.task), dtype=float)
+        full = pool.full_trajectories()
+        picks = rng.choice(len(pool), size=min(30, len(pool)), replace=False)
+        rewards = full.features[picks] @ theta
+        best, worst = int(picks[np.argmax(rewards)]), int(picks[np.argmin(rewards)])
+        segment = lambda i: pool.segment(i, 0, len(pool.trajectories[i]), catch=True)  # noqa: E731
+        return segment(best), segment(worst)
+
+
+def catch_source(spec: TrialSpec, trial_learner: Any) -> SimCatchSource:
+    """The catch material of a real trial."""
+    return SimCatchSource(spec, trial_learner)

@@ -89,6 +89,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         if trial is None or trial.worker_token != token or trial.status != "running":
             return 0
         spec = trial_spec(trial, settings)
+        catch_rate = trial.participant.study.catch_rate or 0.0
         # T counts the participant's time on the trial: a trial started ahead (while its
         # participant reads the instructions or the previous trial's result) gets its
         # started_at when the participant arrives (flow.start / flow.advance)
@@ -131,6 +132,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     try:
         learner = factory.build(spec, teacher)
         built["learner"] = learner
+        teacher.catch = catch_plan(factory, spec, learner, catch_rate)
         teacher.look_ahead = look_ahead_for(
             learner,
             teacher,
@@ -167,6 +169,21 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         prestart_next(db, row)
         db.commit()
     return 0
+
+
+def catch_plan(factory: Any, spec: Any, learner: Any, rate: float) -> Any:
+    """The trial's catch plan (``app.workers.catch``), or None (no catch queries)."""
+    if rate <= 0:
+        return None
+    make_source = getattr(factory, "catch_source", None)
+    if make_source is None:
+        print(f"catch queries off: learner factory {factory.__name__} has no catch_source")
+        return None
+    from app import guidance
+    from app.workers.catch import CatchPlan
+
+    kind = guidance.get(spec.guidance)
+    return CatchPlan(rate, spec.seed, kind.catch_query, lambda: make_source(spec, learner))
 
 
 def trial_spec(trial: Any, settings: Any) -> Any:

@@ -12,6 +12,10 @@ with ``isinstance`` (never attribute digging):
   answer while the person watches (:mod:`app.workers.look_ahead`);
 - :class:`OffersMoments`: it has recorded moments (snapshots) worth drawing ahead in
   idle time (:mod:`app.workers.render_ahead`).
+
+Catch queries (known-answer queries, :mod:`app.workers.catch`): a factory may offer
+``catch_source(spec, trial_learner)``, a :class:`CatchSource`; the guidance type turns
+what it gives into a :class:`CatchQuery`.
 """
 
 from __future__ import annotations
@@ -130,4 +134,33 @@ class OffersMoments(Protocol):
 
     def moments(self) -> Iterable[Any]:
         """The snapshots, most useful first (e.g. a preference pool's trajectories)."""
+        ...
+
+
+@dataclass(frozen=True)
+class CatchQuery:
+    """A known-answer query: its clips (snapshots per clip), the answer it expects.
+
+    expected: the answer a person who watches gives (the teacher's convention: +1 / -1
+    for evaluative, 0 / 1 for preference); info: stored with the query (for a scripted
+    participant, the features the page shows).
+    """
+
+    clips: list[list[Any]]
+    expected: int
+    info: dict[str, Any]
+    step: int = 0
+    abstract_state: list[int] | None = None
+
+
+class CatchSource(Protocol):
+    """Material for catch queries from a trial's task (its scripted controller, its pool)."""
+
+    def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        """Snapshots of the task's scripted controller reaching its goal (success) or
+        driving away from it (an obvious failure)."""
+        ...
+
+    def clear_pair(self, rng: np.random.Generator) -> tuple[Segment, Segment]:
+        """Two segments, the first clearly better than the second under the true reward."""
         ...

@@ -7,6 +7,11 @@ number already has an answer is answered from the database at once (never asked
 again), and an unanswered one is reused as it was, so the participant sees the same
 query id and clip.
 
+With a catch plan (``catch``, :mod:`app.workers.catch`), some queries are preceded by a
+known-answer catch query, stored and answered like any other (``Query.catch``) but never
+returned to the learner; the learner's query ``n`` then has ``seq = n + catches before
+it``, the same after a restart. Every clip's SHA-256 is stored with its query.
+
 While it waits, a preference trial's look-ahead (``look_ahead``, see
 :mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
 clip it has ready is moved into place instead of drawn, and the rest is dropped.
@@ -25,6 +30,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
@@ -71,6 +77,7 @@ class WebTeacher:
         self.asked = 0
         self._parent = os.getppid()
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
+        self.catch: Any = None  # a CatchPlan (studies with catch queries), set by the worker
 
     @property
     def renderer(self) -> ClipRenderer:
@@ -81,6 +88,7 @@ class WebTeacher:
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
+        self._kind = catalog.EVALUATIVE
         info = _jsonable(query.info)
         return self._ask(
             kind=catalog.EVALUATIVE,
@@ -93,6 +101,7 @@ class WebTeacher:
 
     def compare(self, a: Segment, b: Segment) -> int:
         """Show both segments, wait for key 1 / 2: 0 / 1."""
+        self._kind = catalog.PREFERENCE
         info = {
             "a": _jsonable(a.meta),
             "b": _jsonable(b.meta),
@@ -133,8 +142,14 @@ class WebTeacher:
         clips: list[list[Any]],
         stops_at_step: bool = False,
     ) -> int:
-        seq = self.asked
+        n = self.asked
         self.asked += 1
+        seq = n
+        if self.catch is not None:
+            seq += self.catch.before(n)
+            if self.catch.due(n):
+                self._ask_catch(n, seq)
+                seq += 1
         with self.sessions() as db:
             self.check_lease(db)
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
@@ -147,6 +162,29 @@ class WebTeacher:
             self.on_ask(seq)
         return self._wait(query_id)
 
+    def _ask_catch(self, n: int, seq: int) -> None:
+        """Ask the catch query before the learner's query ``n``; its answer stays here."""
+        with self.sessions() as db:
+            self.check_lease(db)
+            row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
+            if row is not None and row.response is not None:
+                return
+            if row is None:
+                made = self.catch.query(n)
+                row = self._store(
+                    db,
+                    seq,
+                    self._kind,
+                    made.step,
+                    made.abstract_state,
+                    _jsonable(made.info),
+                    made.clips,
+                    stops_at_step=False,
+                    expected=made.expected,
+                )
+            query_id = row.id
+        self._wait(query_id, look_ahead=False)
+
     def _store(
         self,
         db: Session,
@@ -157,12 +195,14 @@ class WebTeacher:
         info: dict[str, Any],
         clips: list[list[Any]],
         stops_at_step: bool,
+        expected: int | None = None,
     ) -> Query:
         paths = []
+        ahead = self.look_ahead if expected is None else None  # (a catch query: never ahead)
         for which, snapshots in zip("ab", clips, strict=False):
             rel = f"{self.trial_id}/{seq:05d}-{which}.mp4"
             moments = list(snapshots)[-self.max_frames :]
-            ready = self.look_ahead.take(moments) if self.look_ahead is not None else None
+            ready = ahead.take(moments) if ahead is not None else None
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
@@ -170,8 +210,9 @@ class WebTeacher:
                 frames = self.renderer.frames(moments)
                 write_clip(frames, self.clips_dir / rel, self.renderer.fps)
             paths.append(rel)
-        if self.look_ahead is not None:
-            self.look_ahead.discard()  # the other answer's clips
+        if ahead is not None:
+            ahead.discard()  # the other answer's clips
+        hashes = [sha256_of(self.clips_dir / rel) for rel in paths]
         row = Query(
             trial_id=self.trial_id,
             seq=seq,
@@ -181,10 +222,14 @@ class WebTeacher:
             info=info,
             clip_path=paths[0],
             clip_path_b=paths[1] if len(paths) > 1 else None,
+            clip_sha256=hashes[0] if hashes else None,
+            clip_sha256_b=hashes[1] if len(hashes) > 1 else None,
+            catch=expected is not None,
+            expected_answer=expected,
         )
         db.add(row)
         trial = db.get(Trial, self.trial_id)
-        if trial is not None:
+        if trial is not None and expected is None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
             if stops_at_step:  # the robot stopped at this step: progress shows where
@@ -196,8 +241,12 @@ class WebTeacher:
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
         return row
 
-    def _wait(self, query_id: int) -> int:
-        """Poll until the answer is committed; stop if the lease is lost."""
+    def _wait(self, query_id: int, look_ahead: bool = True) -> int:
+        """Poll until the answer is committed; stop if the lease is lost.
+
+        look_ahead=False (a catch query): the look-ahead prepares the learner's next query,
+        which a catch answer does not decide, so it does not run meanwhile.
+        """
         checks = 0
         while True:
             with self.sessions() as db:
@@ -208,7 +257,7 @@ class WebTeacher:
                 if checks % 10 == 0:
                     self.check_lease(db)
             left = self.poll_s
-            if self.look_ahead is not None:  # the next query, for both answers
+            if look_ahead and self.look_ahead is not None:  # the next query, for both answers
                 left = self.look_ahead.work(self.poll_s)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:

@@ -100,3 +100,21 @@ def build(spec: TrialSpec, teacher: Teacher):  # noqa: ANN201
 def renderer(spec: TrialSpec) -> DotRenderer:
     """The dot renderer."""
     return DotRenderer()
+
+
+class DotCatch:
+    """Catch material of the scripted trials: a dot moving right (success) or left, and a
+    pair of segments whose feature sums differ clearly under the first feature."""
+
+    def scripted_clip(self, success: bool, rng) -> list:  # noqa: ANN001
+        return list(range(0, 10)) if success else list(range(19, 9, -1))
+
+    def clear_pair(self, rng) -> tuple[Segment, Segment]:  # noqa: ANN001
+        good = Segment(np.zeros((2, 3)), np.zeros((2, 2)), np.array([5.0, 0, 0]), snapshots=[1, 2])
+        bad = Segment(np.zeros((2, 3)), np.zeros((2, 2)), np.array([-5.0, 0, 0]), snapshots=[8, 9])
+        return good, bad
+
+
+def catch_source(spec: TrialSpec, trial_learner) -> DotCatch:  # noqa: ANN001
+    """The scripted trials' catch material."""
+    return DotCatch()
