@@ -77,21 +77,44 @@ class SimCatchSource:
         self.trial_learner = trial_learner
         self._env: Any = None
 
+    #: a rollout shorter than this (a start next to the goal) is drawn again, up to 5 times
+    MIN_STEPS = 10
+    MAX_STEPS = 400
+
     def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
-        """Snapshots of one scripted rollout (at most 60 steps; the clip keeps its end)."""
+        """Snapshots of one scripted rollout (the clip keeps its last steps).
+
+        Failure reverses the controller's motion but keeps its gripper command (Placing:
+        the ball is carried away from the hoop rather than dropped at once, which would
+        end the clip after one step).
+        """
         import sim
-        from learners.preference.goals import GoalSeeker
 
         if self._env is None:
             self._env = sim.make(self.spec.task)
+        snapshots: list[Any] = []
+        for _ in range(5):
+            snapshots = self._rollout(success, rng)
+            if len(snapshots) >= self.MIN_STEPS:
+                break
+        return snapshots
+
+    def _rollout(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        from learners.preference.goals import GoalSeeker
+
         env = self._env
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
         seeker = GoalSeeker(self.spec.task, env, rng, waypoint=False)
         snapshots = []
-        for _ in range(60):
+        for _ in range(self.MAX_STEPS):
             snapshots.append(env.snapshot())
             action = np.asarray(seeker(obs), dtype=float)
-            obs, _, terminated, truncated, _ = env.step(action if success else -action)
+            if not success:
+                motion = -action
+                if self.spec.task == "placing-sim":
+                    motion[3:] = action[3:]
+                action = motion
+            obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
         snapshots.append(env.snapshot())

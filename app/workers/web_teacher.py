@@ -78,6 +78,7 @@ class WebTeacher:
         self._parent = os.getppid()
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
         self.catch: Any = None  # a CatchPlan (studies with catch queries), set by the worker
+        self._catch_ready: dict[int, tuple[Any, list[Path]]] = {}  # drawn while waiting
 
     @property
     def renderer(self) -> ClipRenderer:
@@ -170,7 +171,7 @@ class WebTeacher:
             if row is not None and row.response is not None:
                 return
             if row is None:
-                made = self.catch.query(n)
+                made, files = self._catch_ready.pop(n, None) or (self.catch.query(n), None)
                 row = self._store(
                     db,
                     seq,
@@ -181,6 +182,7 @@ class WebTeacher:
                     made.clips,
                     stops_at_step=False,
                     expected=made.expected,
+                    files=files,
                 )
             query_id = row.id
         self._wait(query_id, look_ahead=False)
@@ -196,13 +198,16 @@ class WebTeacher:
         clips: list[list[Any]],
         stops_at_step: bool,
         expected: int | None = None,
+        files: list[Path] | None = None,
     ) -> Query:
         paths = []
         ahead = self.look_ahead if expected is None else None  # (a catch query: never ahead)
-        for which, snapshots in zip("ab", clips, strict=False):
+        for i, (which, snapshots) in enumerate(zip("ab", clips, strict=False)):
             rel = f"{self.trial_id}/{seq:05d}-{which}.mp4"
             moments = list(snapshots)[-self.max_frames :]
             ready = ahead.take(moments) if ahead is not None else None
+            if files is not None:  # a catch query's clips, drawn while the person watched
+                ready = files[i]
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
@@ -248,6 +253,7 @@ class WebTeacher:
         which a catch answer does not decide, so it does not run meanwhile.
         """
         checks = 0
+        prepared = not look_ahead
         while True:
             with self.sessions() as db:
                 row = db.get(Query, query_id)
@@ -256,6 +262,10 @@ class WebTeacher:
                 checks += 1
                 if checks % 10 == 0:
                     self.check_lease(db)
+            if not prepared:  # a catch query due next is drawn now, not after the answer
+                prepared = True
+                self._prepare_catch()
+                continue
             left = self.poll_s
             if look_ahead and self.look_ahead is not None:  # the next query, for both answers
                 left = self.look_ahead.work(self.poll_s)
@@ -264,6 +274,25 @@ class WebTeacher:
                 idle(left)
             elif left > 0:
                 time.sleep(left)
+
+    def _prepare_catch(self) -> None:
+        """Draw the catch query due before the learner's next query, if one is due."""
+        n = self.asked
+        if self.catch is None or not self.catch.due(n) or n in self._catch_ready:
+            return
+        with self.sessions() as db:  # (a restarted worker may find it stored already)
+            seq = n + self.catch.before(n)
+            if db.scalar(select(Query.id).where(Query.trial_id == self.trial_id, Query.seq == seq)):
+                return
+        made = self.catch.query(n)
+        files = []
+        for which, snapshots in zip("ab", made.clips, strict=False):
+            path = self.clips_dir / str(self.trial_id) / "catch" / f"{n:05d}-{which}.mp4"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            frames = self.renderer.frames(list(snapshots)[-self.max_frames :])
+            write_clip(frames, path, self.renderer.fps)
+            files.append(path)
+        self._catch_ready[n] = (made, files)
 
 
 def _bools(vector: Any) -> list[int] | None:
