@@ -1,6 +1,7 @@
 """API load: 50 concurrent scripted participants for 60 s against one server on loopback.
 
     nice -n 5 .venv/bin/python bench/api_load.py [--participants 50] [--seconds 60]
+    nice -n 5 .venv/bin/python bench/api_load.py --push    # the page with push, no polls
 
 A real ``dualguide serve`` on 127.0.0.1 (its own data folder, SQLite WAL) with the
 test-only scripted learners (``tests/app/scripted_learners.py``: they ask through the real
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
 import random
 import sys
@@ -32,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.http11 import Connection, HTTPFailure  # noqa: E402
+from bench.http11 import Connection, HTTPFailure, event_stream  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 
 POLL_S = 0.5  # the participant page polls its state about this often
@@ -101,6 +103,9 @@ class Load:
     finished: int = 0
     not_modified: int = 0
     client_lags: list[tuple[float, float]] = field(default_factory=list)  # (wall, ms)
+    #: --push: from an answer's reply to the event that shows the next query (s)
+    push_gaps: list[float] = field(default_factory=list)
+    events: int = 0
 
 
 async def watch_client_lag(load: Load, stop_at: float) -> None:
@@ -213,8 +218,79 @@ async def participant(
             await asyncio.sleep(POLL_S)
 
 
+async def push_participant(
+    http: Any, token: str, load: Load, stop_at: float, rng: random.Random, where: tuple
+) -> None:
+    """The page's loop with push (``--push``): the state comes by server-sent events.
+
+    One stream per participant (``/api/events``, a connection of its own, as the page's
+    ``EventSource``), actions on the participant's keep-alive connection; no state polls
+    (the page's 5 s safety-net poll is left out: it is one request per 5 s).
+    """
+    api = f"/p/{token}/api"
+    await asyncio.sleep(rng.uniform(0, POLL_S))
+    states: asyncio.Queue = asyncio.Queue()
+    reader = asyncio.create_task(event_stream(*where, f"{api}/events", states))
+    answered: set[int] = set()
+    answered_at: float | None = None
+    try:
+        while time.monotonic() < stop_at:
+            try:
+                arrived, state = await asyncio.wait_for(
+                    states.get(), timeout=max(0.01, stop_at - time.monotonic())
+                )
+            except TimeoutError:
+                break
+            load.events += 1
+            while not states.empty():  # act on the latest only, as the page draws it
+                arrived, state = states.get_nowait()
+                load.events += 1
+            phase = state["phase"]
+            if phase == "instructions":
+                await _call(http, load, "start", "POST", f"{api}/start")
+            elif phase == "trial" and state["query"] and state["query"]["id"] not in answered:
+                query = state["query"]
+                if answered_at is not None:
+                    load.push_gaps.append(arrived - answered_at)
+                    answered_at = None
+                for clip in query["clips"]:
+                    await _call(http, load, "clip", "GET", clip)
+                await asyncio.sleep(rng.uniform(0.2, 1.0))  # looks at the clip, presses a key
+                body = {"query_id": query["id"], "key": rng.choice(query["keys"])}
+                res = await _call(http, load, "answer", "POST", f"{api}/answer", json_body=body)
+                if res is not None and res.status_code == 200:
+                    answered.add(query["id"])
+                    load.answers += 1
+                    answered_at = time.monotonic()
+            elif phase == "trial_done":
+                answered_at = None
+                await _call(http, load, "next", "POST", f"{api}/next")
+            elif phase == "survey":
+                ratings = [
+                    {"trial": t, "question": q, "value": rng.randint(1, 5)}
+                    for t in range(1, state["n_trials"] + 1)
+                    for q in ("E", "I", "C")
+                ]
+                body = {"ratings": ratings, "comment": "load"}
+                await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
+            elif phase == "done":
+                load.finished += 1
+                return
+    finally:
+        reader.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await reader
+        if reader.done() and not reader.cancelled() and reader.exception() is not None:
+            load.errors.append(f"events: {reader.exception()!r}")
+
+
 async def drive(
-    url: str, tokens: list[str], seconds: float, client: str = "http11", etag: bool = True
+    url: str,
+    tokens: list[str],
+    seconds: float,
+    client: str = "http11",
+    etag: bool = True,
+    push: bool = False,
 ) -> tuple[Load, float]:
     """All participants at once for ``seconds``; (figures, wall seconds).
 
@@ -231,7 +307,9 @@ async def drive(
         await asyncio.gather(
             watch_client_lag(load, stop_at),
             *(
-                participant(c, t, load, stop_at, r, etag)
+                push_participant(c, t, load, stop_at, r, (host, int(port)))
+                if push
+                else participant(c, t, load, stop_at, r, etag)
                 for c, t, r in zip(clients, tokens, rngs, strict=True)
             ),
         )
@@ -403,6 +481,11 @@ def main(argv: list[str] | None = None) -> int:
         "--no-etag", action="store_true", help="poll without If-None-Match (the page before 304s)"
     )
     parser.add_argument(
+        "--push",
+        action="store_true",
+        help="the page with push: state by server-sent events (/api/events), no polling",
+    )
+    parser.add_argument(
         "--diagnose",
         action="store_true",
         help="log the server's own request times and loop lags and print where the tail is",
@@ -423,7 +506,9 @@ def main(argv: list[str] | None = None) -> int:
         cpu0, own0 = tree_cpu_s(pid), time.process_time()
         try:
             load, wall = asyncio.run(
-                drive(server.url, tokens, args.seconds, args.client, not args.no_etag)
+                drive(
+                    server.url, tokens, args.seconds, args.client, not args.no_etag, args.push
+                )
             )
             cpu1, own1 = tree_cpu_s(pid), time.process_time()
         finally:
@@ -446,6 +531,12 @@ def main(argv: list[str] | None = None) -> int:
         f"p50 {p50:.1f} ms, p99 {p99:.1f} ms, errors {errors}, answers {load.answers}, "
         f"statuses {dict(sorted(load.statuses.items()))}"
     )
+    if args.push:
+        gaps = load.push_gaps
+        print(
+            f"push: {load.events} state events; answer -> next query's event: n={len(gaps)} "
+            f"p50 {percentile(gaps, 0.5) * 1000:.1f} ms, p99 {percentile(gaps, 0.99) * 1000:.1f} ms"
+        )
     lags = [ms for _, ms in load.client_lags]
     print(
         f"client {args.client}, etag {not args.no_etag}: its own loop lags > 5 ms: {len(lags)}, "
@@ -461,6 +552,37 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_write:
         return 0
     from bench.report import machine, update_results, write_rows
+
+    if args.push:  # beside the polling figures, not instead of them
+        update_results(
+            {
+                "api_push": {
+                    "p99_ms": round(p99, 1),
+                    "p50_ms": round(p50, 1),
+                    "errors": errors,
+                    "requests_per_s": round(rps, 1),
+                    "participants": args.participants,
+                    "answer_to_next_query_event_p50_ms": round(
+                        percentile(load.push_gaps, 0.5) * 1000, 1
+                    ),
+                }
+            }
+        )
+        write_rows(
+            "api_load_push",
+            [
+                f"| API load with push: {args.participants} concurrent scripted participants, "
+                f"{args.seconds:.0f} s (state by server-sent events, no polls; clip, answer, "
+                f"next, survey; scripted learners, {args.learners} workers) | req/s, latency, "
+                f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers, "
+                f"{load.events} events), p50 {p50:.1f} ms, **p99 {p99:.1f} ms**, "
+                f"**{errors} errors**; answer -> next query's event p50 "
+                f"{percentile(load.push_gaps, 0.5) * 1000:.0f} ms | 0 errors, p99 <= 100 ms "
+                f"| {'meets' if errors == 0 and p99 <= 100 else 'misses'} "
+                f"| `nice -n 5 .venv/bin/python bench/api_load.py --push` | {machine()} |"
+            ],
+        )
+        return 0
 
     update_results(
         {

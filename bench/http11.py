@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -116,3 +117,36 @@ async def _read_chunked(reader: asyncio.StreamReader) -> bytes:
             return b"".join(parts)
         parts.append(await reader.readexactly(size))
         await reader.readexactly(2)
+
+
+async def event_stream(host: str, port: int, path: str, states: asyncio.Queue) -> None:
+    """Read the server-sent events at ``path`` into ``states`` (each ``state`` event's JSON,
+    with the time it arrived) until the server closes the stream or the task is cancelled.
+
+    A connection of its own (as a browser's ``EventSource``); the body is chunked.
+    """
+    reader, writer = await asyncio.open_connection(host, port)
+    try:
+        request = f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nAccept: text/event-stream\r\n\r\n"
+        writer.write(request.encode())
+        head = await reader.readuntil(b"\r\n\r\n")
+        status = int(head.split(b" ", 2)[1])
+        if status != 200:
+            raise HTTPFailure(f"GET {path}: {status}")
+        buffer = b""
+        while True:
+            size = int((await reader.readuntil(b"\r\n")).split(b";")[0], 16)
+            if size == 0:
+                return
+            buffer += await reader.readexactly(size)
+            await reader.readexactly(2)
+            buffer = buffer.replace(b"\r\n", b"\n")
+            while b"\n\n" in buffer:
+                event, buffer = buffer.split(b"\n\n", 1)
+                fields = dict(
+                    line.split(": ", 1) for line in event.decode().split("\n") if ": " in line
+                )
+                if fields.get("event") == "state" and "data" in fields:
+                    states.put_nowait((time.monotonic(), json.loads(fields["data"])))
+    finally:
+        writer.close()

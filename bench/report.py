@@ -28,6 +28,7 @@ ORDER = [
     "api_load_before",
     "api_load_prev",
     "api_load",
+    "api_load_push",
     "clips",
     "fuzz",
 ]

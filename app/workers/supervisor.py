@@ -36,6 +36,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Participant, Query, Response, Trial
+from app.services.flow import is_current
 from app.status import Phase
 from app.workers.run_trial import process_entry
 
@@ -174,19 +175,18 @@ class Supervisor:
 
     def _start_queued(self, db: Session) -> None:
         free = self.settings.max_concurrent_learners - len(self.workers)
+        waiting = db.scalar(
+            select(func.count())
+            .select_from(Trial)
+            .join(Participant, Participant.id == Trial.participant_id)
+            .where(Trial.status == "queued", _on_it())
+        )
+        if waiting > free:
+            free += self._preempt(db, waiting - free)
         if free <= 0:
             return
         # trials their participants are on first, then those started ahead (flow.prestart)
-        ahead = case(
-            (
-                and_(
-                    Participant.phase == Phase.TRIAL,
-                    Participant.current_position == Trial.position,
-                ),
-                0,
-            ),
-            else_=1,
-        )
+        ahead = case((_on_it(), 0), else_=1)
         queued = db.scalars(
             select(Trial)
             .join(Participant, Participant.id == Trial.participant_id)
@@ -200,6 +200,27 @@ class Supervisor:
             trial.worker_token = token
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)
+
+    def _preempt(self, db: Session, wanted: int) -> int:
+        """Stop up to ``wanted`` workers of trials started ahead of their participants
+        (``flow.prestart``), so that trials people are on get their slots; such a trial is
+        "paused" and queued again when its participant reaches it. How many were stopped."""
+        stopped = 0
+        for trial_id, worker in list(self.workers.items()):
+            if stopped >= wanted:
+                break
+            trial = db.get(Trial, trial_id, populate_existing=True)
+            if trial is None or trial.status != "running" or is_current(trial):
+                continue
+            self._kill(worker)
+            del self.workers[trial_id]
+            trial.status = "paused"
+            trial.worker_token = None
+            stopped += 1
+            log.info("trial %s (started ahead) paused: a participant waits for a slot", trial_id)
+        if stopped:
+            db.commit()
+        return stopped
 
     def _spawn(self, trial_id: int, token: str) -> _Worker:
         logs = self.settings.data_dir / "logs"
@@ -262,6 +283,11 @@ class Supervisor:
                 process.kill()
                 process.join()
         process.close()
+
+
+def _on_it():  # noqa: ANN202 (a SQL condition)
+    """A trial's participant is on it (not a trial started ahead; ``flow.is_current``)."""
+    return and_(Participant.phase == Phase.TRIAL, Participant.current_position == Trial.position)
 
 
 def _noop() -> None:

@@ -1,0 +1,92 @@
+"""Trials started ahead: the robot's first query waits for the participant, T starts on arrival.
+
+In-process app with its real supervisor and worker processes (TEST-ONLY scripted
+learners, tests/app/scripted_learners.py). Opening the instructions starts the first
+trial; a finished trial starts the next while its result is read; the trial's
+``started_at`` (the trials export's T) is set when the participant arrives; a trial
+started ahead gives its slot up to a trial a participant is on.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+
+from fastapi.testclient import TestClient
+
+
+def _trial(db: sqlite3.Connection, token: str, position: int) -> tuple:
+    return db.execute(
+        "select t.id, t.status, t.started_at, (select count(*) from query q where q.trial_id = t.id)"
+        " from trial t join participant p on p.id = t.participant_id"
+        " where p.token = ? and t.position = ?",
+        (token, position),
+    ).fetchone()
+
+
+def _until(check, timeout: float = 60.0):  # noqa: ANN001, ANN202
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("timed out")
+
+
+def _pending(client: TestClient, token: str) -> dict:
+    return _until(lambda: client.get(f"/p/{token}/api/state").json()["query"])
+
+
+def test_first_and_next_trials_start_ahead_and_time_from_arrival(tmp_path, app_study) -> None:  # noqa: ANN001
+    with app_study(tmp_path, "ahead", 1) as (client, (token,), _web):
+        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
+        assert _trial(db, token, 0)[1] == "pending"
+        assert client.get(f"/p/{token}").status_code == 200  # reads the instructions
+        # the robot works and stops on its first query before the participant starts
+        _until(lambda: _trial(db, token, 0)[3] >= 1)
+        _, status, started_at, _ = _trial(db, token, 0)
+        assert status == "running" and started_at is None
+        time.sleep(0.3)
+        before = time.time()
+        assert client.post(f"/p/{token}/api/start").status_code == 200
+        first = _pending(client, token)
+        assert first["seq"] == 0
+        started_at = _trial(db, token, 0)[2]
+        assert started_at is not None
+        from datetime import datetime
+
+        assert datetime.fromisoformat(started_at).timestamp() >= before - 0.05
+
+        # answer trial 1 to its end; trial 2 is asked before "Continue"
+        while client.get(f"/p/{token}/api/state").json()["phase"] == "trial":
+            query = client.get(f"/p/{token}/api/state").json()["query"]
+            if query:
+                client.post(f"/p/{token}/api/answer", json={"query_id": query["id"], "key": "U"})
+            time.sleep(0.02)
+        assert client.get(f"/p/{token}/api/state").json()["phase"] == "trial_done"
+        _until(lambda: _trial(db, token, 1)[3] >= 1)
+        assert _trial(db, token, 1)[2] is None  # T has not started: they read the result
+        assert _trial(db, token, 2)[1] == "pending"  # only the next one starts ahead
+        assert client.post(f"/p/{token}/api/next").status_code == 200
+        assert _trial(db, token, 1)[2] is not None
+        nxt = client.get(f"/p/{token}/api/state").json()
+        assert nxt["query"] is not None and nxt["trial"]["number"] == 2  # no wait at all
+
+
+def test_a_trial_started_ahead_gives_its_slot_to_a_trial_someone_is_on(tmp_path, app_study) -> None:  # noqa: ANN001
+    with app_study(tmp_path, "slots", 2, max_concurrent_learners=1) as (client, (a, b), _):
+        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
+        client.get(f"/p/{a}")  # A reads the instructions: A's first trial takes the slot
+        _until(lambda: _trial(db, a, 0)[3] >= 1)
+        ahead_query = db.execute(
+            "select id from query where trial_id = ?", (_trial(db, a, 0)[0],)
+        ).fetchone()[0]
+        assert client.post(f"/p/{b}/api/start").status_code == 200  # B starts without reading
+        query_b = _pending(client, b)
+        assert query_b["seq"] == 0
+        assert _trial(db, a, 0)[1] == "paused"
+        # A arrives: A's trial resumes on the query it had stored
+        assert client.post(f"/p/{a}/api/start").status_code == 200
+        client.post(f"/p/{b}/api/answer", json={"query_id": query_b["id"], "key": "U"})
+        assert _pending(client, a)["id"] == ahead_query
