@@ -2,6 +2,7 @@
 
     nice -n 5 .venv/bin/python bench/browser_wait.py                  # all settings, writes results
     nice -n 5 .venv/bin/python bench/browser_wait.py --only evaluative-1 --no-write
+    nice -n 5 .venv/bin/python -m bench.browser_wait ...   # (if bench/learners.py shadows learners)
 
 A real ``dualguide serve`` on loopback with the real learners (Reaching-Sim; the demo's
 budgets: evaluative trials of ``--steps`` steps, preference trials of ``--queries``
@@ -88,12 +89,19 @@ async def _until(page, script: str, arg=None, timeout_s: float = 300.0):  # noqa
     return await handle.json_value()
 
 
-async def participant(browser, url: str, token: str, guidance: str, waits: Waits) -> None:  # noqa: ANN001
-    """One person: instructions -> every trial, pressing keys as soon as clips play."""
+async def participant(  # noqa: ANN001
+    browser, url: str, token: str, guidance: str, waits: Waits, read_s: float = 0.0
+) -> None:
+    """One person: instructions -> every trial, pressing keys as soon as clips play.
+
+    read_s: seconds spent on the instructions and on each trial's result page before
+    clicking (0: at once, the hardest case; a person reads for longer).
+    """
     context = await browser.new_context(viewport={"width": 1280, "height": 720})
     page = await context.new_page()
     await page.add_init_script(PROBE)
     await page.goto(f"{url}/p/{token}")
+    await asyncio.sleep(read_s)
     began = time.time()
     await page.click("#start")
     keys, pressed, last = KEYS[guidance], 0, ""
@@ -103,6 +111,7 @@ async def participant(browser, url: str, token: str, guidance: str, waits: Waits
         if seen.get("done"):
             if await page.locator("#next").count() == 0:
                 break
+            await asyncio.sleep(read_s)
             clicked = time.time()
             await page.click("#next")
             try:
@@ -146,7 +155,10 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
                 browser = await p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
                 waits = Waits()
                 await asyncio.gather(
-                    *(participant(browser, server.url, t, guidance, waits) for t in tokens)
+                    *(
+                        participant(browser, server.url, t, guidance, waits, args.read_s)
+                        for t in tokens
+                    )
                 )
                 await browser.close()
             load = os.getloadavg()[0]
@@ -182,6 +194,12 @@ def main() -> None:
     parser.add_argument("--queries", type=int, default=6, help="preference trial budget")
     parser.add_argument("--nice", type=int, default=0, help="niceness of the server")
     parser.add_argument("--no-write", action="store_true", help="print only")
+    parser.add_argument(
+        "--read-s",
+        type=float,
+        default=0.0,
+        help="seconds on the instructions and result pages before clicking (0: at once)",
+    )
     args = parser.parse_args()
     settings = [(g, n) for g in ("evaluative", "preference") for n in (1, 4)]
     if args.only:

@@ -28,7 +28,8 @@ class Settings(BaseSettings):
     learner_factory: ``module:function`` or ``path/file.py:function`` that builds trial
         learners instead of the real ones (a test hook; empty in production).
     clip_max_frames: a query clip shows at most this many of the most recent steps.
-    answer_poll_s: how often a waiting worker polls the database for the answer.
+    answer_poll_s: how often a waiting worker polls the database for the answer (its mean
+        half is part of every key -> next clip wait; one indexed read per poll).
     demo_budget: training steps per trial of the demo study (``serve --demo``).
     demo_participants: participants of the demo study.
     worker_max_restarts: a trial whose worker crashed this many times is marked failed.
@@ -58,7 +59,7 @@ class Settings(BaseSettings):
     max_concurrent_learners: int = Field(default=2, ge=1)
     learner_factory: str = ""
     clip_max_frames: int = Field(default=25, ge=1)
-    answer_poll_s: float = Field(default=0.1, gt=0)
+    answer_poll_s: float = Field(default=0.05, gt=0)
     demo_budget: int = Field(default=60, ge=1)
     demo_participants: int = Field(default=6, ge=1)
     worker_max_restarts: int = Field(default=3, ge=0)
