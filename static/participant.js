@@ -82,6 +82,33 @@
     stage.classList.add("has-clip");
   }
 
+  // Two clips to compare start together, from their first frame, once both can play
+  // (a person compares them side by side; the first one loaded would otherwise run ahead).
+  let together = 0;  // which pair is loading (a pair replaced before it played is ignored)
+  function showTogether(urls) {
+    const shown = urls.map((url, i) => videos[i]).filter(Boolean);
+    if (shown.every((v, i) => v.dataset.src === urls[i])) return;
+    const pair = ++together;
+    let ready = 0;
+    shown.forEach((video, i) => {
+      video.autoplay = false;
+      video.pause();
+      video.addEventListener("canplay", () => {
+        if (pair !== together) return;
+        ready += 1;
+        if (ready === shown.length) {
+          shown.forEach((v) => { v.currentTime = 0; v.play().catch(() => {}); });
+        }
+      }, {once: true});
+      video.dataset.src = urls[i];
+      video.src = urls[i];
+    });
+    setTimeout(() => {  // one clip will not load: play what there is
+      if (pair === together && ready < shown.length) shown.forEach((v) => v.play().catch(() => {}));
+    }, 3000);
+    stage.classList.add("has-clip");
+  }
+
   const TEXT = {
     robot: "The robot is practising…",
     person: window.DG.ask,
@@ -104,7 +131,8 @@
     stage.dataset.query = q ? String(q.id) : "";
     stage.classList.toggle("asking", Boolean(q));
     if (q) {
-      q.clips.forEach((url, i) => videos[i] && setClip(videos[i], url));
+      if (q.clips.length > 1) showTogether(q.clips);
+      else setClip(videos[0], q.clips[0]);
       if (captionA && showsMotion) captionA.textContent = `Question ${q.seq + 1}: what the robot just did`;
     } else if (t.latest_clip && showsMotion) {
       setClip(videos[0], t.latest_clip);
