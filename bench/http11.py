@@ -59,13 +59,28 @@ class Connection:
         json_body: Any = None,
         headers: dict[str, str] | None = None,
     ) -> Reply:
-        """Send one request and read its whole answer (HTTPFailure when there is none)."""
-        try:
-            async with asyncio.timeout(self.timeout_s):
-                return await self._exchange(method, path, json_body, headers or {})
-        except (OSError, EOFError, asyncio.IncompleteReadError, TimeoutError, ValueError) as exc:
-            self.close()
-            raise HTTPFailure(f"{method} {path}: {exc!r}") from exc
+        """Send one request and read its whole answer (HTTPFailure when there is none).
+
+        A kept-alive connection the server closed while it was idle (uvicorn closes them
+        after 5 s) fails at once with nothing read; the request is sent again on a new
+        connection, as a browser does.
+        """
+        for attempt in (0, 1):
+            reused = self._writer is not None
+            try:
+                async with asyncio.timeout(self.timeout_s):
+                    return await self._exchange(method, path, json_body, headers or {})
+            except asyncio.IncompleteReadError as exc:
+                self.close()
+                if reused and attempt == 0 and not exc.partial:
+                    continue
+                raise HTTPFailure(f"{method} {path}: {exc!r}") from exc
+            except (OSError, EOFError, TimeoutError, ValueError) as exc:
+                self.close()
+                if reused and attempt == 0 and isinstance(exc, ConnectionResetError):
+                    continue
+                raise HTTPFailure(f"{method} {path}: {exc!r}") from exc
+        raise AssertionError("unreachable")
 
     async def _exchange(
         self, method: str, path: str, json_body: Any, headers: dict[str, str]
