@@ -64,7 +64,7 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
 
         db = sqlite3.connect(tmp_path / "dualguide.db")
         rows = db.execute(
-            "select p.number, p.external_id, p.\"order\" from participant p join study s "
+            'select p.number, p.external_id, p."order" from participant p join study s '
             "on s.id = p.study_id where s.slug = 'mturk-1' order by p.number"
         ).fetchall()
         # slots added beyond the pre-made one continue the counterbalancing by number
@@ -89,8 +89,26 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
                 assert {r["external_id"] for r in rows} == {"w1"} and len(rows) == 10
             if what == "trials":
                 assert sorted({r["external_id"] for r in rows}) == ["w0", "w1", "w2"]
+        # study.json: the configuration to run the study again (the study-file schema)
+        res = client.get(f"/admin/studies/{study_id}/export/study.json")
+        assert res.status_code == 200 and "attachment" in res.headers["content-disposition"]
+        document = res.json()
+        assert document["slug"] == "mturk-1" and document["external_id_param"] == "workerId"
+        assert document["recruit_cap"] == 3 and document["completion_code"] == "C0DE42"
+        assert document["code_version"].startswith("0.1.0+g")
+        assert [c["budget"] for c in document["conditions"]] == [10, 10, 10]
+        again = dict(document, name="mturk again", slug="mturk-2")
+        res = client.post("/admin/api/studies", json=again)
+        assert res.status_code == 200, res.text
+        copy = client.get(f"/admin/studies/{res.json()['id']}/export/study.json").json()
+        assert {k: v for k, v in copy.items() if k not in ("name", "slug")} == {
+            k: v for k, v in document.items() if k not in ("name", "slug")
+        }
         dashboard = client.get(f"/admin/studies/{study_id}").text
-        assert "/s/mturk-1?workerId={workerId}" in dashboard and "3 of\n        3 assigned" in dashboard
+        assert (
+            "/s/mturk-1?workerId={workerId}" in dashboard
+            and "3 of\n        3 assigned" in dashboard
+        )
 
 
 def test_thanks_page_redirects_to_the_completion_address(tmp_path, app_study) -> None:  # noqa: ANN001
