@@ -89,7 +89,6 @@ class WebTeacher:
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
-        self._kind = catalog.EVALUATIVE
         info = _jsonable(query.info)
         return self._ask(
             kind=catalog.EVALUATIVE,
@@ -102,7 +101,6 @@ class WebTeacher:
 
     def compare(self, a: Segment, b: Segment) -> int:
         """Show both segments, wait for key 1 / 2: 0 / 1."""
-        self._kind = catalog.PREFERENCE
         info = {
             "a": _jsonable(a.meta),
             "b": _jsonable(b.meta),
@@ -149,7 +147,7 @@ class WebTeacher:
         if self.catch is not None:
             seq += self.catch.before(n)
             if self.catch.due(n):
-                self._ask_catch(n, seq)
+                self._ask_catch(n, seq, kind)
                 seq += 1
         with self.sessions() as db:
             self.check_lease(db)
@@ -163,7 +161,7 @@ class WebTeacher:
             self.on_ask(seq)
         return self._wait(query_id)
 
-    def _ask_catch(self, n: int, seq: int) -> None:
+    def _ask_catch(self, n: int, seq: int, kind: str) -> None:
         """Ask the catch query before the learner's query ``n``; its answer stays here."""
         with self.sessions() as db:
             self.check_lease(db)
@@ -175,7 +173,7 @@ class WebTeacher:
                 row = self._store(
                     db,
                     seq,
-                    self._kind,
+                    kind,
                     made.step,
                     made.abstract_state,
                     _jsonable(made.info),
