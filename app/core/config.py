@@ -46,6 +46,9 @@ class Settings(BaseSettings):
     prestart: start a trial's robot before its participant reaches it (while they read the
         instructions or the previous trial's result), so its first query is ready when they
         arrive (``app.services.flow.prestart``); the trial's time T still starts on arrival.
+    prestart_early: also start the next trial's robot as soon as the participant arrives at
+        the current one, so it waits at its first query even for a "Continue" clicked at
+        once (its learner is built while the current trial runs, sharing the CPU then).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -70,6 +73,7 @@ class Settings(BaseSettings):
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
     prestart: bool = True
+    prestart_early: bool = False
     timing_log: str = ""
     cache: Path | None = None
 

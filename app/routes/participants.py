@@ -164,9 +164,25 @@ async def start(token: str, request: Request) -> dict[str, Any]:
 
     def work() -> dict[str, Any]:
         with _WRITES, engine.begin() as conn:
-            return poll.start(conn, token)
+            answer = poll.start(conn, token)
+        _prestart_early(request, token)
+        return answer
 
     return JSONResponse(await to_thread.run_sync(work, limiter=_threads(request)))
+
+
+def _prestart_early(request: Request, token: str) -> None:
+    """With ``prestart_early``: the trial after the one just reached starts now."""
+    settings = request.app.state.settings
+    if not (settings.prestart and settings.prestart_early):
+        return
+    with session_scope(request.app.state.sessions) as db:
+        participant = flow.participant_by_token(db, token)
+        trial = flow.current_trial(participant)
+        if trial is not None and trial.position + 1 < len(participant.trials):
+            with _WRITES:
+                flow.prestart(db, participant.trials[trial.position + 1])
+                db.commit()
 
 
 @router.post("/p/{token}/api/answer")
@@ -193,7 +209,9 @@ async def next_trial(token: str, request: Request) -> dict[str, Any]:
             flow.advance(db, participant)
             db.commit()
         with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            return poll.state_after_change(db, token)
+            answer = poll.state_after_change(db, token)
+        _prestart_early(request, token)
+        return answer
 
     return await _in_session(request, work)
 

@@ -165,8 +165,8 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         row.checkpoint_sha256 = tree_sha256(spec.checkpoint_dir)
         started = as_utc(row.started_at) or row.finished_at
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
-        # the next trial's robot starts now, while the participant reads this one's result
-        prestart_next(db, row)
+        if settings.prestart:  # the next trial's robot starts while its result is read
+            prestart_next(db, row)
         db.commit()
     return 0
 

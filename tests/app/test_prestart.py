@@ -90,3 +90,18 @@ def test_a_trial_started_ahead_gives_its_slot_to_a_trial_someone_is_on(tmp_path,
         assert client.post(f"/p/{a}/api/start").status_code == 200
         client.post(f"/p/{b}/api/answer", json={"query_id": query_b["id"], "key": "U"})
         assert _pending(client, a)["id"] == ahead_query
+
+
+def test_prestart_early_starts_the_next_trial_on_arrival(tmp_path, app_study) -> None:  # noqa: ANN001
+    with app_study(tmp_path, "early", 1, prestart_early=True, max_concurrent_learners=3) as (
+        client,
+        (token,),
+        _,
+    ):
+        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
+        assert client.post(f"/p/{token}/api/start").status_code == 200
+        assert _trial(db, token, 1)[1] in ("queued", "running")
+        _until(lambda: _trial(db, token, 1)[3] >= 1)  # trial 2 waits at its first query
+        assert client.get(f"/p/{token}/api/state").json()["trial"]["number"] == 1
+        assert _trial(db, token, 0)[1] == "running" and _trial(db, token, 1)[2] is None
+        assert _trial(db, token, 2)[1] == "pending"
