@@ -39,7 +39,9 @@ def change_feed(request: Request) -> ChangeFeed:
     return feed
 
 
-@router.get("/p/{token}/api/events")
+# Not in the OpenAPI schema: a stream that never ends is no operation a generated client
+# (the fuzzing bench, schemathesis) can call and check.
+@router.get("/p/{token}/api/events", include_in_schema=False)
 async def events(token: str, request: Request) -> EventSourceResponse:
     """The participant's state as server-sent events (404 for an unknown link)."""
     first = await _read(request, token)  # (NotFound before the stream opens)
