@@ -7,8 +7,9 @@ from fastapi.responses import JSONResponse, Response
 
 from app.deps import DbSession, require_experimenter
 from app.models import Experimenter
+from app.services.access import study_for
 from app.services.exports import export_csv
-from app.services.studies import get_study, study_document
+from app.services.studies import study_document
 
 router = APIRouter(tags=["exports"])
 
@@ -20,8 +21,8 @@ def export(
     db: DbSession,
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
-    """``survey``, ``responses`` or ``trials`` of one study as CSV."""
-    study = get_study(db, study_id)
+    """``survey``, ``responses`` or ``trials`` of one study as CSV (formulas neutralised)."""
+    study = study_for(db, study_id, user)
     text = export_csv(db, what, study.id)
     filename = f"study{study.id}-{what}.csv"
     return Response(
@@ -45,7 +46,7 @@ def export_study_file(
     """
     from app.core.version import code_version
 
-    study = get_study(db, study_id)
+    study = study_for(db, study_id, user)  # 404 for another experimenter's study
     document = {**study_document(study), "code_version": code_version()}
     return JSONResponse(
         document,

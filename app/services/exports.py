@@ -13,6 +13,8 @@ accuracy over all trials (``catch_accuracy``, empty without catch queries) and t
 provenance of its trial: ``code_version`` (package version and git commit that ran it),
 ``learner_seed`` and ``checkpoint_sha256`` (its final checkpoint). ``study.json``
 (:func:`app.services.studies.study_document`) holds the study's configuration.
+
+Text cells a spreadsheet would run as formulas are neutralised (``csv_safe``).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from sqlalchemy.orm import Session
 from app import guidance
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
 from app.services.catch import catch_score
+from app.services.csv_safe import safe_row
 from app.services.errors import Invalid
 from app.services.studies import condition_params, trial_seed
 
@@ -244,5 +247,5 @@ def export_csv(db: Session, what: str, study_id: int | None = None) -> str:
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=_EMPTY_HEADERS[what], lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(safe_row(row) for row in rows)  # no cell a spreadsheet would run
     return out.getvalue()

@@ -1,7 +1,7 @@
 """participant experience: public study links, catch queries, provenance
 
 Revision ID: 0003_px
-Revises: 0002_arch
+Revises: 0002_hardening
 Create Date: 2026-12-15 00:10:00
 
 study: ``slug`` (the public link ``/s/<slug>``), ``external_id_param`` (the query-string
@@ -18,7 +18,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0003_px"
-down_revision: str | None = "0002_arch"
+down_revision: str | None = "0002_hardening"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

@@ -16,6 +16,8 @@ import json
 import sqlite3
 import time
 
+from experimenter_login import login
+
 
 def _survey(i: int) -> list[dict]:
     """Ratings that differ between participants (an ANOVA needs some spread)."""
@@ -60,7 +62,7 @@ def _drive(client, tokens, db, answer_catch, other="T", timeout: float = 240) ->
 
 def test_catch_queries_are_scored_exported_and_kept_from_the_learner(tmp_path, app_study) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 0, max_concurrent_learners=4) as (client, _, _web):
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         res = client.post(
             "/admin/api/studies",
             json={"name": "catch", "budget": 40, "n_participants": 4, "catch_rate": 0.5},
@@ -73,7 +75,7 @@ def test_catch_queries_are_scored_exported_and_kept_from_the_learner(tmp_path, a
         answers = {t: WRONG if i == 1 else RIGHT for i, t in enumerate(tokens)}
         _drive(client, tokens, db, answers)
 
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         export = client.get(f"/admin/studies/{study_id}/export/responses.csv").text
         rows = list(csv.DictReader(io.StringIO(export)))
         caught = [r for r in rows if r["catch"] == "1"]
@@ -124,7 +126,7 @@ def test_catch_queries_are_scored_exported_and_kept_from_the_learner(tmp_path, a
 
 def test_preference_catch_pairs_have_a_clear_winner(tmp_path, app_study) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 0) as (client, _, _web):
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         res = client.post(
             "/admin/api/studies",
             json={

@@ -12,6 +12,8 @@ import io
 import json
 import sqlite3
 
+from experimenter_login import login
+
 from app.services.counterbalance import order_for
 
 FULL = [{"trial": t, "question": q, "value": 4} for t in (1, 2, 3) for q in ("E", "I", "C")]
@@ -39,7 +41,7 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
         assert client.get("/s/no-such-study?PROLIFIC_PID=abc").status_code == 404
 
         # a study with its own id name, a cap beyond its slots, and a completion code
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         res = client.post(
             "/admin/api/studies",
             json={
@@ -79,7 +81,7 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
         assert res.status_code == 200 and res.json()["phase"] == "done"
         page = client.get(f"/p/{token}").text
         assert 'id="completion-code"' in page and "C0DE42" in page
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         study_id = db.execute("select id from study where slug = 'mturk-1'").fetchone()[0]
         for what in ("survey", "responses", "trials"):
             text = client.get(f"/admin/studies/{study_id}/export/{what}.csv").text
@@ -113,7 +115,7 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
 
 def test_thanks_page_redirects_to_the_completion_address(tmp_path, app_study) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 1, prestart=False) as (client, _tokens, _web):
-        client.post("/admin/login", data={"username": "exp", "password": "password1"})
+        login(client, "exp", "password1")
         url = "https://app.prolific.com/submissions/complete?cc=ABC123"
         res = client.post(
             "/admin/api/studies",
