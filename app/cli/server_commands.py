@@ -101,11 +101,12 @@ def links(
         None, help="Address the server is reached at (default: DUALGUIDE_PUBLIC_URL)."
     ),
 ) -> None:
-    """Print participant links."""
+    """Print each study's public link (online recruitment) and its participant links."""
     from sqlalchemy import select
 
     from app.models import Study
     from app.services.errors import StudyError
+    from app.services.recruit import public_link
     from app.services.studies import find_study, participant_link
 
     settings, sessions = _sessions(data_dir)
@@ -123,6 +124,9 @@ def links(
             typer.echo("no studies yet")
         for s in studies:
             typer.echo(f"# study {s.id}: {s.name}")
+            public = public_link(base_url, s)
+            if public:
+                typer.echo(f"public\t{public}")
             for p in s.participants:
                 typer.echo(f"{p.number + 1}\t{p.phase}\t{participant_link(base_url, p)}")
 

@@ -30,7 +30,8 @@ class Settings(BaseSettings):
     learner_factory: ``module:function`` or ``path/file.py:function`` that builds trial
         learners instead of the real ones (a test hook; empty in production).
     clip_max_frames: a query clip shows at most this many of the most recent steps.
-    answer_poll_s: how often a waiting worker polls the database for the answer.
+    answer_poll_s: how often a waiting worker polls the database for the answer (its mean
+        half is part of every key -> next clip wait; one indexed read per poll).
     demo_budget: training steps per trial of the demo study (``serve --demo``).
     demo_participants: participants of the demo study.
     worker_max_restarts: a trial whose worker crashed this many times is marked failed.
@@ -44,6 +45,12 @@ class Settings(BaseSettings):
     timing_log: a file to log each request's time and event-loop lags to ("" = off).
     cache: where preference trials cache their trajectory pools (None: the learners'
         default, ``~/.cache/dualguide``).
+    prestart: start a trial's robot before its participant reaches it (while they read the
+        instructions or the previous trial's result), so its first query is ready when they
+        arrive (``app.services.flow.prestart``); the trial's time T still starts on arrival.
+    prestart_early: also start the next trial's robot as soon as the participant arrives at
+        the current one, so it waits at its first query even for a "Continue" clicked at
+        once (its learner is built while the current trial runs, sharing the CPU then).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -81,7 +88,7 @@ class Settings(BaseSettings):
     max_concurrent_learners: int = Field(default=2, ge=1)
     learner_factory: str = ""
     clip_max_frames: int = Field(default=25, ge=1)
-    answer_poll_s: float = Field(default=0.1, gt=0)
+    answer_poll_s: float = Field(default=0.05, gt=0)
     demo_budget: int = Field(default=60, ge=1)
     demo_participants: int = Field(default=6, ge=1)
     worker_max_restarts: int = Field(default=3, ge=0)
@@ -116,6 +123,8 @@ class Settings(BaseSettings):
 
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
+    prestart: bool = True
+    prestart_early: bool = False
     timing_log: str = ""
     cache: Path | None = None
 

@@ -29,6 +29,8 @@ router = APIRouter(tags=["participant"])
 #: holds SQLite's lock only for its own statements (committed at once, not after the route's
 #: reads and thread-pool hops).
 _WRITES = threading.Lock()
+#: the same lock, for the other routes that write participant rows (``/s/<slug>``)
+WRITES = _WRITES
 
 
 class AnswerIn(BaseModel):
@@ -42,6 +44,10 @@ class AnswerIn(BaseModel):
 def participant_page(token: str, request: Request, db: DbSession) -> HTMLResponse:
     """The page the participant is on now (the server decides which)."""
     participant = flow.participant_by_token(db, token)
+    if request.app.state.settings.prestart:  # its robot starts while they read this page
+        with _WRITES:
+            if flow.prestart(db, flow.upcoming_trial(participant)):
+                db.commit()
     _seen(request, participant)
     state = flow.participant_state(db, participant)
     study = participant.study
@@ -69,11 +75,17 @@ def participant_page(token: str, request: Request, db: DbSession) -> HTMLRespons
 
 
 def _seen(request: Request, participant: Any) -> None:
-    """Tell the supervisor the participant is here (an away participant's robot pauses)."""
-    trial = flow.current_trial(participant)
+    """Tell the supervisor the participant is here (an away participant's robot pauses).
+
+    Also for the trial they reach next (started ahead while they read this page), so its
+    robot is not paused as if they had gone.
+    """
     supervisor = getattr(request.app.state, "supervisor", None)
-    if trial is not None and supervisor is not None:
-        supervisor.touch(trial.id)
+    if supervisor is None:
+        return
+    for trial in (flow.current_trial(participant), flow.upcoming_trial(participant)):
+        if trial is not None:
+            supervisor.touch(trial.id)
 
 
 @router.get("/p/{token}/api/state")
@@ -152,9 +164,25 @@ async def start(token: str, request: Request) -> dict[str, Any]:
 
     def work() -> dict[str, Any]:
         with _WRITES, engine.begin() as conn:
-            return poll.start(conn, token)
+            answer = poll.start(conn, token)
+        _prestart_early(request, token)
+        return answer
 
     return JSONResponse(await to_thread.run_sync(work, limiter=_threads(request)))
+
+
+def _prestart_early(request: Request, token: str) -> None:
+    """With ``prestart_early``: the trial after the one just reached starts now."""
+    settings = request.app.state.settings
+    if not (settings.prestart and settings.prestart_early):
+        return
+    with session_scope(request.app.state.sessions) as db:
+        participant = flow.participant_by_token(db, token)
+        trial = flow.current_trial(participant)
+        if trial is not None and trial.position + 1 < len(participant.trials):
+            with _WRITES:
+                flow.prestart(db, participant.trials[trial.position + 1])
+                db.commit()
 
 
 @router.post("/p/{token}/api/answer")
@@ -185,7 +213,9 @@ async def next_trial(token: str, request: Request) -> dict[str, Any]:
             flow.advance(db, participant)
             db.commit()
         with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            return poll.state_after_change(db, token)
+            answer = poll.state_after_change(db, token)
+        _prestart_early(request, token)
+        return answer
 
     return await _in_session(request, work)
 

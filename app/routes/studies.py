@@ -17,7 +17,7 @@ from app import guidance
 from app.core.csrf import csrf_protect
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter
-from app.services import flow, protocol
+from app.services import flow, protocol, recruit
 from app.services.access import (
     add_collaborator,
     collaborators,
@@ -153,6 +153,12 @@ async def create_study_from_form(
             instructions=values.get("instructions", ""),
             n_participants=int(values.get("n_participants") or 0),
             seed=int(values.get("seed") or 0),
+            slug=values.get("slug", "").strip() or None,
+            external_id_param=values.get("external_id_param", "").strip() or "PROLIFIC_PID",
+            recruit_cap=int(values["recruit_cap"]) if values.get("recruit_cap") else None,
+            completion_code=values.get("completion_code", "").strip() or None,
+            completion_url=values.get("completion_url", "").strip() or None,
+            catch_rate=float(values.get("catch_rate") or 0),
         )
         study = create_study(db, spec, owner=user)
     except ValidationError as exc:
@@ -177,7 +183,11 @@ def create_study_api(
     """Create a study from JSON; answers its id and participant links."""
     study = create_study(db, spec, owner=user)
     base = get_settings(request).link_base()
-    return {"id": study.id, "links": [participant_link(base, p) for p in study.participants]}
+    return {
+        "id": study.id,
+        "links": [participant_link(base, p) for p in study.participants],
+        "public_link": recruit.public_link(base, study),
+    }
 
 
 @router.get("/admin/studies/{study_id}", response_class=HTMLResponse)

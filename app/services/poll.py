@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from sqlalchemy import and_, bindparam, func, select, update
+from sqlalchemy import and_, bindparam, func, or_, select, update
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
@@ -76,7 +76,11 @@ def _trial_statement():  # noqa: ANN202 (a Core select)
     q_latest = _q.alias("ql")
     latest_id = (
         select(q_latest.c.id)
-        .where(q_latest.c.trial_id == bindparam("trial_id"), q_latest.c.clip_path.is_not(None))
+        .where(
+            q_latest.c.trial_id == bindparam("trial_id"),
+            q_latest.c.clip_path.is_not(None),
+            or_(q_latest.c.catch.is_(None), q_latest.c.catch.is_(False)),  # the robot's own
+        )
         .order_by(q_latest.c.seq.desc())
         .limit(1)
         .correlate(None)
@@ -129,10 +133,15 @@ _START = (
     .values(phase=Phase.TRIAL, current_position=0, started_at=bindparam("b_now"))
     .returning(_p.c.id)
 )
+_FIRST = and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0)
+#: flow.start's arrival: queued unless started ahead (``flow.prestart``), T starts now
 _QUEUE_FIRST = (
     update(_t)
-    .where(and_(_t.c.participant_id == bindparam("b_participant"), _t.c.position == 0))
+    .where(_FIRST, _t.c.status.in_([TrialStatus.PENDING, TrialStatus.PAUSED]))
     .values(status=TrialStatus.QUEUED)
+)
+_START_FIRST = (
+    update(_t).where(_FIRST, _t.c.started_at.is_(None)).values(started_at=bindparam("b_now"))
 )
 
 
@@ -230,6 +239,7 @@ def start(conn: Connection, token: str) -> dict[str, Any]:
         now, _, _ = read_state(conn, token)  # (NotFound for an unknown token)
         raise Conflict(f"the study has already started (now: {now['phase']})")
     conn.execute(_QUEUE_FIRST, {"b_participant": row.id})
+    conn.execute(_START_FIRST, {"b_participant": row.id, "b_now": utcnow()})
     state, _, writes = read_state(conn, token)
     if writes:
         apply_writes(conn, writes)

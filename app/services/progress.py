@@ -8,7 +8,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import Study, Trial
-from app.services import flow
+from app.services import flow, recruit
+from app.services.catch import catch_score
 from app.status import Phase, TrialStatus
 
 
@@ -27,6 +28,8 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
             "phase": view,
             "trial": None,
             "trials_done": sum(1 for t in p.trials if t.status == TrialStatus.DONE),
+            "external_id": p.external_id,
+            "catch": _catch(p.trials),
         }
         if trial is not None:
             asked = len(trial.queries)
@@ -61,6 +64,11 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
         "participants": people,
         "counts": counts,
         "learners": running_learners(db),
+        "recruitment": {
+            "link": recruit.public_link(base_url, study),
+            "recruited": recruit.recruited_count(db, study),
+            "cap": recruit.cap_of(study),
+        },
     }
 
 
@@ -73,3 +81,11 @@ def running_learners(db: Session) -> dict[str, Any]:
     ).all()
     where = {(node or "starting"): int(n) for node, n in rows}
     return {"running": sum(where.values()), "where": dict(sorted(where.items()))}
+
+
+def _catch(trials: list) -> dict[str, Any] | None:
+    """A participant's catch queries: answered, correct, accuracy (None if they had none)."""
+    score = catch_score(trials)
+    if not score.asked:
+        return None
+    return {"answered": score.answered, "correct": score.correct, "accuracy": score.accuracy}

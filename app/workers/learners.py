@@ -60,3 +60,80 @@ def build(spec: TrialSpec, teacher: Teacher) -> TrialLearner:
 def renderer(spec: TrialSpec) -> SimClipRenderer:
     """The clip renderer of the trial's task."""
     return SimClipRenderer(spec.task)
+
+
+class SimCatchSource:
+    """Catch material from a trial's task (:class:`app.workers.spec.CatchSource`).
+
+    Evaluative: a rollout of the task's scripted controller (the preference pool's goal
+    seeker, ``learners.preference.goals.GoalSeeker``, without waypoints) toward its goal,
+    or with its actions reversed (away from the goal; Placing: the gripper opens, the ball
+    drops), from a seeded reset. Preference: of up to 30 pool trajectories drawn at random,
+    the best and the worst under the task's true reward weights (``true_theta``).
+    """
+
+    def __init__(self, spec: TrialSpec, trial_learner: Any) -> None:
+        self.spec = spec
+        self.trial_learner = trial_learner
+        self._env: Any = None
+
+    #: a rollout shorter than this (a start next to the goal) is drawn again, up to 5 times
+    MIN_STEPS = 10
+    MAX_STEPS = 400
+
+    def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        """Snapshots of one scripted rollout (the clip keeps its last steps).
+
+        Failure reverses the controller's motion but keeps its gripper command (Placing:
+        the ball is carried away from the hoop rather than dropped at once, which would
+        end the clip after one step).
+        """
+        import sim
+
+        if self._env is None:
+            self._env = sim.make(self.spec.task)
+        snapshots: list[Any] = []
+        for _ in range(5):
+            snapshots = self._rollout(success, rng)
+            if len(snapshots) >= self.MIN_STEPS:
+                break
+        return snapshots
+
+    def _rollout(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        from learners.preference.goals import GoalSeeker
+
+        env = self._env
+        obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        seeker = GoalSeeker(self.spec.task, env, rng, waypoint=False)
+        snapshots = []
+        for _ in range(self.MAX_STEPS):
+            snapshots.append(env.snapshot())
+            action = np.asarray(seeker(obs), dtype=float)
+            if not success:
+                motion = -action
+                if self.spec.task == "placing-sim":
+                    motion[3:] = action[3:]
+                action = motion
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        snapshots.append(env.snapshot())
+        return snapshots
+
+    def clear_pair(self, rng: np.random.Generator) -> tuple[Any, Any]:
+        """(the better, the worse) full trajectory of a random draw from the pool."""
+        from learners.preference import true_theta
+
+        pool = self.trial_learner.learner.pool
+        theta = np.asarray(true_theta(self.spec.task), dtype=float)
+        full = pool.full_trajectories()
+        picks = rng.choice(len(pool), size=min(30, len(pool)), replace=False)
+        rewards = full.features[picks] @ theta
+        best, worst = int(picks[np.argmax(rewards)]), int(picks[np.argmin(rewards)])
+        segment = lambda i: pool.segment(i, 0, len(pool.trajectories[i]), catch=True)  # noqa: E731
+        return segment(best), segment(worst)
+
+
+def catch_source(spec: TrialSpec, trial_learner: Any) -> SimCatchSource:
+    """The catch material of a real trial."""
+    return SimCatchSource(spec, trial_learner)

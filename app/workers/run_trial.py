@@ -82,8 +82,10 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
     if remote is None:
         _die_with_parent()
     # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
+    from app.core.version import code_version, tree_sha256
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
+    from app.services.flow import is_current, prestart_next
     from app.workers.factory import load_factory
     from app.workers.look_ahead import look_ahead_for
     from app.workers.render_ahead import render_ahead, spare_core
@@ -95,8 +97,14 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         if trial is None or trial.worker_token != token or trial.status != TrialStatus.RUNNING:
             return 0
         spec = trial_spec(trial, settings)
-        if trial.started_at is None:
+        catch_rate = trial.participant.study.catch_rate or 0.0
+        # T counts the participant's time on the trial: a trial started ahead (while its
+        # participant reads the instructions or the previous trial's result) gets its
+        # started_at when the participant arrives (flow.start / flow.advance)
+        if trial.started_at is None and is_current(trial):
             trial.started_at = utcnow()
+        trial.code_version = code_version()
+        trial.learner_seed = spec.seed
         trial.worker_pid = os.getpid()
         trial.worker_node = (remote.node if remote is not None else socket.gethostname())[:100]
         trial.heartbeat_at = utcnow()
@@ -140,6 +148,7 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
     try:
         learner = factory.build(spec, teacher)
         built["learner"] = learner
+        teacher.catch = catch_plan(factory, spec, learner, catch_rate)
         teacher.look_ahead = look_ahead_for(
             learner,
             teacher,
@@ -169,10 +178,28 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         row.finished_at = utcnow()
         row.status = TrialStatus.DONE
         row.error = None
-        started = as_utc(row.started_at)
+        row.checkpoint_sha256 = tree_sha256(spec.checkpoint_dir)
+        started = as_utc(row.started_at) or row.finished_at
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
+        if settings.prestart:  # the next trial's robot starts while its result is read
+            prestart_next(db, row)
         db.commit()
     return 0
+
+
+def catch_plan(factory: Any, spec: Any, learner: Any, rate: float) -> Any:
+    """The trial's catch plan (``app.workers.catch``), or None (no catch queries)."""
+    if rate <= 0:
+        return None
+    make_source = getattr(factory, "catch_source", None)
+    if make_source is None:
+        print(f"catch queries off: learner factory {factory.__name__} has no catch_source")
+        return None
+    from app import guidance
+    from app.workers.catch import CatchPlan
+
+    kind = guidance.get(spec.guidance)
+    return CatchPlan(rate, spec.seed, kind.catch_query, lambda: make_source(spec, learner))
 
 
 def trial_spec(trial: Any, settings: Any) -> Any:
@@ -182,6 +209,7 @@ def trial_spec(trial: Any, settings: Any) -> Any:
     so a row from before parameters existed gets the Table 4 / 5 defaults).
     """
     from app import guidance
+    from app.services.studies import learner_seed
     from app.workers.spec import TrialSpec
 
     cond, participant = trial.condition, trial.participant
@@ -192,7 +220,7 @@ def trial_spec(trial: Any, settings: Any) -> Any:
         guidance=study.guidance,
         algo=cond.algo,
         budget=cond.budget,
-        seed=study.seed * 100_000 + participant.number * 10 + trial.position,
+        seed=learner_seed(study.seed, participant.number, trial.position),
         checkpoint_dir=settings.checkpoints_dir / str(trial.id),
         params=kind.params(study.task, cond.algo, cond.params),
         eval_episodes=settings.eval_episodes,

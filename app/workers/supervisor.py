@@ -37,12 +37,13 @@ from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 
-from sqlalchemy import func, select, update
+from sqlalchemy import and_, case, func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.models import Query, Response, Trial, as_utc, utcnow
-from app.status import TrialStatus
+from app.models import Participant, Query, Response, Trial, as_utc, utcnow
+from app.services.flow import is_current
+from app.status import Phase, TrialStatus
 from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
 from app.workers.leadership import supervision_lock
 from app.workers.run_trial import process_entry
@@ -238,14 +239,25 @@ class Supervisor:
 
     def _start_queued(self, db: Session) -> None:
         free = self.executor.capacity(len(self.workers)) - len(self.workers)
+        waiting = db.scalar(
+            select(func.count())
+            .select_from(Trial)
+            .join(Participant, Participant.id == Trial.participant_id)
+            .where(Trial.status == TrialStatus.QUEUED, _on_it())
+        )
+        if waiting > free:
+            free += self._preempt(db, waiting - free)
         if free <= 0:
             return
-        # trials already under way first (a participant waits mid-trial: a restart after a
-        # crash or a lost node, a return from a pause), then in the order they were made
+        # trials their participants are on first (flow.prestart starts others ahead); among
+        # them those already under way (a restart after a crash or a lost node, a return
+        # from a pause), then in the order they were made
+        ahead = case((_on_it(), 0), else_=1)
         queued = db.scalars(
             select(Trial)
+            .join(Participant, Participant.id == Trial.participant_id)
             .where(Trial.status == TrialStatus.QUEUED)
-            .order_by(Trial.started_at.is_(None), Trial.id)
+            .order_by(ahead, Trial.started_at.is_(None), Trial.id)
             .limit(free)
         ).all()
         for trial in queued:
@@ -255,6 +267,27 @@ class Supervisor:
             trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)
+
+    def _preempt(self, db: Session, wanted: int) -> int:
+        """Stop up to ``wanted`` workers of trials started ahead of their participants
+        (``flow.prestart``), so that trials people are on get their slots; such a trial is
+        "paused" and queued again when its participant reaches it. How many were stopped."""
+        stopped = 0
+        for trial_id, worker in list(self.workers.items()):
+            if stopped >= wanted:
+                break
+            trial = db.get(Trial, trial_id, populate_existing=True)
+            if trial is None or trial.status != TrialStatus.RUNNING or is_current(trial):
+                continue
+            self._kill(worker)
+            del self.workers[trial_id]
+            trial.status = TrialStatus.PAUSED
+            trial.worker_token = None
+            stopped += 1
+            log.info("trial %s (started ahead) paused: a participant waits for a slot", trial_id)
+        if stopped:
+            db.commit()
+        return stopped
 
     def _spawn(self, trial_id: int, token: str) -> _Worker:
         if self.executor.name == "ray":
@@ -315,6 +348,11 @@ class Supervisor:
     @staticmethod
     def _kill(worker: _Worker) -> None:
         worker.process.stop()
+
+
+def _on_it():  # noqa: ANN202 (a SQL condition)
+    """A trial's participant is on it (not a trial started ahead; ``flow.is_current``)."""
+    return and_(Participant.phase == Phase.TRIAL, Participant.current_position == Trial.position)
 
 
 def _noop() -> None:

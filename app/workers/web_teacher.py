@@ -13,6 +13,11 @@ database is re-read only every few seconds, as a safety net (an answer committed
 the actor was being replaced). Its clips also go into the database (``clip_sink``), for
 a web server on another machine.
 
+With a catch plan (``catch``, :mod:`app.workers.catch`), some queries are preceded by a
+known-answer catch query, stored and answered like any other (``Query.catch``) but never
+returned to the learner; the learner's query ``n`` then has ``seq = n + catches before
+it``, the same after a restart. Every clip's SHA-256 is stored with its query.
+
 While it waits, a preference trial's look-ahead (``look_ahead``, see
 :mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
 clip it has ready is moved into place instead of drawn, and the rest is dropped.
@@ -31,6 +36,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
 from app.workers.clips import write_clip
@@ -85,6 +91,8 @@ class WebTeacher:
         self.asked = 0
         self._parent = os.getppid()
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
+        self.catch: Any = None  # a CatchPlan (studies with catch queries), set by the worker
+        self._catch_ready: dict[int, tuple[Any, list[Path]]] = {}  # drawn while waiting
 
     @property
     def renderer(self) -> ClipRenderer:
@@ -147,8 +155,14 @@ class WebTeacher:
         clips: list[list[Any]],
         stops_at_step: bool = False,
     ) -> int:
-        seq = self.asked
+        n = self.asked
         self.asked += 1
+        seq = n
+        if self.catch is not None:
+            seq += self.catch.before(n)
+            if self.catch.due(n):
+                self._ask_catch(n, seq, kind)
+                seq += 1
         with self.sessions() as db:
             self.check_lease(db)
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
@@ -161,6 +175,30 @@ class WebTeacher:
             self.on_ask(seq)
         return self._wait(query_id)
 
+    def _ask_catch(self, n: int, seq: int, kind: str) -> None:
+        """Ask the catch query before the learner's query ``n``; its answer stays here."""
+        with self.sessions() as db:
+            self.check_lease(db)
+            row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
+            if row is not None and row.response is not None:
+                return
+            if row is None:
+                made, files = self._catch_ready.pop(n, None) or (self.catch.query(n), None)
+                row = self._store(
+                    db,
+                    seq,
+                    kind,
+                    made.step,
+                    made.abstract_state,
+                    _jsonable(made.info),
+                    made.clips,
+                    stops_at_step=False,
+                    expected=made.expected,
+                    files=files,
+                )
+            query_id = row.id
+        self._wait(query_id, look_ahead=False)
+
     def _store(
         self,
         db: Session,
@@ -171,12 +209,17 @@ class WebTeacher:
         info: dict[str, Any],
         clips: list[list[Any]],
         stops_at_step: bool,
+        expected: int | None = None,
+        files: list[Path] | None = None,
     ) -> Query:
         paths = []
-        for which, snapshots in zip("ab", clips, strict=False):
+        ahead = self.look_ahead if expected is None else None  # (a catch query: never ahead)
+        for i, (which, snapshots) in enumerate(zip("ab", clips, strict=False)):
             rel = f"{self.trial_id}/{seq:05d}-{which}.mp4"
             moments = list(snapshots)[-self.max_frames :]
-            ready = self.look_ahead.take(moments) if self.look_ahead is not None else None
+            ready = ahead.take(moments) if ahead is not None else None
+            if files is not None:  # a catch query's clips, drawn while the person watched
+                ready = files[i]
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
@@ -186,8 +229,9 @@ class WebTeacher:
             paths.append(rel)
             if self.clip_sink is not None:
                 self.clip_sink(db, rel, self.clips_dir / rel)
-        if self.look_ahead is not None:
-            self.look_ahead.discard()  # the other answer's clips
+        if ahead is not None:
+            ahead.discard()  # the other answer's clips
+        hashes = [sha256_of(self.clips_dir / rel) for rel in paths]
         row = Query(
             trial_id=self.trial_id,
             seq=seq,
@@ -197,10 +241,14 @@ class WebTeacher:
             info=info,
             clip_path=paths[0],
             clip_path_b=paths[1] if len(paths) > 1 else None,
+            clip_sha256=hashes[0] if hashes else None,
+            clip_sha256_b=hashes[1] if len(hashes) > 1 else None,
+            catch=expected is not None,
+            expected_answer=expected,
         )
         db.add(row)
         trial = db.get(Trial, self.trial_id)
-        if trial is not None:
+        if trial is not None and expected is None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
             if stops_at_step:  # the robot stopped at this step: progress shows where
@@ -212,9 +260,14 @@ class WebTeacher:
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
         return row
 
-    def _wait(self, query_id: int) -> int:
-        """Wait until the answer is committed (polled, or delivered); stop if the lease is lost."""
+    def _wait(self, query_id: int, look_ahead: bool = True) -> int:
+        """Wait until the answer is committed (polled, or delivered); stop if the lease is lost.
+
+        look_ahead=False (a catch query): the look-ahead prepares the learner's next query,
+        which a catch answer does not decide, so it does not run meanwhile.
+        """
         checks, read_at = 0, 0.0
+        prepared = not look_ahead
         while True:
             inbox = self.inbox
             if inbox is not None:
@@ -230,8 +283,12 @@ class WebTeacher:
                     checks += 1
                     if inbox is not None or checks % 10 == 0:
                         self.check_lease(db)
+            if not prepared:  # a catch query due next is drawn now, not after the answer
+                prepared = True
+                self._prepare_catch()
+                continue
             left = self.poll_s
-            if self.look_ahead is not None:  # the next query, for both answers
+            if look_ahead and self.look_ahead is not None:  # the next query, for both answers
                 left = self.look_ahead.work(self.poll_s)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:
@@ -240,6 +297,25 @@ class WebTeacher:
                 inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
+
+    def _prepare_catch(self) -> None:
+        """Draw the catch query due before the learner's next query, if one is due."""
+        n = self.asked
+        if self.catch is None or not self.catch.due(n) or n in self._catch_ready:
+            return
+        with self.sessions() as db:  # (a restarted worker may find it stored already)
+            seq = n + self.catch.before(n)
+            if db.scalar(select(Query.id).where(Query.trial_id == self.trial_id, Query.seq == seq)):
+                return
+        made = self.catch.query(n)
+        files = []
+        for which, snapshots in zip("ab", made.clips, strict=False):
+            path = self.clips_dir / str(self.trial_id) / "catch" / f"{n:05d}-{which}.mp4"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            frames = self.renderer.frames(list(snapshots)[-self.max_frames :])
+            write_clip(frames, path, self.renderer.fps)
+            files.append(path)
+        self._catch_ready[n] = (made, files)
 
 
 def _bools(vector: Any) -> list[int] | None:
