@@ -1,0 +1,230 @@
+"""Commands of the evaluative part: ``train-oracle``, ``eval-oracle``, ``simulate``.
+
+Heavy imports (torch, SB3, robosuite) happen inside the commands so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from experiments._app import cli
+
+
+@cli.command("train-oracle")
+def train_oracle_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    out: Path = typer.Option(Path("runs/oracles"), help="Folder for best/last zips and the log."),
+    steps: int | None = typer.Option(None, help="Most env steps (default: the task's preset)."),
+    seed: int = typer.Option(0, help="Seed of env and SAC."),
+    resume: Path | None = typer.Option(None, help="An SB3 SAC zip to continue training."),
+    ship: bool = typer.Option(False, help="Copy the best oracle into learners/evaluative/oracles."),
+) -> None:
+    """Train the SAC oracle (synthetic human) of a task; Reaching/Placing use a shaped reward."""
+    import dataclasses
+
+    from experiments.evaluative.oracle_training import ORACLE_PRESETS, train_oracle
+
+    config = ORACLE_PRESETS[task]
+    if steps is not None:
+        config = dataclasses.replace(config, total_steps=steps)
+    result = train_oracle(task, out / task, config, seed=seed, resume=resume, ship=ship)
+    typer.echo(f"best: {result['best']}")
+
+
+@cli.command("eval-oracle")
+def eval_oracle_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    episodes: int = typer.Option(20, help="Evaluation episodes."),
+    path: Path | None = typer.Option(None, help="Oracle zip (default: the shipped one)."),
+) -> None:
+    """Mean return and success rate of an oracle's deterministic policy (task reward)."""
+    from stable_baselines3 import SAC
+
+    from experiments.evaluative.oracle_training import evaluate_oracle
+    from learners.evaluative.teachers import oracle_path
+
+    model = SAC.load(path or oracle_path(task), device="cpu")
+    typer.echo(evaluate_oracle(model, task, episodes))
+
+
+def _overrides(**fields: object) -> dict[str, object]:
+    """Config fields given on the command line (None = keep the preset's)."""
+    out: dict[str, object] = {}
+    for name, value in fields.items():
+        if value is None:
+            continue
+        if name in ("net_arch", "human_net_arch"):
+            value = [int(x) for x in str(value).split(",") if x]
+        out[name] = value
+    return out
+
+
+@cli.command("simulate")
+def simulate_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    algo: str = typer.Option("dref,ef-100,ef-50,ef-25,sac", help="Comma-separated conditions."),
+    seeds: int = typer.Option(5, help="Number of seeds (seed-start .. seed-start + N - 1)."),
+    seed_start: int = typer.Option(0, help="First seed."),
+    steps: int = typer.Option(..., help="Training env steps per run."),
+    out: Path = typer.Option(Path("runs/evaluative"), help="Output folder (out/<task>/...)."),
+    preset: str | None = typer.Option(
+        None, help="Config preset: the task name (Table 4) or e.g. lunar-lander-cpu."
+    ),
+    workers: int = typer.Option(1, help="Parallel worker processes."),
+    ray: str | None = typer.Option(
+        None,
+        metavar="[ADDRESS]",
+        help="Run the runs as Ray tasks: --ray alone starts a local Ray; --ray ADDRESS "
+        "(auto, HOST:PORT) joins a cluster. --workers is then ignored (one CPU per run).",
+    ),
+    eval_episodes: int = typer.Option(10, help="Episodes to evaluate each final policy."),
+    mistake: float = typer.Option(0.0, help="Noisy teacher: probability of a flipped answer."),
+    skip: float = typer.Option(0.0, help="Noisy teacher: probability of no feedback."),
+    checkpoint_every: int = typer.Option(2000, help="Steps between checkpoints of a run."),
+    learning_rate: float | None = typer.Option(None, help="Override: learning rate."),
+    buffer_size: int | None = typer.Option(None, help="Override: replay buffer size."),
+    batch_size: int | None = typer.Option(None, help="Override: batch size."),
+    gradient_steps: int | None = typer.Option(None, help="Override: gradient steps per env step."),
+    net_arch: str | None = typer.Option(None, help="Override: hidden layers, e.g. 64,64."),
+    human_net_arch: str | None = typer.Option(None, help="Override: human critic layers."),
+    learning_starts: int | None = typer.Option(None, help="Override: random warm-up steps."),
+    lambda_h: float | None = typer.Option(None, help="Override: human feedback weight lambda."),
+    rank_threshold: int | None = typer.Option(None, help="Override: DREF rank threshold k."),
+    ucb_c: float | None = typer.Option(None, help="Override: DREF exploration constant c."),
+    tau: float | None = typer.Option(None, help="Override: SAC's target smoothing tau."),
+    reward_scale: str | None = typer.Option(
+        None, help="Factor on the task reward SAC learns from: a number, or 'authors'."
+    ),
+    oracle_rule: str = typer.Option(
+        "sign-safe", help="Synthetic human: 'sign-safe' (shipped) or 'authors' (raw Eq. 1)."
+    ),
+    dref_state: str | None = typer.Option(
+        None, help="DREF's g from the obs 'after' the step (authors) or 'before' it."
+    ),
+    dref_no_feedback: str | None = typer.Option(
+        None, help="A 'no feedback' answer: 'count' in n, N, aRPE (authors) or 'ignore'."
+    ),
+    dref_rank_over: str | None = typer.Option(
+        None, help="DREF's rank over states with 'feedback' (authors) or all 'seen'."
+    ),
+    actor_objective: str | None = typer.Option(
+        None, help="'min-of-mix' (authors) or 'mix-of-mins' (earlier)."
+    ),
+    earlier_rules: bool = typer.Option(
+        False, help="This project's rules before the authors' (all four DREF/actor options)."
+    ),
+) -> None:
+    """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots.
+
+    Conditions: dref, sac, ef-<p> (ef-100, ef-1.6 ...), ef-match (EF at the rate the DREF
+    run of the same seed measured; the sweep runs DREF first).
+    """
+    from experiments.evaluative.simulate import simulate
+    from learners.evaluative.config import AUTHORS_REWARD_SCALE, ConfigError, resolve_preset
+    from learners.evaluative.teachers import ORACLE_RULES
+
+    def choice(name: str, value: str | None, options: dict[str, object]) -> object:
+        if value is None:
+            return None
+        if value not in options:
+            raise typer.BadParameter(f"--{name} must be one of {', '.join(options)}")
+        return options[value]
+
+    if oracle_rule not in ORACLE_RULES:
+        raise typer.BadParameter(f"--oracle-rule must be one of {', '.join(ORACLE_RULES)}")
+    scale: float | None = None
+    if reward_scale == "authors":
+        scale = AUTHORS_REWARD_SCALE[task] if task in AUTHORS_REWARD_SCALE else None
+    elif reward_scale is not None:
+        try:
+            scale = float(reward_scale)
+        except ValueError:
+            raise typer.BadParameter("--reward-scale must be a number or 'authors'") from None
+    rules: dict[str, object] = {}
+    if earlier_rules:
+        rules = dict(
+            dref_state="before",
+            dref_count_no_feedback=False,
+            dref_rank_over_feedback=False,
+            actor_objective="mix-of-mins",
+        )
+
+    overrides = _overrides(
+        learning_rate=learning_rate,
+        buffer_size=buffer_size,
+        batch_size=batch_size,
+        gradient_steps=gradient_steps,
+        net_arch=net_arch,
+        human_net_arch=human_net_arch,
+        learning_starts=learning_starts,
+        lambda_h=lambda_h,
+        rank_threshold=rank_threshold,
+        ucb_c=ucb_c,
+        tau=tau,
+        reward_scale=scale,
+        dref_state=choice("dref-state", dref_state, {"after": "after", "before": "before"}),
+        dref_count_no_feedback=choice(
+            "dref-no-feedback", dref_no_feedback, {"count": True, "ignore": False}
+        ),
+        dref_rank_over_feedback=choice(
+            "dref-rank-over", dref_rank_over, {"feedback": True, "seen": False}
+        ),
+        actor_objective=choice(
+            "actor-objective",
+            actor_objective,
+            {"min-of-mix": "min-of-mix", "mix-of-mins": "mix-of-mins"},
+        ),
+    )
+    overrides = {**rules, **overrides}
+    try:
+        resolve_preset(task, preset).replace(**overrides)  # a bad value fails here, not mid-sweep
+    except ConfigError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    summary = simulate(
+        task,
+        [a.strip() for a in algo.split(",") if a.strip()],
+        list(range(seed_start, seed_start + seeds)),
+        steps,
+        out,
+        workers=workers,
+        ray_address=ray,
+        preset=preset,
+        overrides=overrides,
+        eval_episodes=eval_episodes,
+        mistake_prob=mistake,
+        skip_prob=skip,
+        checkpoint_every=checkpoint_every,
+        oracle_rule=oracle_rule,
+    )
+    typer.echo(f"summary: {summary}")
+
+
+@cli.command("evaluative-report")
+def evaluative_report_command(
+    runs: Path = typer.Option(Path("runs/evaluative"), help="The simulate --out folder."),
+    results: Path = typer.Option(Path("results/evaluative"), help="Where to publish."),
+    task: list[str] = typer.Option(
+        ["lunar-lander", "reaching-sim", "placing-sim"], help="Tasks to publish."
+    ),
+    fidelity: bool = typer.Option(
+        False, help="Print the matched-budget tables beside the authors' runs and paired tests."
+    ),
+    steps: int = typer.Option(10_000, help="Budget of the paired tests (--fidelity)."),
+) -> None:
+    """Rebuild a sweep's summary/plots, copy them to results/ and print the Markdown tables."""
+    from experiments.evaluative.fidelity import fidelity_section
+    from experiments.evaluative.report import publish, table
+    from experiments.evaluative.simulate import report
+
+    for name in task:
+        if not (runs / name / "runs").exists():
+            typer.echo(f"{name}: no finished runs under {runs / name}")
+            continue
+        report(runs / name)
+        summary = publish(runs, results, name)
+        if fidelity:
+            typer.echo(f"\n### {name}\n\n{fidelity_section(name, runs / name, steps)}")
+        else:
+            typer.echo(f"\n### {name}\n\n{table(summary)}")
