@@ -2,14 +2,15 @@
 # One entry point for a fresh machine: installs what the project needs, then
 #   scripts/dev.sh serve  [serve options]  starts the study server with a demo study
 #   scripts/dev.sh test   [pytest options] runs the whole test suite
+#   scripts/dev.sh armsim [server options] installs and runs the simulated arm (franky-sim)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 mode="${1:-}"
 [ -n "$mode" ] && shift || true
 case "$mode" in
-  serve|test|setup) ;;
-  *) echo "usage: scripts/dev.sh serve|test|setup [options]" >&2; exit 2 ;;
+  serve|test|setup|armsim) ;;
+  *) echo "usage: scripts/dev.sh serve|test|setup|armsim [options]" >&2; exit 2 ;;
 esac
 
 # Debian packages: EGL/Mesa for MuJoCo's off-screen renderer, libGL for robosuite's
@@ -39,11 +40,28 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   touch "$stamp"
 fi
 
+# The simulated arm (tests of Reaching-Real / Placing-Real, demos without a robot) runs
+# in a virtual environment of its own: franky-sim needs numpy 2 and pinocchio, the
+# project is held at numpy 1.26 (robosuite). Pinned by sim/real/armsim-constraints.txt.
+armsim_stamp=.venv-armsim/.dualguide-installed
+constraints=sim/real/armsim-constraints.txt
+if [ "$mode" = test ] || [ "$mode" = armsim ]; then
+  if [ ! -x .venv-armsim/bin/python ]; then
+    "$PY" -m venv .venv-armsim
+  fi
+  if [ ! -f "$armsim_stamp" ] || [ "$constraints" -nt "$armsim_stamp" ]; then
+    .venv-armsim/bin/pip install -q --upgrade pip
+    .venv-armsim/bin/pip install -q -c "$constraints" franky-sim mujoco pin numpy pillow
+    touch "$armsim_stamp"
+  fi
+fi
+
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 case "$mode" in
   setup) ;;
   serve) exec .venv/bin/dualguide serve --demo "$@" ;;
+  armsim) exec .venv/bin/dualguide armsim "$@" ;;
   test)
     set +e
     .venv/bin/python -m pytest "$@"

@@ -125,6 +125,15 @@ class PlacingLayout:
 PLACING_LAYOUT = PlacingLayout()
 
 
+def placing_scene_graph(state: np.ndarray, layout: PlacingLayout = PLACING_LAYOUT) -> np.ndarray:
+    """Table 3's 6 predicates of a state (x, y, z, gripper): Placing-Sim and -Real."""
+    s = np.asarray(state, dtype=np.float64)
+    b1, b2, b3, b4 = layout.beams()
+    x, y, z = s[0], s[1], s[2]
+    above = b1 <= x <= b2 and b3 <= y <= b4 and z > layout.hoop_top
+    return np.array([x < b1, x < b2, y < b3, y < b4, above, s[3] > 0.0], dtype=bool)
+
+
 def _geom(parent: ET.Element, **attrib: str) -> None:
     parent.append(ET.Element("geom", **attrib))
 
@@ -410,11 +419,8 @@ class PlacingSimEnv(RobotTaskEnv):
         self, state: np.ndarray | None = None, action: np.ndarray | None = None
     ) -> np.ndarray:
         """Table 3's 6 predicates of a state (x, y, z, gripper); the action plays no part."""
-        s = self.state() if state is None else np.asarray(state, dtype=np.float64)
-        b1, b2, b3, b4 = self.layout.beams()
-        x, y, z = s[0], s[1], s[2]
-        above = b1 <= x <= b2 and b3 <= y <= b4 and z > self.layout.hoop_top
-        return np.array([x < b1, x < b2, y < b3, y < b4, above, s[3] > 0.0], dtype=bool)
+        s = self.state() if state is None else state
+        return placing_scene_graph(s, self.layout)
 
     # -- moments -------------------------------------------------------------------------
     def _extra_snapshot(self) -> dict[str, Any]:

@@ -83,6 +83,15 @@ class ReachingLayout:
 REACHING_LAYOUT = ReachingLayout()
 
 
+def reaching_scene_graph(state: np.ndarray, layout: ReachingLayout = REACHING_LAYOUT) -> np.ndarray:
+    """Table 2's 4 predicates of an end-effector state (x, y): Reaching-Sim and -Real."""
+    s = np.asarray(state, dtype=np.float64)
+    return np.array(
+        [s[0] < layout.red_x, s[0] < layout.green_x, s[1] < layout.blue_y, s[1] < layout.black_y],
+        dtype=bool,
+    )
+
+
 class ReachingTask(TabletopTask):
     """robosuite task of Reaching-Sim: the Panda, the table and its four coloured lines."""
 
@@ -176,12 +185,8 @@ class ReachingSimEnv(RobotTaskEnv):
         self, state: np.ndarray | None = None, action: np.ndarray | None = None
     ) -> np.ndarray:
         """Table 2's 4 predicates of an end-effector state (x, y); the action plays no part."""
-        s = self.state() if state is None else np.asarray(state, dtype=np.float64)
-        lay = self.layout
-        return np.array(
-            [s[0] < lay.red_x, s[0] < lay.green_x, s[1] < lay.blue_y, s[1] < lay.black_y],
-            dtype=bool,
-        )
+        s = self.state() if state is None else state
+        return reaching_scene_graph(s, self.layout)
 
     def place(self, position: np.ndarray | list[float]) -> np.ndarray:
         """Put the gripper at (x, y) (world metres, inside the boundary P), at rest."""

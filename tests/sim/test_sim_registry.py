@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import sim
-from sim.real import RealArmBackend, RealBackendNotAvailable, make_real_task
 
 
 @pytest.fixture(scope="module", params=sim.TASK_NAMES)
@@ -75,7 +74,7 @@ def test_bad_action_shape_is_rejected(env):
         env.step(np.zeros(7))
 
 
-def test_real_backend_is_an_interface_only():
-    assert hasattr(RealArmBackend, "send_delta") and hasattr(RealArmBackend, "read_state")
-    with pytest.raises(RealBackendNotAvailable):
-        make_real_task("reaching-real")
+def test_real_tasks_are_not_simulated_task_names():
+    # Reaching-Real / Placing-Real need an arm: sim.real.make_real_task, not sim.make.
+    with pytest.raises(sim.TaskError, match="unknown task"):
+        sim.make("reaching-real")
