@@ -130,6 +130,8 @@ class Arm:
         self.sim, self.robot, self.scene = sim, robot, scene
         self.lock = threading.Lock()
         self.frame_jpeg: bytes | None = None
+        self.frame_stamp = 0.0
+        self.demand = 0.0  # when a client last asked for frames: renders only then
         self.frame_cond = threading.Condition()
         self.place_ball = threading.Event()
         self.holding = False
@@ -207,6 +209,9 @@ class Arm:
         period = 1.0 / fps
         while True:
             t0 = time.monotonic()
+            if t0 - self.demand > 2.0:  # nobody watching: leave the CPU to the physics
+                time.sleep(0.02)
+                continue
             src = self.sim.data
             data.qpos[:] = src.qpos
             data.time = src.time
@@ -216,7 +221,7 @@ class Arm:
             buf = io.BytesIO()
             Image.fromarray(rgb).save(buf, format="JPEG", quality=80)
             with self.frame_cond:
-                self.frame_jpeg = buf.getvalue()
+                self.frame_jpeg, self.frame_stamp = buf.getvalue(), t0
                 self.frame_cond.notify_all()
             time.sleep(max(0.0, period - (time.monotonic() - t0)))
 
@@ -237,8 +242,10 @@ def make_handler(arm: Arm):
             if self.path == "/health":
                 self._send(200, json.dumps(arm.health()).encode(), "application/json")
             elif self.path == "/frame.jpg":
-                with arm.frame_cond:
-                    arm.frame_cond.wait_for(lambda: arm.frame_jpeg is not None, timeout=5)
+                asked = time.monotonic()
+                arm.demand = asked
+                with arm.frame_cond:  # a frame rendered after the request
+                    arm.frame_cond.wait_for(lambda: arm.frame_stamp >= asked, timeout=5)
                     jpeg = arm.frame_jpeg
                 self._send(200, jpeg or b"", "image/jpeg")
             elif self.path == "/stream.mjpg":
@@ -250,8 +257,11 @@ def make_handler(arm: Arm):
                 last = None
                 try:
                     while True:
+                        arm.demand = time.monotonic()
                         with arm.frame_cond:
-                            arm.frame_cond.wait_for(lambda seen=last: arm.frame_jpeg is not seen, timeout=5)
+                            arm.frame_cond.wait_for(
+                                lambda seen=last: arm.frame_jpeg is not seen, timeout=5
+                            )
                             jpeg = arm.frame_jpeg
                         if jpeg is None or jpeg is last:
                             continue
