@@ -24,7 +24,17 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from sim.catalog import TASK_NAMES, TASKS, UnknownTask, task
+from sim.catalog import (
+    ALL_TASKS,
+    REAL_TASK_NAMES,
+    REAL_TASKS,
+    TASK_NAMES,
+    TASKS,
+    UnknownTask,
+    offered,
+    task,
+    twin,
+)
 
 EVALUATIVE = "evaluative"
 """Evaluative feedback on what the robot just did (appendix section 2)."""
@@ -98,9 +108,22 @@ def check_algo(guidance: str, algo: str) -> str:
 
 # -- budgets -----------------------------------------------------------------------------
 #: Per-trial budget of a human study: training steps (evaluative), queries (preference).
+#: The real tasks: Table 4's 1,250 / 2,500 training steps, Table 5's 30 / 30 queries.
 STUDY_BUDGETS: dict[str, dict[str, int]] = {
-    EVALUATIVE: {"lunar-lander": 1250, "reaching-sim": 1250, "placing-sim": 2500},
-    PREFERENCE: {"lunar-lander": 60, "reaching-sim": 60, "placing-sim": 70},
+    EVALUATIVE: {
+        "lunar-lander": 1250,
+        "reaching-sim": 1250,
+        "placing-sim": 2500,
+        "reaching-real": 1250,
+        "placing-real": 2500,
+    },
+    PREFERENCE: {
+        "lunar-lander": 60,
+        "reaching-sim": 60,
+        "placing-sim": 70,
+        "reaching-real": 30,
+        "placing-real": 30,
+    },
 }
 
 
@@ -118,6 +141,8 @@ DREF_C: dict[str, float] = {"lunar-lander": 0.2, "reaching-sim": 0.1, "placing-s
 LAMBDA_H = 9.0
 #: DRPL's queries on one feature dimension before the next (Table 5).
 QUERIES_PER_DIMENSION = 10
+#: ... and on the real tasks (Table 5: 6 Reaching-Real, 10 Placing-Real).
+QUERIES_PER_DIMENSION_REAL: dict[str, int] = {"reaching-real": 6, "placing-real": 10}
 #: Steps of a random_fragment / DRPL fragment (this project's choice; the appendix is silent).
 FRAGMENT_LENGTH: dict[str, int] = {"lunar-lander": 25, "reaching-sim": 10, "placing-sim": 12}
 
@@ -167,8 +192,10 @@ class Param:
         return int(number) if self.kind is int else number
 
 
-K = Param("k", int, 0, 10_000, "rank_threshold", lambda t, a: DREF_K[t], "DREF's rank threshold")
-C = Param("c", float, 0.0, 100.0, "ucb_c", lambda t, a: DREF_C[t], "DREF's UCB constant")
+K = Param(
+    "k", int, 0, 10_000, "rank_threshold", lambda t, a: DREF_K[twin(t)], "DREF's rank threshold"
+)
+C = Param("c", float, 0.0, 100.0, "ucb_c", lambda t, a: DREF_C[twin(t)], "DREF's UCB constant")
 LAMBDA = Param(
     "lambda", float, 0.0, 1000.0, "lambda_h", lambda t, a: LAMBDA_H, "human-critic weight"
 )
@@ -188,7 +215,7 @@ QPD = Param(
     1,
     10_000,
     "queries_per_dimension",
-    lambda t, a: QUERIES_PER_DIMENSION,
+    lambda t, a: QUERIES_PER_DIMENSION_REAL.get(t, QUERIES_PER_DIMENSION),
     "DRPL's queries per feature dimension",
 )
 FRAGMENT = Param(
@@ -197,7 +224,7 @@ FRAGMENT = Param(
     1,
     1000,
     "fragment_length",
-    lambda t, a: FRAGMENT_LENGTH[t],
+    lambda t, a: FRAGMENT_LENGTH[twin(t)],
     "steps per fragment",
 )
 
@@ -252,6 +279,10 @@ __all__ = [
     "SAC",
     "STUDY_BUDGETS",
     "TASKS",
+    "ALL_TASKS",
+    "REAL_TASKS",
+    "REAL_TASK_NAMES",
+    "offered",
     "TASK_NAMES",
     "Param",
     "ParamError",

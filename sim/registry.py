@@ -9,7 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sim.base import TaskEnv, TaskError
-from sim.catalog import LUNAR_LANDER, PLACING_SIM, REACHING_SIM, TASK_NAMES
+from sim.catalog import LUNAR_LANDER, PLACING_SIM, REACHING_SIM, REAL_TASK_NAMES, TASK_NAMES
 
 
 def _lunar_lander(**kwargs: Any) -> TaskEnv:
@@ -45,8 +45,16 @@ def make(name: str, **kwargs: Any) -> TaskEnv:
     Returns the task env itself (no gymnasium wrappers), so ``scene_graph``,
     ``snapshot``/``restore``, ``place`` and ``render`` are reachable on it. Common kwargs:
     ``render_size=(width, height)`` and ``max_episode_steps``.
+
+    A real task ("reaching-real", "placing-real") is built on the configured robot
+    (``sim.real.make_real_task``; the setting ``DUALGUIDE_ROBOT`` names its calibration
+    file); without one it raises ``sim.real.CalibrationError`` (a ``TaskError``).
     """
     key = name.strip().lower().replace("_", "-")
+    if key in REAL_TASK_NAMES:
+        from sim.real import make_real_task
+
+        return make_real_task(key, **kwargs)
     aliases = {"lunarlander": "lunar-lander", "reaching": "reaching-sim", "placing": "placing-sim"}
     key = aliases.get(key.replace("-", ""), key) if key not in _BUILDERS else key
     if key not in _BUILDERS:

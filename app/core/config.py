@@ -42,6 +42,8 @@ class Settings(BaseSettings):
     timing_log: a file to log each request's time and event-loop lags to ("" = off).
     cache: where preference trials cache their trajectory pools (None: the learners'
         default, ``~/.cache/dualguide``).
+    robot: the calibration file of the robot arm (``sim.real.Calibration``); only when it
+        is set are Reaching-Real / Placing-Real offered to new studies ("" = no arm).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -67,6 +69,7 @@ class Settings(BaseSettings):
     render_ahead: bool = True
     timing_log: str = ""
     cache: Path | None = None
+    robot: str = ""
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

@@ -53,7 +53,7 @@ def participant_page(token: str, request: Request, db: DbSession) -> HTMLRespons
         "state": state,
         "guidance": kind,
         "page_data": {"token": token, **kind.page_data()},
-        "task_name": protocol.TASKS.get(study.task, study.task),
+        "task_name": protocol.TASK_TITLES.get(study.task, study.task),
     }
     if state["reward"]:
         context["reward_rows"] = reward_rows(state["reward"])

@@ -10,7 +10,7 @@ from pydantic import ValidationError
 from sqlalchemy import select
 
 from app import guidance
-from app.deps import DbSession, require_experimenter, templates
+from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter, Participant, Study
 from app.services import flow, protocol
 from app.services.errors import Invalid, NotFound, StudyError
@@ -28,20 +28,21 @@ from app.status import Phase
 router = APIRouter(tags=["studies"])
 
 
-def _defaults() -> dict[str, Any]:
+def _defaults(tasks: dict[str, str] | None = None) -> dict[str, Any]:
     """Defaults the creation form fills in when task, guidance or an algorithm changes."""
     kinds = guidance.TYPES.values()
+    tasks = protocol.TASKS if tasks is None else tasks
     return {
         "conditions": {
             g.name: [{"label": p.label, "algo": p.algo} for p in g.conditions] for g in kinds
         },
-        "budgets": {t: {g.name: g.default_budget(t) for g in kinds} for t in protocol.TASKS},
-        "instructions": {t: {g.name: g.instructions(t) for g in kinds} for t in protocol.TASKS},
+        "budgets": {t: {g.name: g.default_budget(t) for g in kinds} for t in tasks},
+        "instructions": {t: {g.name: g.instructions(t) for g in kinds} for t in tasks},
         "algos": {g.name: list(g.algos) for g in kinds},
         "units": {g.name: g.budget_unit for g in kinds},
         "params": {
             t: {a: format_params(g.params(t, a, None)) for g in kinds for a in g.algos}
-            for t in protocol.TASKS
+            for t in tasks
         },
         "rows": MAX_CONDITIONS,
     }
@@ -110,14 +111,16 @@ def new_study_page(
 def _form(
     request: Request, user: Experimenter, error: str | None, values: dict, status: int = 200
 ) -> HTMLResponse:
+    # Reaching-Real / Placing-Real only where a robot arm is configured (settings.robot).
+    tasks = protocol.offered_tasks(bool(get_settings(request).robot))
     context = {
         "user": user,
         "error": error,
         "values": values,
-        "tasks": protocol.TASKS,
+        "tasks": tasks,
         "kinds": guidance.TYPES,
         "rows": MAX_CONDITIONS,
-        "defaults": _defaults(),
+        "defaults": _defaults(tasks),
     }
     return templates.TemplateResponse(request, "admin/new_study.html", context, status_code=status)
 
@@ -142,7 +145,7 @@ async def create_study_from_form(
             n_participants=int(values.get("n_participants") or 0),
             seed=int(values.get("seed") or 0),
         )
-        study = create_study(db, spec)
+        study = create_study(db, spec, robot_configured=bool(get_settings(request).robot))
     except ValidationError as exc:
         message = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'form'}: {e['msg']}" for e in exc.errors()
@@ -163,7 +166,7 @@ def create_study_api(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
-    study = create_study(db, spec)
+    study = create_study(db, spec, robot_configured=bool(get_settings(request).robot))
     base = str(request.base_url)
     return {
         "id": study.id,
@@ -186,7 +189,7 @@ def dashboard(
         "study": study,
         "progress": progress,
         "unit": guidance.get(study.guidance).budget_unit,
-        "task_name": protocol.TASKS[study.task],
+        "task_name": protocol.TASK_TITLES[study.task],
         "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)

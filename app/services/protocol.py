@@ -11,8 +11,16 @@ from dataclasses import dataclass
 
 from learners import catalog
 
-#: Task id -> the name pages show ("Reaching-Sim"), from the catalog.
+#: Task id -> the name pages show ("Reaching-Sim"), from the catalog: the simulated tasks.
 TASKS: dict[str, str] = {name: entry.title for name, entry in catalog.TASKS.items()}
+#: ... and every task, real ones included (for pages of studies that exist).
+TASK_TITLES: dict[str, str] = {name: entry.title for name, entry in catalog.ALL_TASKS.items()}
+
+
+def offered_tasks(robot_configured: bool) -> dict[str, str]:
+    """The tasks a new study may choose: the real ones only where a robot is configured."""
+    return {name: entry.title for name, entry in catalog.offered(robot_configured).items()}
+
 
 #: The appendix's task descriptions shown in the instructions.
 TASK_DESCRIPTIONS: dict[str, str] = {
@@ -21,6 +29,10 @@ TASK_DESCRIPTIONS: dict[str, str] = {
     "placing-sim": "Placing: The goal is to teach the robot to put the basketball inside the hoop.",
     "lunar-lander": "Lunar-Lander: The goal is to teach the lander to land softly between "
     "the two flags.",
+    "reaching-real": "Reaching: The goal is to teach the robot arm in front of the camera to "
+    "move its hand to the designated region on its table.",
+    "placing-real": "Placing: The goal is to teach the robot arm in front of the camera to put "
+    "the ball inside the hoop.",
 }
 
 

@@ -119,8 +119,17 @@ class StudyRequest(StudySpec):
     )
 
 
-def create_study(db: Session, spec: StudySpec) -> Study:
-    """Store a study with its conditions and ``spec.n_participants`` participants."""
+def create_study(db: Session, spec: StudySpec, robot_configured: bool = False) -> Study:
+    """Store a study with its conditions and ``spec.n_participants`` participants.
+
+    A real task (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the
+    server's ``robot`` setting names the arm's calibration file).
+    """
+    if catalog.task(spec.task).real and not robot_configured:
+        raise Invalid(
+            f"{catalog.task(spec.task).title} runs on a robot arm and none is configured: "
+            "set DUALGUIDE_ROBOT to the arm's calibration file (README, 'A real arm')"
+        )
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
     study = Study(

@@ -26,6 +26,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from sim.catalog import REAL_TASK_NAMES  # the names live in the catalog
 from sim.real.backend import (
     ArmBackend,
     ArmState,
@@ -37,7 +38,6 @@ from sim.real.backend import (
 from sim.real.calibration import Calibration, CalibrationError
 from sim.real.safety import PLACING_REAL_LIMITS, REACHING_REAL_LIMITS, SafetyLimits
 
-REAL_TASK_NAMES: tuple[str, ...] = ("reaching-real", "placing-real")
 ROBOT_SETTING = "DUALGUIDE_ROBOT"
 
 

@@ -23,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.base import TaskError
 
-class CalibrationError(ValueError):
+
+class CalibrationError(TaskError):
     """A calibration file that cannot be used (missing, malformed, unknown robot)."""
 
 

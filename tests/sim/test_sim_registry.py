@@ -74,7 +74,9 @@ def test_bad_action_shape_is_rejected(env):
         env.step(np.zeros(7))
 
 
-def test_real_tasks_are_not_simulated_task_names():
-    # Reaching-Real / Placing-Real need an arm: sim.real.make_real_task, not sim.make.
-    with pytest.raises(sim.TaskError, match="unknown task"):
+def test_real_tasks_need_a_configured_robot(monkeypatch):
+    # Reaching-Real / Placing-Real are in the catalog, built on the configured arm only.
+    monkeypatch.delenv("DUALGUIDE_ROBOT", raising=False)
+    assert "reaching-real" not in sim.TASK_NAMES
+    with pytest.raises(sim.TaskError, match="DUALGUIDE_ROBOT"):
         sim.make("reaching-real")
