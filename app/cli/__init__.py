@@ -8,6 +8,7 @@ from app.cli import (  # noqa: F401  (importing registers the commands)
     analysis_commands,
     evaluative_commands,
     preference_commands,
+    real_commands,
     server_commands,
     sim_commands,
     study_commands,
