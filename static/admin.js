@@ -86,5 +86,18 @@
     await fetch(`/admin/api/participants/${btn.dataset.id}/withdraw`, {method: "POST"});
     refresh();
   });
+  // The robot arm's STOP (real tasks): stops the arm within one step, until resumed.
+  const stopBtn = document.getElementById("robot-stop");
+  const resumeBtn = document.getElementById("robot-resume");
+  if (stopBtn && resumeBtn) {
+    stopBtn.addEventListener("click", async () => {
+      await fetch("/admin/api/robot/stop", {method: "POST"});
+      stopBtn.hidden = true; resumeBtn.hidden = false;
+    });
+    resumeBtn.addEventListener("click", async () => {
+      await fetch("/admin/api/robot/resume", {method: "POST"});
+      resumeBtn.hidden = true; stopBtn.hidden = false;
+    });
+  }
   refresh();
 })();

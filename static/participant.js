@@ -86,6 +86,7 @@
     robot: "The robot is practising…",
     person: window.DG.ask,
     queue: "Waiting for a free robot, it will start shortly…",
+    arm: "Waiting for the robot: another participant is using it, your trial starts when it is free…",
     nobody: "Trial finished.",
   };
 

@@ -12,7 +12,7 @@ from sqlalchemy import select
 from app import guidance
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter, Participant, Study
-from app.services import flow, protocol
+from app.services import flow, protocol, robot
 from app.services.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
 from app.services.studies import (
@@ -24,6 +24,7 @@ from app.services.studies import (
     get_study,
 )
 from app.status import Phase
+from learners import catalog
 
 router = APIRouter(tags=["studies"])
 
@@ -190,6 +191,8 @@ def dashboard(
         "progress": progress,
         "unit": guidance.get(study.guidance).budget_unit,
         "task_name": protocol.TASK_TITLES[study.task],
+        "robot_task": catalog.task(study.task).real,
+        "robot_stopped": robot.is_stopped(get_settings(request)),
         "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)
@@ -204,6 +207,22 @@ def progress(
 ) -> dict[str, Any]:
     """Live progress of every participant (the dashboard polls this)."""
     return study_progress(db, get_study(db, study_id), str(request.base_url))
+
+
+@router.post("/admin/api/robot/stop")
+def robot_stop(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
+    """Experimenter STOP: the arm stops within one step; no trial moves it until resumed."""
+    settings = get_settings(request)
+    if not settings.robot:
+        raise Invalid("no robot arm is configured on this server (setting robot)")
+    return {"stopped": True, "at": robot.request_stop(settings)}
+
+
+@router.post("/admin/api/robot/resume")
+def robot_resume(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
+    """Release the STOP: the paused trial on the arm resumes from its checkpoint."""
+    robot.clear_stop(get_settings(request))
+    return {"stopped": False}
 
 
 @router.post("/admin/api/participants/{participant_id}/withdraw")

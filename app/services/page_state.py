@@ -13,6 +13,7 @@ from typing import Any
 
 from app import guidance
 from app.status import TrialStatus
+from sim.catalog import ALL_TASKS
 
 #: Trial states after which nothing more happens in the trial.
 FINISHED = (TrialStatus.DONE, TrialStatus.FAILED)
@@ -75,12 +76,17 @@ def clip_url(token: str, query_id: int, which: str = "a") -> str:
     return f"/p/{token}/clips/{query_id}/{which}.mp4"
 
 
-def waiting_on(status: str, has_query: bool) -> str:
-    """Who the trial waits for: the person, a free worker (queue), nobody, or the robot."""
+def waiting_on(status: str, has_query: bool, task: str = "") -> str:
+    """Who the trial waits for: the person, a free worker (queue), nobody, or the robot.
+
+    A queued trial of a real task waits for the robot arm ("arm": another participant's
+    trial holds it, one trial per robot).
+    """
     if has_query:
         return "person"
     if status == TrialStatus.QUEUED:
-        return "queue"
+        entry = ALL_TASKS.get(task)
+        return "arm" if entry is not None and entry.real else "queue"
     if status in FINISHED:
         return "nobody"
     return "robot"
@@ -109,7 +115,7 @@ def build(rows: StateRows) -> dict[str, Any]:
         "unit": kind.budget_unit,
         "queries_asked": rows.asked,
         "queries_answered": rows.answered,
-        "waiting_on": waiting_on(trial.status, rows.pending is not None),
+        "waiting_on": waiting_on(trial.status, rows.pending is not None, rows.task),
         "latest_clip": clip_url(rows.token, rows.latest) if rows.latest else None,
         "error": "the robot could not finish this trial"
         if trial.status == TrialStatus.FAILED

@@ -57,6 +57,27 @@ def build(spec: TrialSpec, teacher: Teacher) -> TrialLearner:
     return guidance.get(spec.guidance).build_trial(spec, teacher)
 
 
-def renderer(spec: TrialSpec) -> SimClipRenderer:
+class RealClipRenderer:
+    """Clips of a real task: the camera frames its snapshots carry.
+
+    The worker never opens a second connection to the robot to draw anything; what the
+    participant sees is what the camera saw at each step.
+    """
+
+    def __init__(self, task: str, size: tuple[int, int] = (320, 240)) -> None:
+        self.size = size
+        self.fps = 5.0  # the real tasks' decision rate
+
+    def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
+        from sim.real.tasks import frames_of_snapshots
+
+        return frames_of_snapshots(list(snapshots), self.size)
+
+
+def renderer(spec: TrialSpec) -> SimClipRenderer | RealClipRenderer:
     """The clip renderer of the trial's task."""
+    from sim.catalog import ALL_TASKS
+
+    if spec.task in ALL_TASKS and ALL_TASKS[spec.task].real:
+        return RealClipRenderer(spec.task)
     return SimClipRenderer(spec.task)

@@ -12,6 +12,7 @@ import ctypes
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from typing import Any
@@ -95,6 +96,10 @@ def run(trial_id: int, token: str, settings: Any) -> int:
 
     factory = load_factory(settings.learner_factory)
     spec.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    if getattr(settings, "robot", ""):
+        # sim.make builds a real task on the arm this setting names (sim.real)
+        os.environ["DUALGUIDE_ROBOT"] = str(settings.robot)
+    stop_watch = watch_robot_stop(robot_stop_file(settings))
     built: dict[str, Any] = {}  # the learner, whose pool render-ahead draws while idle
     teacher = WebTeacher(
         sessions,
@@ -135,6 +140,14 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     except LeaseLost:
         return 0
     except Exception:
+        if stop_watch.is_set():  # the experimenter's STOP ended this trial: not a crash
+            with sessions() as db:
+                row = db.get(Trial, trial_id)
+                if row.worker_token == token:
+                    row.status, row.worker_token = "paused", None
+                    db.commit()
+            print(f"trial {trial_id}: the robot was stopped by the experimenter; paused")
+            return 0
         with sessions() as db:
             row = db.get(Trial, trial_id)
             row.error = traceback.format_exc()[-4000:]
@@ -157,6 +170,36 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
         db.commit()
     return 0
+
+
+def robot_stop_file(settings: Any) -> Any:
+    """The experimenter's STOP latch for the robot arm (``app.services.robot``)."""
+    from app.services.robot import stop_file
+
+    return stop_file(settings)
+
+
+def watch_robot_stop(path: Any, period: float = 0.05) -> threading.Event:
+    """A thread that stops this worker's arm while the STOP latch ``path`` exists.
+
+    Every ``period`` it checks the file; while it is there every live real-task env of
+    this process is stopped (``sim.real.tasks.stop_all``, once per env), so the study
+    page's STOP reaches the arm within one 200 ms step. The returned event is set once
+    the latch was seen.
+    """
+    fired = threading.Event()
+
+    def watch() -> None:
+        while True:
+            if path.exists():
+                fired.set()
+                import sim.real.tasks as real_tasks
+
+                real_tasks.stop_all()
+            time.sleep(period)
+
+    threading.Thread(target=watch, name="robot-stop", daemon=True).start()
+    return fired
 
 
 def trial_spec(trial: Any, settings: Any) -> Any:

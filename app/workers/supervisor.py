@@ -10,6 +10,11 @@ visit queues it again and it resumes from its checkpoint on the same query.
 On start it takes over trials a previous server left "running" (that server's workers
 died with it): they are queued again and resume from their recorded answers.
 
+A trial of a real task (Reaching-Real, Placing-Real) holds the robot arm while its
+worker lives: one such trial at a time (the configured arm, ``Settings.robot``); other
+real-task trials stay queued (their participants see "waiting for the robot") and the
+lease passes on when the worker ends (finished, paused, crashed or stopped).
+
 Workers run ``Settings.worker_nice`` nicer than the server: the fork server is started
 from a thread niced by that much (on Linux niceness is per thread, and a process inherits
 its creating thread's), so importing the learner stack does not compete with the pages
@@ -36,6 +41,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Query, Response, Trial
+from app.services import robot
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -171,14 +177,29 @@ class Supervisor:
                     trial.status = "queued"
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
+    def robot_holder(self, db: Session) -> int | None:
+        """The trial whose worker holds the robot arm now (None: the arm is free)."""
+        for trial_id in self.workers:
+            trial = db.get(Trial, trial_id)
+            if trial is not None and is_robot_trial(trial):
+                return trial_id
+        return None
+
     def _start_queued(self, db: Session) -> None:
         free = self.settings.max_concurrent_learners - len(self.workers)
         if free <= 0:
             return
-        queued = db.scalars(
-            select(Trial).where(Trial.status == "queued").order_by(Trial.id).limit(free)
-        ).all()
+        queued = db.scalars(select(Trial).where(Trial.status == "queued").order_by(Trial.id))
+        # the arm is taken by a running trial, or held still by the experimenter's STOP
+        arm_taken = self.robot_holder(db) is not None or robot.is_stopped(self.settings)
         for trial in queued:
+            if free <= 0:
+                break
+            if is_robot_trial(trial):
+                if arm_taken:  # one trial per robot: this one waits for the lease
+                    continue
+                arm_taken = True
+            free -= 1
             token = secrets.token_hex(16)
             trial.status = "running"
             trial.worker_token = token
@@ -246,6 +267,14 @@ class Supervisor:
                 process.kill()
                 process.join()
         process.close()
+
+
+def is_robot_trial(trial: Trial) -> bool:
+    """Whether a trial runs on the robot arm (its study's task is a real one)."""
+    from sim.catalog import ALL_TASKS
+
+    entry = ALL_TASKS.get(trial.participant.study.task)
+    return bool(entry is not None and entry.real)
 
 
 def _noop() -> None:

@@ -11,7 +11,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-TASKS = ("lunar-lander", "reaching-sim", "placing-sim")
+TASKS = ("lunar-lander", "reaching-sim", "placing-sim", "reaching-real", "placing-real")
+# (the real tasks, sim.real, run on a configured arm: Table 4's 1,250 / 2,500 steps)
 # The report order. Besides these, any ``ef-<p>`` with 0 < p <= 100 is an algorithm (EF
 # asking with probability p %), and ``ef-match`` is EF at the rate the same task's, seed's
 # and budget's DREF run measured (its rate is resolved by the sweep, see simulate.py).
@@ -166,6 +167,10 @@ PRESETS: dict[str, EvaluativeConfig] = {
     "lunar-lander": LUNAR_LANDER,
     "reaching-sim": REACHING_SIM,
     "placing-sim": PLACING_SIM,
+    # Table 4: Reaching-Real 1,250 and Placing-Real 2,500 training steps; nets, k and c as
+    # the simulated twins'.
+    "reaching-real": REACHING_SIM.replace(total_steps=1_250),
+    "placing-real": PLACING_SIM.replace(total_steps=2_500),
 }
 
 # Reduced budgets for sweeps on a shared 2-core CPU. What is reduced against Table 4:

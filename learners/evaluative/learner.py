@@ -199,7 +199,12 @@ class EvaluativeLearner:
         """
         saved = _global_rng_state()
         if self._eval_env is None:
-            self._eval_env = make_env(self.task)
+            # A real task has one arm: evaluate on the training env (a second env would be
+            # a second connection to the robot).
+            from sim.catalog import task as catalog_task
+
+            real = catalog_task(self.task).real
+            self._eval_env = self.env.unwrapped if real else make_env(self.task)
         env = self._eval_env
         returns, successes = [], 0
         for i in range(int(episodes)):

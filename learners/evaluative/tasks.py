@@ -61,7 +61,7 @@ def is_miss(task: str, info: dict[str, Any], terminated: bool) -> bool:
     success; the appendix's -1). Lunar-Lander: a crash (terminated without landing at
     rest). Reaching-Sim has no failing end (an episode either arrives or runs out of time).
     """
-    if task == "placing-sim":
+    if task in ("placing-sim", "placing-real"):
         return bool(info.get("released")) and not bool(info.get("is_success"))
     if task == "lunar-lander":
         return terminated and not bool(info.get("is_success"))

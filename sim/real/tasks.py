@@ -30,6 +30,7 @@ so a query's clip (``sim.clips.clip_of_snapshots``) shows what the arm did.
 from __future__ import annotations
 
 import threading
+import weakref
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -50,6 +51,35 @@ from sim.real.safety import (
 )
 
 Operator = Callable[[str], None]
+_LIVE: weakref.WeakSet = weakref.WeakSet()  # every real-task env of this process
+
+
+def stop_all() -> int:
+    """Experimenter STOP for this process: stop every live real-task env's arm now.
+
+    Envs already stopped are left alone; returns how many were stopped by this call.
+    """
+    envs = [env for env in list(_LIVE) if not env.stopped]
+    for env in envs:
+        env.stop()
+    return len(envs)
+
+
+def frames_of_snapshots(snapshots: list[dict], size: tuple[int, int]) -> list[np.ndarray]:
+    """The camera frames stored in real-task snapshots (no connection to the robot)."""
+    w, h = size
+    out = []
+    for snap in snapshots:
+        if snap.get("frame") is not None:
+            frame = decode_jpeg(snap["frame"])
+            if (frame.shape[1], frame.shape[0]) != (w, h):
+                frame = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
+        else:  # no camera: a blank frame (the clip still has the moment's length)
+            frame = np.full((h, w, 3), 235, np.uint8)
+        out.append(frame)
+    return out
+
+
 BALL_PROMPT = "Put the ball between the open gripper's fingers, then confirm."
 
 
@@ -87,6 +117,7 @@ class RealTaskEnv(TaskEnv):
         self._held = False
         self._restored: dict | None = None
         self.last_action = np.zeros(self.action_space.shape)
+        _LIVE.add(self)
 
     # -- the contract's pieces each task fills in ----------------------------------------
     def allowed(self, p: np.ndarray) -> bool:

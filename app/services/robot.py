@@ -1,0 +1,37 @@
+"""The robot arm's STOP latch: the experimenter's STOP on the study page, and its release.
+
+One arm per server (``Settings.robot``). STOP writes ``<data_dir>/robot-stop``; the worker
+that holds the arm watches for it (``app.workers.run_trial.watch_robot_stop``) and stops
+the arm within one 200 ms step, its trial pauses, and the supervisor starts no trial on
+the arm while the latch is set (participants see "waiting for the robot"). Resume
+removes it; the paused trial then resumes from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+
+def stop_file(settings: Any) -> Path:
+    """Where the latch lives (a file, so the trial workers see it without the database)."""
+    return Path(settings.data_dir) / "robot-stop"
+
+
+def request_stop(settings: Any) -> float:
+    """Set the latch; returns when it was set (``time.time()``)."""
+    at = time.time()
+    path = stop_file(settings)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"{at}\n")
+    return at
+
+
+def clear_stop(settings: Any) -> None:
+    """Release the latch: trials on the arm may start again."""
+    stop_file(settings).unlink(missing_ok=True)
+
+
+def is_stopped(settings: Any) -> bool:
+    return stop_file(settings).exists()
