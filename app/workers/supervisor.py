@@ -32,6 +32,7 @@ import secrets
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import timedelta
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
@@ -40,7 +41,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
-from app.models import Query, Response, Trial
+from app.models import Query, Response, Trial, as_utc, utcnow
 from app.services import robot
 from app.workers.run_trial import process_entry
 
@@ -178,11 +179,25 @@ class Supervisor:
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
     def robot_holder(self, db: Session) -> int | None:
-        """The trial whose worker holds the robot arm now (None: the arm is free)."""
+        """The participant who holds the robot arm now (None: the arm is free).
+
+        A participant holds it while one of their real-task trials has a worker, and
+        between their trials (the "trial done" screen, for up to ``idle_pause_s`` after
+        the trial finished), so a participant's trials run on the arm one after another
+        instead of interleaving with the next participant's.
+        """
         for trial_id in self.workers:
             trial = db.get(Trial, trial_id)
             if trial is not None and is_robot_trial(trial):
-                return trial_id
+                return trial.participant_id
+        cutoff = utcnow() - timedelta(seconds=self.settings.idle_pause_s)
+        for trial in db.scalars(select(Trial).where(Trial.status == "done")):
+            if not is_robot_trial(trial) or (as_utc(trial.finished_at) or cutoff) < cutoff:
+                continue
+            person = trial.participant
+            between = person.current_position == trial.position < len(person.trials) - 1
+            if person.phase == "trial" and between:
+                return person.id
         return None
 
     def _start_queued(self, db: Session) -> None:
@@ -190,15 +205,18 @@ class Supervisor:
         if free <= 0:
             return
         queued = db.scalars(select(Trial).where(Trial.status == "queued").order_by(Trial.id))
-        # the arm is taken by a running trial, or held still by the experimenter's STOP
-        arm_taken = self.robot_holder(db) is not None or robot.is_stopped(self.settings)
+        # the arm is held by a participant, or held still by the experimenter's STOP
+        holder = self.robot_holder(db)
+        stopped = robot.is_stopped(self.settings)
+        started_on_arm = False
         for trial in queued:
             if free <= 0:
                 break
             if is_robot_trial(trial):
-                if arm_taken:  # one trial per robot: this one waits for the lease
-                    continue
-                arm_taken = True
+                mine = holder is None or holder == trial.participant_id
+                if stopped or started_on_arm or not mine:
+                    continue  # one trial per robot: this one waits for the lease
+                started_on_arm = True
             free -= 1
             token = secrets.token_hex(16)
             trial.status = "running"

@@ -240,7 +240,7 @@ class SimulatedArm:
             time.sleep(0.1)
 
     def health(self) -> dict:
-        """The server's view: sim time, hand width, the ball and whether it is held."""
+        """The server's view: sim time, hand width, end effector (base frame), the ball."""
         with urllib.request.urlopen(f"{self.base_url}/health", timeout=5) as r:
             return json.loads(r.read())
 

@@ -39,6 +39,7 @@ from franky_sim import SimulationServer
 from franky_sim.mujoco_simulator import MujocoSimulator
 from PIL import Image
 
+TCP_OFFSET = 0.1034  # metres from the hand's frame to the fingertip centre (Franka Hand)
 HOLD_WIDTH = 0.05  # metres: the hand holds the ball while it is narrower than this
 BOUNDARY = b"armsimframe"
 
@@ -138,14 +139,14 @@ class Arm:
         self.fresh_place = False
         self.size = size
         m = sim.model
+        self.hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "robot0_hand")
         self.has_ball = "ball" in scene
         if self.has_ball:
             self.ball_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "ball")
             jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "ball_joint")
             self.ball_qpos, self.ball_dof = int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid])
             self.grasp_eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
-            self.hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "robot0_hand")
-            self.tip_offset = float(scene["ball"].get("tip_offset", 0.1034))
+            self.tip_offset = float(scene["ball"].get("tip_offset", TCP_OFFSET))
         self.ticks = 0
 
     def after_step(self, _sim) -> None:
@@ -190,7 +191,13 @@ class Arm:
 
     def health(self) -> dict:
         d = self.sim.data
-        out = {"time": float(d.time), "hand_width": float(self.robot.hand_width)}
+        rot = d.xmat[self.hand].reshape(3, 3)
+        tcp = d.xpos[self.hand] + rot @ np.array([0.0, 0.0, TCP_OFFSET])
+        out = {
+            "time": float(d.time),
+            "hand_width": float(self.robot.hand_width),
+            "tcp": [float(v) for v in tcp],  # the end effector (base frame), as franky's
+        }
         if self.has_ball:
             out["ball"] = [float(v) for v in d.xpos[self.ball_body]]
             out["holding"] = bool(self.holding)

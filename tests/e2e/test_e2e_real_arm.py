@@ -1,0 +1,163 @@
+"""An evaluative Reaching-Real study on the simulated arm, end to end.
+
+The real server (subprocess, real learners: DREF and EF-50 at 8 steps per trial) on
+the simulated Franka arm (franky-sim on loopback, its MJPEG camera for the clips): a bot
+participant goes from the instructions to the thanks page while a second participant
+waits for the robot; then the second one's trial holds the arm, the experimenter's STOP
+stops it within one step and pauses the trial, and resume lets it go on to the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import threading
+import time
+
+import cv2
+import httpx
+import numpy as np
+import pytest
+
+from app.bot import run_bot
+from sim.real.armsim import SimulatedArm
+
+pytestmark = [pytest.mark.armsim, pytest.mark.timeout(600)]
+
+
+def _state(http: httpx.Client, token: str) -> dict:
+    return http.get(f"/p/{token}/api/state").json()
+
+
+def _wait(what, timeout: float = 120.0, period: float = 0.1):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        out = what()
+        if out:
+            return out
+        time.sleep(period)
+    raise AssertionError(f"timed out waiting for {what.__doc__ or what}")
+
+
+def _tcp(arm: SimulatedArm) -> np.ndarray:
+    return np.asarray(arm.health()["tcp"])
+
+
+def _sim_wait(arm: SimulatedArm, sim_time: float) -> np.ndarray:
+    """The end effector once the simulator's clock has reached ``sim_time``."""
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        h = arm.health()
+        if h["time"] >= sim_time:
+            return np.asarray(h["tcp"])
+        time.sleep(0.02)
+    raise AssertionError("the simulator's clock stopped")
+
+
+def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli):
+    data = tmp_path / "data"
+    made = run_cli(
+        "admin", "create", "--data-dir", str(data), "--username", "exp", "--password", "arm-pass-1"
+    )
+    assert made.returncode == 0, made.stderr
+    with SimulatedArm("reaching") as arm:
+        cal = dataclasses.replace(arm.calibration, camera=arm.stream_url)
+        cal_path = cal.save(tmp_path / "arm.json")
+        server = live_server(
+            data, learner_factory=None, eval_episodes=0, robot=cal_path, max_concurrent_learners=2
+        )
+        with httpx.Client(base_url=server.url, timeout=30) as http:
+            http.post("/admin/login", data={"username": "exp", "password": "arm-pass-1"})
+            form = http.get("/admin/studies/new").text
+            assert 'value="reaching-real"' in form  # offered: a robot is configured
+            res = http.post(
+                "/admin/api/studies",
+                json={
+                    "name": "arm demo",
+                    "task": "reaching-real",
+                    "n_participants": 2,
+                    "conditions": [
+                        {"label": "DREF", "algo": "dref", "budget": 8},
+                        {"label": "EF-50%", "algo": "ef-50", "budget": 8},
+                    ],
+                },
+            )
+            assert res.status_code == 200, res.text
+            study = res.json()["id"]
+            links = res.json()["links"]
+            first, second = (link.rsplit("/p/", 1)[1] for link in links)
+            assert "STOP the robot" in http.get(f"/admin/studies/{study}").text
+
+            # participant 1 takes the robot; participant 2 waits for it
+            http.post(f"/p/{first}/api/start")
+            _wait(lambda: _state(http, first)["trial"]["status"] == "running")
+            http.post(f"/p/{second}/api/start")
+            time.sleep(1.5)  # several supervisor ticks: it must stay queued
+            waiting = _state(http, second)["trial"]
+            assert waiting["status"] == "queued" and waiting["waiting_on"] == "arm"
+
+            bot = {}
+            t = threading.Thread(
+                target=lambda: bot.update(
+                    out=run_bot(server.url, links[0], teacher="random", timeout_s=400, seed=1)
+                )
+            )
+            t.start()
+            # while participant 1 is at it, participant 2 still waits for the robot
+            time.sleep(3)
+            assert _state(http, second)["trial"]["waiting_on"] == "arm"
+            t.join(timeout=420)
+            assert not t.is_alive() and bot["out"].trials == 2, bot
+            assert bot["out"].clips_fetched > 0
+            assert _state(http, first)["phase"] == "done"
+
+            # the clips show the camera's view of the arm (not a blank or schematic frame)
+            clips = sorted((data / "clips").rglob("*.mp4"))
+            assert clips, "no query clip was written"
+            cap = cv2.VideoCapture(str(clips[0]))
+            ok, frame = cap.read()
+            cap.release()
+            assert ok and frame.shape[:2] == (240, 320) and frame.std() > 20
+
+            # the lease passed on: participant 2's trial runs on the arm now
+            _wait(lambda: _state(http, second)["trial"]["status"] == "running", timeout=60)
+            second_bot = {}
+            t2 = threading.Thread(
+                target=lambda: second_bot.update(
+                    out=run_bot(server.url, links[1], teacher="random", timeout_s=400, seed=2)
+                )
+            )
+            t2.start()
+            _wait(lambda: _state(http, second)["trial"]["steps_done"] >= 2, timeout=60)
+
+            # the experimenter's STOP: the arm stops within one step, the trial pauses
+            assert http.post("/admin/api/robot/stop").status_code == 200
+            # measured on the simulator's clock: on a loaded machine it runs slower than
+            # the wall clock, and a stop takes the robot's own deceleration time
+            t0 = arm.health()["time"]
+            here = _sim_wait(arm, t0 + 0.25)  # one 200 ms step (and the watcher's 50 ms)
+            later = _sim_wait(arm, t0 + 1.25)
+            assert np.linalg.norm(later - here) < 0.003, "the arm moved after STOP"
+            _wait(lambda: _state(http, second)["trial"]["waiting_on"] == "arm", timeout=60)
+            time.sleep(1.0)
+            assert _state(http, second)["trial"]["status"] in ("queued", "paused")
+            assert np.linalg.norm(_tcp(arm) - here) < 0.003, "a trial moved the stopped arm"
+
+            assert http.post("/admin/api/robot/resume").status_code == 200
+            t2.join(timeout=420)
+            assert not t2.is_alive() and second_bot["out"].trials == 2, second_bot
+            assert _state(http, second)["phase"] == "done"
+
+            rows = list(
+                csv.DictReader(
+                    io.StringIO(http.get(f"/admin/studies/{study}/export/trials.csv").text)
+                )
+            )
+            assert len(rows) == 4
+            responses = list(
+                csv.DictReader(
+                    io.StringIO(http.get(f"/admin/studies/{study}/export/responses.csv").text)
+                )
+            )
+            assert responses, "the bots' answers are exported"
