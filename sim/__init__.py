@@ -11,9 +11,9 @@ itself (no wrappers). Every task keeps the contract of ``sim.base.TaskEnv``:
 
 Modules: ``lunar_lander`` (Table 1), ``reaching`` (Table 2), ``placing`` (Table 3), each
 documenting its MDP choices; ``_robosuite`` (the Panda tasks' shared machinery and speed
-settings); ``clips`` (H.264 MP4 with PyAV, frames of stored snapshots); ``real`` (the
-interface a physical arm would implement for Reaching-Real / Placing-Real: not
-implemented here).
+settings); ``clips`` (H.264 MP4 with PyAV, frames of stored snapshots); ``real``
+(Reaching-Real / Placing-Real on a Franka arm through franky-control, with their safety
+rules, camera clips and a simulated arm for tests: ``sim.real.make_real_task``).
 """
 
 import os

@@ -125,10 +125,17 @@ def create_study(db: Session, spec: StudySpec, robot_configured: bool = False) -
     A real task (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the
     server's ``robot`` setting names the arm's calibration file).
     """
-    if catalog.task(spec.task).real and not robot_configured:
+    entry = catalog.task(spec.task)
+    if entry.real and not robot_configured:
         raise Invalid(
-            f"{catalog.task(spec.task).title} runs on a robot arm and none is configured: "
+            f"{entry.title} runs on a robot arm and none is configured: "
             "set DUALGUIDE_ROBOT to the arm's calibration file (README, 'A real arm')"
+        )
+    if entry.real and spec.guidance == catalog.PREFERENCE:
+        raise Invalid(
+            f"preference studies on {entry.title} are not supported yet: their pool of "
+            "trajectories would have to be collected on the robot first; run an evaluative "
+            "study, or a preference study on the simulated twin"
         )
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")

@@ -46,5 +46,39 @@ def test_with_a_robot_they_are_offered_with_table_4_and_5_budgets(tmp_path):
         page = client.get(f"/admin/studies/{study}").text
         assert "Placing-Real" in page
         assert "2500" in page or "2,500" in page  # Table 4's Placing-Real budget
+        res = client.post(
+            "/admin/api/studies",
+            json={"name": "p", "task": "reaching-real", "guidance": "preference"},
+        )
+        assert res.status_code == 422 and "not supported yet" in res.text
     finally:
         client.__exit__(None, None, None)
+
+
+def test_robot_stop_latch_from_the_study_page(tmp_path):
+    from app.services import robot
+
+    cal = Calibration(hostname="127.0.0.1").save(tmp_path / "arm.json")
+    client = _client(tmp_path, robot=str(cal))
+    try:
+        study = client.post(
+            "/admin/api/studies", json={"name": "s", "task": "reaching-real"}
+        ).json()["id"]
+        page = client.get(f"/admin/studies/{study}").text
+        assert 'id="robot-stop"' in page and "STOP the robot" in page
+        settings = client.app.state.settings
+        assert not robot.is_stopped(settings)
+        assert client.post("/admin/api/robot/stop").json()["stopped"] is True
+        assert robot.is_stopped(settings)  # the latch the trial worker watches
+        page = client.get(f"/admin/studies/{study}").text
+        assert 'id="robot-resume" >' in page or 'id="robot-resume">' in page  # shown
+        assert client.post("/admin/api/robot/resume").json()["stopped"] is False
+        assert not robot.is_stopped(settings)
+    finally:
+        client.__exit__(None, None, None)
+    # a server without an arm has nothing to stop
+    plain = _client(tmp_path / "plain")
+    try:
+        assert plain.post("/admin/api/robot/stop").status_code == 422
+    finally:
+        plain.__exit__(None, None, None)
