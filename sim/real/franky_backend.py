@@ -32,6 +32,9 @@ GRIPPER_SPEED = 0.05
 GRASP_WIDTH = 0.04  # the ball's diameter
 GRASP_FORCE = 20.0
 GRASP_EPSILON = 0.01
+SHOULDER_HEIGHT = 0.333  # FR3: joint 2 above the base
+MAX_REACH = 0.85  # metres from the shoulder (FR3: 0.855 m)
+MIN_BASE_Z = 0.02  # metres above the base plane, where the arm stands on the table
 
 
 class FrankyBackend:
@@ -97,6 +100,8 @@ class FrankyBackend:
             raise RobotFault(
                 f"the robot stopped during {what}: {exc}; it must be recovered"
             ) from exc
+        except (franky.Exception, RuntimeError) as exc:  # e.g. its motion planner failing
+            raise RobotFault(f"the robot refused {what}: {exc}") from exc
 
     # -- the interface -------------------------------------------------------------------
     def connect(self) -> None:
@@ -149,6 +154,16 @@ class FrankyBackend:
         import franky
 
         base = self.calibration.to_base(np.asarray(target_task, dtype=np.float64))
+        # The last line of defence under the tasks' workspace screening: a target out of
+        # the arm's reach or below its base plane (the table) means a wrong calibration.
+        shoulder = np.array([0.0, 0.0, SHOULDER_HEIGHT])
+        if np.linalg.norm(base - shoulder) > MAX_REACH or base[2] < MIN_BASE_Z:
+            raise RobotFault(
+                f"target {np.round(target_task, 3).tolist()} (task frame) is "
+                f"{np.round(base, 3).tolist()} in the robot's base frame: outside the arm's "
+                f"reach ({MAX_REACH} m from the shoulder, above z = {MIN_BASE_Z} m); check "
+                "the calibration"
+            )
         return franky.CartesianMotion(
             franky.Affine(base, self._orientation), franky.ReferenceType.Absolute
         )

@@ -88,6 +88,44 @@ def test_actions_leaving_the_workspace_do_not_move_it(env):
     assert settled(env)[0] < p0[0] - 0.04
 
 
+def test_slow_dynamics_are_set_and_unreachable_targets_are_refused(env):
+    from sim.real import RobotFault
+    from sim.real.safety import ROBOT_SAFETY
+
+    assert env.backend.robot.relative_dynamics_factor.velocity == pytest.approx(
+        ROBOT_SAFETY.dynamics_factor
+    )
+    env.place([0.0, -0.2])
+    p0 = settled(env)
+    for far in ([1.5, 0.0, 0.9], [0.0, 0.0, 0.0]):  # out of reach; under the table
+        with pytest.raises(RobotFault, match="calibration"):
+            env.backend.go_to(np.array(far))
+    assert np.linalg.norm(settled(env) - p0) < 0.002
+
+
+def test_a_robot_error_ends_the_episode_and_the_arm_recovers(env):
+    import dataclasses
+
+    right = env.backend.calibration
+    # a calibration 14 cm off: the task's far corner is out of the arm's reach
+    env.backend.calibration = dataclasses.replace(right, translation=(0.70, 0.0, -0.80))
+    try:
+        env.place([0.0, 0.25])
+        out = None
+        for _ in range(4):
+            out = env.step([1.0, 0.2])
+            if out[2]:
+                break
+        s, r, terminated, truncated, info = out
+        assert terminated and not truncated and r == 0.0
+        assert "reach" in info["robot_error"] and info["collision"]
+    finally:
+        env.backend.calibration = right
+    s, _ = env.reset(seed=2)  # recovered: the next episode runs
+    _, _, _, _, info = env.step([0.0, 0.5])
+    assert "robot_error" not in info
+
+
 def test_25_steps_take_5_s(env):
     env.place([0.0, -0.2])
     start = time.monotonic()
@@ -131,7 +169,7 @@ def test_stop_stops_the_arm_within_one_step(env):
     def learner():
         try:
             for _ in range(20):
-                out = env.step([1.0, 1.0])
+                out = env.step([1.0, 0.2])
                 results.append(out)
                 if out[3]:
                     return
