@@ -4,7 +4,8 @@ The real server (subprocess, real learners: DREF and EF-50 at 8 steps per trial)
 the simulated Franka arm (franky-sim on loopback, its MJPEG camera for the clips): a bot
 participant goes from the instructions to the thanks page while a second participant
 waits for the robot; then the second one's trial holds the arm, the experimenter's STOP
-stops it within one step and pauses the trial, and resume lets it go on to the end.
+(clicked on the study page in Chromium) stops it within one step and pauses the trial, and
+resume lets it go on to the end.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import cv2
 import httpx
 import numpy as np
 import pytest
+from playwright.sync_api import expect
 
 from app.bot import run_bot
 from sim.real.armsim import SimulatedArm
@@ -55,7 +57,7 @@ def _sim_wait(arm: SimulatedArm, sim_time: float) -> np.ndarray:
     raise AssertionError("the simulator's clock stopped")
 
 
-def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli):
+def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli, browser):
     data = tmp_path / "data"
     made = run_cli(
         "admin", "create", "--data-dir", str(data), "--username", "exp", "--password", "arm-pass-1"
@@ -87,7 +89,14 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             study = res.json()["id"]
             links = res.json()["links"]
             first, second = (link.rsplit("/p/", 1)[1] for link in links)
-            assert "STOP the robot" in http.get(f"/admin/studies/{study}").text
+            # the experimenter watches the study page in Chromium
+            page = browser.new_page()
+            page.goto(f"{server.url}/admin/login")
+            page.fill("#username", "exp")
+            page.fill("#password", "arm-pass-1")
+            page.click("#login")
+            page.goto(f"{server.url}/admin/studies/{study}")
+            expect(page.locator("#robot-stop")).to_be_visible()
 
             # participant 1 takes the robot; participant 2 waits for it
             http.post(f"/p/{first}/api/start")
@@ -132,7 +141,8 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             _wait(lambda: _state(http, second)["trial"]["steps_done"] >= 2, timeout=60)
 
             # the experimenter's STOP: the arm stops within one step, the trial pauses
-            assert http.post("/admin/api/robot/stop").status_code == 200
+            page.click("#robot-stop")  # the experimenter's STOP on the study page
+            expect(page.locator("#robot-resume")).to_be_visible()
             # measured on the simulator's clock: on a loaded machine it runs slower than
             # the wall clock, and a stop takes the robot's own deceleration time
             t0 = arm.health()["time"]
@@ -144,7 +154,8 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             assert _state(http, second)["trial"]["status"] in ("queued", "paused")
             assert np.linalg.norm(_tcp(arm) - here) < 0.003, "a trial moved the stopped arm"
 
-            assert http.post("/admin/api/robot/resume").status_code == 200
+            page.click("#robot-resume")
+            expect(page.locator("#robot-stop")).to_be_visible()
             t2.join(timeout=420)
             assert not t2.is_alive() and second_bot["out"].trials == 2, second_bot
             assert _state(http, second)["phase"] == "done"
