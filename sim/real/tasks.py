@@ -114,6 +114,7 @@ class RealTaskEnv(TaskEnv):
         self.target: np.ndarray | None = None
         self.arm_state: ArmState | None = None
         self._stopped = threading.Event()
+        self._motion_lock = threading.Lock()  # no new target after a STOP
         self._held = False
         self._restored: dict | None = None
         self.last_action = np.zeros(self.action_space.shape)
@@ -134,14 +135,22 @@ class RealTaskEnv(TaskEnv):
 
     # -- safety hooks --------------------------------------------------------------------
     def _watchdog_hold(self) -> None:
-        self._held = True
-        self.backend.hold()
+        with self._motion_lock:
+            if self.stopped:
+                return
+            self._held = True
+            self.backend.hold()
 
     def stop(self) -> None:
-        """Experimenter STOP: stop the arm now; the episode ends at the next step."""
-        self._stopped.set()
-        self.watchdog.disarm()
-        self.backend.stop()
+        """Experimenter STOP: stop the arm now; the episode ends at the next step.
+
+        Safe from any thread: it takes the motion lock, so a step that is about to
+        command a target either does so before the stop or not at all.
+        """
+        with self._motion_lock:
+            self._stopped.set()
+            self.watchdog.disarm()
+            self.backend.stop()
 
     def clear_stop(self) -> None:
         """Allow motion again after ``stop()`` (the next ``reset()`` may move the arm)."""
@@ -195,9 +204,12 @@ class RealTaskEnv(TaskEnv):
             self.target, self._held = now.position.copy(), False
         scr = screen_action(self.target, now.position, a, self.limits, self.allowed)
         try:
-            if not scr.blocked:
-                self.target = scr.target
-                self.backend.move_to(self.target)
+            with self._motion_lock:
+                if self.stopped:  # STOP came during this step: command nothing more
+                    return self._stopped_step()
+                if not scr.blocked:
+                    self.target = scr.target
+                    self.backend.move_to(self.target)
             self.watchdog.feed()
             self.clock.end()
             self.arm_state = self.backend.read_state()
