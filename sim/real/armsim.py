@@ -13,7 +13,7 @@ The scene (lines; hoop and ball) comes from the simulated tasks' layouts through
 calibration, so it lies where the real tasks' scene graphs say it does. The server uses
 about one CPU core while it runs: start it only for the tests or the demo that need it.
 Its process dies with this one (``PR_SET_PDEATHSIG``); ``stop()`` sends SIGTERM and then
-SIGKILL after a grace period (franky-sim's own server ignores SIGINT / SIGTERM).
+SIGKILL after a grace period, should it hang in the physics loop.
 """
 
 from __future__ import annotations

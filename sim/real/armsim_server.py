@@ -18,8 +18,8 @@ The ball never collides with the robot (only with the hoop and the table), so th
 fingers close to the grasp width on it; it is welded to the hand while the hand is
 narrower than ``HOLD_WIDTH`` and falls when the gripper opens.
 
-Prints ``READY <json>`` on stdout once both servers listen. The franky-sim server loop
-ignores SIGINT / SIGTERM while it runs: stop it with SIGKILL.
+Prints ``READY <json>`` on stdout once both servers listen; SIGTERM ends it (the
+launcher sends SIGKILL after a grace period should it hang).
 """
 
 from __future__ import annotations
