@@ -9,7 +9,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app import guidance
-from app.core.security import hash_password, new_token, verify_password
+from app.core.security import dummy_hash, hash_password, new_token, verify_password
+from app.core.sessions import revoke_all
 from app.models import Condition, Experimenter, Participant, Study, Trial
 from app.services.counterbalance import order_for
 from app.services.errors import Conflict, Invalid, NotFound
@@ -27,19 +28,33 @@ def create_experimenter(db: Session, username: str, password: str) -> Experiment
         db.add(user)
     else:
         user.password_hash = hash_password(password)
+        revoke_all(db, user.id)  # a new password logs every old login out at once
     db.flush()
     return user
 
 
 def authenticate(db: Session, username: str, password: str) -> Experimenter | None:
-    """The experimenter with these credentials, or None."""
+    """The experimenter with these credentials, or None.
+
+    An unknown username is checked against a dummy hash, so it costs the same argon2 time
+    as a wrong password (the answer's timing does not tell which usernames exist).
+    """
     user = db.scalar(select(Experimenter).where(Experimenter.username == username.strip()))
-    if user is None or not verify_password(user.password_hash, password):
+    if user is None:
+        verify_password(dummy_hash(), password)
+        return None
+    if not verify_password(user.password_hash, password):
         return None
     return user
 
 
 MIN_CONDITIONS, MAX_CONDITIONS = 2, 6
+#: The longest instructions text (characters) a study may have.
+INSTRUCTIONS_MAX = 20_000
+
+
+def _stripped(value: object) -> object:
+    return value.strip() if isinstance(value, str) else value
 
 
 class ConditionSpec(BaseModel):
@@ -50,6 +65,7 @@ class ConditionSpec(BaseModel):
     """
 
     label: str = Field(min_length=1, max_length=40)
+    _strip_label = field_validator("label", mode="before")(_stripped)
     algo: str = Field(max_length=40)
     budget: int = Field(ge=1, le=1_000_000)
     params: dict[str, Any] = Field(default_factory=dict, max_length=16)
@@ -63,15 +79,18 @@ class StudySpec(BaseModel):
     """
 
     name: str = Field(min_length=1, max_length=200)
-    task: str = "reaching-sim"
-    guidance: str = catalog.EVALUATIVE
+    task: str = Field(default="reaching-sim", max_length=40)
+    guidance: str = Field(default=catalog.EVALUATIVE, max_length=20)
     conditions: list[ConditionSpec] | None = Field(
         default=None, min_length=1, max_length=MAX_CONDITIONS
     )
     budget: int | None = Field(default=None, ge=1, le=1_000_000)
-    instructions: str | None = None
+    instructions: str | None = Field(default=None, max_length=INSTRUCTIONS_MAX)
     n_participants: int = Field(default=6, ge=0, le=500)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+    # a name of spaces is no name (the form strips it; the JSON API does the same)
+    _strip_name = field_validator("name", mode="before")(_stripped)
 
     @field_validator("task")
     @classmethod
@@ -119,11 +138,18 @@ class StudyRequest(StudySpec):
     )
 
 
-def create_study(db: Session, spec: StudySpec, robot_configured: bool = False) -> Study:
+def create_study(
+    db: Session,
+    spec: StudySpec,
+    owner: Experimenter | None = None,
+    robot_configured: bool = False,
+) -> Study:
     """Store a study with its conditions and ``spec.n_participants`` participants.
 
-    A real task (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the
-    server's ``robot`` setting names the arm's calibration file).
+    ``owner``: the experimenter it belongs to (others see it only as collaborators); None
+    for a study every experimenter sees (made on the command line). A real task
+    (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the server's
+    ``robot`` setting names the arm's calibration file).
     """
     entry = catalog.task(spec.task)
     if entry.real and not robot_configured:
@@ -145,6 +171,7 @@ def create_study(db: Session, spec: StudySpec, robot_configured: bool = False) -
         guidance=spec.guidance,
         instructions=spec.instructions or "",
         seed=spec.seed,
+        owner_id=owner.id if owner is not None else None,
     )
     study.conditions = [
         Condition(index=i, label=c.label, algo=c.algo, budget=c.budget, params=dict(c.params))

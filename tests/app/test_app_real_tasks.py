@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from experimenter_login import login
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
@@ -17,7 +18,7 @@ def _client(tmp_path, **settings):
         db.commit()
     client = TestClient(web)
     client.__enter__()
-    client.post("/admin/login", data={"username": "exp", "password": "password1"})
+    login(client, "exp", "password1")
     return client
 
 

@@ -20,6 +20,7 @@ import cv2
 import httpx
 import numpy as np
 import pytest
+from experimenter_login import login
 from playwright.sync_api import expect
 
 from app.bot import run_bot
@@ -70,7 +71,7 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             data, learner_factory=None, eval_episodes=0, robot=cal_path, max_concurrent_learners=2
         )
         with httpx.Client(base_url=server.url, timeout=30) as http:
-            http.post("/admin/login", data={"username": "exp", "password": "arm-pass-1"})
+            login(http, "exp", "arm-pass-1")
             form = http.get("/admin/studies/new").text
             assert 'value="reaching-real"' in form  # offered: a robot is configured
             res = http.post(
