@@ -39,19 +39,29 @@ def env(arm, asked):
     e = make_real_task(
         "placing-real", calibration=arm.calibration, camera=arm.stream_url, operator=operator
     )
+    e.test_arm = arm  # the simulator, for its clock (settled)
     yield e
     e.close()
 
 
-def settled(env, timeout=10.0):
-    prev = env.backend.read_state().position
+def settled(env, timeout=20.0):
+    """The arm's position once it has stopped: < 0.3 mm over 0.3 s of simulated time.
+
+    Timed on the simulator's clock (``SimulatedArm.health``): on a loaded machine it runs
+    slower than the wall clock, and a motion's slow start must not look like rest.
+    """
+    arm = env.test_arm
+    prev, t_prev = env.backend.read_state().position, arm.health()["time"]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        time.sleep(0.3)
+        time.sleep(0.1)
+        t = arm.health()["time"]
+        if t - t_prev < 0.3:
+            continue
         now = env.backend.read_state().position
         if np.linalg.norm(now - prev) < 3e-4:
             return now
-        prev = now
+        prev, t_prev = now, t
     raise AssertionError(f"the arm did not come to rest in {timeout} s")
 
 
@@ -72,6 +82,9 @@ def test_a_unit_action_moves_4_4_8_cm(env):
     env.place([-0.15, -0.1, 1.0])
     p0 = settled(env)
     env.step([1.0, 1.0, 1.0, 1.0])
+    # no next step comes while we watch: keep the watchdog (its own test) from holding
+    # the arm short of its target when the simulator runs slower than the wall clock
+    env.watchdog.disarm()
     p1 = settled(env)
     assert p1 - p0 == pytest.approx([0.04, 0.04, 0.08], abs=0.005)
 
@@ -101,8 +114,16 @@ def test_release_over_the_hoop_is_rewarded_and_the_ball_goes_through(env, arm):
     assert info["released"] and info["is_success"]
     assert (r, terminated, truncated) == (1.0, True, False)
     assert s[3] == -1.0 and not env.scene_graph()[5]
-    time.sleep(1.5)  # the ball falls (the simulator may run slower than real time)
-    ball = arm.calibration.to_task(np.array(arm.health()["ball"]))
+    # the ball falls: wait on the simulator's clock (on a loaded machine it runs slower
+    # than the wall clock), 1.5 s of simulated time at most
+    start = arm.health()["time"]
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        h = arm.health()
+        ball = arm.calibration.to_task(np.array(h["ball"]))
+        if ball[2] < HZ - 0.1 or h["time"] > start + 1.5:
+            break
+        time.sleep(0.05)
     assert ball[2] < HZ - 0.1, "the ball fell"
     assert np.hypot(ball[0] - HX, ball[1] - HY) < LAY.inner_radius, "through the ring"
 

@@ -31,24 +31,29 @@ def arm():
 @pytest.fixture(scope="module")
 def env(arm):
     e = make_real_task("reaching-real", calibration=arm.calibration, camera=arm.stream_url)
+    e.test_arm = arm  # the simulator, for its clock (settled)
     yield e
     e.close()
 
 
-def settled(env, timeout=10.0):
-    """The arm's position once it has stopped (< 0.3 mm over 0.3 s).
+def settled(env, timeout=20.0):
+    """The arm's position once it has stopped: < 0.3 mm over 0.3 s of simulated time.
 
-    On a loaded machine the simulator runs slower than real time, so this waits on the
-    motion itself, not on a fixed delay.
+    Timed on the simulator's clock (``SimulatedArm.health``): on a loaded machine it runs
+    slower than the wall clock, and a motion's slow start must not look like rest.
     """
-    prev = env.backend.read_state().position
+    arm = env.test_arm
+    prev, t_prev = env.backend.read_state().position, arm.health()["time"]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        time.sleep(0.3)
+        time.sleep(0.1)
+        t = arm.health()["time"]
+        if t - t_prev < 0.3:
+            continue
         now = env.backend.read_state().position
         if np.linalg.norm(now - prev) < 3e-4:
             return now
-        prev = now
+        prev, t_prev = now, t
     raise AssertionError(f"the arm did not come to rest in {timeout} s")
 
 
@@ -67,6 +72,9 @@ def test_a_unit_action_moves_the_end_effector_5_cm(env):
     p0 = settled(env)
     _, _, _, _, info = env.step([1.0, 0.0])
     assert not info["blocked"]
+    # no next step comes while we watch: keep the watchdog (its own test) from holding
+    # the arm short of its target when the simulator runs slower than the wall clock
+    env.watchdog.disarm()
     p1 = settled(env)
     assert p1[0] - p0[0] == pytest.approx(0.05, abs=0.005)
     assert p1[1] - p0[1] == pytest.approx(0.0, abs=0.005)
@@ -85,6 +93,7 @@ def test_actions_leaving_the_workspace_do_not_move_it(env):
     assert np.linalg.norm(p1 - p0) < 0.002
     _, _, _, _, info = env.step([-1.0, 0.0])  # inwards is allowed
     assert not info["blocked"]
+    env.watchdog.disarm()  # (as above: we watch, no next step comes)
     assert settled(env)[0] < p0[0] - 0.04
 
 
