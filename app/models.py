@@ -19,11 +19,14 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    LargeBinary,
     String,
     Text,
     UniqueConstraint,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from app.status import Phase, TrialStatus
 
 
 def utcnow() -> datetime:
@@ -93,7 +96,7 @@ class Condition(Base):
 class Participant(Base):
     """A person taking part through an unguessable link; ``order`` is fixed at creation.
 
-    phase: "instructions" | "trial" | "trial_done" | "survey" | "done" | "withdrawn".
+    phase: a :class:`app.status.Phase` (instructions, trial, survey, done, withdrawn).
     order: condition indexes in the order this participant trains them.
     """
 
@@ -104,7 +107,7 @@ class Participant(Base):
     number: Mapped[int] = mapped_column(Integer)
     token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
     order: Mapped[list[int]] = mapped_column(JSON)
-    phase: Mapped[str] = mapped_column(String(20), default="instructions")
+    phase: Mapped[str] = mapped_column(String(20), default=Phase.INSTRUCTIONS)
     current_position: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
@@ -118,11 +121,14 @@ class Participant(Base):
 class Trial(Base):
     """One condition trained by one participant, run by a background worker process.
 
-    status: "pending" (not reached) | "queued" (waiting for a worker slot) | "running" |
-    "paused" (its participant went away; resumes on their return) | "done" | "failed" |
-    "cancelled".
+    status: a :class:`app.status.TrialStatus`: pending (not reached), queued (waiting for a
+    worker slot), running, paused (its participant went away; resumes on their return),
+    done, failed, cancelled.
     worker_token: the lease of the worker process allowed to run it; a worker whose
     token no longer matches stops (a restarted server hands out new leases).
+    seen_at: when a web process that does not supervise (several share one database)
+    last saw the trial's participant; the supervising one reads it before pausing.
+    worker_node: where its worker runs (host name, or the Ray node), for the dashboard.
     """
 
     __tablename__ = "trial"
@@ -131,12 +137,14 @@ class Trial(Base):
     participant_id: Mapped[int] = mapped_column(ForeignKey("participant.id"))
     condition_id: Mapped[int] = mapped_column(ForeignKey("condition.id"))
     position: Mapped[int] = mapped_column(Integer)
-    status: Mapped[str] = mapped_column(String(20), default="pending")
+    status: Mapped[str] = mapped_column(String(20), default=TrialStatus.PENDING)
     steps_done: Mapped[int] = mapped_column(Integer, default=0)
     total_steps: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    seen_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    worker_node: Mapped[str | None] = mapped_column(String(100))
     worker_pid: Mapped[int | None] = mapped_column(Integer)
     worker_token: Mapped[str | None] = mapped_column(String(64))
     restarts: Mapped[int] = mapped_column(Integer, default=0)
@@ -209,6 +217,27 @@ class SurveyAnswer(Base):
     text: Mapped[str | None] = mapped_column(Text)
     answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     trial: Mapped[Trial | None] = relationship()
+
+
+class StoredClip(Base):
+    """A query clip kept in the database, for workers on other machines (Ray executor).
+
+    path: the clip's path relative to the clips folder (``Query.clip_path``), under which
+    the web server serves it when no file of that name is in its own folder.
+    """
+
+    __tablename__ = "stored_clip"
+    path: Mapped[str] = mapped_column(String(300), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class StoredCheckpoint(Base):
+    """A trial's latest checkpoint folder (a gzipped tar), for resuming on another machine."""
+
+    __tablename__ = "stored_checkpoint"
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id"), primary_key=True)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+    saved_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
 class ExperimenterSession(Base):

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from app.models import Study
+from app.models import Study, Trial
 from app.services import flow
+from app.status import Phase, TrialStatus
 
 
 def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
@@ -24,21 +26,21 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
             "order": [labels[i] for i in p.order],
             "phase": view,
             "trial": None,
-            "trials_done": sum(1 for t in p.trials if t.status == "done"),
+            "trials_done": sum(1 for t in p.trials if t.status == TrialStatus.DONE),
         }
         if trial is not None:
             asked = len(trial.queries)
             answered = sum(1 for q in trial.queries if q.response is not None)
-            if trial.status == "queued":
+            if trial.status == TrialStatus.QUEUED:
                 waiting = "queue"
-            elif trial.status == "paused":
+            elif trial.status == TrialStatus.PAUSED:
                 waiting = "away"
-            elif trial.status == "running" and answered < asked:
+            elif trial.status == TrialStatus.RUNNING and answered < asked:
                 waiting = "person"
-            elif trial.status == "running":
+            elif trial.status == TrialStatus.RUNNING:
                 waiting = "robot"
             else:
-                waiting = "person" if view == "trial_done" else "-"
+                waiting = "person" if view == Phase.TRIAL_DONE else "-"
             entry["trial"] = {
                 "number": trial.position + 1,
                 "condition": trial.condition.label,
@@ -54,4 +56,20 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
     counts: dict[str, int] = {}
     for entry in people:
         counts[entry["phase"]] = counts.get(entry["phase"], 0) + 1
-    return {"study": study.id, "participants": people, "counts": counts}
+    return {
+        "study": study.id,
+        "participants": people,
+        "counts": counts,
+        "learners": running_learners(db),
+    }
+
+
+def running_learners(db: Session) -> dict[str, Any]:
+    """How many trial learners run now (all studies: they share the CPUs), and where."""
+    rows = db.execute(
+        select(Trial.worker_node, func.count())
+        .where(Trial.status == "running")
+        .group_by(Trial.worker_node)
+    ).all()
+    where = {(node or "starting"): int(n) for node, n in rows}
+    return {"running": sum(where.values()), "where": dict(sorted(where.items()))}

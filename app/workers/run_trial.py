@@ -11,11 +11,14 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import socket
 import sys
 import threading
 import time
 import traceback
 from typing import Any
+
+from app.status import TrialStatus
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -71,9 +74,14 @@ def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> No
     os._exit(code)
 
 
-def run(trial_id: int, token: str, settings: Any) -> int:
-    """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc)."""
-    _die_with_parent()
+def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
+    """Run trial ``trial_id`` under lease ``token``; the exit code (see the module doc).
+
+    remote: a ``RemoteTrial`` (``app.workers.executor``) when this runs in a Ray actor:
+    answers arrive in its inbox, clips and checkpoints go into the database as well.
+    """
+    if remote is None:
+        _die_with_parent()
     # (its niceness is the supervisor's to set: Settings.worker_nice above the server's)
     from app.db import make_engine, make_sessionmaker
     from app.models import Trial, as_utc, utcnow
@@ -85,17 +93,20 @@ def run(trial_id: int, token: str, settings: Any) -> int:
     sessions = make_sessionmaker(make_engine(settings.database_url))
     with sessions() as db:
         trial = db.get(Trial, trial_id)
-        if trial is None or trial.worker_token != token or trial.status != "running":
+        if trial is None or trial.worker_token != token or trial.status != TrialStatus.RUNNING:
             return 0
         spec = trial_spec(trial, settings)
         if trial.started_at is None:
             trial.started_at = utcnow()
         trial.worker_pid = os.getpid()
+        trial.worker_node = (remote.node if remote is not None else socket.gethostname())[:100]
         trial.heartbeat_at = utcnow()
         db.commit()
 
     factory = load_factory(settings.learner_factory)
     spec.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    if remote is not None:  # resuming on another machine: the checkpoint from the database
+        remote.restore_checkpoint(sessions, trial_id, spec.checkpoint_dir)
     if getattr(settings, "robot", ""):
         # sim.make builds a real task on the arm this setting names (sim.real)
         os.environ["DUALGUIDE_ROBOT"] = str(settings.robot)
@@ -111,6 +122,11 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         ),
         max_frames=settings.clip_max_frames,
         poll_s=settings.answer_poll_s,
+        on_ask=None
+        if remote is None
+        else remote.checkpoint_saver(sessions, trial_id, spec.checkpoint_dir),
+        inbox=None if remote is None else remote.inbox,
+        clip_sink=None if remote is None else remote.store_clip,
     )
     last = [0.0]
 
@@ -164,7 +180,7 @@ def run(trial_id: int, token: str, settings: Any) -> int:
         row.theta = result.theta
         row.feature_names = result.feature_names
         row.finished_at = utcnow()
-        row.status = "done"
+        row.status = TrialStatus.DONE
         row.error = None
         started = as_utc(row.started_at)
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")

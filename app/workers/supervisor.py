@@ -15,6 +15,13 @@ worker lives: one such trial at a time (the configured arm, ``Settings.robot``);
 real-task trials stay queued (their participants see "waiting for the robot") and the
 lease passes on when the worker ends (finished, paused, crashed or stopped).
 
+Several web processes may share one database: only the one holding the supervision lock
+(``app.workers.leadership``: a PostgreSQL advisory lock, or a file lock beside SQLite)
+supervises; the others stand by, try the lock every tick, and the first to get it takes
+over as above (within a tick of the holder's death). A standby still serves participants:
+the presence it sees is written to ``trial.seen_at`` once a second, so the supervising
+process does not pause a trial whose participant is on another process's pages.
+
 Workers run ``Settings.worker_nice`` nicer than the server: the fork server is started
 from a thread niced by that much (on Linux niceness is per thread, and a process inherits
 its creating thread's), so importing the learner stack does not compete with the pages
@@ -35,14 +42,16 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
-from multiprocessing.process import BaseProcess
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Query, Response, Trial, as_utc, utcnow
 from app.services import robot
+from app.status import TrialStatus
+from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
+from app.workers.leadership import supervision_lock
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -50,7 +59,7 @@ log = logging.getLogger("dualguide.supervisor")
 
 @dataclass
 class _Worker:
-    process: BaseProcess
+    process: WorkerHandle  # a local process or a Ray actor (app.workers.executor)
     token: str
     started: float = field(default_factory=time.monotonic)
 
@@ -80,16 +89,40 @@ class Supervisor:
         self.last_seen: dict[int, float] = {}
         self._ctx = _context(preload=not settings.learner_factory)
         self.worker_priority = min(19, os.getpriority(os.PRIO_PROCESS, 0) + settings.worker_nice)
+        self.lock = supervision_lock(settings.database_url, settings.data_dir)
+        self.executor = make_executor(settings)
+        self.supervising = False
+        self._unflushed: set[int] = set()
+        self._flushed_at = 0.0
 
     def start(self) -> None:
-        """Take over left-over trials and start the supervising thread."""
-        with self.sessions() as db:
-            for trial in db.scalars(select(Trial).where(Trial.status == "running")):
-                trial.status = "queued"
-                trial.worker_token = None
-            db.commit()
+        """Take the supervision lock if free (taking over left-over trials); start the thread."""
+        self._lead_or_stand_by()
         self._thread = threading.Thread(target=self._run, name="supervisor", daemon=True)
         self._thread.start()
+
+    def _take_over(self) -> None:
+        """Queue the trials the previous supervisor left "running" (its workers are gone)."""
+        with self.sessions() as db:
+            for trial in db.scalars(select(Trial).where(Trial.status == TrialStatus.RUNNING)):
+                trial.status = TrialStatus.QUEUED
+                trial.worker_token = None
+            db.commit()
+
+    def _lead_or_stand_by(self) -> None:
+        """Supervise while this process holds the lock; stand by (no workers) otherwise."""
+        held = self.lock.acquire()
+        if held and not self.supervising:
+            self._take_over()
+            self.supervising = True
+            log.info("supervising trials (pid %s)", os.getpid())
+        elif not held and self.supervising:
+            # another process may supervise now: its new leases stop our workers anyway
+            log.warning("supervision lock lost: stopping this process's workers")
+            for worker in self.workers.values():
+                self._kill(worker)
+            self.workers.clear()
+            self.supervising = False
 
     def stop(self) -> None:
         """Stop the thread and the workers; their trials are queued again for the next start."""
@@ -101,20 +134,48 @@ class Supervisor:
                 self._kill(worker)
                 with self.sessions() as db:
                     trial = db.get(Trial, trial_id)
-                    if trial is not None and trial.status == "running":
-                        trial.status = "queued"
+                    if trial is not None and trial.status == TrialStatus.RUNNING:
+                        trial.status = TrialStatus.QUEUED
                         trial.worker_token = None
                     db.commit()
             self.workers.clear()
+            self.supervising = False
+            self.lock.release()
+        if self.executor.name == "ray":
+            self.executor.shutdown()
+
+    def deliver(self, trial_id: int, token: str | None, query_id: int, answer: int) -> None:
+        """A committed answer, handed to the trial's worker where it cannot poll (Ray)."""
+        try:
+            self.executor.deliver(trial_id, token, query_id, answer)
+        except Exception:  # the worker reads it from the database instead
+            log.exception("could not deliver the answer to query %s", query_id)
 
     def touch(self, trial_id: int) -> None:
         """The participant of this trial is looking at it now (their page polled)."""
         self.last_seen[trial_id] = time.monotonic()
+        if not self.supervising:
+            self._unflushed.add(trial_id)
+
+    def _flush_presence(self, every_s: float = 1.0) -> None:
+        """A standby writes the presence it saw to ``trial.seen_at`` (at most once a second)."""
+        if self.supervising or not self._unflushed:
+            return
+        if time.monotonic() - self._flushed_at < every_s:
+            return
+        ids, self._unflushed = self._unflushed, set()
+        with self.sessions() as db:
+            db.execute(update(Trial).where(Trial.id.in_(ids)).values(seen_at=utcnow()))
+            db.commit()
+        self._flushed_at = time.monotonic()
 
     def _idle(self, db: Session, trial: Trial, worker: _Worker) -> bool:
         """Whether the worker waits on a participant who has been away too long."""
         seen = max(self.last_seen.get(trial.id, 0.0), worker.started)
         if time.monotonic() - seen < self.settings.idle_pause_s:
+            return False
+        elsewhere = as_utc(trial.seen_at)  # seen by a standby web process
+        if elsewhere and (utcnow() - elsewhere).total_seconds() < self.settings.idle_pause_s:
             return False
         asked = db.scalar(select(func.count()).select_from(Query).where(Query.trial_id == trial.id))
         answered = db.scalar(
@@ -127,17 +188,21 @@ class Supervisor:
         return len(self.workers)
 
     def _run(self) -> None:
-        try:
-            self.warm_up()
-        except Exception:  # a worker start will report the problem
-            log.exception("fork server warm-up failed")
+        if self.executor.name == "local":
+            try:
+                self.warm_up()
+            except Exception:  # a worker start will report the problem
+                log.exception("fork server warm-up failed")
         self._loop()
 
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
                 with self._lock:
-                    self.tick()
+                    self._lead_or_stand_by()
+                    if self.supervising:
+                        self.tick()
+                self._flush_presence()
             except Exception:  # keep supervising; the next tick retries
                 log.exception("supervisor tick failed")
             self._stop.wait(self.tick_s)
@@ -155,27 +220,27 @@ class Supervisor:
             owned = trial is not None and trial.worker_token == worker.token
             code = worker.process.exitcode
             if code is None:
-                if not owned or trial.status != "running":
+                if not owned or trial.status != TrialStatus.RUNNING:
                     self._kill(worker)
                     del self.workers[trial_id]
                 elif self._idle(db, trial, worker):
                     # the participant left: free the slot; their next visit resumes the trial
                     self._kill(worker)
                     del self.workers[trial_id]
-                    trial.status = "paused"
+                    trial.status = TrialStatus.PAUSED
                     trial.worker_token = None
                     log.info("trial %s paused: its participant is away", trial_id)
                 continue
             worker.process.close()
             del self.workers[trial_id]
-            if owned and trial.status == "running":
+            if owned and trial.status == TrialStatus.RUNNING:
                 trial.restarts += 1
                 trial.worker_token = None
                 if trial.restarts > self.settings.worker_max_restarts:
-                    trial.status = "failed"
+                    trial.status = TrialStatus.FAILED
                     log.error("trial %s failed after %s restarts", trial_id, trial.restarts - 1)
                 else:
-                    trial.status = "queued"
+                    trial.status = TrialStatus.QUEUED
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
     def robot_holder(self, db: Session) -> int | None:
@@ -201,10 +266,16 @@ class Supervisor:
         return None
 
     def _start_queued(self, db: Session) -> None:
-        free = self.settings.max_concurrent_learners - len(self.workers)
+        free = self.executor.capacity(len(self.workers)) - len(self.workers)
         if free <= 0:
             return
-        queued = db.scalars(select(Trial).where(Trial.status == "queued").order_by(Trial.id))
+        # trials already under way first (a participant waits mid-trial: a restart after a
+        # crash or a lost node, a return from a pause), then in the order they were made
+        queued = db.scalars(
+            select(Trial)
+            .where(Trial.status == TrialStatus.QUEUED)
+            .order_by(Trial.started_at.is_(None), Trial.id)
+        ).all()
         # the arm is held by a participant, or held still by the experimenter's STOP
         holder = self.robot_holder(db)
         stopped = robot.is_stopped(self.settings)
@@ -219,12 +290,18 @@ class Supervisor:
                 started_on_arm = True
             free -= 1
             token = secrets.token_hex(16)
-            trial.status = "running"
+            trial.status = TrialStatus.RUNNING
             trial.worker_token = token
+            trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)
 
     def _spawn(self, trial_id: int, token: str) -> _Worker:
+        if self.executor.name == "ray":
+            handle = self.executor.spawn(trial_id, token, self.settings)
+            self.executor.consume()
+            log.info("trial %s: Ray actor started", trial_id)
+            return _Worker(process=handle, token=token)
         logs = self.settings.data_dir / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         process = self._ctx.Process(
@@ -237,7 +314,7 @@ class Supervisor:
         process.start()
         self._renice(process.pid)
         log.info("trial %s: worker pid %s", trial_id, process.pid)
-        return _Worker(process=process, token=token)
+        return _Worker(process=ProcessHandle(process), token=token)
 
     def warm_up(self) -> None:
         """Start the fork server now (it imports the learner stack once, in the background)."""
@@ -277,14 +354,7 @@ class Supervisor:
 
     @staticmethod
     def _kill(worker: _Worker) -> None:
-        process = worker.process
-        if process.exitcode is None:
-            process.terminate()
-            process.join(timeout=3)
-            if process.exitcode is None:
-                process.kill()
-                process.join()
-        process.close()
+        worker.process.stop()
 
 
 def is_robot_trial(trial: Trial) -> bool:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from learners.preference.numerics import norm
 from sim.catalog import scene_graph_names
 
 # A derived predicate: (abstract_states [T, G] bool, states [T, ds], actions [T, da],
@@ -133,7 +134,7 @@ FEATURES: dict[str, FeatureSpec] = {
 
 def _unit(v: Sequence[float]) -> np.ndarray:
     v = np.asarray(v, dtype=float)
-    return v / np.linalg.norm(v)
+    return v / norm(v)
 
 
 # The oracle's weights, in the order of FEATURES[task].names, normalised to unit length.
