@@ -97,5 +97,18 @@
       {method: "POST", headers: {"X-CSRF-Token": DG.csrf}});
     refresh();
   });
+  // The robot arm's STOP (real tasks): stops the arm within one step, until resumed.
+  const stopBtn = document.getElementById("robot-stop");
+  const resumeBtn = document.getElementById("robot-resume");
+  if (stopBtn && resumeBtn) {
+    stopBtn.addEventListener("click", async () => {
+      await fetch("/admin/api/robot/stop", {method: "POST", headers: {"X-CSRF-Token": DG.csrf}});
+      stopBtn.hidden = true; resumeBtn.hidden = false;
+    });
+    resumeBtn.addEventListener("click", async () => {
+      await fetch("/admin/api/robot/resume", {method: "POST", headers: {"X-CSRF-Token": DG.csrf}});
+      resumeBtn.hidden = true; stopBtn.hidden = false;
+    });
+  }
   refresh();
 })();

@@ -115,6 +115,7 @@
     robot: "The robot is practising…",
     person: DG.ask,
     queue: "Waiting for a free robot, it will start shortly…",
+    arm: "Waiting for the robot: another participant is using it, your trial starts when it is free…",
     nobody: "Trial finished.",
   };
 

@@ -51,7 +51,12 @@ def study_create(
     base_url = base_url or settings.link_base()
     try:
         with session_scope(sessions) as db:
-            study = create_study(db, spec, owner=_experimenter(db, owner) if owner else None)
+            study = create_study(
+                db,
+                spec,
+                owner=_experimenter(db, owner) if owner else None,
+                robot_configured=bool(settings.robot),  # real tasks need DUALGUIDE_ROBOT
+            )
             lines = [f"study {study.id} {study.name!r}: {len(study.participants)} participants"]
             lines += [
                 f"{p.number + 1}\t{participant_link(base_url, p)}" for p in study.participants

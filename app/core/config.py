@@ -51,6 +51,8 @@ class Settings(BaseSettings):
     prestart_early: also start the next trial's robot as soon as the participant arrives at
         the current one, so it waits at its first query even for a "Continue" clicked at
         once (its learner is built while the current trial runs, sharing the CPU then).
+    robot: the calibration file of the robot arm (``sim.real.Calibration``); only when it
+        is set are Reaching-Real / Placing-Real offered to new studies ("" = no arm).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
         their fork server run, so a trial's training never starves the participants' pages
         (Linux shares a session's CPU by niceness; 0 = the server's own priority).
@@ -127,6 +129,7 @@ class Settings(BaseSettings):
     prestart_early: bool = False
     timing_log: str = ""
     cache: Path | None = None
+    robot: str = ""
 
     def resolved(self) -> Settings:
         """Fill in the defaults that depend on the data folder (creating it)."""

@@ -17,7 +17,7 @@ from app import guidance
 from app.core.csrf import csrf_protect
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter
-from app.services import flow, protocol, recruit
+from app.services import flow, protocol, recruit, robot
 from app.services.access import (
     add_collaborator,
     collaborators,
@@ -36,24 +36,26 @@ from app.services.studies import (
     participant_link,
 )
 from app.status import Phase
+from learners import catalog
 
 router = APIRouter(tags=["studies"], dependencies=[Depends(csrf_protect)])
 
 
-def _defaults() -> dict[str, Any]:
+def _defaults(tasks: dict[str, str] | None = None) -> dict[str, Any]:
     """Defaults the creation form fills in when task, guidance or an algorithm changes."""
     kinds = guidance.TYPES.values()
+    tasks = protocol.TASKS if tasks is None else tasks
     return {
         "conditions": {
             g.name: [{"label": p.label, "algo": p.algo} for p in g.conditions] for g in kinds
         },
-        "budgets": {t: {g.name: g.default_budget(t) for g in kinds} for t in protocol.TASKS},
-        "instructions": {t: {g.name: g.instructions(t) for g in kinds} for t in protocol.TASKS},
+        "budgets": {t: {g.name: g.default_budget(t) for g in kinds} for t in tasks},
+        "instructions": {t: {g.name: g.instructions(t) for g in kinds} for t in tasks},
         "algos": {g.name: list(g.algos) for g in kinds},
         "units": {g.name: g.budget_unit for g in kinds},
         "params": {
             t: {a: format_params(g.params(t, a, None)) for g in kinds for a in g.algos}
-            for t in protocol.TASKS
+            for t in tasks
         },
         "rows": MAX_CONDITIONS,
     }
@@ -122,14 +124,16 @@ def new_study_page(
 def _form(
     request: Request, user: Experimenter, error: str | None, values: dict, status: int = 200
 ) -> HTMLResponse:
+    # Reaching-Real / Placing-Real only where a robot arm is configured (settings.robot).
+    tasks = protocol.offered_tasks(bool(get_settings(request).robot))
     context = {
         "user": user,
         "error": error,
         "values": values,
-        "tasks": protocol.TASKS,
+        "tasks": tasks,
         "kinds": guidance.TYPES,
         "rows": MAX_CONDITIONS,
-        "defaults": _defaults(),
+        "defaults": _defaults(tasks),
     }
     return templates.TemplateResponse(request, "admin/new_study.html", context, status_code=status)
 
@@ -160,7 +164,8 @@ async def create_study_from_form(
             completion_url=values.get("completion_url", "").strip() or None,
             catch_rate=float(values.get("catch_rate") or 0),
         )
-        study = create_study(db, spec, owner=user)
+        robot_on = bool(get_settings(request).robot)
+        study = create_study(db, spec, owner=user, robot_configured=robot_on)
     except ValidationError as exc:
         message = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'form'}: {e['msg']}" for e in exc.errors()
@@ -181,7 +186,8 @@ def create_study_api(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
-    study = create_study(db, spec, owner=user)
+    robot_on = bool(get_settings(request).robot)
+    study = create_study(db, spec, owner=user, robot_configured=robot_on)
     base = get_settings(request).link_base()
     return {
         "id": study.id,
@@ -207,7 +213,9 @@ def dashboard(
         "collaborators": collaborators(db, study),
         "is_owner": study.owner_id in (None, user.id),
         "unit": guidance.get(study.guidance).budget_unit,
-        "task_name": protocol.TASKS[study.task],
+        "task_name": protocol.TASK_TITLES[study.task],
+        "robot_task": catalog.task(study.task).real,
+        "robot_stopped": robot.is_stopped(get_settings(request)),
         "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)
@@ -222,6 +230,22 @@ def progress(
 ) -> dict[str, Any]:
     """Live progress of every participant (the dashboard polls this)."""
     return study_progress(db, study_for(db, study_id, user), get_settings(request).link_base())
+
+
+@router.post("/admin/api/robot/stop")
+def robot_stop(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
+    """Experimenter STOP: the arm stops within one step; no trial moves it until resumed."""
+    settings = get_settings(request)
+    if not settings.robot:
+        raise Invalid("no robot arm is configured on this server (setting robot)")
+    return {"stopped": True, "at": robot.request_stop(settings)}
+
+
+@router.post("/admin/api/robot/resume")
+def robot_resume(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
+    """Release the STOP: the paused trial on the arm resumes from its checkpoint."""
+    robot.clear_stop(get_settings(request))
+    return {"stopped": False}
 
 
 @router.post("/admin/api/participants/{participant_id}/withdraw")

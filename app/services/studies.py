@@ -149,12 +149,31 @@ class StudyRequest(StudySpec):
     )
 
 
-def create_study(db: Session, spec: StudySpec, owner: Experimenter | None = None) -> Study:
+def create_study(
+    db: Session,
+    spec: StudySpec,
+    owner: Experimenter | None = None,
+    robot_configured: bool = False,
+) -> Study:
     """Store a study with its conditions and ``spec.n_participants`` participants.
 
     ``owner``: the experimenter it belongs to (others see it only as collaborators); None
-    for a study every experimenter sees (made on the command line).
+    for a study every experimenter sees (made on the command line). A real task
+    (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the server's
+    ``robot`` setting names the arm's calibration file).
     """
+    entry = catalog.task(spec.task)
+    if entry.real and not robot_configured:
+        raise Invalid(
+            f"{entry.title} runs on a robot arm and none is configured: "
+            "set DUALGUIDE_ROBOT to the arm's calibration file (README, 'A real arm')"
+        )
+    if entry.real and spec.guidance == catalog.PREFERENCE:
+        raise Invalid(
+            f"preference studies on {entry.title} are not supported yet: their pool of "
+            "trajectories would have to be collected on the robot first; run an evaluative "
+            "study, or a preference study on the simulated twin"
+        )
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
     if spec.slug and db.scalar(select(Study).where(Study.slug == spec.slug)) is not None:

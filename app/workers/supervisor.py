@@ -10,6 +10,11 @@ visit queues it again and it resumes from its checkpoint on the same query.
 On start it takes over trials a previous server left "running" (that server's workers
 died with it): they are queued again and resume from their recorded answers.
 
+A trial of a real task (Reaching-Real, Placing-Real) holds the robot arm while its
+worker lives: one such trial at a time (the configured arm, ``Settings.robot``); other
+real-task trials stay queued (their participants see "waiting for the robot") and the
+lease passes on when the worker ends (finished, paused, crashed or stopped).
+
 Several web processes may share one database: only the one holding the supervision lock
 (``app.workers.leadership``: a PostgreSQL advisory lock, or a file lock beside SQLite)
 supervises; the others stand by, try the lock every tick, and the first to get it takes
@@ -34,6 +39,7 @@ import secrets
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import timedelta
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 
@@ -42,6 +48,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.core.config import Settings
 from app.models import Participant, Query, Response, Trial, as_utc, utcnow
+from app.services import robot
 from app.services.flow import is_current
 from app.status import Phase, TrialStatus
 from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
@@ -237,6 +244,28 @@ class Supervisor:
                     trial.status = TrialStatus.QUEUED
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
 
+    def robot_holder(self, db: Session) -> int | None:
+        """The participant who holds the robot arm now (None: the arm is free).
+
+        A participant holds it while one of their real-task trials has a worker, and
+        between their trials (the "trial done" screen, for up to ``idle_pause_s`` after
+        the trial finished), so a participant's trials run on the arm one after another
+        instead of interleaving with the next participant's.
+        """
+        for trial_id in self.workers:
+            trial = db.get(Trial, trial_id)
+            if trial is not None and is_robot_trial(trial):
+                return trial.participant_id
+        cutoff = utcnow() - timedelta(seconds=self.settings.idle_pause_s)
+        for trial in db.scalars(select(Trial).where(Trial.status == TrialStatus.DONE)):
+            if not is_robot_trial(trial) or (as_utc(trial.finished_at) or cutoff) < cutoff:
+                continue
+            person = trial.participant
+            between = person.current_position == trial.position < len(person.trials) - 1
+            if person.phase == Phase.TRIAL and between:
+                return person.id
+        return None
+
     def _start_queued(self, db: Session) -> None:
         free = self.executor.capacity(len(self.workers)) - len(self.workers)
         waiting = db.scalar(
@@ -258,9 +287,20 @@ class Supervisor:
             .join(Participant, Participant.id == Trial.participant_id)
             .where(Trial.status == TrialStatus.QUEUED)
             .order_by(ahead, Trial.started_at.is_(None), Trial.id)
-            .limit(free)
         ).all()
+        # the arm is held by a participant, or held still by the experimenter's STOP
+        holder = self.robot_holder(db)
+        stopped = robot.is_stopped(self.settings)
+        started_on_arm = False
         for trial in queued:
+            if free <= 0:
+                break
+            if is_robot_trial(trial):
+                mine = holder is None or holder == trial.participant_id
+                if stopped or started_on_arm or not mine:
+                    continue  # one trial per robot: this one waits for the lease
+                started_on_arm = True
+            free -= 1
             token = secrets.token_hex(16)
             trial.status = TrialStatus.RUNNING
             trial.worker_token = token
@@ -353,6 +393,14 @@ class Supervisor:
 def _on_it():  # noqa: ANN202 (a SQL condition)
     """A trial's participant is on it (not a trial started ahead; ``flow.is_current``)."""
     return and_(Participant.phase == Phase.TRIAL, Participant.current_position == Trial.position)
+
+
+def is_robot_trial(trial: Trial) -> bool:
+    """Whether a trial runs on the robot arm (its study's task is a real one)."""
+    from sim.catalog import ALL_TASKS
+
+    entry = ALL_TASKS.get(trial.participant.study.task)
+    return bool(entry is not None and entry.real)
 
 
 def _noop() -> None:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import sim
-from sim.real import RealArmBackend, RealBackendNotAvailable, make_real_task
 
 
 @pytest.fixture(scope="module", params=sim.TASK_NAMES)
@@ -75,7 +74,9 @@ def test_bad_action_shape_is_rejected(env):
         env.step(np.zeros(7))
 
 
-def test_real_backend_is_an_interface_only():
-    assert hasattr(RealArmBackend, "send_delta") and hasattr(RealArmBackend, "read_state")
-    with pytest.raises(RealBackendNotAvailable):
-        make_real_task("reaching-real")
+def test_real_tasks_need_a_configured_robot(monkeypatch):
+    # Reaching-Real / Placing-Real are in the catalog, built on the configured arm only.
+    monkeypatch.delenv("DUALGUIDE_ROBOT", raising=False)
+    assert "reaching-real" not in sim.TASK_NAMES
+    with pytest.raises(sim.TaskError, match="DUALGUIDE_ROBOT"):
+        sim.make("reaching-real")

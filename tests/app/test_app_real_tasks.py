@@ -1,0 +1,85 @@
+"""Real tasks in the study server: offered only where a robot arm is configured."""
+
+from __future__ import annotations
+
+from experimenter_login import login
+from fastapi.testclient import TestClient
+
+from app.core.config import Settings
+from app.main import create_app
+from app.services.studies import create_experimenter
+from sim.real import Calibration
+
+
+def _client(tmp_path, **settings):
+    web = create_app(Settings(data_dir=tmp_path / "data", **settings), start_workers=False)
+    with web.state.sessions() as db:
+        create_experimenter(db, "exp", "password1")
+        db.commit()
+    client = TestClient(web)
+    client.__enter__()
+    login(client, "exp", "password1")
+    return client
+
+
+def test_without_a_robot_the_real_tasks_are_neither_offered_nor_accepted(tmp_path):
+    client = _client(tmp_path)
+    try:
+        form = client.get("/admin/studies/new").text
+        assert 'value="reaching-sim"' in form
+        assert "reaching-real" not in form and "Placing-Real" not in form
+        res = client.post("/admin/api/studies", json={"name": "r", "task": "reaching-real"})
+        assert res.status_code == 422
+        assert "DUALGUIDE_ROBOT" in res.text
+    finally:
+        client.__exit__(None, None, None)
+
+
+def test_with_a_robot_they_are_offered_with_table_4_and_5_budgets(tmp_path):
+    cal = Calibration(hostname="127.0.0.1", name="lab-arm").save(tmp_path / "arm.json")
+    client = _client(tmp_path, robot=str(cal))
+    try:
+        form = client.get("/admin/studies/new").text
+        assert 'value="reaching-real"' in form and 'value="placing-real"' in form
+        res = client.post("/admin/api/studies", json={"name": "r", "task": "placing-real"})
+        assert res.status_code == 200, res.text
+        study = res.json()["id"]
+        page = client.get(f"/admin/studies/{study}").text
+        assert "Placing-Real" in page
+        assert "2500" in page or "2,500" in page  # Table 4's Placing-Real budget
+        res = client.post(
+            "/admin/api/studies",
+            json={"name": "p", "task": "reaching-real", "guidance": "preference"},
+        )
+        assert res.status_code == 422 and "not supported yet" in res.text
+    finally:
+        client.__exit__(None, None, None)
+
+
+def test_robot_stop_latch_from_the_study_page(tmp_path):
+    from app.services import robot
+
+    cal = Calibration(hostname="127.0.0.1").save(tmp_path / "arm.json")
+    client = _client(tmp_path, robot=str(cal))
+    try:
+        study = client.post(
+            "/admin/api/studies", json={"name": "s", "task": "reaching-real"}
+        ).json()["id"]
+        page = client.get(f"/admin/studies/{study}").text
+        assert 'id="robot-stop"' in page and "STOP the robot" in page
+        settings = client.app.state.settings
+        assert not robot.is_stopped(settings)
+        assert client.post("/admin/api/robot/stop").json()["stopped"] is True
+        assert robot.is_stopped(settings)  # the latch the trial worker watches
+        page = client.get(f"/admin/studies/{study}").text
+        assert 'id="robot-resume" >' in page or 'id="robot-resume">' in page  # shown
+        assert client.post("/admin/api/robot/resume").json()["stopped"] is False
+        assert not robot.is_stopped(settings)
+    finally:
+        client.__exit__(None, None, None)
+    # a server without an arm has nothing to stop
+    plain = _client(tmp_path / "plain")
+    try:
+        assert plain.post("/admin/api/robot/stop").status_code == 422
+    finally:
+        plain.__exit__(None, None, None)
