@@ -40,6 +40,7 @@ if str(ROOT) not in sys.path:
 
 from bench.http11 import Connection, HTTPFailure, event_stream  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
+from bench.quantiles import percentile  # noqa: E402
 
 POLL_S = 0.5  # the participant page polls its state about this often
 # after an answer the page reads again every 0.1 s, up to 15 times, until the next query
@@ -158,6 +159,16 @@ async def _call(http: Any, load: Load, name: str, method: str, url: str, **kw): 
     return res
 
 
+def _survey_body(rng: random.Random, n_trials: int) -> dict:
+    """A survey answer: a random 1..5 rating of every trial on every question."""
+    ratings = [
+        {"trial": t, "question": q, "value": rng.randint(1, 5)}
+        for t in range(1, n_trials + 1)
+        for q in ("E", "I", "C")
+    ]
+    return {"ratings": ratings, "comment": "load"}
+
+
 async def participant(
     http: Any, token: str, load: Load, stop_at: float, rng: random.Random, etag: bool = True
 ) -> None:
@@ -204,12 +215,7 @@ async def participant(
             await _call(http, load, "next", "POST", f"{api}/next")
             continue
         elif phase == "survey":
-            ratings = [
-                {"trial": t, "question": q, "value": rng.randint(1, 5)}
-                for t in range(1, state["n_trials"] + 1)
-                for q in ("E", "I", "C")
-            ]
-            body = {"ratings": ratings, "comment": "load"}
+            body = _survey_body(rng, state["n_trials"])
             await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
             continue
         elif phase == "done":
@@ -270,12 +276,7 @@ async def push_participant(
                 answered_at = None
                 await _call(http, load, "next", "POST", f"{api}/next")
             elif phase == "survey":
-                ratings = [
-                    {"trial": t, "question": q, "value": rng.randint(1, 5)}
-                    for t in range(1, state["n_trials"] + 1)
-                    for q in ("E", "I", "C")
-                ]
-                body = {"ratings": ratings, "comment": "load"}
+                body = _survey_body(rng, state["n_trials"])
                 await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
             elif phase == "done":
                 load.finished += 1
@@ -332,16 +333,6 @@ async def drive(
     finally:
         for conn in connections:
             conn.close()
-
-
-def percentile(values: list[float], q: float) -> float:
-    """The q-quantile (0..1) by linear interpolation."""
-    if not values:
-        return float("nan")
-    ordered = sorted(values)
-    pos = q * (len(ordered) - 1)
-    lo, hi = int(pos), min(int(pos) + 1, len(ordered) - 1)
-    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
 def inprocess_state_ms(calls: int = 300) -> tuple[float, float]:

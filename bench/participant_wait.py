@@ -57,6 +57,7 @@ if str(ROOT) not in sys.path:
 
 from app.bot import choose_key  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
+from bench.quantiles import percentile  # noqa: E402
 
 TASK = "reaching-sim"
 DECISION_HZ = {"reaching-sim": 5.0, "placing-sim": 5.0, "lunar-lander": 50.0}
@@ -158,16 +159,6 @@ def participant(
             out.error = "timed out"
     except Exception as exc:  # noqa: BLE001 (reported in the figures)
         out.error = repr(exc)
-
-
-def percentile(values: list[float], q: float) -> float:
-    """The q-quantile (0..1) by linear interpolation."""
-    if not values:
-        return float("nan")
-    ordered = sorted(values)
-    pos = q * (len(ordered) - 1)
-    lo, hi = int(pos), min(int(pos) + 1, len(ordered) - 1)
-    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
 def run_setting(

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.participant_wait import percentile  # noqa: E402
+from bench.quantiles import percentile  # noqa: E402
 
 TASK = "reaching-sim"
 
