@@ -15,16 +15,7 @@ from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_study
 from tests import pg
-
-
-def _pending(http: httpx.Client, token: str, after: int | None = None, timeout: float = 60) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        query = http.get(f"/p/{token}/api/state").json()["query"]
-        if query and query["id"] != after:
-            return query
-        time.sleep(0.1)
-    raise AssertionError("no new query")
+from tests.polling import pending_query
 
 
 def _alive(pid: int) -> bool:
@@ -51,7 +42,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
         http.post(f"/p/{token}/api/start")
         answered, last = [], None
         for key in ("U", "T", "Y"):
-            query = _pending(http, token, after=last)
+            query = pending_query(http, token, after=last)
             assert (
                 http.post(
                     f"/p/{token}/api/answer", json={"query_id": query["id"], "key": key}
@@ -60,7 +51,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
             )
             answered.append((query["id"], key))
             last = query["id"]
-        waiting = _pending(http, token, after=last)  # the robot has stopped on its 4th query
+        waiting = pending_query(http, token, after=last)  # the robot has stopped on its 4th query
     db_file = data / "dualguide.db"
     worker_pid = (
         pg.connect(db_file)
@@ -82,7 +73,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     with httpx.Client(base_url=server.url, timeout=10) as http:
         state = http.get(f"/p/{token}/api/state").json()
         assert state["phase"] == "trial" and state["trial"]["number"] == 1
-        again = _pending(http, token)
+        again = pending_query(http, token)
         assert again["id"] == waiting["id"] and again["seq"] == waiting["seq"] == 3
         assert http.get(again["clips"][0]).status_code == 200
         assert (
@@ -91,7 +82,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
             ).status_code
             == 200
         )
-        nxt = _pending(http, token, after=again["id"])
+        nxt = pending_query(http, token, after=again["id"])
         assert nxt["seq"] == 4  # it goes on; answered queries are not asked again
     con = pg.connect(db_file)
     seqs = [r[0] for r in con.execute("select seq from query order by seq")]
@@ -112,7 +103,7 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
     db_file = data / "dualguide.db"
     with httpx.Client(base_url=server.url, timeout=10) as http:
         http.post(f"/p/{token}/api/start")
-        waiting = _pending(http, token)
+        waiting = pending_query(http, token)
         pid = (
             pg.connect(db_file)
             .execute("select worker_pid from trial where position = 0")
@@ -132,7 +123,7 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
         assert status == "paused"
         time.sleep(0.5)
         assert not _alive(pid)  # its slot is free
-        again = _pending(http, token)  # back: the robot resumes on the same query
+        again = pending_query(http, token)  # back: the robot resumes on the same query
         assert again["id"] == waiting["id"]
         assert (
             http.post(
@@ -140,5 +131,5 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
             ).status_code
             == 200
         )
-        nxt = _pending(http, token, after=again["id"])
+        nxt = pending_query(http, token, after=again["id"])
         assert nxt["seq"] == 1

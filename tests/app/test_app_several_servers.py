@@ -14,16 +14,7 @@ import httpx
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_study
 from tests import pg
-
-
-def _pending(http: httpx.Client, token: str, after: int | None = None, timeout: float = 60) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        query = http.get(f"/p/{token}/api/state").json()["query"]
-        if query and query["id"] != after:
-            return query
-        time.sleep(0.1)
-    raise AssertionError("no new query")
+from tests.polling import pending_query
 
 
 def _supervisors(url: str) -> list[int]:
@@ -66,13 +57,13 @@ def test_one_of_two_servers_supervises_and_a_kill_hands_over(tmp_path, live_serv
         a.post(f"/p/{tokens[1]}/api/start")
         last = None
         for key in ("U", "T"):
-            query = _pending(b, tokens[0], after=last)
+            query = pending_query(b, tokens[0], after=last)
             assert b.get(query["clips"][0]).status_code == 200
             _answer(b, tokens[0], query, key)
             answered.append((query["id"], key))
             last = query["id"]
-        _answer(a, tokens[1], _pending(a, tokens[1]), "Y")
-        waiting = _pending(b, tokens[0], after=last)
+        _answer(a, tokens[1], pending_query(a, tokens[1]), "Y")
+        waiting = pending_query(b, tokens[0], after=last)
         # seen only through the standby for longer than idle_pause_s: not paused
         deadline = time.monotonic() + 4.5
         while time.monotonic() < deadline:
@@ -86,12 +77,12 @@ def test_one_of_two_servers_supervises_and_a_kill_hands_over(tmp_path, live_serv
         while _supervisors(url) != [second.process.pid]:
             assert time.monotonic() - killed < 10, "no server took over supervision"
             time.sleep(0.1)
-        again = _pending(b, tokens[0], timeout=30)
+        again = pending_query(b, tokens[0], timeout=30)
         handover_s = time.monotonic() - killed
         assert again["id"] == waiting["id"]  # resumed on the same query, nothing re-asked
         _answer(b, tokens[0], again, "U")
         answered.append((again["id"], "U"))
-        assert _pending(b, tokens[0], after=again["id"])["seq"] == 3
+        assert pending_query(b, tokens[0], after=again["id"])["seq"] == 3
         assert handover_s < 15
         print(f"supervision handed over and trial resumed {handover_s:.2f} s after the kill")
     stored = pg.connect_url(url)

@@ -18,18 +18,7 @@ import httpx
 from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import ConditionSpec, StudySpec, create_study
-
-
-def _pending(
-    http: httpx.Client, token: str, after: int | None = None, timeout: float = 180
-) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        query = http.get(f"/p/{token}/api/state").json()["query"]
-        if query and query["id"] != after:
-            return query
-        time.sleep(0.1)
-    raise AssertionError("no new query")
+from tests.polling import pending_query
 
 
 def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
@@ -48,11 +37,11 @@ def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
     db_file = data / "dualguide.db"
     with httpx.Client(base_url=server.url, timeout=10) as http:
         http.post(f"/p/{token}/api/start")
-        first = _pending(http, token)
+        first = pending_query(http, token, timeout=180)
         http.post(f"/p/{token}/api/answer", json={"query_id": first["id"], "key": "U"})
-        second = _pending(http, token, after=first["id"])
+        second = pending_query(http, token, after=first["id"], timeout=180)
         http.post(f"/p/{token}/api/answer", json={"query_id": second["id"], "key": "T"})
-        third = _pending(http, token, after=second["id"])
+        third = pending_query(http, token, after=second["id"], timeout=180)
         assert (data / "checkpoints").exists() and any(
             (data / "checkpoints").rglob("evaluative.pt")
         )
@@ -73,7 +62,7 @@ def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
                 break
             time.sleep(0.2)
         assert row[0] == 1 and row[1] != pid and row[2] == "running"
-        again = _pending(http, token)
+        again = pending_query(http, token, timeout=180)
         assert again["id"] == third["id"] and again["seq"] == 2
         time.sleep(1.0)  # give the new worker time to (wrongly) ask anything twice
         con = sqlite3.connect(db_file)
