@@ -24,7 +24,7 @@ from sqlalchemy.orm import Session
 from app.core.config import Settings
 from app.core.csrf import session_token
 from app.core.sessions import request_secret, session_user
-from app.db import ROOT
+from app.db import ROOT, session_scope
 from app.models import Experimenter
 
 templates = Jinja2Templates(directory=str(ROOT / "templates"))
@@ -41,15 +41,8 @@ def get_settings(request: Request) -> Settings:
 
 def get_db(request: Request) -> Iterator[Session]:
     """A database session for one request (committed on success)."""
-    session: Session = request.app.state.sessions()
-    try:
+    with session_scope(request.app.state.sessions) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 #: The session parameter type of a route: ``db: DbSession``. Ends (commits) *before* the
