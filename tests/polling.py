@@ -1,8 +1,9 @@
-"""Wait, over HTTP, for the participant's next pending query (tests on a live server).
+"""Waits in tests: for a participant's next pending query over HTTP, or for any condition.
 
-from tests.polling import pending_query
-query = pending_query(http, token)                 # the first pending query
+from tests.polling import pending_query, wait_until
+query = pending_query(http, token)  # the first pending query
 query = pending_query(http, token, after=query["id"])  # the next, a new one
+pid = wait_until(lambda: supervisor.pid)  # the first truthy value of a check
 """
 
 from __future__ import annotations
@@ -23,3 +24,14 @@ def pending_query(
             return query
         time.sleep(0.1)
     raise AssertionError("no new query")
+
+
+def wait_until(check, timeout: float = 60.0):  # noqa: ANN001, ANN201 (any truthy value)
+    """``check()``'s first truthy value, polled every 50 ms for up to ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError("timed out")

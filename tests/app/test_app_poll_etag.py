@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import os
 import sqlite3
-import time
 
 import pytest
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
 from app.main import create_app
+from tests.polling import wait_until
 
 WORKER_NICE = 7  # above the default 5, so setting it never needs privileges
 
@@ -26,16 +26,6 @@ def server(tmp_path_factory, app_study):  # noqa: ANN001, ANN201
     settings = {"max_concurrent_learners": 2, "worker_nice": WORKER_NICE}
     with app_study(data, "etag", 2, **settings) as (client, tokens, web):
         yield {"client": client, "tokens": tokens, "web": web, "db": data / "dualguide.db"}
-
-
-def _wait(predicate, timeout: float = 60.0):  # noqa: ANN001, ANN202
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("timed out")
 
 
 def test_unchanged_state_is_304_and_a_change_gives_200_with_a_new_etag(server) -> None:
@@ -64,7 +54,7 @@ def test_unchanged_state_is_304_and_a_change_gives_200_with_a_new_etag(server) -
 
     # a 304 poll still counts as the participant being there (their robot is not paused)
     supervisor = server["web"].state.supervisor
-    query = _wait(lambda: client.get(f"/p/{token}/api/state").json()["query"])
+    query = wait_until(lambda: client.get(f"/p/{token}/api/state").json()["query"])
     res = client.get(f"/p/{token}/api/state")
     trial_id = next(iter(supervisor.workers), None)
     assert res.json()["query"] == query and trial_id is not None
@@ -102,7 +92,7 @@ def test_start_twice_is_a_conflict_and_an_unknown_token_is_404(server) -> None:
 
 def test_workers_run_at_the_configured_niceness(server) -> None:
     supervisor = server["web"].state.supervisor
-    workers = _wait(lambda: [w.process.pid for w in supervisor.workers.values()])
+    workers = wait_until(lambda: [w.process.pid for w in supervisor.workers.values()])
     expected = min(19, os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICE)
     assert supervisor.worker_priority == expected
     assert [os.getpriority(os.PRIO_PROCESS, pid) for pid in workers] == [expected] * len(workers)

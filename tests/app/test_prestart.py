@@ -14,6 +14,8 @@ import time
 
 from fastapi.testclient import TestClient
 
+from tests.polling import wait_until
+
 
 def _trial(db: sqlite3.Connection, token: str, position: int) -> tuple:
     return db.execute(
@@ -24,18 +26,8 @@ def _trial(db: sqlite3.Connection, token: str, position: int) -> tuple:
     ).fetchone()
 
 
-def _until(check, timeout: float = 60.0):  # noqa: ANN001, ANN202
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = check()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError("timed out")
-
-
 def _pending(client: TestClient, token: str) -> dict:
-    return _until(lambda: client.get(f"/p/{token}/api/state").json()["query"])
+    return wait_until(lambda: client.get(f"/p/{token}/api/state").json()["query"])
 
 
 def test_first_and_next_trials_start_ahead_and_time_from_arrival(tmp_path, app_study) -> None:  # noqa: ANN001
@@ -44,7 +36,7 @@ def test_first_and_next_trials_start_ahead_and_time_from_arrival(tmp_path, app_s
         assert _trial(db, token, 0)[1] == "pending"
         assert client.get(f"/p/{token}").status_code == 200  # reads the instructions
         # the robot works and stops on its first query before the participant starts
-        _until(lambda: _trial(db, token, 0)[3] >= 1)
+        wait_until(lambda: _trial(db, token, 0)[3] >= 1)
         _, status, started_at, _ = _trial(db, token, 0)
         assert status == "running" and started_at is None
         time.sleep(0.3)
@@ -65,7 +57,7 @@ def test_first_and_next_trials_start_ahead_and_time_from_arrival(tmp_path, app_s
                 client.post(f"/p/{token}/api/answer", json={"query_id": query["id"], "key": "U"})
             time.sleep(0.02)
         assert client.get(f"/p/{token}/api/state").json()["phase"] == "trial_done"
-        _until(lambda: _trial(db, token, 1)[3] >= 1)
+        wait_until(lambda: _trial(db, token, 1)[3] >= 1)
         assert _trial(db, token, 1)[2] is None  # T has not started: they read the result
         assert _trial(db, token, 2)[1] == "pending"  # only the next one starts ahead
         assert client.post(f"/p/{token}/api/next").status_code == 200
@@ -78,7 +70,7 @@ def test_a_trial_started_ahead_gives_its_slot_to_a_trial_someone_is_on(tmp_path,
     with app_study(tmp_path, "slots", 2, max_concurrent_learners=1) as (client, (a, b), _):
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         client.get(f"/p/{a}")  # A reads the instructions: A's first trial takes the slot
-        _until(lambda: _trial(db, a, 0)[3] >= 1)
+        wait_until(lambda: _trial(db, a, 0)[3] >= 1)
         ahead_query = db.execute(
             "select id from query where trial_id = ?", (_trial(db, a, 0)[0],)
         ).fetchone()[0]
@@ -101,7 +93,7 @@ def test_prestart_early_starts_the_next_trial_on_arrival(tmp_path, app_study) ->
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         assert client.post(f"/p/{token}/api/start").status_code == 200
         assert _trial(db, token, 1)[1] in ("queued", "running")
-        _until(lambda: _trial(db, token, 1)[3] >= 1)  # trial 2 waits at its first query
+        wait_until(lambda: _trial(db, token, 1)[3] >= 1)  # trial 2 waits at its first query
         assert client.get(f"/p/{token}/api/state").json()["trial"]["number"] == 1
         assert _trial(db, token, 0)[1] == "running" and _trial(db, token, 1)[2] is None
         assert _trial(db, token, 2)[1] == "pending"
