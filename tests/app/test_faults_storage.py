@@ -17,29 +17,19 @@ point is the storage, not the training).
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import os
 import resource
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 
+from tests.bench_modules import bench_loopback
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _loopback():  # noqa: ANN202 (a module)
-    name = "bench_loopback"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / "loopback.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 def _mount(*args: str) -> bool:
@@ -108,7 +98,7 @@ def _assert_clear_503(url: str, token: str, data: Path, word: str) -> None:
 
 
 def test_faults_full_disk_gives_clear_error_then_recovers(tmp_path: Path) -> None:
-    lb = _loopback()
+    lb = bench_loopback()
     mnt = tmp_path / "small-disk"
     with _tmpfs(mnt, 24) as mounted:
         data = mnt / "data"
@@ -160,7 +150,7 @@ def test_faults_full_disk_gives_clear_error_then_recovers(tmp_path: Path) -> Non
 
 
 def test_faults_read_only_data_folder_gives_clear_error(tmp_path: Path) -> None:
-    lb = _loopback()
+    lb = bench_loopback()
     mnt = tmp_path / "ro-disk"
     with _tmpfs(mnt, 32) as mounted:
         data = mnt / "data"

@@ -12,29 +12,19 @@ with every answer present exactly once.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 import sqlite3
-import sys
 import threading
 import time
 from pathlib import Path
 
 import httpx
 
+from tests.bench_modules import bench_loopback
+
 ROOT = Path(__file__).resolve().parents[2]
 BUDGET = 70
-
-
-def _loopback():  # noqa: ANN202 (a module)
-    name = "bench_loopback"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / "loopback.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 class Watcher(threading.Thread):
@@ -125,7 +115,7 @@ def _wait(cond, timeout: float, what: str) -> None:  # noqa: ANN001
 
 
 def test_faults_worker_killed_resumes_from_checkpoint(tmp_path: Path) -> None:
-    lb = _loopback()
+    lb = bench_loopback()
     data = tmp_path / "data"
     (token,) = lb.make_study(
         data,
