@@ -18,6 +18,7 @@ from sim.reaching import REACHING_LAYOUT, reaching_scene_graph
 from sim.real import ArmStopped, make_real_task
 from sim.real.armsim import SimulatedArm
 from sim.real.camera import Camera
+from tests.arm_settled import settled
 
 pytestmark = [pytest.mark.armsim, pytest.mark.timeout(240)]
 
@@ -34,27 +35,6 @@ def env(arm):
     e.test_arm = arm  # the simulator, for its clock (settled)
     yield e
     e.close()
-
-
-def settled(env, timeout=20.0):
-    """The arm's position once it has stopped: < 0.3 mm over 0.3 s of simulated time.
-
-    Timed on the simulator's clock (``SimulatedArm.health``): on a loaded machine it runs
-    slower than the wall clock, and a motion's slow start must not look like rest.
-    """
-    arm = env.test_arm
-    prev, t_prev = env.backend.read_state().position, arm.health()["time"]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        time.sleep(0.1)
-        t = arm.health()["time"]
-        if t - t_prev < 0.3:
-            continue
-        now = env.backend.read_state().position
-        if np.linalg.norm(now - prev) < 3e-4:
-            return now
-        prev, t_prev = now, t
-    raise AssertionError(f"the arm did not come to rest in {timeout} s")
 
 
 def test_reset_and_contract(env):
