@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 from app.core.config import Settings
-from app.core.limits import ASGIApp, Message, Receive, Scope, Send
+from app.core.limits import HTTPMiddleware, Message, Receive, Scope, Send
 
 _CSP = (
     "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
@@ -44,17 +44,11 @@ def security_headers(path: str, settings: Settings) -> dict[str, str]:
     return headers
 
 
-class SecurityHeadersMiddleware:
+class SecurityHeadersMiddleware(HTTPMiddleware):
     """ASGI middleware adding ``security_headers`` (replacing a route's own Cache-Control
     on experimenter paths, keeping it elsewhere)."""
 
-    def __init__(self, app: ASGIApp, settings: Settings) -> None:
-        self.app, self.settings = app, settings
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         extra = security_headers(scope["path"], self.settings)
 
         async def send_with_headers(message: Message) -> None:

@@ -53,8 +53,12 @@ def _too_large(cap: int) -> HTTPException:
     )
 
 
-class BodyLimitMiddleware:
-    """ASGI middleware: 413 for a body over its path's cap, before it is read whole."""
+class HTTPMiddleware:
+    """Base of an ASGI middleware that acts on HTTP requests (other scopes pass through).
+
+    A subclass writes ``http``; ``self.app`` is the wrapped app, ``self.settings`` the
+    server's settings.
+    """
 
     def __init__(self, app: ASGIApp, settings: Settings) -> None:
         self.app, self.settings = app, settings
@@ -63,6 +67,17 @@ class BodyLimitMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        await self.http(scope, receive, send)
+
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """Handle one HTTP request (``scope["type"] == "http"``)."""
+        raise NotImplementedError
+
+
+class BodyLimitMiddleware(HTTPMiddleware):
+    """ASGI middleware: 413 for a body over its path's cap, before it is read whole."""
+
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         cap = body_cap(scope["path"], self.settings)
         declared = _content_length(scope)
         if declared is not None and declared > cap:
