@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import threading
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import cv2
@@ -119,6 +119,17 @@ class RealTaskEnv(TaskEnv):
         self._restored: dict | None = None
         self.last_action = np.zeros(self.action_space.shape)
         _LIVE.add(self)
+
+    def _set_spaces(
+        self, low: np.ndarray, high: np.ndarray, n_actions: int, names: Sequence[str]
+    ) -> None:
+        """A task's spaces (states in ``low..high``, actions in [-1, 1]^n) and predicates.
+
+        Called by a task's ``__init__`` before this class's (which sizes ``last_action``).
+        """
+        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32))
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(n_actions,), dtype=np.float32)
+        self.scene_graph_names = list(names)
 
     # -- the contract's pieces each task fills in ----------------------------------------
     def allowed(self, p: np.ndarray) -> bool:
@@ -323,9 +334,7 @@ class ReachingRealEnv(RealTaskEnv):
         self.height = TABLE_TOP_Z + EEF_HEIGHT
         lo = np.asarray(self.layout.workspace_low) - 0.05
         hi = np.asarray(self.layout.workspace_high) + 0.05
-        self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.scene_graph_names = list(REACHING_SCENE_GRAPH_NAMES)
+        self._set_spaces(lo, hi, 2, REACHING_SCENE_GRAPH_NAMES)
         super().__init__(backend, **kwargs)
 
     def allowed(self, p: np.ndarray) -> bool:
@@ -380,9 +389,7 @@ class PlacingRealEnv(RealTaskEnv):
         self.layout = PLACING_LAYOUT
         lo = np.asarray([*self.layout.workspace_low, -1.0]) - [0.05, 0.05, 0.05, 0.0]
         hi = np.asarray([*self.layout.workspace_high, 1.0]) + [0.05, 0.05, 0.05, 0.0]
-        self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.scene_graph_names = list(PLACING_SCENE_GRAPH_NAMES)
+        self._set_spaces(lo, hi, 4, PLACING_SCENE_GRAPH_NAMES)
         super().__init__(backend, **kwargs)
 
     def allowed(self, p: np.ndarray) -> bool:
