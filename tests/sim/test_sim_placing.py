@@ -8,24 +8,14 @@ import mujoco
 import numpy as np
 import pytest
 
-import sim
 from sim.placing import PLACING_LAYOUT, PLACING_SCENE_GRAPH_NAMES
+from tests.sim_env import geom_pos, task_env_fixture
 
 NAMES = PLACING_SCENE_GRAPH_NAMES
 HX = PLACING_LAYOUT.hoop_centre[0]
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = sim.make("placing-sim")
-    e.reset(seed=0)
-    yield e
-    e.close()
-
-
-def geom_pos(env, name: str) -> np.ndarray:
-    gid = mujoco.mj_name2id(env._model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    return env._data.geom_xpos[gid].copy()
+env = task_env_fixture("placing-sim")
 
 
 def hoop_centre(env) -> np.ndarray:

@@ -8,24 +8,18 @@ import mujoco
 import numpy as np
 import pytest
 
-import sim
 from sim.reaching import REACHING_SCENE_GRAPH_NAMES
+from tests.sim_env import geom_pos, task_env_fixture
 
 NAMES = REACHING_SCENE_GRAPH_NAMES
 
 
-@pytest.fixture(scope="module")
-def env():
-    e = sim.make("reaching-sim")
-    e.reset(seed=0)
-    yield e
-    e.close()
+env = task_env_fixture("reaching-sim")
 
 
 def line_pos(env, name: str) -> np.ndarray:
     """Where the coloured line is drawn in the MuJoCo model (world xy)."""
-    gid = mujoco.mj_name2id(env._model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    return env._data.geom_xpos[gid][:2].copy()
+    return geom_pos(env, name)[:2]
 
 
 def test_lines_are_the_edges_of_the_target_area(env):
