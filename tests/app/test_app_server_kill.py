@@ -27,28 +27,36 @@ def _alive(pid: int) -> bool:
         return fh.read().split()[2] != "Z"
 
 
+def _one_participant_study(data, name: str) -> str:  # noqa: ANN001 (a Path)
+    """A study of one participant (budget 200) in a fresh database for ``data``; its token."""
+    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
+    upgrade_to_head(settings.database_url)
+    with make_sessionmaker(make_engine(settings.database_url))() as db:
+        study = create_study(db, StudySpec(name=name, budget=200, n_participants=1))
+        token = study.participants[0].token
+        db.commit()
+    return token
+
+
+def _answer(http: httpx.Client, token: str, query: dict, key: str) -> int:
+    """Answer ``query`` with ``key`` as the participant; the answer's HTTP status."""
+    return http.post(
+        f"/p/{token}/api/answer", json={"query_id": query["id"], "key": key}
+    ).status_code
+
+
 def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     tmp_path, live_server
 ) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
-    upgrade_to_head(settings.database_url)
-    with make_sessionmaker(make_engine(settings.database_url))() as db:
-        study = create_study(db, StudySpec(name="kill", budget=200, n_participants=1))
-        token = study.participants[0].token
-        db.commit()
+    token = _one_participant_study(data, "kill")
     server = live_server(data)
     with httpx.Client(base_url=server.url, timeout=10) as http:
         http.post(f"/p/{token}/api/start")
         answered, last = [], None
         for key in ("U", "T", "Y"):
             query = pending_query(http, token, after=last)
-            assert (
-                http.post(
-                    f"/p/{token}/api/answer", json={"query_id": query["id"], "key": key}
-                ).status_code
-                == 200
-            )
+            assert _answer(http, token, query, key) == 200
             answered.append((query["id"], key))
             last = query["id"]
         waiting = pending_query(http, token, after=last)  # the robot has stopped on its 4th query
@@ -76,12 +84,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
         again = pending_query(http, token)
         assert again["id"] == waiting["id"] and again["seq"] == waiting["seq"] == 3
         assert http.get(again["clips"][0]).status_code == 200
-        assert (
-            http.post(
-                f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "U"}
-            ).status_code
-            == 200
-        )
+        assert _answer(http, token, again, "U") == 200
         nxt = pending_query(http, token, after=again["id"])
         assert nxt["seq"] == 4  # it goes on; answered queries are not asked again
     con = pg.connect(db_file)
@@ -93,12 +96,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
 
 def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, live_server) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
-    upgrade_to_head(settings.database_url)
-    with make_sessionmaker(make_engine(settings.database_url))() as db:
-        study = create_study(db, StudySpec(name="away", budget=200, n_participants=1))
-        token = study.participants[0].token
-        db.commit()
+    token = _one_participant_study(data, "away")
     server = live_server(data, idle_pause_s=2)
     db_file = data / "dualguide.db"
     with httpx.Client(base_url=server.url, timeout=10) as http:
@@ -125,11 +123,6 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
         assert not _alive(pid)  # its slot is free
         again = pending_query(http, token)  # back: the robot resumes on the same query
         assert again["id"] == waiting["id"]
-        assert (
-            http.post(
-                f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "T"}
-            ).status_code
-            == 200
-        )
+        assert _answer(http, token, again, "T") == 200
         nxt = pending_query(http, token, after=again["id"])
         assert nxt["seq"] == 1
