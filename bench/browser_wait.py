@@ -1,8 +1,9 @@
 """What a participant waits in a real browser: key press -> next clip playing, and more.
 
-    nice -n 5 .venv/bin/python bench/browser_wait.py                  # all settings, writes results
-    nice -n 5 .venv/bin/python bench/browser_wait.py --only evaluative-1 --no-write
-    nice -n 5 .venv/bin/python -m bench.browser_wait ...   # (if bench/learners.py shadows learners)
+    nice -n 5 .venv/bin/python -m bench.browser_wait                 # all settings, writes results
+    nice -n 5 .venv/bin/python -m bench.browser_wait --only evaluative-1 --no-write
+
+(``-m``: run as a file, ``bench/learners.py`` would shadow the ``learners`` package.)
 
 A real ``dualguide serve`` on loopback with the real learners (Reaching-Sim; the demo's
 budgets: evaluative trials of ``--steps`` steps, preference trials of ``--queries``
@@ -239,7 +240,7 @@ def main() -> None:
         from bench.report import update_results, write_rows
 
         update_results(results)
-        command = "nice -n 5 .venv/bin/python bench/browser_wait.py"
+        command = "nice -n 5 .venv/bin/python -m bench.browser_wait"
         write_rows("browser_wait", [f"\n**Browser wait** (`{command}`)\n", *header, *rows])
 
 
