@@ -34,6 +34,7 @@ from learners.evaluative.config import (
     check_task,
     resolve_preset,
 )
+from learners.evaluative.strategies import ProbabilisticQuery
 
 SUMMARY_COLUMNS = [
     "task",
@@ -201,7 +202,7 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         **{k: stats[k] for k in SUMMARY_COLUMNS if k in stats},
         **log_totals(spec.finished_log_path),
         "query_probability": learner.env.strategy.probability
-        if hasattr(learner.env.strategy, "probability")
+        if isinstance(learner.env.strategy, ProbabilisticQuery)
         else None,
         "oracle_rule": "none" if spec.algo == "sac" else spec.oracle_rule,
         "success_rate": success_rate,

@@ -60,11 +60,11 @@ class NeverQuery:
 class ProbabilisticQuery:
     """EF-p%: asks at every step with probability p, independently of the state."""
 
-    def __init__(self, probability: float, seed: int = 0) -> None:
+    def __init__(self, probability: float, seed: int = 0, name: str | None = None) -> None:
         if not 0.0 <= probability <= 1.0:
             raise ConfigError(f"query probability must be in [0, 1], got {probability}")
         self.probability = probability
-        self.name = f"ef-{round(probability * 100)}"
+        self.name = name or f"ef-{round(probability * 100)}"
         self.rng = np.random.default_rng(seed)
 
     def should_query(self, abstract_state: np.ndarray) -> bool:
@@ -212,9 +212,7 @@ def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrate
     else:
         probability = ef_probability(algo)
     # An own stream, distinct from the env's and SB3's, so asking does not shift them.
-    strategy = ProbabilisticQuery(probability, seed=seed + 7919)
-    strategy.name = algo
-    return strategy
+    return ProbabilisticQuery(probability, seed=seed + 7919, name=algo)
 
 
 def ucb_scores(arpe: np.ndarray, counts: np.ndarray, ucb_c: float) -> np.ndarray:
