@@ -14,7 +14,7 @@ import secrets
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -122,6 +122,20 @@ class Settings(BaseSettings):
                 f"public_url must look like https://host[:port][/path], not {url[:100]!r}"
             )
         return url
+
+    @model_validator(mode="after")
+    def _ray_needs_shared_database(self) -> Settings:
+        # Ray actors on other nodes cannot open this machine's SQLite file (and SQLite on a
+        # network file system loses writes): a cluster needs a database every node reaches.
+        # A local Ray (no address) runs its actors here, where SQLite works.
+        sqlite = not self.database_url or self.database_url.startswith("sqlite")
+        if self.executor == "ray" and self.ray_address and sqlite:
+            raise ValueError(
+                f"executor=ray on the Ray cluster at {self.ray_address!r} needs a database "
+                "every node can reach: set DUALGUIDE_DATABASE_URL=postgresql+psycopg://... "
+                "(SQLite works only with a local Ray: leave DUALGUIDE_RAY_ADDRESS empty)"
+            )
+        return self
 
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
