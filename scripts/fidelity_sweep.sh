@@ -4,18 +4,21 @@
 # gzipped per-step logs), so a rerun on any machine starts only the unfinished ones.
 #   bash scripts/fidelity_sweep.sh [TASK ...]      (default: all three tasks)
 # Runs niced (19) with WORKERS processes (default 1). The synthetic human is the authors' rule
-# (raw Eq. 1, sampled a*), as in the runs RESULTS.md compares with.
+# (raw Eq. 1, sampled a*), as in the runs RESULTS.md compares with. Reward scale: the authors'
+# (Reaching 2.5, Placing 25; Lunar-Lander's is gymnasium's own, 1, the default), chosen on the
+# pilot of RESULTS.md ("Reward scale, measured before choosing", seeds 100-101).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 DG="${DG:-.venv/bin/dualguide}"
 WORKERS="${WORKERS:-1}"
 declare -A PAPER_RATE=([reaching-sim]=ef-1.6 [placing-sim]=ef-8.4 [lunar-lander]=ef-6.2)
+declare -A SCALE=([reaching-sim]="--reward-scale authors" [placing-sim]="--reward-scale authors" [lunar-lander]="")
 tasks=("$@")
 [ ${#tasks[@]} -eq 0 ] && tasks=(lunar-lander reaching-sim placing-sim)
 for task in "${tasks[@]}"; do
   nice -n 19 "$DG" simulate --task "$task" \
     --algo "dref,ef-100,ef-50,ef-25,ef-match,${PAPER_RATE[$task]},sac" \
     --seeds 5 --steps 10000 --preset "$task-10k" --out results/evaluative \
-    --workers "$WORKERS" --eval-episodes 10 --oracle-rule authors
+    --workers "$WORKERS" --eval-episodes 10 --oracle-rule authors ${SCALE[$task]}
 done
