@@ -42,6 +42,8 @@ class Settings(BaseSettings):
     look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
         answer's branch only with a spare core), "both" (both answers always), "0" off.
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
+    clip_cache: keep encoded preference clips by content in ``<cache>/clips`` for every
+        trial on the machine (``app.workers.clip_cache``; ``DUALGUIDE_CLIP_CACHE=0``: off).
     timing_log: a file to log each request's time and event-loop lags to ("" = off).
     cache: where preference trials cache their trajectory pools (None: the learners'
         default, ``~/.cache/dualguide``).
@@ -139,6 +141,7 @@ class Settings(BaseSettings):
 
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
+    clip_cache: bool = True
     prestart: bool = True
     prestart_early: bool = False
     timing_log: str = ""

@@ -36,6 +36,11 @@ class SimClipRenderer:
         self.env = sim.make(task)
         self.env.reset(seed=0)
         self.fps = float(self.env.decision_hz)
+        # a simulated scene looks the same from the same snapshots: its clips are cached
+        # by content (app.workers.clip_cache)
+        size = getattr(self.env, "render_size", None)
+        camera = getattr(self.env, "camera", "")
+        self.clip_cache_salt = f"sim|{task}|{size}|{camera}|{self.fps:g}"
 
     def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
         """One frame per snapshot (restores each, then renders)."""

@@ -56,6 +56,8 @@ class LookAhead(SpareCoreGate):
     folder: scratch folder for ready clips (emptied now).
     max_frames: a clip shows the last ``max_frames`` moments (as the web teacher).
     spare: whether the server has a core to spare (checked every 2 s); None: always.
+    cache: returns the machine's clip cache (:mod:`app.workers.clip_cache`) or None; a
+        cached clip is ready at once, and a clip drawn here is stored in it.
     """
 
     def __init__(
@@ -65,8 +67,10 @@ class LookAhead(SpareCoreGate):
         folder: Path,
         max_frames: int = 25,
         spare: Callable[[], bool] | None = None,
+        cache: Callable[[], Any] | None = None,
     ) -> None:
         self.learner = learner
+        self._cache = cache
         self._renderer = renderer
         self.folder = Path(folder)
         shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
@@ -146,13 +150,20 @@ class LookAhead(SpareCoreGate):
         key = self.key(moments)
         if key in self._ready:  # both branches chose this fragment: one file serves both
             return
+        cache = self._cache() if self._cache is not None else None
+        self._made += 1
+        path = self.folder / f"{seq:05d}-{self._made}.mp4"
+        if cache is not None and cache.copy_to(moments, path):  # drawn once before
+            self._ready[key] = path
+            yield
+            return
         frames: list[np.ndarray] = []
         for i in range(0, len(moments), FRAMES_PER_PIECE):
             frames += self.renderer.frames(moments[i : i + FRAMES_PER_PIECE])
             yield
-        self._made += 1
-        path = self.folder / f"{seq:05d}-{self._made}.mp4"
         write_clip(frames, path, self.renderer.fps)
+        if cache is not None:
+            cache.store(moments, path)
         self._ready[key] = path
         self.clips += 1
         yield
@@ -181,4 +192,5 @@ def look_ahead_for(
         folder,
         max_frames=getattr(teacher, "max_frames", 25),
         spare=None if mode == "both" else spare,
+        cache=lambda: getattr(teacher, "clip_cache", None),
     )

@@ -135,6 +135,7 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         else remote.checkpoint_saver(sessions, trial_id, spec.checkpoint_dir),
         inbox=None if remote is None else remote.inbox,
         clip_sink=None if remote is None else remote.store_clip,
+        clip_cache=(settings.cache or True) if settings.clip_cache else None,
     )
     last = [0.0]
 

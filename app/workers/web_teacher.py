@@ -39,6 +39,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
+from app.workers.clip_cache import clip_cache_for
 from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
 from learners import catalog
@@ -63,6 +64,8 @@ class WebTeacher:
     inbox: answers delivered by call (``AnswerInbox``); None: poll the database.
     clip_sink: ``clip_sink(db, rel_path, file)`` stores a new clip beside its query row,
         in the same transaction (None: the clips folder is all).
+    clip_cache: keep preference clips by content for every trial on the machine
+        (:mod:`app.workers.clip_cache`): a folder, True for the default one, or None (off).
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class WebTeacher:
         on_ask: Callable[[int], None] | None = None,
         inbox: Any = None,
         clip_sink: Callable[[Session, str, Path], None] | None = None,
+        clip_cache: Path | bool | None = None,
     ) -> None:
         self.sessions = sessions
         self.trial_id = trial_id
@@ -93,6 +97,19 @@ class WebTeacher:
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
         self.catch: Any = None  # a CatchPlan (studies with catch queries), set by the worker
         self._catch_ready: dict[int, tuple[Any, list[Path]]] = {}  # drawn while waiting
+        self._clip_cache_dir = clip_cache
+        self._clip_cache: Any = None
+        self._clip_cache_made = False
+
+    @property
+    def clip_cache(self) -> Any:
+        """The machine's :class:`~app.workers.clip_cache.ClipCache` for this renderer, or None."""
+        if not self._clip_cache_made:
+            self._clip_cache_made = True
+            if self._clip_cache_dir:
+                folder = None if self._clip_cache_dir is True else Path(self._clip_cache_dir)
+                self._clip_cache = clip_cache_for(self.renderer, folder)
+        return self._clip_cache
 
     @property
     def renderer(self) -> ClipRenderer:
@@ -220,12 +237,15 @@ class WebTeacher:
             ready = ahead.take(moments) if ahead is not None else None
             if files is not None:  # a catch query's clips, drawn while the person watched
                 ready = files[i]
+            cache = self.clip_cache if kind == catalog.PREFERENCE else None
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
-            else:
+            elif cache is None or not cache.copy_to(moments, self.clips_dir / rel):
                 frames = self.renderer.frames(moments)
                 write_clip(frames, self.clips_dir / rel, self.renderer.fps)
+                if cache is not None:
+                    cache.store(moments, self.clips_dir / rel)
             paths.append(rel)
             if self.clip_sink is not None:
                 self.clip_sink(db, rel, self.clips_dir / rel)

@@ -130,21 +130,29 @@ class TrajectoryPool:
         """Fragments cut where the abstract state changes (DRPL-SS's segments).
 
         A run of steps with one abstract state is one segment; runs shorter than
-        ``min_length`` are merged into the next run (so a clip shows at least that many
-        steps), runs longer than ``max_length`` are split into pieces of at most it.
+        ``min_length`` are merged into the next run, and a short last run into the one
+        before it (so a clip shows at least that many steps, unless the whole trajectory is
+        shorter); runs longer than ``max_length`` are split into the fewest pieces of at
+        most it, of nearly equal length (so no piece is a short remainder).
         """
         keys = []
         for i, t in enumerate(self.trajectories):
             g = np.asarray(t.abstract_states, dtype=bool)
             change = np.flatnonzero(np.any(g[1:] != g[:-1], axis=1)) + 1
-            bounds = [0, *change.tolist(), len(t)]
+            runs: list[list[int]] = []
             start = 0
-            for end in bounds[1:]:
+            for end in [*change.tolist(), len(t)]:
                 if end - start < min_length and end != len(t):
                     continue
-                for s in range(start, end, max_length):
-                    keys.append((i, s, min(s + max_length, end)))
+                runs.append([start, end])
                 start = end
+            if len(runs) > 1 and runs[-1][1] - runs[-1][0] < min_length:
+                last = runs.pop()
+                runs[-1][1] = last[1]
+            for start, end in runs:
+                pieces = -(-(end - start) // max_length)
+                cuts = np.linspace(start, end, pieces + 1).round().astype(int)
+                keys += [(i, int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
         return self._set(keys)
 
     def segment(self, traj: int, start: int, end: int, **meta: Any) -> Segment:

@@ -16,6 +16,7 @@ from learners.preference import (
     preset,
 )
 from learners.preference.query_strategies import make_strategy
+from learners.preference.trajectory import Trajectory, TrajectoryPool
 from learners.teacher import Segment
 
 TASK = "lunar-lander"
@@ -142,9 +143,50 @@ def test_drpl_ss_fragments_are_scene_graph_segments(pool, config):
         t, s, e = segs.key(k)
         g = pool.trajectories[t].abstract_states
         assert e - s <= config.segment_max_length
-        assert e - s >= config.segment_min_length or e == len(g)
+        # no clip shorter than the minimum (a one-frame clip cannot be judged), unless the
+        # whole trajectory is
+        assert e - s >= config.segment_min_length or (s == 0 and e == len(g))
         # each segment starts at a change of abstract state, a split, or the episode start
         assert s == 0 or np.any(g[s] != g[s - 1]) or (k > 0 and segs.key(k - 1)[2] == s)
+
+
+def _runs_pool(*runs_per_trajectory: list[int]) -> TrajectoryPool:
+    """A pool whose trajectories have runs of these lengths with one abstract state each."""
+    trajectories = []
+    for runs in runs_per_trajectory:
+        g = np.concatenate([np.full((n, 1), k % 2, dtype=bool) for k, n in enumerate(runs)])
+        T = len(g)
+        trajectories.append(
+            Trajectory(
+                states=np.zeros((T, 1)),
+                actions=np.zeros((T, 1)),
+                abstract_states=g,
+                phi=np.ones((T, 1)),
+                snapshots=[None] * T,
+                env_rewards=np.zeros(T),
+            )
+        )
+    return TrajectoryPool("toy", trajectories, ["f"], ["g"])
+
+
+def test_drpl_ss_segments_merge_short_runs_and_split_long_ones_evenly():
+    # runs (hand-made): [5, 1] -> the short last run joins the one before: (0, 6)
+    # [1, 4] -> the short first run joins the next: (0, 5)
+    # [30] with at most 25 -> two even pieces (0, 15), (15, 30), not 25 + 5
+    # [2] -> shorter than the minimum as a whole: kept whole
+    # [4, 2, 26] -> (0, 4), then 2 joins the 26 (28 steps): (4, 18), (18, 32)
+    pool = _runs_pool([5, 1], [1, 4], [30], [2], [4, 2, 26])
+    segs = pool.scene_graph_segments(3, 25)
+    assert [segs.key(k) for k in range(len(segs))] == [
+        (0, 0, 6),
+        (1, 0, 5),
+        (2, 0, 15),
+        (2, 15, 30),
+        (3, 0, 2),
+        (4, 0, 4),
+        (4, 4, 18),
+        (4, 18, 32),
+    ]
 
 
 def test_resume_from_saved_state_asks_the_same_queries(pool, config):
