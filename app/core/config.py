@@ -52,7 +52,9 @@ class Settings(BaseSettings):
         arrive (``app.services.flow.prestart``); the trial's time T still starts on arrival.
     prestart_early: also start the next trial's robot as soon as the participant arrives at
         the current one, so it waits at its first query even for a "Continue" clicked at
-        once (its learner is built while the current trial runs, sharing the CPU then).
+        once (its learner is built while the current trial runs, sharing the CPU then):
+        "1" always, "0" never, "auto" (default) while the learners running and queued leave
+        a core for it (``app.routes.participants._prestart_early``).
     robot: the calibration file of the robot arm (``sim.real.Calibration``); only when it
         is set are Reaching-Real / Placing-Real offered to new studies ("" = no arm).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and
@@ -125,6 +127,16 @@ class Settings(BaseSettings):
             )
         return url
 
+    @field_validator("prestart_early", mode="before")
+    @classmethod
+    def _early_flag(cls, value: object) -> object:
+        # a plain on/off (True / False, "true" / "false") still reads as before
+        if isinstance(value, bool):
+            return "1" if value else "0"
+        if isinstance(value, str) and value.lower() in ("true", "false", "on", "off"):
+            return "1" if value.lower() in ("true", "on") else "0"
+        return value
+
     @model_validator(mode="after")
     def _ray_needs_shared_database(self) -> Settings:
         # Ray actors on other nodes cannot open this machine's SQLite file (and SQLite on a
@@ -143,7 +155,7 @@ class Settings(BaseSettings):
     render_ahead: bool = True
     clip_cache: bool = True
     prestart: bool = True
-    prestart_early: bool = False
+    prestart_early: Literal["0", "1", "auto"] = "auto"
     timing_log: str = ""
     cache: Path | None = None
     robot: str = ""

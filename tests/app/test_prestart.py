@@ -97,3 +97,24 @@ def test_prestart_early_starts_the_next_trial_on_arrival(tmp_path, app_study) ->
         assert client.get(f"/p/{token}/api/state").json()["trial"]["number"] == 1
         assert _trial(db, token, 0)[1] == "running" and _trial(db, token, 1)[2] is None
         assert _trial(db, token, 2)[1] == "pending"
+
+
+def test_prestart_early_auto_starts_the_next_trial_only_with_a_core_for_it(
+    tmp_path, app_study, monkeypatch
+) -> None:  # noqa: ANN001
+    import app.routes.participants as routes
+
+    with app_study(tmp_path, "auto", 2, prestart_early="auto", max_concurrent_learners=4) as (
+        client,
+        (a, b),
+        _,
+    ):
+        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
+        monkeypatch.setattr(routes.os, "cpu_count", lambda: 2)
+        assert client.post(f"/p/{a}/api/start").status_code == 200
+        # A's first trial and A's second fit two cores: the second starts now
+        assert _trial(db, a, 1)[1] in ("queued", "running")
+        # B arrives: A's two trials and B's first already take both cores
+        assert client.post(f"/p/{b}/api/start").status_code == 200
+        assert _trial(db, b, 1)[1] == "pending"
+        assert _trial(db, a, 2)[1] == "pending"
