@@ -137,6 +137,11 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         clip_sink=None if remote is None else remote.store_clip,
         clip_cache=(settings.cache or True) if settings.clip_cache else None,
     )
+    from sim.catalog import ALL_TASKS
+
+    task_entry = ALL_TASKS.get(spec.task)
+    if task_entry is not None and task_entry.real:
+        teacher.robot_stopped = stop_watch
     last = [0.0]
 
     def progress(info: dict[str, Any]) -> None:

@@ -50,6 +50,10 @@ class LeaseLost(TeacherError):
     """This worker no longer owns its trial (withdrawn, or a new server took over)."""
 
 
+class RobotStopped(TeacherError):
+    """The experimenter's STOP: the arm holds, and this trial pauses while a query waits."""
+
+
 class WebTeacher:
     """A :class:`learners.teacher.Teacher` whose answers come from a participant's browser.
 
@@ -97,6 +101,8 @@ class WebTeacher:
         self.look_ahead: Any = None  # a LookAhead (preference trials), set by the worker
         self.catch: Any = None  # a CatchPlan (studies with catch queries), set by the worker
         self._catch_ready: dict[int, tuple[Any, list[Path]]] = {}  # drawn while waiting
+        # set by the worker of a real-task trial: the STOP latch was seen (run_trial)
+        self.robot_stopped: Any = None
         self._clip_cache_dir = clip_cache
         self._clip_cache: Any = None
         self._clip_cache_made = False
@@ -289,6 +295,10 @@ class WebTeacher:
         checks, read_at = 0, 0.0
         prepared = not look_ahead
         while True:
+            if self.robot_stopped is not None and self.robot_stopped.is_set():
+                # the arm already holds (the watcher stopped it); the trial pauses now,
+                # not after the answer and one more step
+                raise RobotStopped("the experimenter stopped the robot during a query")
             inbox = self.inbox
             if inbox is not None:
                 answer = inbox.take(query_id)
