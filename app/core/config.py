@@ -53,8 +53,9 @@ class Settings(BaseSettings):
     prestart_early: also start the next trial's robot as soon as the participant arrives at
         the current one, so it waits at its first query even for a "Continue" clicked at
         once (its learner is built while the current trial runs, sharing the CPU then):
-        "1" always, "0" never, "auto" (default) while the learners running and queued leave
-        a core for it (``app.routes.participants._prestart_early``).
+        "1" on arrival, "0" never, "auto" (default) once the current trial has its first
+        query, while the trials running and queued leave a core for it, its worker nicer
+        until the participant arrives (``Supervisor._prestart_early``).
     robot: the calibration file of the robot arm (``sim.real.Calibration``); only when it
         is set are Reaching-Real / Placing-Real offered to new studies ("" = no arm).
     worker_nice: how much nicer (lower CPU priority) than the server its trial workers and

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import os
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -12,16 +11,14 @@ from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
-from sqlalchemy import func, select
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from app import guidance
 from app.db import POLL_THREADS, poll_engine, session_scope
 from app.deps import DbSession, templates
-from app.models import Trial
 from app.services import flow, poll, protocol
-from app.status import Phase, TrialStatus
+from app.status import Phase
 
 router = APIRouter(tags=["participant"])
 
@@ -198,24 +195,15 @@ async def start(token: str, request: Request) -> dict[str, Any]:
 
 
 def _prestart_early(request: Request, token: str) -> None:
-    """With ``prestart_early``: the trial after the one just reached starts now.
+    """With ``prestart_early="1"``: the trial after the one just reached starts now.
 
-    "auto": only while the trials running or queued, with this one, fit the machine's cores
-    (one participant on two cores: yes; four: no), so a trial started early never takes
-    CPU from a trial someone is on; the supervisor also pauses it if a slot is wanted.
+    ("auto", the default, is the supervisor's: once the current trial has its first query,
+    and only while there is a core for it; ``Supervisor._prestart_early``.)
     """
     settings = request.app.state.settings
-    if not settings.prestart or settings.prestart_early == "0":
+    if not settings.prestart or settings.prestart_early != "1":
         return
     with session_scope(request.app.state.sessions) as db:
-        if settings.prestart_early == "auto":
-            busy = db.scalar(
-                select(func.count())
-                .select_from(Trial)
-                .where(Trial.status.in_((TrialStatus.RUNNING, TrialStatus.QUEUED)))
-            )
-            if int(busy or 0) + 1 > (os.cpu_count() or 1):
-                return
         participant = flow.participant_by_token(db, token)
         trial = flow.current_trial(participant)
         if trial is not None and trial.position + 1 < len(participant.trials):

@@ -44,7 +44,7 @@ from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
 
 from sqlalchemy import and_, case, func, select, update
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from app.core.config import Settings
 from app.models import Participant, Query, Response, Trial, as_utc, utcnow
@@ -63,6 +63,15 @@ class _Worker:
     process: WorkerHandle  # a local process or a Ray actor (app.workers.executor)
     token: str
     started: float = field(default_factory=time.monotonic)
+    ahead: bool = False  # started ahead of its participant, at AHEAD_NICE more niceness
+
+
+# A trial started ahead of its participant builds its learner while another trial (often
+# the same person's) runs: this much nicer, it takes only the CPU that trial leaves. It is
+# brought back to the workers' niceness when its participant arrives (lowering a niceness
+# needs CAP_SYS_NICE, e.g. root: without it, it stays nicer, which matters only on a
+# machine whose cores are all busy).
+AHEAD_NICE = 10
 
 
 def _context(preload: bool = True) -> ForkServerContext:
@@ -212,8 +221,63 @@ class Supervisor:
         """One round: reap exited workers, stop cancelled ones, start queued trials."""
         with self.sessions() as db:
             self._reap(db)
+            self._prestart_early(db)
             self._start_queued(db)
+            self._arrived(db)
             db.commit()
+
+    def _prestart_early(self, db: Session) -> None:
+        """``prestart_early="auto"``: queue the next trial of each participant whose current
+        trial is under way (its first query stored), while the trials running and queued
+        leave a core for it. Waiting for the first query keeps the build off that query's
+        wait; the trial then waits at its own first query for the "Continue" click."""
+        if self.settings.prestart_early != "auto" or not self.settings.prestart:
+            return
+        cores = os.cpu_count() or 1
+        busy = db.scalar(
+            select(func.count())
+            .select_from(Trial)
+            .where(Trial.status.in_((TrialStatus.RUNNING, TrialStatus.QUEUED)))
+        )
+        room = cores - int(busy or 0)
+        if room <= 0:
+            return
+        current = aliased(Trial)
+        asked = select(Query.id).where(Query.trial_id == current.id).exists()
+        nexts = db.scalars(
+            select(Trial)
+            .join(Participant, Participant.id == Trial.participant_id)
+            .join(
+                current,
+                and_(
+                    current.participant_id == Trial.participant_id,
+                    current.position == Participant.current_position,
+                ),
+            )
+            .where(
+                Participant.phase == Phase.TRIAL,
+                Trial.position == Participant.current_position + 1,
+                Trial.status == TrialStatus.PENDING,
+                current.status == TrialStatus.RUNNING,
+                asked,
+            )
+            .order_by(Trial.id)
+            .limit(room)
+        ).all()
+        for trial in nexts:
+            trial.status = TrialStatus.QUEUED
+        if nexts:
+            db.commit()
+
+    def _arrived(self, db: Session) -> None:
+        """Workers started ahead whose participant has arrived get the workers' niceness."""
+        for trial_id, worker in self.workers.items():
+            if not worker.ahead:
+                continue
+            trial = db.get(Trial, trial_id)
+            if trial is not None and is_current(trial):
+                worker.ahead = False
+                self._renice(getattr(worker.process, "pid", None))
 
     def _reap(self, db: Session) -> None:
         for trial_id, worker in list(self.workers.items()):
@@ -306,7 +370,8 @@ class Supervisor:
             trial.worker_token = token
             trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
-            self.workers[trial.id] = self._spawn(trial.id, token)
+            ahead = not is_current(trial)
+            self.workers[trial.id] = self._spawn(trial.id, token, ahead=ahead)
 
     def _preempt(self, db: Session, wanted: int) -> int:
         """Stop up to ``wanted`` workers of trials started ahead of their participants
@@ -329,7 +394,7 @@ class Supervisor:
             db.commit()
         return stopped
 
-    def _spawn(self, trial_id: int, token: str) -> _Worker:
+    def _spawn(self, trial_id: int, token: str, ahead: bool = False) -> _Worker:
         if self.executor.name == "ray":
             handle = self.executor.spawn(trial_id, token, self.settings)
             self.executor.consume()
@@ -345,9 +410,9 @@ class Supervisor:
         )
         self._ensure_fork_server()
         process.start()
-        self._renice(process.pid)
-        log.info("trial %s: worker pid %s", trial_id, process.pid)
-        return _Worker(process=ProcessHandle(process), token=token)
+        self._renice(process.pid, AHEAD_NICE if ahead else 0)
+        log.info("trial %s: worker pid %s%s", trial_id, process.pid, " (ahead)" if ahead else "")
+        return _Worker(process=ProcessHandle(process), token=token, ahead=ahead)
 
     def warm_up(self) -> None:
         """Start the fork server now (it imports the learner stack once, in the background)."""
@@ -376,14 +441,16 @@ class Supervisor:
         if failed:
             raise failed[0]
 
-    def _renice(self, pid: int | None) -> None:
-        """Give a new worker exactly the workers' niceness (whatever its fork server's)."""
+    def _renice(self, pid: int | None, extra: int = 0) -> None:
+        """Give a worker exactly the workers' niceness (whatever its fork server's), plus
+        ``extra`` (a trial started ahead)."""
         if pid is None:
             return
+        nice = min(19, self.worker_priority + extra)
         try:
-            os.setpriority(os.PRIO_PROCESS, pid, self.worker_priority)
+            os.setpriority(os.PRIO_PROCESS, pid, nice)
         except OSError as exc:  # e.g. the fork server is nicer already (lowering needs root)
-            log.warning("worker %s: cannot set niceness %s (%s)", pid, self.worker_priority, exc)
+            log.warning("worker %s: cannot set niceness %s (%s)", pid, nice, exc)
 
     @staticmethod
     def _kill(worker: _Worker) -> None:

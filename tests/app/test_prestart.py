@@ -102,19 +102,24 @@ def test_prestart_early_starts_the_next_trial_on_arrival(tmp_path, app_study) ->
 def test_prestart_early_auto_starts_the_next_trial_only_with_a_core_for_it(
     tmp_path, app_study, monkeypatch
 ) -> None:  # noqa: ANN001
-    import app.routes.participants as routes
+    import app.workers.supervisor as supervision
 
+    monkeypatch.setattr(supervision.os, "cpu_count", lambda: 2)
     with app_study(tmp_path, "auto", 2, prestart_early="auto", max_concurrent_learners=4) as (
         client,
         (a, b),
         _,
     ):
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
-        monkeypatch.setattr(routes.os, "cpu_count", lambda: 2)
         assert client.post(f"/p/{a}/api/start").status_code == 200
-        # A's first trial and A's second fit two cores: the second starts now
-        assert _trial(db, a, 1)[1] in ("queued", "running")
-        # B arrives: A's two trials and B's first already take both cores
+        # not on arrival: once A's first trial has its first query, A's second starts
+        assert _pending(client, a)["seq"] == 0
+        wait_until(lambda: _trial(db, a, 1)[1] in ("queued", "running"))
+        wait_until(lambda: _trial(db, a, 1)[3] >= 1)  # and waits at its own first query
+        assert _trial(db, a, 1)[2] is None  # T starts when A arrives
+        # B arrives: A's two trials and B's first take both cores, nothing more starts
         assert client.post(f"/p/{b}/api/start").status_code == 200
+        assert _pending(client, b)["seq"] == 0
+        time.sleep(1.0)  # a few supervisor ticks
         assert _trial(db, b, 1)[1] == "pending"
         assert _trial(db, a, 2)[1] == "pending"
