@@ -57,8 +57,16 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+# The machine's preference clip cache (app.workers.clip_cache) and its background filling
+# are off in the servers tests start, unless a test turns them on: a cache left by an
+# earlier run would change what a test sees drawn, and filling it takes minutes of CPU.
+QUIET_SETTINGS = {"DUALGUIDE_CLIP_CACHE": "0", "DUALGUIDE_PREPARE_CLIPS": "0"}
+
+
 def pytest_configure(config: pytest.Config) -> None:
     os.environ[pg.MODE_ENV] = config.getoption("--db")
+    for name, value in QUIET_SETTINGS.items():
+        os.environ.setdefault(name, value)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
@@ -138,6 +146,7 @@ def server_env(
 ) -> dict[str, str]:
     """Environment for a server: ``DUALGUIDE_<NAME>`` per setting; None factory = real learners."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("DUALGUIDE_")}
+    env.update(QUIET_SETTINGS)
     env["DUALGUIDE_LEARNER_FACTORY"] = learner_factory or ""
     env.setdefault("MUJOCO_GL", "egl")
     for name, value in settings.items():

@@ -53,3 +53,39 @@ def clip(
         f"wrote {path} ({len(frames)} frames at {rate:g} fps = {plays:.1f} s of clip) "
         f"in {took:.1f} s ({plays / took:.2f}x real time)"
     )
+
+
+@cli.command("prepare-clips")
+def prepare_clips(
+    task: list[str] = typer.Option(
+        ["reaching-sim"], help="task(s) whose preference clips to draw (repeat the option)"
+    ),
+    max_frames: int = typer.Option(
+        25, min=1, help="frames per clip (the server's clip_max_frames)"
+    ),
+    cache_dir: Path | None = typer.Option(None, help="cache folder (default: ~/.cache/dualguide)"),
+) -> None:
+    """Draw every candidate preference clip of a task into the machine's clip cache.
+
+    The server does this in the background for its preference studies (niceness 19); run it
+    by hand to have the clips ready before the first participant (app.workers.prepare_clips).
+    """
+    from rich.progress import Progress
+
+    import sim
+    from app.workers.prepare_clips import prepare
+
+    for name in task:
+        if name not in sim.TASK_NAMES:
+            raise typer.BadParameter(
+                f"unknown task {name!r}; one of {', '.join(sim.TASK_NAMES)}", param_hint="--task"
+            )
+        with Progress() as progress:
+            bar = progress.add_task(f"{name}: preference clips", total=None)
+            counts = prepare(
+                name,
+                max_frames=max_frames,
+                cache_dir=cache_dir,
+                progress=lambda n, total, bar=bar: progress.update(bar, completed=n, total=total),
+            )
+        typer.echo(f"{name}: {counts['drawn']} drawn, {counts['cached']} already cached")

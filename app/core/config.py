@@ -44,6 +44,8 @@ class Settings(BaseSettings):
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
     clip_cache: keep encoded preference clips by content in ``<cache>/clips`` for every
         trial on the machine (``app.workers.clip_cache``; ``DUALGUIDE_CLIP_CACHE=0``: off).
+    prepare_clips: draw the candidate clips of every preference study's task into that
+        cache in the background (niceness 19, once per machine; ``app.workers.prepare_clips``).
     timing_log: a file to log each request's time and event-loop lags to ("" = off).
     cache: where preference trials cache their trajectory pools (None: the learners'
         default, ``~/.cache/dualguide``).
@@ -155,6 +157,7 @@ class Settings(BaseSettings):
     look_ahead: Literal["0", "1", "both"] = "1"
     render_ahead: bool = True
     clip_cache: bool = True
+    prepare_clips: bool = True
     prestart: bool = True
     prestart_early: Literal["0", "1", "auto"] = "auto"
     timing_log: str = ""

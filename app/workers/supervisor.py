@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from multiprocessing import forkserver
 from multiprocessing.context import ForkServerContext
+from typing import Any
 
 from sqlalchemy import and_, case, func, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
@@ -104,6 +105,9 @@ class Supervisor:
         self.supervising = False
         self._unflushed: set[int] = set()
         self._flushed_at = 0.0
+        self._prepared: set[str] = set()  # tasks whose preference clips were prepared
+        self._preparing: Any = None  # the background prepare_clips process
+        self._prepare_checked = -1e9
 
     def start(self) -> None:
         """Take the supervision lock if free (taking over left-over trials); start the thread."""
@@ -139,6 +143,9 @@ class Supervisor:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5)
+        if self._preparing is not None and self._preparing.poll() is None:
+            self._preparing.kill()  # (its clips so far are kept; the next start goes on)
+            self._preparing.wait(timeout=5)
         with self._lock:
             for trial_id, worker in list(self.workers.items()):
                 self._kill(worker)
@@ -224,7 +231,30 @@ class Supervisor:
             self._prestart_early(db)
             self._start_queued(db)
             self._arrived(db)
+            self._prepare_clips(db)
             db.commit()
+
+    def _prepare_clips(self, db: Session, every_s: float = 30.0) -> None:
+        """Draw the preference studies' candidate clips into the machine's clip cache, in a
+        niceness-19 process, once per task and process (``app.workers.prepare_clips``)."""
+        if (
+            not (self.settings.prepare_clips and self.settings.clip_cache)
+            or self.executor.name != "local"
+        ):
+            return
+        if self._preparing is not None and self._preparing.poll() is None:
+            return
+        if time.monotonic() - self._prepare_checked < every_s:
+            return
+        self._prepare_checked = time.monotonic()
+        from app.models import Study
+        from app.workers.prepare_clips import iter_tasks, prepare_in_background
+
+        todo = [t for t in iter_tasks(db.scalars(select(Study))) if t not in self._prepared]
+        if todo:
+            self._prepared.update(todo)
+            self._preparing = prepare_in_background(todo, self.settings)
+            log.info("preparing the preference clips of %s in the background", ", ".join(todo))
 
     def _prestart_early(self, db: Session) -> None:
         """``prestart_early="auto"``: queue the next trial of each participant whose current

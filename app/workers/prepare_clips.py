@@ -1,0 +1,158 @@
+"""Draw a task's preference clips into the machine's clip cache before anyone waits for them.
+
+A preference trial asks about fragments of the task's shipped pool; which ones depends on
+the answers, but the candidates are a fixed set per method: DRPL's windows (half a fragment
+apart), DRPL-SS's scene-graph segments, full_trajectory's trajectories (about a thousand
+clips per method on the robot tasks). With all of them in the cache
+(:mod:`app.workers.clip_cache`), a query's clips are copied instead of drawn, so a person
+who answers as soon as the clips play waits only for the learner's update and choice.
+``random_fragment`` draws windows at any step (some 5,000 per pool): not prepared, its
+clips are cached as they are asked.
+
+    dualguide clips prepare --task reaching-sim [--method drpl,drpl-ss,full_trajectory]
+
+The server runs this in the background (niceness 19) at start for the tasks of its
+preference studies (``Settings.prepare_clips``), once per machine: a clip already cached is
+not drawn again. Clips are drawn for the task's preset pool and fragment settings (Table 5,
+the shipped pools) and the server's ``clip_max_frames``; a condition that overrides them
+gets its clips drawn when asked, as before.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+PREPARED_METHODS = ("drpl", "drpl-ss", "full_trajectory")
+
+
+def candidate_moments(
+    task: str,
+    method: str,
+    max_frames: int,
+    cache_dir: Path | None = None,
+    config: Any = None,
+) -> Iterator[list[Any]]:
+    """The moments of every clip ``method`` can ask about on ``task``'s pool.
+
+    config: the learner's :class:`~learners.preference.PreferenceConfig` (default: the
+    task's preset, i.e. Table 5 and the shipped pool).
+    """
+    from learners.preference import preset
+    from learners.preference.pool import config_pool
+    from learners.preference.query_strategies import make_strategy
+
+    config = config or preset(task)
+    if cache_dir is not None:
+        config = config.with_(cache_dir=str(cache_dir))
+    pool = config_pool(task, config, progress=False)
+    strategy = make_strategy(method, pool, config)
+    fragments = getattr(strategy, "fragments", None)
+    if fragments is None:  # full_trajectory: every trajectory
+        fragments = pool.full_trajectories()
+    seen: set[tuple[int, int, int]] = set()
+    for k in range(len(fragments)):
+        traj, start, end = fragments.key(k)
+        snaps = pool.trajectories[traj].snapshots
+        if not snaps:
+            continue
+        start = max(start, end - max_frames)  # a clip shows the last max_frames moments
+        if (traj, start, end) in seen:
+            continue
+        seen.add((traj, start, end))
+        yield list(snaps[start:end])
+
+
+def prepare(
+    task: str,
+    methods: tuple[str, ...] = PREPARED_METHODS,
+    max_frames: int = 25,
+    cache_dir: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    config: Any = None,
+) -> dict[str, int]:
+    """Draw and cache every candidate clip not cached yet; counts of drawn / cached."""
+    from app.workers.clip_cache import clip_cache_for
+    from app.workers.clips import write_clip
+    from app.workers.learners import SimClipRenderer
+
+    renderer = SimClipRenderer(task)
+    cache = clip_cache_for(renderer, cache_dir)
+    if cache is None:
+        raise ValueError(f"{task}'s clips are not cacheable")
+    clips: list[list[Any]] = []
+    for method in methods:
+        clips += list(candidate_moments(task, method, max_frames, cache_dir, config))
+    counts = {"drawn": 0, "cached": 0, "clips": len(clips)}
+    with tempfile.TemporaryDirectory(prefix="dg-clips-") as tmp:
+        for n, moments in enumerate(clips):
+            if cache.has(moments):
+                counts["cached"] += 1
+            else:
+                path = Path(tmp) / "clip.mp4"
+                write_clip(renderer.frames(moments), path, renderer.fps)
+                cache.store(moments, path)
+                counts["drawn"] += 1
+            if progress is not None:
+                progress(n + 1, len(clips))
+    return counts
+
+
+def prepare_in_background(tasks: list[str], settings: Any) -> Any:
+    """Start ``prepare`` for ``tasks`` in a niceness-19 subprocess (returns it, or None)."""
+    import subprocess
+
+    tasks = [t for t in dict.fromkeys(tasks) if t]
+    if not tasks:
+        return None
+    logs = Path(settings.data_dir) / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "app.workers.prepare_clips", "--max-frames"]
+    cmd += [
+        str(settings.clip_max_frames),
+        *(["--cache-dir", str(settings.cache)] * bool(settings.cache)),
+    ]
+    cmd += tasks
+    log = open(logs / "prepare-clips.log", "ab")  # noqa: SIM115 (the child keeps it)
+    return subprocess.Popen(
+        cmd,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        preexec_fn=lambda: os.nice(19),  # noqa: PLW1509 (no threads in the child yet)
+        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("tasks", nargs="+")
+    parser.add_argument("--max-frames", type=int, default=25)
+    parser.add_argument("--cache-dir", type=Path, default=None)
+    args = parser.parse_args(argv)
+    for task in args.tasks:
+        counts = prepare(task, max_frames=args.max_frames, cache_dir=args.cache_dir)
+        print(f"{task}: {counts}", flush=True)
+    return 0
+
+
+def iter_tasks(studies: Iterator[Any]) -> list[str]:
+    """The simulated tasks of preference studies (real arms' clips come from a camera)."""
+    from learners import catalog
+    from sim.catalog import ALL_TASKS
+
+    out = []
+    for study in studies:
+        entry = ALL_TASKS.get(study.task)
+        if study.guidance == catalog.PREFERENCE and entry is not None and not entry.real:
+            out.append(study.task)
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
