@@ -16,8 +16,12 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
   a trial, which leads to the trial-done page, is not a wait for a clip);
 - per trial after the first: from the click on "Continue" to the next trial's first clip
   playing;
-- cold: on a fresh data folder and an empty pool cache (``DUALGUIDE_CACHE``), from the
-  click on "Start" to the first clip playing.
+- cold: on a fresh data folder and an empty pool and clip cache (``DUALGUIDE_CACHE``),
+  from the click on "Start" to the first clip playing.
+
+The warm settings run on a machine whose preference clip cache has been filled (what the
+server does in the background for its preference studies, once per machine:
+``app.workers.prepare_clips``; the bench fills it first unless ``--no-prepare``).
 
 Settings: each guidance type with 1 and with 4 concurrent participants (each its own
 browser context, each a trial worker), three trials each (the study's conditions).
@@ -201,7 +205,18 @@ def main() -> None:
         default=0.0,
         help="seconds on the instructions and result pages before clicking (0: at once)",
     )
+    parser.add_argument(
+        "--no-prepare",
+        action="store_true",
+        help="do not fill the machine's preference clip cache before the warm settings",
+    )
     args = parser.parse_args()
+    if not args.no_prepare:
+        # what a server does in the background for its preference studies, once per
+        # machine (app.workers.prepare_clips); the cold setting starts from an empty cache
+        from app.workers.prepare_clips import prepare
+
+        print("clip cache:", prepare("reaching-sim"), flush=True)
     settings = [(g, n) for g in ("evaluative", "preference") for n in (1, 4)]
     if args.only:
         settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]
