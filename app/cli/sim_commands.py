@@ -63,7 +63,9 @@ def prepare_clips(
     max_frames: int = typer.Option(
         25, min=1, help="frames per clip (the server's clip_max_frames)"
     ),
-    cache_dir: Path | None = typer.Option(None, help="cache folder (default: ~/.cache/dualguide)"),
+    cache_dir: Path | None = typer.Option(
+        None, help="pool and clip cache folder (default: ~/.cache/dualguide/preference_pools)"
+    ),
 ) -> None:
     """Draw every candidate preference clip of a task into the machine's clip cache.
 
