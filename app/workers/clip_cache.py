@@ -19,9 +19,8 @@ Only renderers that declare ``clip_cache_salt`` are cached: a simulated scene is
 same from the same snapshots; a camera's clip of a real arm is not, and has none.
 Files are written to a temporary name and renamed, so a crash or a second worker filling
 the same entry never leaves a torn clip; a cache entry that cannot be read is drawn again.
-The cache lives beside the pools (``DUALGUIDE_CACHE``, default ``~/.cache/dualguide``) in
-``clips/`` (by default ``~/.cache/dualguide/preference_pools/clips``); deleting it only
-costs the drawing again.
+The cache lives in ``clips/`` beside the pools (``DUALGUIDE_CACHE``; by default
+``~/.cache/dualguide/preference_pools/clips``); deleting it only costs the drawing again.
 """
 
 from __future__ import annotations
