@@ -1,0 +1,107 @@
+"""``uvicorn --workers 2`` on one PostgreSQL: one worker supervises, both serve, a kill hands over.
+
+A real uvicorn master with two worker processes (``app.main:create_app --factory``,
+settings from ``DUALGUIDE_*``) on loopback, a throwaway PostgreSQL cluster (tests/pg.py);
+the trials run the TEST-ONLY scripted learner. Each request may land on either worker
+(uvicorn's workers share one listening socket).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from app.db import make_engine, make_sessionmaker, upgrade_to_head
+from app.services.studies import StudySpec, create_study
+from tests import pg
+from tests.app.test_app_several_servers import _answer, _supervisors
+from tests.conftest import ROOT, free_port, server_env
+from tests.polling import pending_query
+
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        out |= {int(p) for p in text}
+    return out
+
+
+def test_two_uvicorn_workers_one_supervisor_and_a_kill_hands_over(tmp_path) -> None:
+    url = pg.session_cluster().create_database("uvicorn_workers")
+    upgrade_to_head(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        study = create_study(db, StudySpec(name="uvicorn", budget=200, n_participants=2))
+        tokens = [p.token for p in study.participants]
+        db.commit()
+    data = tmp_path / "data"
+    data.mkdir()
+    port = free_port()
+    env = server_env(database_url=url, data_dir=data, idle_pause_s=30)
+    log_path = tmp_path / "uvicorn.log"
+    cmd = [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory"]
+    cmd += ["--workers", "2", "--host", "127.0.0.1", "--port", str(port)]
+    with open(log_path, "ab") as log:
+        master = subprocess.Popen(
+            cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert master.poll() is None, log_path.read_text()[-3000:]
+            assert time.monotonic() < deadline, log_path.read_text()[-3000:]
+            try:
+                if httpx.get(f"{base}/admin/login", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        while len(_children(master.pid)) < 2:
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        workers = _children(master.pid)
+        while not _supervisors(url):
+            assert time.monotonic() < deadline, "nobody supervises"
+            time.sleep(0.2)
+        time.sleep(2.0)  # both workers have tried for the lock by now
+        supervisors = _supervisors(url)
+        assert len(supervisors) == 1 and supervisors[0] in workers, (supervisors, workers)
+
+        with httpx.Client(base_url=base, timeout=10) as http:
+            for token in tokens:
+                assert http.post(f"/p/{token}/api/start").status_code == 200
+            last = {t: None for t in tokens}
+            for _ in range(2):  # answers through whichever worker the socket hands them to
+                for token in tokens:
+                    query = pending_query(http, token, after=last[token])
+                    assert http.get(query["clips"][0]).status_code == 200
+                    _answer(http, token, query, "U")
+                    last[token] = query["id"]
+            waiting = pending_query(http, tokens[0], after=last[tokens[0]])
+
+            os.kill(supervisors[0], signal.SIGKILL)  # the supervising worker crashes
+            killed = time.monotonic()
+            while not [p for p in _supervisors(url) if p != supervisors[0]]:
+                assert time.monotonic() - killed < 20, "no worker took over supervision"
+                time.sleep(0.1)
+            handover_s = time.monotonic() - killed
+            again = pending_query(http, tokens[0], timeout=60)
+            assert again["id"] == waiting["id"]  # the trial resumed on the same query
+            _answer(http, tokens[0], again, "T")
+            assert pending_query(http, tokens[0], after=again["id"])["seq"] == 3
+            print(f"uvicorn: supervision handed over {handover_s:.2f} s after the kill")
+        assert len(_supervisors(url)) == 1
+    finally:
+        os.killpg(master.pid, signal.SIGTERM)
+        try:
+            master.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(master.pid, signal.SIGKILL)
+            master.wait(timeout=10)
