@@ -473,14 +473,28 @@ class Supervisor:
 
     def _renice(self, pid: int | None, extra: int = 0) -> None:
         """Give a worker exactly the workers' niceness (whatever its fork server's), plus
-        ``extra`` (a trial started ahead)."""
+        ``extra`` (a trial started ahead).
+
+        Every thread of it: on Linux a niceness belongs to a thread, and a thread takes its
+        creator's when it starts. A worker started ahead has made its renderer's threads
+        (Mesa's llvmpipe) at the higher niceness by the time its participant arrives; left
+        there, they draw its clips only when nothing else wants the CPU.
+        """
         if pid is None:
             return
         nice = min(19, self.worker_priority + extra)
         try:
-            os.setpriority(os.PRIO_PROCESS, pid, nice)
-        except OSError as exc:  # e.g. the fork server is nicer already (lowering needs root)
-            log.warning("worker %s: cannot set niceness %s (%s)", pid, nice, exc)
+            threads = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+        except OSError:  # not Linux, or gone
+            threads = [pid]
+        for tid in threads:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+            except ProcessLookupError:  # the thread ended meanwhile
+                continue
+            except OSError as exc:  # e.g. lowering a niceness needs CAP_SYS_NICE
+                log.warning("worker %s: cannot set niceness %s (%s)", pid, nice, exc)
+                return
 
     @staticmethod
     def _kill(worker: _Worker) -> None:
