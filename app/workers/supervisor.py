@@ -67,12 +67,12 @@ class _Worker:
     ahead: bool = False  # started ahead of its participant, at AHEAD_NICE more niceness
 
 
-# A trial started ahead of its participant builds its learner while another trial (often
-# the same person's) runs: this much nicer, it takes only the CPU that trial leaves. It is
-# brought back to the workers' niceness when its participant arrives (lowering a niceness
-# needs CAP_SYS_NICE, e.g. root: without it, it stays nicer, which matters only on a
-# machine whose cores are all busy).
-AHEAD_NICE = 10
+# Extra niceness of a trial started ahead of its participant, until they arrive (then it
+# gets the workers' niceness, on every thread). 0: measured, 10 starved it: with one
+# participant on two cores, the browser's looping videos and the server kept both cores
+# busy enough that a niceness-15 build did not finish in the ~10 s of the current
+# trial, and the next trial's first query came 2 s after "Continue" instead of before it.
+AHEAD_NICE = 0
 
 
 def _context(preload: bool = True) -> ForkServerContext:
