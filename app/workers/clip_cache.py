@@ -151,13 +151,18 @@ class ClipCache:
                 pass
 
 
+def clip_folder(cache_dir: Path | None) -> Path:
+    """The clip cache's folder: ``clips/`` in the pool cache (default: the learners')."""
+    if cache_dir is None:
+        from learners.preference.config import default_cache_dir
+
+        cache_dir = default_cache_dir()
+    return Path(cache_dir) / "clips"
+
+
 def clip_cache_for(renderer: Any, cache_dir: Path | None) -> ClipCache | None:
     """The machine's clip cache for this renderer (None if its clips are not cacheable)."""
     salt = salt_of(renderer)
     if salt is None:
         return None
-    if cache_dir is None:
-        from learners.preference.config import default_cache_dir
-
-        cache_dir = default_cache_dir()
-    return ClipCache(Path(cache_dir) / "clips", salt)
+    return ClipCache(clip_folder(cache_dir), salt)

@@ -38,9 +38,7 @@ class SimClipRenderer:
         self.fps = float(self.env.decision_hz)
         # a simulated scene looks the same from the same snapshots: its clips are cached
         # by content (app.workers.clip_cache)
-        size = getattr(self.env, "render_size", None)
-        camera = getattr(self.env, "camera", "")
-        self.clip_cache_salt = f"sim|{task}|{size}|{camera}|{self.fps:g}"
+        self.clip_cache_salt = clip_cache_salt(task)
 
     def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
         """One frame per snapshot (restores each, then renders)."""
@@ -77,6 +75,22 @@ class RealClipRenderer:
         from sim.real.tasks import frames_of_snapshots
 
         return frames_of_snapshots(list(snapshots), self.size)
+
+
+def clip_cache_salt(task: str) -> str | None:
+    """What besides the moments decides a task's clip (None: a camera's, never cached).
+
+    Known without building the renderer, so a trial whose clips are all cached never builds
+    one (its EGL context and first frames cost about 2 s). The scene, camera and frame rate
+    are the task's code: a change there bumps ``app.workers.clip_cache.VERSION``.
+    """
+    import sim
+    from sim.catalog import ALL_TASKS
+
+    if task not in ALL_TASKS or ALL_TASKS[task].real:
+        return None
+    width, height = sim.DEFAULT_RENDER_SIZE
+    return f"sim|{task}|{width}x{height}"
 
 
 def renderer(spec: TrialSpec) -> SimClipRenderer | RealClipRenderer:

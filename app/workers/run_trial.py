@@ -136,6 +136,7 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         inbox=None if remote is None else remote.inbox,
         clip_sink=None if remote is None else remote.store_clip,
         clip_cache=(settings.cache or True) if settings.clip_cache else None,
+        clip_cache_salt=getattr(factory, "clip_cache_salt", lambda _task: None)(spec.task),
     )
     from sim.catalog import ALL_TASKS
 

@@ -39,7 +39,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
-from app.workers.clip_cache import clip_cache_for
+from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
 from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
 from learners import catalog
@@ -70,6 +70,8 @@ class WebTeacher:
         in the same transaction (None: the clips folder is all).
     clip_cache: keep preference clips by content for every trial on the machine
         (:mod:`app.workers.clip_cache`): a folder, True for the default one, or None (off).
+    clip_cache_salt: the renderer's cache salt, known without building it (the factory's
+        ``clip_cache_salt``); None: read from the renderer (which builds it).
     """
 
     def __init__(
@@ -85,6 +87,7 @@ class WebTeacher:
         inbox: Any = None,
         clip_sink: Callable[[Session, str, Path], None] | None = None,
         clip_cache: Path | bool | None = None,
+        clip_cache_salt: str | None = None,
     ) -> None:
         self.sessions = sessions
         self.trial_id = trial_id
@@ -104,6 +107,7 @@ class WebTeacher:
         # set by the worker of a real-task trial: the STOP latch was seen (run_trial)
         self.robot_stopped: Any = None
         self._clip_cache_dir = clip_cache
+        self._clip_cache_salt = clip_cache_salt
         self._clip_cache: Any = None
         self._clip_cache_made = False
 
@@ -114,7 +118,10 @@ class WebTeacher:
             self._clip_cache_made = True
             if self._clip_cache_dir:
                 folder = None if self._clip_cache_dir is True else Path(self._clip_cache_dir)
-                self._clip_cache = clip_cache_for(self.renderer, folder)
+                if self._clip_cache_salt:  # (no renderer is built for a cached clip)
+                    self._clip_cache = ClipCache(clip_folder(folder), self._clip_cache_salt)
+                else:
+                    self._clip_cache = clip_cache_for(self.renderer, folder)
         return self._clip_cache
 
     @property

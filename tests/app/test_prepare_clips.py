@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from app.workers.clip_cache import clip_cache_for
-from app.workers.learners import SimClipRenderer
+from app.workers.learners import SimClipRenderer, clip_cache_salt
 from app.workers.prepare_clips import prepare
 from learners.preference import TRUE_THETA, PreferenceLearner, PreferenceOracle, preset
 from learners.preference.pool import config_pool
@@ -49,3 +49,10 @@ def test_what_the_learner_asks_is_already_cached(setup, method):
     for traj, start, end in asked:
         moments = list(pool.trajectories[traj].snapshots[start:end])[-MAX_FRAMES:]
         assert cache.has(moments), (method, traj, start, end)
+
+
+def test_the_salt_is_known_without_a_renderer():
+    # a trial whose clips are all cached builds no renderer: its salt comes from the task
+    assert SimClipRenderer(TASK).clip_cache_salt == clip_cache_salt(TASK)
+    assert clip_cache_salt("reaching-sim") != clip_cache_salt(TASK)
+    assert clip_cache_salt("reaching-real") is None  # a camera's clips: never cached
