@@ -35,31 +35,19 @@ def make_engine(url: str, **kwargs: Any) -> Engine:
     return create_engine(url, pool_pre_ping=True, **kwargs)
 
 
-# PostgreSQL state polls read at once (threads, and connections of ``poll_engine``).
-POLL_THREADS = 4
-
-
 def poll_engine(engine: Engine) -> Engine:
-    """The connections of the participant's state poll, apart from the shared pool.
+    """One connection, for the reads the event loop itself makes (the participant's poll).
 
-    SQLite: one connection (``StaticPool``) for reads the event loop itself makes. A route
-    answered on the event loop must never wait for the shared pool: its connections are
-    held by thread-pool routes whose clean-up needs the event loop, so a checkout there
-    could stall every request until the pool's timeout. The loop runs one poll at a time.
-
-    PostgreSQL: each statement is a round trip to another process, so its polls are read in
-    threads (``POLL_THREADS`` at a time, see ``app.routes.participants.state``) while the
-    loop answers everything else; this is their own pool of that many connections. Each
-    statement is its own transaction (no BEGIN/ROLLBACK round trips) and there is no ping
-    before use: the poll's two reads are two round trips, not five.
-
-    Closed when ``engine`` is disposed.
+    A route answered on the event loop must never wait for the shared pool: its connections
+    are held by thread-pool routes whose clean-up needs the event loop, so a checkout there
+    could stall every request until the pool's timeout. The loop runs one poll at a time, so
+    one connection (``StaticPool``) is enough. It is closed when ``engine`` is disposed.
     """
     url = engine.url.render_as_string(hide_password=False)
     if engine.dialect.name == "postgresql":
-        single = create_engine(
-            url, pool_size=POLL_THREADS, max_overflow=0, isolation_level="AUTOCOMMIT"
-        )
+        # each statement is its own transaction (no BEGIN/ROLLBACK round trips), and no
+        # ping before use: the poll's two reads are then two round trips, not five
+        single = create_engine(url, poolclass=StaticPool, isolation_level="AUTOCOMMIT")
     else:
         single = make_engine(url, poolclass=StaticPool)
 

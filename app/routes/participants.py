@@ -15,7 +15,7 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from app import guidance
-from app.db import POLL_THREADS, poll_engine, session_scope
+from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.services import flow, poll, protocol
 from app.status import Phase
@@ -92,13 +92,9 @@ def _seen(request: Request, participant: Any) -> None:
 async def state(token: str, request: Request) -> dict[str, Any]:
     """Where the participant is: phase, trial progress, the query waiting for an answer.
 
-    The page polls this every 0.35 s (every 5 s while its event stream is open), so it is
-    read by ``poll.read_state`` (two Core statements, no ORM session), the same dict
-    ``flow.participant_state`` gives. On SQLite the read is answered on the event loop (no
-    thread-pool hop: an in-process read is faster than the hop); on PostgreSQL each
-    statement waits on another process, so the read runs in a thread (``POLL_THREADS`` at a
-    time, on ``poll_engine``'s own connections) and the loop answers the other requests
-    meanwhile. Its writes (a paused trial queued again, a
+    The page polls this every 0.35 s, so it is answered on the event loop by
+    ``poll.read_state`` (two Core statements, no ORM session, no thread-pool hop), and is the
+    same dict ``flow.participant_state`` gives. Its writes (a paused trial queued again, a
     query's ``shown_at``) may wait on SQLite's write lock, so they run in a thread, and are
     committed before the answer is sent, as a ``DbSession`` route's are.
 
@@ -107,13 +103,8 @@ async def state(token: str, request: Request) -> dict[str, Any]:
     page that waits on the robot re-reads and re-draws nothing. The poll's effects (the
     participant counts as present, its writes) are the same either way.
     """
-    engine = _poll_engine(request)
-    if engine.dialect.name == "postgresql":
-        answer_state, trial_id, writes = await to_thread.run_sync(
-            _read_state, engine, token, limiter=_poll_threads(request)
-        )
-    else:
-        answer_state, trial_id, writes = _read_state(engine, token)
+    with _poll_engine(request).connect() as conn:
+        answer_state, trial_id, writes = poll.read_state(conn, token)
     if writes:
         engine = request.app.state.engine
         await to_thread.run_sync(_apply_writes, engine, writes, limiter=_threads(request))
@@ -147,20 +138,6 @@ def _poll_engine(request: Request) -> Engine:
     if engine is None:
         engine = state.poll_engine = poll_engine(state.engine)
     return engine
-
-
-def _read_state(engine: Engine, token: str) -> tuple[dict[str, Any], int | None, poll.Writes]:
-    with engine.connect() as conn:
-        return poll.read_state(conn, token)
-
-
-def _poll_threads(request: Request) -> CapacityLimiter:
-    """The threads PostgreSQL state polls are read in (as many as ``poll_engine`` holds)."""
-    state = request.app.state
-    limiter = getattr(state, "poll_threads", None)
-    if limiter is None:
-        limiter = state.poll_threads = CapacityLimiter(POLL_THREADS)
-    return limiter
 
 
 def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
