@@ -43,3 +43,22 @@ def test_trials_spread_over_two_nodes_and_survive_a_node_kill(tmp_path: Path) ->
     assert report["learners_at_end"] == {"running": 0, "where": {}}
     # answers reach the actors by call: far sooner than the database re-read
     assert report["answer_to_next_query_s"] < report["recheck_s"] / 3
+
+
+REAL_SCRIPT = Path(__file__).with_name("ray_real_learner_script.py")
+
+
+def test_real_preference_learners_with_look_ahead_run_as_ray_actors(tmp_path: Path) -> None:
+    """The real learner stack (Reaching-Sim, DRPL and the other methods, the shipped pool,
+    look-ahead on both answers, the real renderer) inside Ray actors: every query asked and
+    answered, every clip a real MP4 from the database, every trial finished on Ray."""
+    done = run_in_netns([sys.executable, str(REAL_SCRIPT), str(tmp_path)], timeout=560)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-5000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    print(f"real learners on Ray: answer -> next query {report['waits']}")
+    assert report["phase"] == "done", report
+    assert report["answered"] == report["responses"] == 4 * len(report["trials"]), report
+    assert report["clips_ok"] == 2 * report["answered"]  # two real clips per query
+    assert report["stored_clips"] >= 2 * report["answered"]  # in the database, not a folder
+    assert {t[1] for t in report["trials"]} == {"done"}, report
+    assert all(t[2] for t in report["trials"])  # each said which node ran it
