@@ -63,7 +63,7 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
     db_file = data / "dualguide.db"
     worker_pid = (
         pg.connect(db_file)
-        .execute("select worker_pid from trial where status = 'running'")
+        .execute("select worker_pid from trial where status = 'running' and position = 0")
         .fetchone()[0]
     )
 
@@ -88,7 +88,11 @@ def test_sigkill_mid_trial_keeps_answers_and_resumes_at_the_same_query(
         nxt = pending_query(http, token, after=again["id"])
         assert nxt["seq"] == 4  # it goes on; answered queries are not asked again
     con = pg.connect(db_file)
-    seqs = [r[0] for r in con.execute("select seq from query order by seq")]
+    # (the next trial may have started early and asked its own first query meanwhile)
+    first = "select id from trial where position = 0"
+    seqs = [
+        r[0] for r in con.execute(f"select seq from query where trial_id in ({first}) order by seq")
+    ]
     assert seqs == list(range(len(seqs)))  # no duplicates
     assert con.execute("select count(*) from response").fetchone()[0] == 4
     assert con.execute("select restarts from trial where position = 0").fetchone()[0] == 0
