@@ -28,11 +28,16 @@ def test_a_waiting_query_ends_when_the_latch_appears(tmp_path):
 
     # nothing pending in the database is read once the latch is seen: set it first
     latch.write_text("1\n")
-    assert seen.wait(1.0)
-    stopped_at = time.monotonic()
-    waiter = threading.Thread(target=wait)
-    waiter.start()
-    waiter.join(2.0)
+    try:
+        assert seen.wait(1.0)
+        stopped_at = time.monotonic()
+        waiter = threading.Thread(target=wait)
+        waiter.start()
+        waiter.join(2.0)
+    finally:
+        # the watcher thread lives as long as this process and stops every real-task env
+        # of it while the latch exists: the later tests' arms must not see it
+        latch.unlink()
     assert not waiter.is_alive()
     assert len(errors) == 1 and isinstance(errors[0], RobotStopped)
     assert time.monotonic() - stopped_at < 0.2  # within one 200 ms step
