@@ -294,6 +294,7 @@ class Supervisor:
             .order_by(Trial.id)
             .limit(room)
         ).all()
+        nexts = [t for t in nexts if not is_robot_trial(t)]  # one trial at a time on an arm
         for trial in nexts:
             trial.status = TrialStatus.QUEUED
         if nexts:
@@ -385,7 +386,11 @@ class Supervisor:
         # the arm is held by a participant, or held still by the experimenter's STOP
         holder = self.robot_holder(db)
         stopped = robot.is_stopped(self.settings)
-        started_on_arm = False
+        # an arm runs one trial at a time, whoever's: not a second one beside a running one
+        started_on_arm = any(
+            (t := db.get(Trial, trial_id)) is not None and is_robot_trial(t)
+            for trial_id in self.workers
+        )
         for trial in queued:
             if free <= 0:
                 break
