@@ -64,15 +64,6 @@ class _Worker:
     process: WorkerHandle  # a local process or a Ray actor (app.workers.executor)
     token: str
     started: float = field(default_factory=time.monotonic)
-    ahead: bool = False  # started ahead of its participant, at AHEAD_NICE more niceness
-
-
-# Extra niceness of a trial started ahead of its participant, until they arrive (then it
-# gets the workers' niceness, on every thread). 0: measured, 10 starved it: with one
-# participant on two cores, the browser's looping videos and the server kept both cores
-# busy enough that a niceness-15 build did not finish in the ~10 s of the current
-# trial, and the next trial's first query came 2 s after "Continue" instead of before it.
-AHEAD_NICE = 0
 
 
 def _context(preload: bool = True) -> ForkServerContext:
@@ -230,7 +221,6 @@ class Supervisor:
             self._reap(db)
             self._prestart_early(db)
             self._start_queued(db)
-            self._arrived(db)
             self._prepare_clips(db)
             db.commit()
 
@@ -260,7 +250,12 @@ class Supervisor:
         """``prestart_early="auto"``: queue the next trial of each participant whose current
         trial is under way (its first query stored), while the trials running and queued
         leave a core for it. Waiting for the first query keeps the build off that query's
-        wait; the trial then waits at its own first query for the "Continue" click."""
+        wait; the trial then waits at its own first query for the "Continue" click.
+
+        It runs at the workers' niceness: measured, 10 more starved it (with one participant
+        on two cores the browser's looping videos and the server kept both cores busy, the
+        build did not finish within the current trial, and the next trial's first query
+        came 2 s after "Continue" instead of before it)."""
         if self.settings.prestart_early != "auto" or not self.settings.prestart:
             return
         cores = os.cpu_count() or 1
@@ -299,16 +294,6 @@ class Supervisor:
             trial.status = TrialStatus.QUEUED
         if nexts:
             db.commit()
-
-    def _arrived(self, db: Session) -> None:
-        """Workers started ahead whose participant has arrived get the workers' niceness."""
-        for trial_id, worker in self.workers.items():
-            if not worker.ahead:
-                continue
-            trial = db.get(Trial, trial_id)
-            if trial is not None and is_current(trial):
-                worker.ahead = False
-                self._renice(getattr(worker.process, "pid", None))
 
     def _reap(self, db: Session) -> None:
         for trial_id, worker in list(self.workers.items()):
@@ -405,8 +390,7 @@ class Supervisor:
             trial.worker_token = token
             trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
-            ahead = not is_current(trial)
-            self.workers[trial.id] = self._spawn(trial.id, token, ahead=ahead)
+            self.workers[trial.id] = self._spawn(trial.id, token)
 
     def _preempt(self, db: Session, wanted: int) -> int:
         """Stop up to ``wanted`` workers of trials started ahead of their participants
@@ -429,7 +413,7 @@ class Supervisor:
             db.commit()
         return stopped
 
-    def _spawn(self, trial_id: int, token: str, ahead: bool = False) -> _Worker:
+    def _spawn(self, trial_id: int, token: str) -> _Worker:
         if self.executor.name == "ray":
             handle = self.executor.spawn(trial_id, token, self.settings)
             self.executor.consume()
@@ -445,9 +429,9 @@ class Supervisor:
         )
         self._ensure_fork_server()
         process.start()
-        self._renice(process.pid, AHEAD_NICE if ahead else 0)
-        log.info("trial %s: worker pid %s%s", trial_id, process.pid, " (ahead)" if ahead else "")
-        return _Worker(process=ProcessHandle(process), token=token, ahead=ahead)
+        self._renice(process.pid)
+        log.info("trial %s: worker pid %s", trial_id, process.pid)
+        return _Worker(process=ProcessHandle(process), token=token)
 
     def warm_up(self) -> None:
         """Start the fork server now (it imports the learner stack once, in the background)."""
@@ -476,18 +460,15 @@ class Supervisor:
         if failed:
             raise failed[0]
 
-    def _renice(self, pid: int | None, extra: int = 0) -> None:
-        """Give a worker exactly the workers' niceness (whatever its fork server's), plus
-        ``extra`` (a trial started ahead).
+    def _renice(self, pid: int | None) -> None:
+        """Give a worker exactly the workers' niceness (whatever its fork server's).
 
         Every thread of it: on Linux a niceness belongs to a thread, and a thread takes its
-        creator's when it starts. A worker started ahead has made its renderer's threads
-        (Mesa's llvmpipe) at the higher niceness by the time its participant arrives; left
-        there, they draw its clips only when nothing else wants the CPU.
+        creator's when it starts (the renderer's threads, Mesa's llvmpipe, included).
         """
         if pid is None:
             return
-        nice = min(19, self.worker_priority + extra)
+        nice = self.worker_priority
         try:
             threads = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
         except OSError:  # not Linux, or gone
