@@ -15,6 +15,7 @@ import typer
 
 from app.cli._app import cli
 from app.cli.server_commands import DATA_DIR_HELP, _sessions
+from app.services.robot import pool_problem
 
 study_cli = typer.Typer(help="Studies as JSON files (the API's schema).", no_args_is_help=True)
 cli.add_typer(study_cli, name="study")
@@ -56,6 +57,7 @@ def study_create(
                 spec,
                 owner=_experimenter(db, owner) if owner else None,
                 robot_configured=bool(settings.robot),  # real tasks need DUALGUIDE_ROBOT
+                robot_pool=lambda task: pool_problem(settings, task),
             )
             lines = [f"study {study.id} {study.name!r}: {len(study.participants)} participants"]
             lines += [

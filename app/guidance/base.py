@@ -59,6 +59,9 @@ class GuidanceType:
     measures: the appendix's analysis measures for this type.
     counts_no_feedback: the trials export counts "no feedback" answers (NFC).
     shows_reward: the learned reward is shown after a trial and in the survey.
+    acts_in_task: a trial acts in the task's environment (a real task's trial moves and
+        holds the robot arm); False: it only shows recorded clips (preference: of the pool,
+        which for a real task is collected on the arm beforehand).
     """
 
     name: ClassVar[str]
@@ -73,6 +76,7 @@ class GuidanceType:
     measures: ClassVar[tuple[Measure, ...]]
     counts_no_feedback: ClassVar[bool] = False
     shows_reward: ClassVar[bool] = False
+    acts_in_task: ClassVar[bool] = True
 
     # -- configuration ------------------------------------------------------------------
     @property

@@ -47,6 +47,7 @@ class Preference(GuidanceType):
     )
     measures = PREFERENCE_MEASURES
     shows_reward = True
+    acts_in_task = False  # clips of the pool only: a real task's trial does not hold the arm
     # what the page shows: two clips side by side, no motion between queries
     clips = 2
     shows_motion = False

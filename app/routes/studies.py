@@ -138,6 +138,17 @@ def _form(
     return templates.TemplateResponse(request, "admin/new_study.html", context, status_code=status)
 
 
+def _create(db: Any, spec: Any, user: Experimenter, settings: Any) -> Any:
+    """Store a study; a real task's checks (robot configured, its pool) from the settings."""
+    return create_study(
+        db,
+        spec,
+        owner=user,
+        robot_configured=bool(settings.robot),
+        robot_pool=lambda task: robot.pool_problem(settings, task),
+    )
+
+
 @router.post("/admin/studies")
 async def create_study_from_form(
     request: Request,
@@ -164,8 +175,7 @@ async def create_study_from_form(
             completion_url=values.get("completion_url", "").strip() or None,
             catch_rate=float(values.get("catch_rate") or 0),
         )
-        robot_on = bool(get_settings(request).robot)
-        study = create_study(db, spec, owner=user, robot_configured=robot_on)
+        study = _create(db, spec, user, get_settings(request))
     except ValidationError as exc:
         message = "; ".join(
             f"{'.'.join(map(str, e['loc'])) or 'form'}: {e['msg']}" for e in exc.errors()
@@ -186,8 +196,7 @@ def create_study_api(
     user: Experimenter = Depends(require_experimenter),
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
-    robot_on = bool(get_settings(request).robot)
-    study = create_study(db, spec, owner=user, robot_configured=robot_on)
+    study = _create(db, spec, user, get_settings(request))
     base = get_settings(request).link_base()
     return {
         "id": study.id,

@@ -76,17 +76,20 @@ def clip_url(token: str, query_id: int, which: str = "a") -> str:
     return f"/p/{token}/clips/{query_id}/{which}.mp4"
 
 
-def waiting_on(status: str, has_query: bool, task: str = "") -> str:
+def waiting_on(status: str, has_query: bool, task: str = "", guidance_name: str = "") -> str:
     """Who the trial waits for: the person, a free worker (queue), nobody, or the robot.
 
-    A queued trial of a real task waits for the robot arm ("arm": another participant's
-    trial holds it, one trial per robot).
+    A queued evaluative trial of a real task waits for the robot arm ("arm": another
+    participant's trial holds it, one trial per robot); a preference trial of one does not
+    move the arm (its clips were recorded on it beforehand).
     """
     if has_query:
         return "person"
     if status == TrialStatus.QUEUED:
         entry = ALL_TASKS.get(task)
-        return "arm" if entry is not None and entry.real else "queue"
+        acts = guidance.get(guidance_name).acts_in_task if guidance_name else True
+        on_arm = entry is not None and entry.real and acts
+        return "arm" if on_arm else "queue"
     if status in FINISHED:
         return "nobody"
     return "robot"
@@ -115,7 +118,7 @@ def build(rows: StateRows) -> dict[str, Any]:
         "unit": kind.budget_unit,
         "queries_asked": rows.asked,
         "queries_answered": rows.answered,
-        "waiting_on": waiting_on(trial.status, rows.pending is not None, rows.task),
+        "waiting_on": waiting_on(trial.status, rows.pending is not None, rows.task, rows.guidance),
         "latest_clip": clip_url(rows.token, rows.latest) if rows.latest else None,
         "error": "the robot could not finish this trial"
         if trial.status == TrialStatus.FAILED

@@ -35,3 +35,21 @@ def clear_stop(settings: Any) -> None:
 
 def is_stopped(settings: Any) -> bool:
     return stop_file(settings).exists()
+
+
+def pool_problem(settings: Any, task: str) -> str | None:
+    """Why a preference study of real ``task`` cannot run here (None: its pool is ready).
+
+    Its pool is collected on the configured arm once (``dualguide robot-pool``,
+    :mod:`learners.preference.robot_pool`), in the server's pool cache.
+    """
+    from learners.preference.robot_pool import robot_pool_ready
+    from sim.real import CalibrationError, configured_calibration
+
+    try:
+        calibration = configured_calibration(settings.robot or None)
+    except CalibrationError as exc:
+        return str(exc)
+    if calibration is None:
+        return "no robot is configured (DUALGUIDE_ROBOT)"
+    return robot_pool_ready(task, calibration.name, settings.cache)

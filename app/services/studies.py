@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from typing import Any
 
 from pydantic import BaseModel, Field, field_validator, model_validator
@@ -154,13 +155,16 @@ def create_study(
     spec: StudySpec,
     owner: Experimenter | None = None,
     robot_configured: bool = False,
+    robot_pool: Callable[[str], str | None] | None = None,
 ) -> Study:
     """Store a study with its conditions and ``spec.n_participants`` participants.
 
     ``owner``: the experimenter it belongs to (others see it only as collaborators); None
     for a study every experimenter sees (made on the command line). A real task
     (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the server's
-    ``robot`` setting names the arm's calibration file).
+    ``robot`` setting names the arm's calibration file); a preference study of one also
+    needs the pool collected on that arm: ``robot_pool(task)`` says why it cannot run
+    (None: the pool is ready; ``app.services.robot.pool_problem``).
     """
     entry = catalog.task(spec.task)
     if entry.real and not robot_configured:
@@ -168,12 +172,13 @@ def create_study(
             f"{entry.title} runs on a robot arm and none is configured: "
             "set DUALGUIDE_ROBOT to the arm's calibration file (README, 'A real arm')"
         )
-    if entry.real and spec.guidance == catalog.PREFERENCE:
-        raise Invalid(
-            f"preference studies on {entry.title} are not supported yet: their pool of "
-            "trajectories would have to be collected on the robot first; run an evaluative "
-            "study, or a preference study on the simulated twin"
-        )
+    if entry.real and not guidance.get(spec.guidance).acts_in_task:
+        problem = robot_pool(spec.task) if robot_pool is not None else "no pool check given"
+        if problem is not None:
+            raise Invalid(
+                f"a preference study on {entry.title} shows clips of trajectories collected "
+                f"on the robot beforehand, and there are none yet: {problem}"
+            )
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
     if spec.slug and db.scalar(select(Study).where(Study.slug == spec.slug)) is not None:

@@ -140,6 +140,7 @@ class SimCatchSource:
         return snapshots
 
     def _rollout(self, success: bool, rng: np.random.Generator) -> list[Any]:
+        from learners.preference.features import sim_twin
         from learners.preference.goals import GoalSeeker
 
         env = self._env
@@ -151,7 +152,7 @@ class SimCatchSource:
             action = np.asarray(seeker(obs), dtype=float)
             if not success:
                 motion = -action
-                if self.spec.task == "placing-sim":
+                if sim_twin(self.spec.task) == "placing-sim":
                     motion[3:] = action[3:]
                 action = motion
             obs, _, terminated, truncated, _ = env.step(action)

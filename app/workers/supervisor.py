@@ -47,6 +47,7 @@ from typing import Any
 from sqlalchemy import and_, case, func, select, update
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
+from app import guidance
 from app.core.config import Settings
 from app.models import Participant, Query, Response, Trial, as_utc, utcnow
 from app.services import robot
@@ -493,11 +494,16 @@ def _on_it():  # noqa: ANN202 (a SQL condition)
 
 
 def is_robot_trial(trial: Trial) -> bool:
-    """Whether a trial runs on the robot arm (its study's task is a real one)."""
+    """Whether a trial moves the robot arm: an evaluative trial of a real task.
+
+    A preference trial of a real task only shows clips of the pool collected on the arm
+    beforehand (``learners.preference.robot_pool``): it does not hold the arm.
+    """
     from sim.catalog import ALL_TASKS
 
-    entry = ALL_TASKS.get(trial.participant.study.task)
-    return bool(entry is not None and entry.real)
+    study = trial.participant.study
+    entry = ALL_TASKS.get(study.task)
+    return bool(entry is not None and entry.real and guidance.get(study.guidance).acts_in_task)
 
 
 def _noop() -> None:

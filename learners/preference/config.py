@@ -131,8 +131,16 @@ PRESETS: dict[str, PreferenceConfig] = {
 
 
 def preset(task: str) -> PreferenceConfig:
-    """The Table 5 preset of a task, with a clear error for an unknown name."""
-    try:
+    """The Table 5 preset of a task, with a clear error for an unknown name.
+
+    A real task (Reaching-Real, Placing-Real) takes its simulated twin's preset with its
+    own query budget (Table 5: 30); its pool is the one collected on the robot
+    (:mod:`learners.preference.robot_pool`).
+    """
+    if task in PRESETS:
         return PRESETS[task]
-    except KeyError:
-        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}") from None
+    if task in catalog.REAL_TASK_NAMES:
+        return PRESETS[catalog.twin(task)].with_(
+            queries=catalog.STUDY_BUDGETS[catalog.PREFERENCE][task]
+        )
+    raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")

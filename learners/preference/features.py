@@ -32,6 +32,15 @@ import numpy as np
 from learners.preference.numerics import norm
 from sim.catalog import scene_graph_names
 
+
+def sim_twin(task: str) -> str:
+    """A real task's simulated twin (same scene graph and features); other names as given."""
+    from sim.catalog import ALL_TASKS
+
+    entry = ALL_TASKS.get(task)
+    return entry.twin if entry is not None and entry.twin else task
+
+
 # A derived predicate: (abstract_states [T, G] bool, states [T, ds], actions [T, da],
 # scene-graph names) -> [T] bool.
 Derived = Callable[[np.ndarray, np.ndarray, np.ndarray, Sequence[str]], np.ndarray]
@@ -156,7 +165,7 @@ TRUE_THETA: dict[str, np.ndarray] = {
 def feature_spec(task: str) -> FeatureSpec:
     """The features of a task, with a clear error for an unknown task."""
     try:
-        return FEATURES[task]
+        return FEATURES[sim_twin(task)]
     except KeyError:
         raise ValueError(
             f"no features defined for task {task!r}; known: {', '.join(FEATURES)}"

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from learners.preference.features import sim_twin
+
 # gymnasium's heuristic lander only reads env.unwrapped.continuous
 _CONTINUOUS = SimpleNamespace(unwrapped=SimpleNamespace(continuous=True))
 
@@ -30,11 +32,11 @@ class GoalSeeker:
     """
 
     def __init__(self, task: str, env: Any, rng: np.random.Generator, waypoint: bool) -> None:
-        self.task, self.env = task, env
+        self.task, self.env = sim_twin(task), env  # a real task moves like its twin
         self.route: list[np.ndarray] = []
-        if task == "reaching-sim":
+        if self.task == "reaching-sim":
             self.route = self._reaching_route(rng, waypoint)
-        elif task == "placing-sim":
+        elif self.task == "placing-sim":
             self.route = self._placing_route(rng, waypoint)
 
     def _reaching_route(self, rng: np.random.Generator, waypoint: bool) -> list[np.ndarray]:
@@ -84,7 +86,7 @@ class GoalSeeker:
         pos = obs[:dims]
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - pos) < 0.015:
             self.route.pop(0)
-        step = getattr(self.env, "step_size", 0.025)
+        step = getattr(self.env, "step_size", 0.025)  # a real arm's: per axis (metres)
         move = np.clip((self.route[0] - pos) / step, -1.0, 1.0)
         if self.task == "placing-sim":
             arrived = len(self.route) == 1 and np.linalg.norm(self.route[0] - pos) < 0.02

@@ -34,10 +34,12 @@ from learners.preference.features import TRUE_THETA
 from learners.preference.metrics import alignment
 from learners.preference.pool import config_pool
 from learners.preference.query_strategies import make_strategy
+from learners.preference.robot_pool import load_robot_pool
 from learners.preference.teachers import QuerySkipped
 from learners.preference.trajectory import TrajectoryPool
 from learners.preference.user_models import SoftmaxUser
 from learners.teacher import Segment, Teacher
+from sim.catalog import REAL_TASK_NAMES
 
 Progress = Callable[[dict[str, Any]], None]
 
@@ -86,7 +88,9 @@ class PreferenceLearner:
     ) -> None:
         self.task, self.method, self.teacher, self.seed = task, method, teacher, seed
         self.config = config or preset(task)
-        if pool is None:
+        if pool is None and task in REAL_TASK_NAMES:  # the pool collected on the arm
+            pool = load_robot_pool(task, cache_dir=self.config.resolved_cache_dir())
+        elif pool is None:
             pool = config_pool(task, self.config)
         if pool.task != task:
             raise ValueError(f"the pool is of task {pool.task!r}, not {task!r}")
@@ -294,4 +298,6 @@ class PreferenceLearner:
 
 def true_theta(task: str) -> np.ndarray:
     """The documented true theta of a task (see :mod:`learners.preference.features`)."""
-    return TRUE_THETA[task].copy()
+    from learners.preference.features import sim_twin
+
+    return TRUE_THETA[sim_twin(task)].copy()

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from learners.preference.features import feature_spec
+from learners.preference.features import feature_spec, sim_twin
 from learners.preference.goals import GoalSeeker
 from learners.preference.trajectory import Trajectory, TrajectoryPool
 
@@ -63,7 +63,7 @@ class CollectionPolicy:
     def __init__(self, task: str, kind: str) -> None:
         if kind not in POLICY_KINDS:
             raise ValueError(f"unknown collection policy {kind!r}; known: {POLICY_KINDS}")
-        self.task, self.kind = task, kind
+        self.task, self.kind = sim_twin(task), kind  # a real task collects like its twin
         self.seeker: GoalSeeker | None = None
 
     def reset(self, env: Any, rng: np.random.Generator) -> None:
@@ -92,7 +92,7 @@ RANDOM_RELEASE = 0.04
 
 def policy_schedule(task: str, n: int) -> list[str]:
     """Which policy collects each of the n episodes (the mix, rounded, interleaved)."""
-    mix = POLICY_MIX[task]
+    mix = POLICY_MIX[sim_twin(task)]
     names = list(mix)
     counts = np.floor(np.array([mix[k] for k in names]) * n).astype(int)
     counts[-1] += n - counts.sum()
@@ -140,6 +140,32 @@ def collect_episode(
     return {**{k: v for k, v in rec.items()}, "success": success}
 
 
+def trajectory_of(task: str, episode: dict[str, Any], names: list[str], policy: str) -> Trajectory:
+    """A recorded episode (:func:`collect_episode`) as a pool trajectory, with its phi."""
+    states, actions = np.array(episode["s"]), np.array(episode["a"])
+    g = np.array(episode["g"], dtype=bool)
+    return Trajectory(
+        states=states,
+        actions=actions,
+        abstract_states=g,
+        phi=feature_spec(task).phi(g, states, actions, names),
+        snapshots=episode["snap"],
+        env_rewards=np.array(episode["r"]),
+        success=episode["success"],
+        policy=policy,
+    )
+
+
+def pool_meta(task: str, seed: int, horizon: int) -> dict[str, Any]:
+    """How a pool was collected (kept in the pool)."""
+    return {
+        "seed": seed,
+        "horizon": horizon,
+        "mix": POLICY_MIX[sim_twin(task)],
+        "version": POOL_VERSION,
+    }
+
+
 def collect_pool(
     task: str, n: int, seed: int, horizon: int, progress: bool = True
 ) -> TrajectoryPool:
@@ -152,23 +178,17 @@ def collect_pool(
     schedule = policy_schedule(task, n)
     for i, name in enumerate(tqdm(schedule, desc=f"pool {task}", disable=not progress)):
         ep = collect_episode(env, CollectionPolicy(task, name), seed * 100_000 + i, horizon, rng)
-        states, actions = np.array(ep["s"]), np.array(ep["a"])
-        g = np.array(ep["g"], dtype=bool)
-        trajectories.append(
-            Trajectory(
-                states=states,
-                actions=actions,
-                abstract_states=g,
-                phi=spec.phi(g, states, actions, names),
-                snapshots=ep["snap"],
-                env_rewards=np.array(ep["r"]),
-                success=ep["success"],
-                policy=name,
-            )
-        )
+        trajectories.append(trajectory_of(task, ep, names, name))
     env.close()
-    meta = {"seed": seed, "horizon": horizon, "mix": POLICY_MIX[task], "version": POOL_VERSION}
-    return TrajectoryPool(task, trajectories, list(spec.names), names, meta)
+    return TrajectoryPool(
+        task, trajectories, list(spec.names), names, pool_meta(task, seed, horizon)
+    )
+
+
+def _is_real(task: str) -> bool:
+    from sim.catalog import REAL_TASK_NAMES
+
+    return task in REAL_TASK_NAMES
 
 
 def pool_path(task: str, n: int, seed: int, horizon: int, cache_dir: Path) -> Path:
@@ -193,10 +213,19 @@ def load_or_collect_pool(
     on first use and cached in ``cache_dir``. A shipped pool that fails its checksum or
     has stale feature names raises :class:`~learners.preference.shipped.ShippedPoolError`
     rather than being collected again quietly, which would change the results.
+
+    A real task's pool is not here: it is collected on the robot
+    (:func:`learners.preference.robot_pool.load_robot_pool`; :func:`config_pool` and the
+    learner load it).
     """
     from learners.preference.config import default_cache_dir, preset
     from learners.preference.shipped import load_shipped, pool_name, shipped_entry
 
+    if _is_real(task):  # never collected here: a person collects it at the robot
+        raise ValueError(
+            f"{task}'s pool is collected on the robot (`dualguide robot-pool --task {task}`) "
+            "and loaded with learners.preference.robot_pool.load_robot_pool"
+        )
     horizon = horizon or preset(task).pool_horizon
     names = list(feature_spec(task).names)
     name = pool_name(task, n, seed, horizon, POOL_VERSION)

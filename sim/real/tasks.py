@@ -283,6 +283,12 @@ class RealTaskEnv(TaskEnv):
         hi = self.observation_space.high[:2].astype(np.float64)
         return lo, hi
 
+    @property
+    def step_size(self) -> np.ndarray:
+        """Metres a unit action moves the target, per position axis (the goal seeker's)."""
+        dims = 2 if self.name == "reaching-real" else 3
+        return np.asarray(self.limits.max_delta[:dims], dtype=np.float64)
+
     def snapshot(self) -> dict[str, Any]:
         """The present state and the camera's frame of it (JPEG), picklable."""
         frame = None

@@ -35,9 +35,31 @@ def test_without_a_robot_the_real_tasks_are_neither_offered_nor_accepted(tmp_pat
         client.__exit__(None, None, None)
 
 
+def _robot_pool(task: str, robot: str, cache) -> None:
+    """A stand-in for a pool collected on the arm: the twin's shipped trajectories.
+
+    (The real collection against the simulated arm is tests/e2e/test_e2e_real_arm_preference.py;
+    this test is about the study form's rules, so it saves a few of Reaching-Sim's.)
+    """
+    from learners.preference import load_or_collect_pool
+    from learners.preference.pool import POOL_VERSION
+    from learners.preference.robot_pool import robot_pool_path
+    from learners.preference.trajectory import TrajectoryPool
+
+    twin = load_or_collect_pool("reaching-sim")
+    TrajectoryPool(
+        task,
+        twin.trajectories[:6],
+        twin.feature_names,
+        twin.scene_graph_names,
+        {**twin.meta, "version": POOL_VERSION, "robot": robot},
+    ).save(robot_pool_path(task, robot, cache))
+
+
 def test_with_a_robot_they_are_offered_with_table_4_and_5_budgets(tmp_path):
     cal = Calibration(hostname="127.0.0.1", name="lab-arm").save(tmp_path / "arm.json")
-    client = _client(tmp_path, robot=str(cal))
+    cache = tmp_path / "cache"
+    client = _client(tmp_path, robot=str(cal), cache=cache)
     try:
         form = client.get("/admin/studies/new").text
         assert 'value="reaching-real"' in form and 'value="placing-real"' in form
@@ -51,7 +73,25 @@ def test_with_a_robot_they_are_offered_with_table_4_and_5_budgets(tmp_path):
             "/admin/api/studies",
             json={"name": "p", "task": "reaching-real", "guidance": "preference"},
         )
-        assert res.status_code == 422 and "not supported yet" in res.text
+        # no pool collected on this arm yet: refused, saying what to run
+        assert res.status_code == 422, res.text
+        assert "dualguide robot-pool --task reaching-real" in res.text and "lab-arm" in res.text
+        _robot_pool("reaching-real", "lab-arm", cache)
+        res = client.post(
+            "/admin/api/studies",
+            json={"name": "p", "task": "reaching-real", "guidance": "preference"},
+        )
+        assert res.status_code == 200, res.text
+        page = client.get(f"/admin/studies/{res.json()['id']}").text
+        assert "<td>30 queries</td>" in page  # Table 5's Reaching-Real budget
+        # another arm has no pool of its own
+        other = Calibration(hostname="127.0.0.1", name="other-arm").save(tmp_path / "b.json")
+        client.app.state.settings.robot = str(other)
+        res = client.post(
+            "/admin/api/studies",
+            json={"name": "q", "task": "reaching-real", "guidance": "preference"},
+        )
+        assert res.status_code == 422 and "other-arm" in res.text
     finally:
         client.__exit__(None, None, None)
 
