@@ -3,6 +3,18 @@
 Importing torch, stable-baselines3, robosuite and the learners takes tens of seconds on a
 busy 2-core machine; the fork server pays it once and every worker is a fork of it. No
 renderer or GL context is created here (those must not cross a fork).
+
+Two one-time costs that imports alone do not pay are paid here too (measured with
+``bench/worker_start.py`` and cProfile: a forked worker's evaluative learner build went
+from 3.7 s to 0.6 s on the 2-core machine):
+
+- torch imports ``torch._dynamo`` on the first optimizer it builds (1.5-2.6 s: SB3 builds
+  five Adams per learner);
+- MuJoCo keeps compiled mesh assets in a process-wide cache: the first robosuite env of a
+  process compiles the Panda's meshes (1.2-1.4 s), later ones take 0.26 s. One env per
+  simulated arm task is built and closed here (no renderer: robosuite's are off, and the
+  task's offscreen renderer is made on its first frame, in the worker), so every forked
+  worker starts with the cache filled.
 """
 
 import ctypes
@@ -41,3 +53,23 @@ for _name in (
         importlib.import_module(_name)
     except Exception:  # noqa: BLE001 (a missing optional part is imported, and fails, later)
         pass
+
+
+def _warm_up() -> None:
+    """Pay torch's and MuJoCo's first-use costs once, for every worker forked from here."""
+    try:
+        importlib.import_module("torch._dynamo")
+    except Exception:  # noqa: BLE001 (torch missing: the learner's import fails later, clearly)
+        pass
+    try:
+        import sim
+    except Exception:  # noqa: BLE001
+        return
+    for task in ("reaching-sim", "placing-sim"):
+        try:
+            sim.make(task).close()
+        except Exception:  # noqa: BLE001 (a task that cannot be built fails in its worker)
+            pass
+
+
+_warm_up()
