@@ -17,7 +17,11 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
 - per trial after the first: from the click on "Continue" to the next trial's first clip
   playing;
 - cold: on a fresh data folder and an empty pool and clip cache (``DUALGUIDE_CACHE``),
-  from the click on "Start" to the first clip playing.
+  from the click on "Start" to the first clip playing; once with the participant arriving
+  when the server reports its trial workers ready (``/healthz?ready=1``: the fork server
+  has imported the learner stack; ``cold_first_trial_s``), once clicking Start the moment
+  the server first answers, while they are still starting
+  (``cold_first_trial_at_server_start_s``).
 
 The warm settings run on a machine whose preference clip cache has been filled (what the
 server does in the background for its preference studies, once per machine:
@@ -154,7 +158,11 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         if args.cold:
             env["DUALGUIDE_CACHE"] = str(Path(tmp) / "cache")
         server = LoopbackServer(data, learner_factory="", env=env, nice=args.nice)
+        started = time.monotonic()
         server.start()
+        if args.wait_ready:  # participants arrive once the server says its workers are ready
+            wait_ready(server.url)
+            print(f"  workers ready {time.monotonic() - started:.1f} s after the start", flush=True)
         try:
             async with async_playwright() as p:
                 browser = await p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -170,6 +178,18 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         finally:
             server.stop()
     return waits, load
+
+
+def wait_ready(url: str, timeout_s: float = 120.0) -> None:
+    """Until ``/healthz?ready=1`` answers 200 (the worker fork server has warmed up)."""
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if httpx.get(f"{url}/healthz", params={"ready": 1}, timeout=5.0).status_code == 200:
+            return
+        time.sleep(0.1)
+    raise RuntimeError(f"the server's workers were not ready within {timeout_s} s")
 
 
 def p95(values: list[float]) -> float:
@@ -228,7 +248,7 @@ def main() -> None:
     rows, results = [], {"browser_wait_p95_s": {}}
     all_next: list[float] = []
     for guidance, n in settings:
-        args.cold = False
+        args.cold, args.wait_ready = False, False
         waits, load = asyncio.run(run_setting(guidance, n, args))
         rows.append(row(f"{guidance}, {n} participant{'s' * (n > 1)}", waits, load))
         print(rows[-1], flush=True)
@@ -236,19 +256,26 @@ def main() -> None:
         worst = results["browser_wait_p95_s"].get(guidance, 0.0)
         results["browser_wait_p95_s"][guidance] = max(worst, p95(waits.answers))
         all_next += waits.next_trial
-    # Cold: a fresh data folder and pool cache, one preference participant (the pool is
-    # the slow part of a first trial when it is not shipped) and one evaluative.
-    cold = []
-    for guidance in ("preference", "evaluative"):
-        if args.only and not any(o.startswith(guidance) for o in args.only):
-            continue
-        args.cold = True
-        waits, load = asyncio.run(run_setting(guidance, 1, args))
-        cold.append(waits.first_clip[0])
-        rows.append(row(f"{guidance}, cold machine", waits, load))
-        print(rows[-1], flush=True)
+    # Cold: a fresh data folder and pool and clip cache, one preference participant and one
+    # evaluative; first once the server says its workers are ready (``/healthz``: the fork
+    # server has imported and warmed up the learner stack, a few seconds after the start),
+    # then clicking Start the moment the server first answers, during that warm-up.
+    cold: list[float] = []
+    at_start: list[float] = []
+    for wait in (True, False):
+        for guidance in ("preference", "evaluative"):
+            if args.only and not any(o.startswith(guidance) for o in args.only):
+                continue
+            args.cold, args.wait_ready = True, wait
+            waits, load = asyncio.run(run_setting(guidance, 1, args))
+            (cold if wait else at_start).append(waits.first_clip[0])
+            when = "server ready" if wait else "Start at the server's start"
+            rows.append(row(f"{guidance}, cold machine, {when}", waits, load))
+            print(rows[-1], flush=True)
+    args.wait_ready = False
     results["next_trial_first_clip_p95_s"] = p95(all_next) if all_next else None
     results["cold_first_trial_s"] = max(cold) if cold else None
+    results["cold_first_trial_at_server_start_s"] = max(at_start) if at_start else None
     print("\n".join(header + rows))
     print(results)
     if not args.no_write:

@@ -95,6 +95,8 @@ class Supervisor:
         self.lock = supervision_lock(settings.database_url, settings.data_dir)
         self.executor = make_executor(settings)
         self.supervising = False
+        # set once trial workers can start without first importing the learner stack
+        self.workers_ready = threading.Event()
         self._unflushed: set[int] = set()
         self._flushed_at = 0.0
         self._prepared: set[str] = set()  # tasks whose preference clips were prepared
@@ -192,6 +194,14 @@ class Supervisor:
         )
         return bool(asked and answered < asked)
 
+    def workers_state(self) -> str:
+        """ "off" (not started), "starting" (the fork server warms up), "ready", "standby"."""
+        if self._thread is None:
+            return "off"
+        if not self.workers_ready.is_set():
+            return "starting"
+        return "ready" if self.supervising else "standby"
+
     def running(self) -> int:
         """How many workers are alive."""
         return len(self.workers)
@@ -202,6 +212,7 @@ class Supervisor:
                 self.warm_up()
             except Exception:  # a worker start will report the problem
                 log.exception("fork server warm-up failed")
+        self.workers_ready.set()
         self._loop()
 
     def _loop(self) -> None:
