@@ -179,6 +179,12 @@ def create_study(
                 f"a preference study on {entry.title} shows clips of trajectories collected "
                 f"on the robot beforehand, and there are none yet: {problem}"
             )
+    if entry.real and guidance.get(spec.guidance).acts_in_task and (spec.catch_rate or 0) > 0:
+        raise Invalid(
+            f"catch queries are not offered on {entry.title}: a known-answer clip is a rollout "
+            "of the task's scripted controller, which on a real task would move the arm "
+            "between the learner's own steps; set the catch rate to 0"
+        )
     if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
         raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
     if spec.slug and db.scalar(select(Study).where(Study.slug == spec.slug)) is not None:

@@ -129,7 +129,13 @@ class SimCatchSource:
         end the clip after one step).
         """
         import sim
+        from sim.catalog import ALL_TASKS
 
+        entry = ALL_TASKS.get(self.spec.task)
+        if entry is not None and entry.real:  # refused at study creation too
+            raise RuntimeError(
+                f"no scripted catch clips on {self.spec.task}: the rollout would move the arm"
+            )
         if self._env is None:
             self._env = sim.make(self.spec.task)
         snapshots: list[Any] = []

@@ -69,6 +69,12 @@ def test_with_a_robot_they_are_offered_with_table_4_and_5_budgets(tmp_path):
         page = client.get(f"/admin/studies/{study}").text
         assert "Placing-Real" in page
         assert "2500" in page or "2,500" in page  # Table 4's Placing-Real budget
+        # catch clips are scripted rollouts: on the arm they would move it between steps
+        res = client.post(
+            "/admin/api/studies",
+            json={"name": "c", "task": "reaching-real", "catch_rate": 0.1},
+        )
+        assert res.status_code == 422 and "catch" in res.text and "move the arm" in res.text
         res = client.post(
             "/admin/api/studies",
             json={"name": "p", "task": "reaching-real", "guidance": "preference"},
