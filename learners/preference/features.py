@@ -30,15 +30,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learners.preference.numerics import norm
-from sim.catalog import scene_graph_names
+from sim.catalog import UnknownTask, scene_graph_names, twin
 
 
 def sim_twin(task: str) -> str:
-    """A real task's simulated twin (same scene graph and features); other names as given."""
-    from sim.catalog import ALL_TASKS
-
-    entry = ALL_TASKS.get(task)
-    return entry.twin if entry is not None and entry.twin else task
+    """A real task's simulated twin (``sim.catalog.twin``); a name not in the catalog as given."""
+    try:
+        return twin(task)
+    except UnknownTask:  # the caller's own lookup says what is known
+        return task
 
 
 # A derived predicate: (abstract_states [T, G] bool, states [T, ds], actions [T, da],

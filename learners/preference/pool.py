@@ -33,6 +33,7 @@ from tqdm import tqdm
 from learners.preference.features import feature_spec, sim_twin
 from learners.preference.goals import GoalSeeker
 from learners.preference.trajectory import Trajectory, TrajectoryPool
+from sim.catalog import REAL_TASK_NAMES
 
 log = logging.getLogger(__name__)
 # 2: robot snapshots carry the gripper command (sim 28def0d); v1 pools cannot be restored
@@ -185,12 +186,6 @@ def collect_pool(
     )
 
 
-def _is_real(task: str) -> bool:
-    from sim.catalog import REAL_TASK_NAMES
-
-    return task in REAL_TASK_NAMES
-
-
 def pool_path(task: str, n: int, seed: int, horizon: int, cache_dir: Path) -> Path:
     """The cache file of a pool."""
     return Path(cache_dir) / f"{task}_n{n}_h{horizon}_seed{seed}_v{POOL_VERSION}.pkl"
@@ -221,7 +216,7 @@ def load_or_collect_pool(
     from learners.preference.config import default_cache_dir, preset
     from learners.preference.shipped import load_shipped, pool_name, shipped_entry
 
-    if _is_real(task):  # never collected here: a person collects it at the robot
+    if task in REAL_TASK_NAMES:  # never collected here: a person collects it at the robot
         raise ValueError(
             f"{task}'s pool is collected on the robot (`dualguide robot-pool --task {task}`) "
             "and loaded with learners.preference.robot_pool.load_robot_pool"
