@@ -58,6 +58,46 @@ def _sim_wait(arm: SimulatedArm, sim_time: float) -> np.ndarray:
     raise AssertionError("the simulator's clock stopped")
 
 
+def _diagnosis(data, arm: SimulatedArm) -> str:
+    """What the server and the arm were doing (for a failure message: CI shows only it)."""
+    import sqlite3
+
+    lines = []
+    try:
+        with sqlite3.connect(data / "dualguide.db") as db:
+            for row in db.execute(
+                "SELECT p.id, p.phase, p.current_position, t.id, t.position, t.status, "
+                "t.steps_done, t.total_steps, t.restarts, t.error FROM trial t "
+                "JOIN participant p ON p.id = t.participant_id ORDER BY t.id"
+            ):
+                who, phase, at, trial, pos, status, done, total, restarts, error = row
+                lines.append(
+                    f"participant {who} {phase} at {at} | trial {trial} pos {pos} {status} "
+                    f"{done}/{total} restarts {restarts} {error}"
+                )
+            queries = db.execute(
+                "SELECT q.trial_id, count(q.id), count(r.id) FROM query q "
+                "LEFT JOIN response r ON r.query_id = q.id GROUP BY q.trial_id"
+            ).fetchall()
+            lines.append(f"queries (trial, asked, answered): {queries}")
+    except sqlite3.Error as exc:
+        lines.append(f"database: {exc}")
+    for log in sorted((data / "logs").glob("trial-*.log")):
+        tail = [x for x in log.read_text(errors="replace").splitlines() if "robosuite" not in x]
+        lines.append(f"{log.name}: " + " / ".join(tail[-6:]))
+    server_log = data.parent / f"{data.name}-server.log"
+    if server_log.exists():
+        tail = [
+            x for x in server_log.read_text(errors="replace").splitlines() if "robosuite" not in x
+        ]
+        lines.append("server: " + " / ".join(tail[-10:]))
+    try:
+        lines.append(f"arm: {arm.health()}")
+    except Exception as exc:  # noqa: BLE001 (a diagnosis: say what failed)
+        lines.append(f"arm health: {exc!r}")
+    return "\n".join(lines)
+
+
 def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli, browser):
     data = tmp_path / "data"
     made = run_cli(
@@ -118,7 +158,8 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             time.sleep(3)
             assert _state(http, second)["trial"]["waiting_on"] == "arm"
             t.join(timeout=420)
-            assert not t.is_alive() and bot["out"].trials == 2, bot
+            assert not t.is_alive() and "out" in bot, _diagnosis(data, arm)
+            assert bot["out"].trials == 2, bot
             assert bot["out"].clips_fetched > 0
             assert _state(http, first)["phase"] == "done"
 
@@ -158,7 +199,8 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             page.click("#robot-resume")
             expect(page.locator("#robot-stop")).to_be_visible()
             t2.join(timeout=420)
-            assert not t2.is_alive() and second_bot["out"].trials == 2, second_bot
+            assert not t2.is_alive() and "out" in second_bot, _diagnosis(data, arm)
+            assert second_bot["out"].trials == 2, second_bot
             assert _state(http, second)["phase"] == "done"
 
             rows = list(
