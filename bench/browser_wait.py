@@ -50,6 +50,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
+from bench.proc_cpu import Split  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [
@@ -91,6 +92,8 @@ class Waits:
     answers: list[float] = field(default_factory=list)
     next_trial: list[float] = field(default_factory=list)
     first_clip: list[float] = field(default_factory=list)
+    # CPU seconds while the participants ran (bench.proc_cpu.Split): server tree, browser
+    cpu: dict[str, float] = field(default_factory=dict)
 
 
 async def _until(page, script: str, arg=None, timeout_s: float = 300.0):  # noqa: ANN001, ANN202
@@ -167,12 +170,15 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
             async with async_playwright() as p:
                 browser = await p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
                 waits = Waits()
+                split = Split(server.process.pid)
+                split.start()
                 await asyncio.gather(
                     *(
                         participant(browser, server.url, t, guidance, waits, args.read_s)
                         for t in tokens
                     )
                 )
+                waits.cpu = split.stop()  # before the browser closes (its CPU goes with it)
                 await browser.close()
             load = os.getloadavg()[0]
         finally:
@@ -207,8 +213,37 @@ def row(name: str, waits: Waits, load: float) -> str:
         f"| {name} | {len(a)} | {fmt(statistics.median(a)) if a else '-'} | "
         f"{fmt(p95(a)) if a else '-'} | {fmt(max(a)) if a else '-'} | "
         f"{fmt(p95(waits.next_trial)) if waits.next_trial else '-'} | "
-        f"{fmt(max(waits.first_clip)) if waits.first_clip else '-'} | {load:.1f} |"
+        f"{fmt(max(waits.first_clip)) if waits.first_clip else '-'} | {load:.1f} | {cpu_cell(waits)} |"
     )
+
+
+def cpu_cell(waits: Waits) -> str:
+    """Where the machine's CPU went while the participants ran (see ``cpu_shares``)."""
+    c = cpu_shares(waits)
+    if not c:
+        return "-"
+    return (
+        f"server {c['server_cores']:.2f} + browser {c['browser_cores']:.2f} + other "
+        f"{c['other_cores']:.2f} of {c['cores']} cores; server {c['server_cpu_s_per_answer']:.3f} s/answer"
+    )
+
+
+def cpu_shares(waits: Waits) -> dict[str, float]:
+    """Cores in use on average (CPU seconds / wall seconds) by the server's tree (web
+    process, fork server, trial workers), by Chromium, and by everything else; and the
+    server's CPU seconds per answer."""
+    c = waits.cpu
+    if not c or not c.get("wall_s"):
+        return {}
+    wall = c["wall_s"]
+    return {
+        "wall_s": wall,
+        "cores": c["cores"],
+        "server_cores": round(c["server_cpu_s"] / wall, 3),
+        "browser_cores": round(c["browser_cpu_s"] / wall, 3),
+        "other_cores": round(c["other_cpu_s"] / wall, 3),
+        "server_cpu_s_per_answer": round(c["server_cpu_s"] / max(1, len(waits.answers)), 4),
+    }
 
 
 def main() -> None:
@@ -242,15 +277,17 @@ def main() -> None:
         settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]
     header = [
         "| setting | answers | key -> next clip p50 (s) | p95 (s) | max (s) "
-        "| Continue -> next trial's clip p95 (s) | first clip after Start, max (s) | load |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| Continue -> next trial's clip p95 (s) | first clip after Start, max (s) | load "
+        "| CPU while the participants ran |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    rows, results = [], {"browser_wait_p95_s": {}}
+    rows, results = [], {"browser_wait_p95_s": {}, "browser_wait_cpu": {}}
     all_next: list[float] = []
     for guidance, n in settings:
         args.cold, args.wait_ready = False, False
         waits, load = asyncio.run(run_setting(guidance, n, args))
         rows.append(row(f"{guidance}, {n} participant{'s' * (n > 1)}", waits, load))
+        results["browser_wait_cpu"][f"{guidance}-{n}"] = cpu_shares(waits)
         print(rows[-1], flush=True)
         # The figure of a guidance type: the worse p95 of its 1- and 4-participant runs.
         worst = results["browser_wait_p95_s"].get(guidance, 0.0)

@@ -45,6 +45,13 @@ def serve(
     ),
 ) -> None:
     """Start the study server (and its learner workers)."""
+    from app.workers.fork_server import start_early
+
+    settings = _settings(data_dir)
+    # the workers' fork server imports the learner stack while this process imports the
+    # web application (the two start-ups overlap; the supervisor waits for it later)
+    start_early(settings)
+
     import uvicorn
 
     from app.db import session_scope
@@ -52,7 +59,6 @@ def serve(
     from app.services.demo import ensure_demo
     from app.services.studies import participant_link
 
-    settings = _settings(data_dir)
     listen = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
     if not settings.public_url:  # links and the CSRF origin: where it listens, never a Host
         if host not in ("127.0.0.1", "localhost", "::1"):

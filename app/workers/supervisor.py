@@ -33,15 +33,12 @@ niceness), and the participants' polls stay prompt.
 from __future__ import annotations
 
 import logging
-import multiprocessing
 import os
 import secrets
 import threading
 import time
 from dataclasses import dataclass, field
 from datetime import timedelta
-from multiprocessing import forkserver
-from multiprocessing.context import ForkServerContext
 from typing import Any
 
 from sqlalchemy import and_, case, func, select, update
@@ -53,6 +50,7 @@ from app.models import Participant, Query, Response, Trial, as_utc, utcnow
 from app.services import robot
 from app.services.flow import is_current
 from app.status import Phase, TrialStatus
+from app.workers import fork_server
 from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
 from app.workers.leadership import supervision_lock
 from app.workers.run_trial import process_entry
@@ -67,17 +65,6 @@ class _Worker:
     started: float = field(default_factory=time.monotonic)
 
 
-def _context(preload: bool = True) -> ForkServerContext:
-    """A fork server that preloads the learner stack (``app.workers.preload``).
-
-    preload=False (a test's learner factory, which needs no torch or robosuite): the fork
-    server starts bare, so a server restarted many times in a row stays light.
-    """
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["app.workers.preload"] if preload else [])
-    return ctx
-
-
 class Supervisor:
     """Keeps one worker process per running trial, at most ``max_concurrent_learners``."""
 
@@ -90,8 +77,8 @@ class Supervisor:
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self.last_seen: dict[int, float] = {}
-        self._ctx = _context(preload=not settings.learner_factory)
-        self.worker_priority = min(19, os.getpriority(os.PRIO_PROCESS, 0) + settings.worker_nice)
+        self._ctx = fork_server.context(preload=not settings.learner_factory)
+        self.worker_priority = fork_server.worker_priority(settings)
         self.lock = supervision_lock(settings.database_url, settings.data_dir)
         self.executor = make_executor(settings)
         self.supervising = False
@@ -453,24 +440,8 @@ class Supervisor:
         process.join()
 
     def _ensure_fork_server(self) -> None:
-        """Start the fork server, if it is not running, from a thread niced by worker_nice."""
-        failed: list[BaseException] = []
-
-        def start() -> None:
-            try:
-                os.setpriority(os.PRIO_PROCESS, 0, self.worker_priority)  # this thread only
-            except OSError:
-                pass
-            try:
-                forkserver.ensure_running()
-            except BaseException as exc:  # re-raised in the caller's thread
-                failed.append(exc)
-
-        thread = threading.Thread(target=start, name="fork-server-start")
-        thread.start()
-        thread.join()
-        if failed:
-            raise failed[0]
+        """Start the fork server if it is not running (``serve`` may have started it early)."""
+        fork_server.ensure_running(self.worker_priority)
 
     def _renice(self, pid: int | None) -> None:
         """Give a worker exactly the workers' niceness (whatever its fork server's).
