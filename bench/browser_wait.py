@@ -23,6 +23,12 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
   the server first answers, while they are still starting
   (``cold_first_trial_at_server_start_s``).
 
+Beside each row, where the CPU went while the participants ran (``bench.proc_cpu``): the
+server's process tree (web process, fork server, trial workers), Chromium, and the rest
+of the machine, in cores on average, and the server's CPU seconds per answer. ``--look-s
+S`` makes each participant watch a query for S seconds before the key (a person's pace;
+the recorded figures use 0), ``--no-cold`` skips the cold rows.
+
 The warm settings run on a machine whose preference clip cache has been filled (what the
 server does in the background for its preference studies, once per machine:
 ``app.workers.prepare_clips``; the bench fills it first unless ``--no-prepare``).
@@ -102,12 +108,19 @@ async def _until(page, script: str, arg=None, timeout_s: float = 300.0):  # noqa
 
 
 async def participant(  # noqa: ANN001
-    browser, url: str, token: str, guidance: str, waits: Waits, read_s: float = 0.0
+    browser,
+    url: str,
+    token: str,
+    guidance: str,
+    waits: Waits,
+    read_s: float = 0.0,
+    look_s: float = 0.0,
 ) -> None:
     """One person: instructions -> every trial, pressing keys as soon as clips play.
 
     read_s: seconds spent on the instructions and on each trial's result page before
     clicking (0: at once, the hardest case; a person reads for longer).
+    look_s: seconds watching each query's clip(s) before pressing its key (0: at once).
     """
     context = await browser.new_context(viewport={"width": 1280, "height": 720})
     page = await context.new_page()
@@ -143,6 +156,8 @@ async def participant(  # noqa: ANN001
             waits.answers.append((seen["at"] - pressed_at) / 1000)
             last = seen["query"]
         first_of_trial = False
+        if look_s:
+            await asyncio.sleep(look_s)
         await page.keyboard.press(keys[pressed % len(keys)])
         pressed += 1
     await context.close()
@@ -174,7 +189,9 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
                 split.start()
                 await asyncio.gather(
                     *(
-                        participant(browser, server.url, t, guidance, waits, args.read_s)
+                        participant(
+                            browser, server.url, t, guidance, waits, args.read_s, args.look_s
+                        )
                         for t in tokens
                     )
                 )
@@ -224,7 +241,8 @@ def cpu_cell(waits: Waits) -> str:
         return "-"
     return (
         f"server {c['server_cores']:.2f} + browser {c['browser_cores']:.2f} + other "
-        f"{c['other_cores']:.2f} of {c['cores']} cores; server {c['server_cpu_s_per_answer']:.3f} s/answer"
+        f"{c['other_cores']:.2f} of {c['cores']} cores; server {c['server_cpu_s_per_answer']:.3f} "
+        f"s/answer ({100 * c['web_share_of_server']:.0f} % of it the web process)"
     )
 
 
@@ -243,6 +261,7 @@ def cpu_shares(waits: Waits) -> dict[str, float]:
         "browser_cores": round(c["browser_cpu_s"] / wall, 3),
         "other_cores": round(c["other_cpu_s"] / wall, 3),
         "server_cpu_s_per_answer": round(c["server_cpu_s"] / max(1, len(waits.answers)), 4),
+        "web_share_of_server": round(c.get("web_cpu_s", 0.0) / max(1e-9, c["server_cpu_s"]), 3),
     }
 
 
@@ -260,6 +279,13 @@ def main() -> None:
         default=0.0,
         help="seconds on the instructions and result pages before clicking (0: at once)",
     )
+    parser.add_argument(
+        "--look-s",
+        type=float,
+        default=0.0,
+        help="seconds watching each query before the key (0: at once, the recorded figure)",
+    )
+    parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
     parser.add_argument(
         "--no-prepare",
         action="store_true",
@@ -299,7 +325,7 @@ def main() -> None:
     # then clicking Start the moment the server first answers, during that warm-up.
     cold: list[float] = []
     at_start: list[float] = []
-    for wait in (True, False):
+    for wait in () if args.no_cold else (True, False):
         for guidance in ("preference", "evaluative"):
             if args.only and not any(o.startswith(guidance) for o in args.only):
                 continue

@@ -15,8 +15,9 @@ from pathlib import Path
 TICK = os.sysconf("SC_CLK_TCK")
 
 
-def _stat(pid: int) -> tuple[int, float] | None:
-    """(parent pid, CPU seconds of the process and its reaped children), or None if gone."""
+def _stat(pid: int, own: bool = False) -> tuple[int, float] | None:
+    """(parent pid, CPU seconds of the process and its reaped children), or None if gone;
+    ``own``: of the process alone."""
     try:
         raw = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
@@ -25,7 +26,7 @@ def _stat(pid: int) -> tuple[int, float] | None:
     fields = raw[raw.rindex(")") + 2 :].split()
     ppid = int(fields[1])
     utime, stime, cutime, cstime = (int(x) for x in fields[11:15])
-    return ppid, (utime + stime + cutime + cstime) / TICK
+    return ppid, (utime + stime + (0 if own else cutime + cstime)) / TICK
 
 
 def processes() -> dict[int, tuple[int, float]]:
@@ -69,18 +70,24 @@ def machine_busy_s() -> float:
 
 class Split:
     """CPU seconds used between ``start()`` and ``stop()``: the server's tree (server, fork
-    server, trial workers), the rest of this process's tree (Playwright's driver and
-    Chromium), and everything else on the machine."""
+    server, trial workers) and its web process alone, the rest of this process's tree
+    (Playwright's driver and Chromium), and everything else on the machine."""
 
     def __init__(self, server_pid: int) -> None:
         self.server_pid = server_pid
         self.me = os.getpid()
 
-    def _snapshot(self) -> tuple[float, float, float]:
+    def _snapshot(self) -> tuple[float, float, float, float]:
         table = processes()
         server = tree(self.server_pid, table)
         mine = tree(self.me, table) - server - {self.me}
-        return cpu_of(server, table), cpu_of(mine, table), machine_busy_s()
+        web = _stat(self.server_pid, own=True)
+        return (
+            cpu_of(server, table),
+            web[1] if web else 0.0,
+            cpu_of(mine, table),
+            machine_busy_s(),
+        )
 
     def start(self) -> None:
         self._t0 = os.times().elapsed
@@ -88,11 +95,12 @@ class Split:
 
     def stop(self) -> dict[str, float]:
         s1 = self._snapshot()
-        server, browser, busy = (b - a for a, b in zip(self._s0, s1, strict=True))
+        server, web, browser, busy = (b - a for a, b in zip(self._s0, s1, strict=True))
         wall = os.times().elapsed - self._t0
         return {
             "wall_s": round(wall, 2),
             "server_cpu_s": round(server, 2),
+            "web_cpu_s": round(web, 2),  # the web process alone (the rest: fork server, workers)
             "browser_cpu_s": round(browser, 2),
             "other_cpu_s": round(max(0.0, busy - server - browser), 2),
             "cores": os.cpu_count() or 1,
