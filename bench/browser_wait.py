@@ -172,7 +172,7 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         budget = args.steps if guidance == "evaluative" else args.queries
         tokens = make_study(data, f"browser {guidance}", guidance=guidance, budget=budget,
                             participants=n)  # fmt: skip
-        env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(max(n, 2))}
+        env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(max(n * args.slots, 2))}
         if args.cold:
             env["DUALGUIDE_CACHE"] = str(Path(tmp) / "cache")
         server = LoopbackServer(data, learner_factory="", env=env, nice=args.nice)
@@ -286,6 +286,13 @@ def main() -> None:
         help="seconds watching each query before the key (0: at once, the recorded figure)",
     )
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
+    parser.add_argument(
+        "--slots",
+        type=int,
+        default=1,
+        help="worker slots (max_concurrent_learners) per participant (2: room for each "
+        "participant's next trial to start ahead)",
+    )
     parser.add_argument(
         "--no-prepare",
         action="store_true",

@@ -247,9 +247,16 @@ class Supervisor:
 
     def _prestart_early(self, db: Session) -> None:
         """``prestart_early="auto"``: queue the next trial of each participant whose current
-        trial is under way (its first query stored), while the trials running and queued
-        leave a core for it. Waiting for the first query keeps the build off that query's
-        wait; the trial then waits at its own first query for the "Continue" click.
+        trial is under way (its first query stored), while the trials that compute leave a
+        core for it. Waiting for the first query keeps the build off that query's wait; the
+        trial then waits at its own first query for the "Continue" click.
+
+        A trial computes while it is queued, or running without a query waiting for its
+        participant's answer: a worker waiting on an answer only polls for it. Measured
+        (``bench.browser_wait --look-s 1.5``, four participants on two cores): with every
+        running trial counted, four trials never left a core, and each "Continue" waited
+        for the next trial's worker to start (p95 4.2-5.8 s) while the machine was 70 %
+        busy. A trial started ahead also needs a worker slot (``max_concurrent_learners``).
 
         It runs at the workers' niceness: measured, 10 more starved it (with one participant
         on two cores the browser's looping videos and the server kept both cores busy, the
@@ -258,12 +265,8 @@ class Supervisor:
         if self.settings.prestart_early != "auto" or not self.settings.prestart:
             return
         cores = os.cpu_count() or 1
-        busy = db.scalar(
-            select(func.count())
-            .select_from(Trial)
-            .where(Trial.status.in_((TrialStatus.RUNNING, TrialStatus.QUEUED)))
-        )
-        room = cores - int(busy or 0)
+        busy = computing_trials(db)
+        room = cores - busy
         if room <= 0:
             return
         current = aliased(Trial)
@@ -473,6 +476,28 @@ class Supervisor:
 def _on_it():  # noqa: ANN202 (a SQL condition)
     """A trial's participant is on it (not a trial started ahead; ``flow.is_current``)."""
     return and_(Participant.phase == Phase.TRIAL, Participant.current_position == Trial.position)
+
+
+def computing_trials(db: Session) -> int:
+    """Trials that use a core now: queued (their worker is about to start), or running
+    without a query that waits for the participant's answer (``_prestart_early``)."""
+    waits_on_answer = (
+        select(Query.id)
+        .outerjoin(Response, Response.query_id == Query.id)
+        .where(Query.trial_id == Trial.id, Response.id.is_(None))
+        .exists()
+    )
+    return int(
+        db.scalar(
+            select(func.count())
+            .select_from(Trial)
+            .where(
+                (Trial.status == TrialStatus.QUEUED)
+                | ((Trial.status == TrialStatus.RUNNING) & ~waits_on_answer)
+            )
+        )
+        or 0
+    )
 
 
 def is_robot_trial(trial: Trial) -> bool:

@@ -117,9 +117,36 @@ def test_prestart_early_auto_starts_the_next_trial_only_with_a_core_for_it(
         wait_until(lambda: _trial(db, a, 1)[1] in ("queued", "running"))
         wait_until(lambda: _trial(db, a, 1)[3] >= 1)  # and waits at its own first query
         assert _trial(db, a, 1)[2] is None  # T starts when A arrives
-        # B arrives: A's two trials and B's first take both cores, nothing more starts
+        # B arrives; once B's first trial waits on its first query, all three running
+        # trials wait on answers and leave the cores: B's second trial starts ahead too
         assert client.post(f"/p/{b}/api/start").status_code == 200
         assert _pending(client, b)["seq"] == 0
-        time.sleep(1.0)  # a few supervisor ticks
-        assert _trial(db, b, 1)[1] == "pending"
+        wait_until(lambda: _trial(db, b, 1)[1] in ("queued", "running"))
+        time.sleep(1.0)  # a few supervisor ticks: only the trial after the current one
         assert _trial(db, a, 2)[1] == "pending"
+
+
+def test_computing_trials_counts_queued_and_running_without_a_waiting_query(
+    tmp_path, app_study
+) -> None:  # noqa: ANN001
+    from app.models import Query, Response, Trial
+    from app.workers.supervisor import computing_trials
+
+    with app_study(tmp_path, "count", 3, prestart=False) as (_, _tokens, web):
+        with web.state.sessions() as db:
+            trials = db.query(Trial).order_by(Trial.id).all()  # 3 participants x 3 trials
+            waiting, answered, fresh, queued, paused = trials[:5]
+            for trial in (waiting, answered, fresh):
+                trial.status = "running"
+            queued.status, paused.status = "queued", "paused"
+            db.add(Query(trial=waiting, seq=0, kind="evaluative"))  # waits on an answer
+            asked = Query(trial=answered, seq=0, kind="evaluative")
+            db.add_all([asked, Response(query=asked, answer=1, key="U")])  # answered: it works
+            db.flush()  # counted inside this transaction: the supervisor never sees these rows
+            # answered (running, its query answered), fresh (running, nothing asked yet)
+            # and queued compute; waiting, paused and the 4 pending ones do not
+            assert computing_trials(db) == 3
+            db.add(Query(trial=answered, seq=1, kind="evaluative"))  # its next query waits
+            db.flush()
+            assert computing_trials(db) == 2
+            db.rollback()
