@@ -265,7 +265,9 @@ class Supervisor:
         if self.settings.prestart_early != "auto" or not self.settings.prestart:
             return
         cores = os.cpu_count() or 1
-        busy = computing_trials(db)
+        # a Ray actor holds its CPU for its whole life, waiting or not: there every running
+        # trial counts (a local worker waiting on an answer leaves its core to the others)
+        busy = computing_trials(db, waiting_counts=self.executor.name == "ray")
         room = cores - busy
         if room <= 0:
             return
@@ -478,9 +480,10 @@ def _on_it():  # noqa: ANN202 (a SQL condition)
     return and_(Participant.phase == Phase.TRIAL, Participant.current_position == Trial.position)
 
 
-def computing_trials(db: Session) -> int:
+def computing_trials(db: Session, waiting_counts: bool = False) -> int:
     """Trials that use a core now: queued (their worker is about to start), or running
-    without a query that waits for the participant's answer (``_prestart_early``)."""
+    without a query that waits for the participant's answer (``_prestart_early``);
+    ``waiting_counts``: running ones waiting on an answer too."""
     waits_on_answer = (
         select(Query.id)
         .outerjoin(Response, Response.query_id == Query.id)
@@ -493,7 +496,11 @@ def computing_trials(db: Session) -> int:
             .select_from(Trial)
             .where(
                 (Trial.status == TrialStatus.QUEUED)
-                | ((Trial.status == TrialStatus.RUNNING) & ~waits_on_answer)
+                | (
+                    (Trial.status == TrialStatus.RUNNING)
+                    if waiting_counts
+                    else ((Trial.status == TrialStatus.RUNNING) & ~waits_on_answer)
+                )
             )
         )
         or 0

@@ -149,4 +149,6 @@ def test_computing_trials_counts_queued_and_running_without_a_waiting_query(
             db.add(Query(trial=answered, seq=1, kind="evaluative"))  # its next query waits
             db.flush()
             assert computing_trials(db) == 2
+            # on Ray an actor holds its CPU while it waits: every running trial counts
+            assert computing_trials(db, waiting_counts=True) == 4
             db.rollback()
