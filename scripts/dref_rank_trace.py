@@ -26,21 +26,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def trace(task: str, seed: int, steps: int, out: Path, sweep: Path) -> dict:
-    from experiments.evaluative.simulate import RunSpec, make_teacher
-    from learners.evaluative.config import AUTHORS_REWARD_SCALE, resolve_preset
+    from experiments.evaluative.simulate import config_for, fidelity_spec, make_teacher
     from learners.evaluative.learner import build_learner
 
-    spec = RunSpec(
-        task=task,
-        algo="dref",
-        seed=seed,
-        steps=steps,
-        out_dir=str(out),
-        preset=f"{task}-10k",
-        oracle_rule="authors",
-    )
-    config = resolve_preset(task, spec.preset).replace(reward_scale=AUTHORS_REWARD_SCALE[task])
-    learner = build_learner(task, "dref", make_teacher(spec), config, seed=seed)
+    spec = fidelity_spec(task, "dref", seed, steps, out)
+    learner = build_learner(task, "dref", make_teacher(spec), config_for(spec), seed=seed)
     strategy = learner.env.strategy
     decided: list[dict] = []
     ask = strategy.should_query

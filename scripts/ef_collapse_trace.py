@@ -160,31 +160,23 @@ def trace(
     import torch as th
 
     import sim
-    from experiments.evaluative.simulate import RunSpec, make_teacher
-    from learners.evaluative.config import AUTHORS_REWARD_SCALE, resolve_preset
+    from experiments.evaluative.simulate import config_for, fidelity_spec, make_teacher
     from learners.evaluative.learner import build_learner
 
-    spec = RunSpec(
-        task=task,
-        algo=algo,
-        seed=seed,
-        steps=steps,
-        out_dir=str(out),
-        preset=f"{task}-10k",
-        oracle_rule="authors",
-    )
-    config = resolve_preset(task, spec.preset).replace(reward_scale=AUTHORS_REWARD_SCALE[task])
+    spec = fidelity_spec(task, algo, seed, steps, out)
     if oracle_path is None:
         oracle = make_teacher(spec)
     else:  # another synthetic human (a check of the labels' part, not a sweep setting)
         from learners.evaluative.teachers import EFOracle
 
         oracle = EFOracle.load(oracle_path, rule="authors", seed=seed)
-    learner = build_learner(task, algo, oracle, config, seed=seed)
+    learner = build_learner(task, algo, oracle, config_for(spec), seed=seed)
     kind = TASKS[task]
     policy = oracle.model.policy
     rows: list[dict] = []
     told: dict[int, dict] = {}
+    states: dict[int, np.ndarray] = {}
+    actions: dict[int, np.ndarray] = {}
     evaluate = oracle.evaluate
 
     def traced(query):  # the oracle's answer, with the two Q values it compared
@@ -196,6 +188,8 @@ def trace(
             q_a, q_star = oracle._q(obs.expand(2, -1), both).tolist()
         label = evaluate(query)
         told[query.step] = {"q_a": q_a, "q_star": q_star, "label": label}
+        states[query.step] = np.asarray(query.state, np.float64)
+        actions[query.step] = np.asarray(query.action, np.float64)
         return label
 
     oracle.evaluate = traced
@@ -214,17 +208,6 @@ def trace(
             }
         )
 
-    # the queried states themselves (x, y) come with the queries: keep them per step
-    states: dict[int, np.ndarray] = {}
-    actions: dict[int, np.ndarray] = {}
-    inner = oracle.evaluate
-
-    def keep(query):
-        states[query.step] = np.asarray(query.state, np.float64)
-        actions[query.step] = np.asarray(query.action, np.float64)
-        return inner(query)
-
-    oracle.evaluate = keep
     learner.learn(steps, progress=on_step)
     oracle.evaluate = evaluate  # the probes below must not land in the trace
 

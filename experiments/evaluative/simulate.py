@@ -160,6 +160,31 @@ def _truncate_log(path: Path, last_step: int) -> None:
         writer.writerows(rows)
 
 
+def config_for(spec: RunSpec) -> Any:
+    """The learner configuration of a run: its preset, its overrides, ef-match's rate."""
+    config = resolve_preset(spec.task, spec.preset).replace(**spec.overrides)
+    if spec.algo == "ef-match":
+        config = config.replace(query_probability=spec.query_probability)
+    return config
+
+
+def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Path) -> RunSpec:
+    """A run of the 10k fidelity sweep (``scripts/fidelity_sweep.sh``): the task's 10k preset,
+    the authors' oracle rule and their reward scale (what replays of its runs rebuild)."""
+    from learners.evaluative.config import AUTHORS_REWARD_SCALE
+
+    return RunSpec(
+        task=task,
+        algo=algo,
+        seed=seed,
+        steps=steps,
+        out_dir=str(out_dir),
+        preset=f"{task}-10k",
+        oracle_rule="authors",
+        overrides={"reward_scale": AUTHORS_REWARD_SCALE[task]},
+    )
+
+
 def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
     """Train one run (resuming from its checkpoint if any); returns its result row."""
     from learners.evaluative.learner import build_learner, load_learner
@@ -172,10 +197,7 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         learner = load_learner(spec.checkpoint_path, teacher)
         _truncate_log(spec.log_path, learner.num_timesteps)
     else:
-        config = resolve_preset(spec.task, spec.preset).replace(**spec.overrides)
-        if spec.algo == "ef-match":
-            config = config.replace(query_probability=spec.query_probability)
-        learner = build_learner(spec.task, spec.algo, teacher, config, seed=spec.seed)
+        learner = build_learner(spec.task, spec.algo, teacher, config_for(spec), seed=spec.seed)
         spec.log_path.unlink(missing_ok=True)
     new_log = not spec.log_path.exists()
     with open(spec.log_path, "a", newline="") as log_file:
