@@ -14,6 +14,9 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
 
 - per answer: from the key press to the next query's clip(s) playing (the last answer of
   a trial, which leads to the trial-done page, is not a wait for a clip);
+- per trial: from its last answer's key press to the trial-done page (the learner's last
+  steps without a question, its checkpoint, its final evaluation: whatever the worker does
+  before the trial counts as done);
 - per trial after the first: from the click on "Continue" to the next trial's first clip
   playing;
 - cold: on a fresh data folder and an empty pool and clip cache (``DUALGUIDE_CACHE``),
@@ -73,13 +76,17 @@ KEYS = {"evaluative": ["u", "t", "u", "y"], "preference": ["1", "2"]}
 # Installed once per page: records when a key goes down and when the stage next plays.
 PROBE = """
 window.__dg = {pressed: null};
-document.addEventListener('keydown', () => { window.__dg.pressed = performance.now(); },
-                          {capture: true});
+document.addEventListener('keydown', () => {
+  window.__dg.pressed = performance.now();
+  sessionStorage.setItem('__dg_pressed_epoch', String(Date.now()));  // survives the reload
+}, {capture: true});
 """
 # True once the stage shows query `last`'s successor, or the trial-done page.
 NEXT_PLAYING = """
 (last) => {
-  if (document.getElementById('trial-done')) return {done: true};
+  if (document.getElementById('trial-done')) {
+    return {done: true, epoch: Date.now(), pressed: Number(sessionStorage.getItem('__dg_pressed_epoch'))};
+  }
   const stage = document.getElementById('stage');
   if (!stage || !stage.dataset.query || stage.dataset.query === last) return false;
   const videos = [...stage.querySelectorAll('video')].filter(v => v.offsetParent !== null);
@@ -97,6 +104,9 @@ class Waits:
 
     answers: list[float] = field(default_factory=list)
     next_trial: list[float] = field(default_factory=list)
+    # the last answer of a trial -> its trial-done page (the learner's last steps, its
+    # checkpoint and whatever else the worker does before the trial counts as done)
+    trial_done: list[float] = field(default_factory=list)
     first_clip: list[float] = field(default_factory=list)
     # CPU seconds while the participants ran (bench.proc_cpu.Split): server tree, browser
     cpu: dict[str, float] = field(default_factory=dict)
@@ -130,10 +140,12 @@ async def participant(  # noqa: ANN001
     began = time.time()
     await page.click("#start")
     keys, pressed, last = KEYS[guidance], 0, ""
-    first_of_trial = True
+    first_of_trial, pressed_in_trial = True, False
     while True:
         seen = await _until(page, NEXT_PLAYING, last)
         if seen.get("done"):
+            if pressed_in_trial and seen.get("pressed"):
+                waits.trial_done.append((seen["epoch"] - seen["pressed"]) / 1000)
             if await page.locator("#next").count() == 0:
                 break
             await asyncio.sleep(read_s)
@@ -145,6 +157,7 @@ async def participant(  # noqa: ANN001
                 await page.wait_for_load_state()
             if await page.locator("#trial").count() == 0:
                 break
+            pressed_in_trial = False
             seen = await _until(page, NEXT_PLAYING, "")
             waits.next_trial.append(seen["epoch"] / 1000 - clicked)
             last = seen["query"]
@@ -159,7 +172,7 @@ async def participant(  # noqa: ANN001
         if look_s:
             await asyncio.sleep(look_s)
         await page.keyboard.press(keys[pressed % len(keys)])
-        pressed += 1
+        pressed, pressed_in_trial = pressed + 1, True
     await context.close()
 
 
@@ -229,6 +242,7 @@ def row(name: str, waits: Waits, load: float) -> str:
     return (
         f"| {name} | {len(a)} | {fmt(statistics.median(a)) if a else '-'} | "
         f"{fmt(p95(a)) if a else '-'} | {fmt(max(a)) if a else '-'} | "
+        f"{fmt(p95(waits.trial_done)) if waits.trial_done else '-'} | "
         f"{fmt(p95(waits.next_trial)) if waits.next_trial else '-'} | "
         f"{fmt(max(waits.first_clip)) if waits.first_clip else '-'} | {load:.1f} | {cpu_cell(waits)} |"
     )
@@ -310,12 +324,13 @@ def main() -> None:
         settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]
     header = [
         "| setting | answers | key -> next clip p50 (s) | p95 (s) | max (s) "
-        "| Continue -> next trial's clip p95 (s) | first clip after Start, max (s) | load "
-        "| CPU while the participants ran |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| last key -> trial done p95 (s) | Continue -> next trial's clip p95 (s) "
+        "| first clip after Start, max (s) | load | CPU while the participants ran |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows, results = [], {"browser_wait_p95_s": {}, "browser_wait_cpu": {}}
     all_next: list[float] = []
+    all_done: list[float] = []
     for guidance, n in settings:
         args.cold, args.wait_ready = False, False
         waits, load = asyncio.run(run_setting(guidance, n, args))
@@ -326,6 +341,7 @@ def main() -> None:
         worst = results["browser_wait_p95_s"].get(guidance, 0.0)
         results["browser_wait_p95_s"][guidance] = max(worst, p95(waits.answers))
         all_next += waits.next_trial
+        all_done += waits.trial_done
     # Cold: a fresh data folder and pool and clip cache, one preference participant and one
     # evaluative; first once the server says its workers are ready (``/healthz``: the fork
     # server has imported and warmed up the learner stack, a few seconds after the start),
@@ -344,6 +360,7 @@ def main() -> None:
             print(rows[-1], flush=True)
     args.wait_ready = False
     results["next_trial_first_clip_p95_s"] = p95(all_next) if all_next else None
+    results["trial_done_p95_s"] = p95(all_done) if all_done else None
     results["cold_first_trial_s"] = max(cold) if cold else None
     results["cold_first_trial_at_server_start_s"] = max(at_start) if at_start else None
     print("\n".join(header + rows))

@@ -39,6 +39,44 @@ _BUILDERS: dict[str, Callable[..., TaskEnv]] = {
 assert tuple(_BUILDERS) == TASK_NAMES, "sim.catalog and the registry's builders differ"
 
 
+#: Envs built ahead (``prebuild``), per task: handed out by ``make(task)`` without kwargs.
+_PREBUILT: dict[str, list[TaskEnv]] = {}
+
+
+def prebuild(name: str, count: int) -> int:
+    """Build ``count`` envs of task ``name`` now, for later ``make(name)`` calls (no kwargs).
+
+    Meant for a process that forks workers (the trial workers' fork server,
+    ``app.workers.preload``): every forked child inherits its own copy of the envs built
+    here, so its first ``count`` ``make(name)`` calls cost nothing. Measured in the browser
+    bench's workers (``perf``, ``cProfile`` with CPU time): building a Panda env there took
+    0.2-1.9 s of CPU, a third of it the kernel zeroing pages of the compiled model's 67 MB
+    buffer (``mj_makeModel``), three builds per evaluative trial (learner, clip renderer,
+    final evaluation). An env built ahead is as ``make`` builds it (building draws on no
+    global random state; a task is seeded at ``reset``), its offscreen renderer is made on
+    its first frame, in the child (no GL context crosses the fork), and each is handed out
+    once per process. Returns how many are ready for ``name``.
+    """
+    key = _key(name)
+    if key not in _BUILDERS:
+        raise TaskError(f"{name!r} is built on its robot, not ahead")
+    stash = _PREBUILT.setdefault(key, [])
+    while len(stash) < count:
+        stash.append(_BUILDERS[key]())
+    return len(stash)
+
+
+def _key(name: str) -> str:
+    key = name.strip().lower().replace("_", "-")
+    if key in REAL_TASK_NAMES or key in _BUILDERS:
+        return key
+    aliases = {"lunarlander": "lunar-lander", "reaching": "reaching-sim", "placing": "placing-sim"}
+    key = aliases.get(key.replace("-", ""), key)
+    if key not in _BUILDERS:
+        raise TaskError(f"unknown task {name!r}; choose one of {', '.join(TASK_NAMES)}")
+    return key
+
+
 def make(name: str, **kwargs: Any) -> TaskEnv:
     """Build the task ``name`` (one of ``TASK_NAMES``); kwargs go to its env class.
 
@@ -49,14 +87,13 @@ def make(name: str, **kwargs: Any) -> TaskEnv:
     A real task ("reaching-real", "placing-real") is built on the configured robot
     (``sim.real.make_real_task``; the setting ``DUALGUIDE_ROBOT`` names its calibration
     file); without one it raises ``sim.real.CalibrationError`` (a ``TaskError``).
+    Without kwargs, an env built ahead by ``prebuild`` is handed out first.
     """
-    key = name.strip().lower().replace("_", "-")
+    key = _key(name)
     if key in REAL_TASK_NAMES:
         from sim.real import make_real_task
 
         return make_real_task(key, **kwargs)
-    aliases = {"lunarlander": "lunar-lander", "reaching": "reaching-sim", "placing": "placing-sim"}
-    key = aliases.get(key.replace("-", ""), key) if key not in _BUILDERS else key
-    if key not in _BUILDERS:
-        raise TaskError(f"unknown task {name!r}; choose one of {', '.join(TASK_NAMES)}")
+    if not kwargs and _PREBUILT.get(key):
+        return _PREBUILT[key].pop()
     return _BUILDERS[key](**kwargs)

@@ -110,7 +110,13 @@ class EvaluativeTrial:
             self.learner = build_learner(spec.task, algo, teacher, config, spec.seed)
 
     def run(self, progress: Progress) -> TrialResult:
-        """Train to the budget, then evaluate the final policy."""
+        """Train to the budget; the final policy's evaluation is handed back to run later.
+
+        The worker stores the trial as done first and evaluates after (``TrialResult.evaluate``):
+        measured in the browser (``bench.browser_wait``, "last key -> trial done"), the
+        evaluation (a fresh env and ``eval_episodes`` episodes) was most of a participant's
+        wait between their last answer and the trial-done page.
+        """
 
         def on_step(info: dict[str, Any]) -> None:
             if info.get("queried"):
@@ -119,14 +125,15 @@ class EvaluativeTrial:
 
         self.learner.learn(self.spec.budget, progress=on_step)
         self.learner.save(self.checkpoint)
-        mean_return, success = None, None
-        if self.spec.eval_episodes > 0:
-            mean_return, success = self.learner.evaluate_policy(self.spec.eval_episodes)
         return TrialResult(
-            final_return=as_float(mean_return),
-            final_success=as_float(success),
             extra={"stats": self.learner.stats()},
+            evaluate=self.evaluate if self.spec.eval_episodes > 0 else None,
         )
+
+    def evaluate(self) -> tuple[float | None, float | None]:
+        """(mean return, success rate) of the final policy over ``eval_episodes`` episodes."""
+        mean_return, success = self.learner.evaluate_policy(self.spec.eval_episodes)
+        return as_float(mean_return), as_float(success)
 
 
 GUIDANCE = Evaluative()

@@ -11,10 +11,12 @@ from 3.7 s to 0.6 s on the 2-core machine):
 - torch imports ``torch._dynamo`` on the first optimizer it builds (1.5-2.6 s: SB3 builds
   five Adams per learner);
 - MuJoCo keeps compiled mesh assets in a process-wide cache: the first robosuite env of a
-  process compiles the Panda's meshes (1.2-1.4 s), later ones take 0.26 s. One env per
-  simulated arm task is built and closed here (no renderer: robosuite's are off, and the
-  task's offscreen renderer is made on its first frame, in the worker), so every forked
-  worker starts with the cache filled.
+  process compiles the Panda's meshes (1.2-1.4 s), later ones take 0.26 s; and even those
+  cost a forked worker 0.2-1.9 s of CPU each under load (most of it zeroing the pages of
+  the compiled model's buffer), three per evaluative trial. ``PREBUILT`` envs per simulated
+  arm task are built here (``sim.registry.prebuild``; no renderer: robosuite's are off, and
+  the task's offscreen renderer is made on its first frame, in the worker): every forked
+  worker gets its own copy of them, and its ``sim.make(task)`` calls take those first.
 """
 
 import ctypes
@@ -55,6 +57,11 @@ for _name in (
         pass
 
 
+#: Envs built ahead per simulated arm task: an evaluative trial's worker makes three (its
+#: learner's, its clip renderer's and its final evaluation's).
+PREBUILT = 3
+
+
 def _warm_up() -> None:
     """Pay torch's and MuJoCo's first-use costs once, for every worker forked from here."""
     try:
@@ -62,12 +69,12 @@ def _warm_up() -> None:
     except Exception:  # noqa: BLE001 (torch missing: the learner's import fails later, clearly)
         pass
     try:
-        import sim
+        from sim.registry import prebuild
     except Exception:  # noqa: BLE001
         return
     for task in ("reaching-sim", "placing-sim"):
         try:
-            sim.make(task).close()
+            prebuild(task, PREBUILT)
         except Exception:  # noqa: BLE001 (a task that cannot be built fails in its worker)
             pass
 

@@ -204,7 +204,53 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         if settings.prestart:  # the next trial's robot starts while its result is read
             prestart_next(db, row)
         db.commit()
+    if result.evaluate is not None:
+        # on a real arm the evaluation drives the robot on its 200 ms grid: not niced
+        real = task_entry is not None and task_entry.real
+        evaluate_after_done(sessions, trial_id, token, result.evaluate, nice=not real)
     return 0
+
+
+#: Niceness added for the final evaluation: it runs after the participant has moved on, so
+#: the answers and trial starts of the machine's participants come first.
+EVALUATION_NICE_STEP = 9
+
+
+def evaluate_after_done(
+    sessions: Any, trial_id: int, token: str, evaluate: Any, nice: bool = True
+) -> bool:
+    """Run a done trial's final evaluation at a lower priority and store its metrics.
+
+    The trial is already "done" (its participant sees the trial-done page, its next trial
+    may start); the supervisor leaves a done trial's worker running until it exits. A
+    failed evaluation leaves the metrics empty and the trial done: every answer and the
+    checkpoint are stored already, and the evaluation is deterministic from the checkpoint
+    (``EvaluativeLearner.evaluate_policy``), so it can be redone. Whether metrics were stored.
+    nice: lower this process's priority first (not on a real arm: its steps keep time).
+    """
+    from app.models import Trial
+
+    if nice:
+        try:
+            os.nice(EVALUATION_NICE_STEP)
+        except OSError:
+            pass
+    try:
+        final_return, final_success = evaluate()
+    except Exception:
+        traceback.print_exc()
+        print(f"trial {trial_id}: the final evaluation failed; the trial stays done without it")
+        return False
+    with sessions() as db:
+        row = db.get(Trial, trial_id)
+        if row is None or row.worker_token != token:
+            return False
+        row.final_return, row.final_success = final_return, final_success
+        db.commit()
+    print(
+        f"trial {trial_id}: final evaluation stored (return {final_return}, success {final_success})"
+    )
+    return True
 
 
 def catch_plan(factory: Any, spec: Any, learner: Any, rate: float) -> Any:

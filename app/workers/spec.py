@@ -58,13 +58,20 @@ class TrialSpec:
 
 @dataclass
 class TrialResult:
-    """Metrics of a finished trial (None where the guidance type has no such metric)."""
+    """Metrics of a finished trial (None where the guidance type has no such metric).
+
+    evaluate: the final policy evaluation, run by the worker *after* the trial is stored as
+    done, so the participant moves on meanwhile (it returns ``(final_return,
+    final_success)``, which are then written to the trial's row); None: the metrics above
+    are final already.
+    """
 
     final_return: float | None = None
     final_success: float | None = None
     theta: list[float] | None = None
     feature_names: list[str] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    evaluate: Callable[[], tuple[float | None, float | None]] | None = None
 
 
 Progress = Callable[[dict[str, Any]], None]

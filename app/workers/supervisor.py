@@ -305,10 +305,11 @@ class Supervisor:
             owned = trial is not None and trial.worker_token == worker.token
             code = worker.process.exitcode
             if code is None:
-                if not owned or trial.status != TrialStatus.RUNNING:
+                # a done trial's worker may still run its final evaluation (run_trial)
+                if not owned or trial.status not in (TrialStatus.RUNNING, TrialStatus.DONE):
                     self._kill(worker)
                     del self.workers[trial_id]
-                elif self._idle(db, trial, worker):
+                elif trial.status == TrialStatus.RUNNING and self._idle(db, trial, worker):
                     # the participant left: free the slot; their next visit resumes the trial
                     self._kill(worker)
                     del self.workers[trial_id]
@@ -352,6 +353,15 @@ class Supervisor:
 
     def _start_queued(self, db: Session) -> None:
         free = self.executor.capacity(len(self.workers)) - len(self.workers)
+        if self.executor.name == "local":
+            # a done trial's worker running its final evaluation (niced far below the
+            # others, run_trial.evaluate_after_done) does not keep the next trial waiting;
+            # a Ray actor keeps its CPU reserved until it exits, so there it still counts
+            free += sum(
+                1
+                for trial_id in self.workers
+                if (t := db.get(Trial, trial_id)) is not None and t.status == TrialStatus.DONE
+            )
         waiting = db.scalar(
             select(func.count())
             .select_from(Trial)
