@@ -16,7 +16,10 @@ from 3.7 s to 0.6 s on the 2-core machine):
   the compiled model's buffer), three per evaluative trial. ``PREBUILT`` envs per simulated
   arm task are built here (``sim.registry.prebuild``; no renderer: robosuite's are off, and
   the task's offscreen renderer is made on its first frame, in the worker): every forked
-  worker gets its own copy of them, and its ``sim.make(task)`` calls take those first.
+  worker gets its own copy of them, and its ``sim.make(task)`` calls take those first;
+- robosuite's controllers use numba-compiled transforms, loaded from numba's on-disk cache
+  on their first call (1.3 s of a worker's CPU, measured with cProfile): one step of a
+  throw-away env per task here loads them for every worker.
 """
 
 import ctypes
@@ -69,11 +72,19 @@ def _warm_up() -> None:
     except Exception:  # noqa: BLE001 (torch missing: the learner's import fails later, clearly)
         pass
     try:
-        from sim.registry import prebuild
+        import numpy as np
+
+        from sim.registry import _BUILDERS, prebuild
     except Exception:  # noqa: BLE001
         return
     for task in ("reaching-sim", "placing-sim"):
         try:
+            # one step compiles robosuite's numba functions (its controllers' transforms),
+            # which each worker would otherwise load from numba's cache on its first step
+            env = _BUILDERS[task]()
+            env.reset(seed=0)
+            env.step(np.zeros(env.action_space.shape))
+            env.close()
             prebuild(task, PREBUILT)
         except Exception:  # noqa: BLE001 (a task that cannot be built fails in its worker)
             pass
