@@ -4,6 +4,10 @@ The supervisor forks it from its fork server (``run(trial_id, token, settings, l
 by hand: ``python -m app.workers.run_trial TRIAL_ID WORKER_TOKEN`` with the settings in
 ``DUALGUIDE_*`` environment variables. Exit codes: 0 finished (or stopped because its
 lease was lost), 1 crashed (the supervisor restarts it from its checkpoint).
+
+``DUALGUIDE_WORKER_PROFILE=DIR`` in the server's environment: each forked worker writes a
+cProfile of its run, timed in CPU seconds (``time.process_time``, all its threads), to
+``DIR/trial-<id>-<pid>.prof`` (read with ``pstats``).
 """
 
 from __future__ import annotations
@@ -68,7 +72,15 @@ def process_entry(trial_id: int, token: str, settings: Any, log_path: str) -> No
     os.close(fd)
     sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
     sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
-    code = run(trial_id, token, settings)
+    profile_dir = os.environ.get("DUALGUIDE_WORKER_PROFILE")
+    if profile_dir:  # a developer's CPU profile of this worker (BENCHMARKS.md, browser wait)
+        import cProfile
+
+        profile = cProfile.Profile(time.process_time)
+        code = profile.runcall(run, trial_id, token, settings)
+        profile.dump_stats(os.path.join(profile_dir, f"trial-{trial_id}-{os.getpid()}.prof"))
+    else:
+        code = run(trial_id, token, settings)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
