@@ -6,7 +6,9 @@ and writes ``results/evaluative/<task>/per_1k.csv``: per condition and 1,000-ste
 the mean over seeds of the reward earned (task units), successes, episodes ended and
 the share of +1 among the labels given in that window; and ``per_1k.png`` (successes and
 +1 share against steps, one line per condition). With ``--pairs`` it prints paired
-t-tests of cumulative reward between conditions (scipy, the seeds paired).
+t-tests of cumulative reward between conditions (scipy, the seeds paired); with
+``--against OTHER`` it tests each condition against the same condition's runs in another
+results folder (e.g. the same seeds under the other oracle rule).
 
     PYTHONPATH=. .venv/bin/python scripts/fidelity_bins.py --task reaching-sim \
         --pairs ef-25:ef-100 ef-25:ef-50
@@ -106,6 +108,34 @@ def paired(task_dir: Path, a: str, b: str) -> str:
     )
 
 
+def against(task_dir: Path, other_dir: Path, algo: str) -> str:
+    """Paired t-test of the final cumulative reward and successes of ``algo``, this folder's
+    runs minus another folder's (the same seeds; e.g. the same runs under another oracle rule)."""
+    from scipy import stats
+
+    def final(folder: Path) -> dict[int, tuple[float, float]]:
+        out = {}
+        for p in (folder / "logs").glob(f"{algo}_seed*.csv.gz"):
+            seed = int(p.name.split("_seed")[1].split(".")[0])
+            log = pd.read_csv(p)
+            out[seed] = (float(log["reward"].sum()), float(log["success"].sum()))
+        return out
+
+    fa, fb = final(task_dir), final(other_dir)
+    seeds = sorted(set(fa) & set(fb))
+    lines = []
+    for i, what in enumerate(("cumulative reward", "successes")):
+        a, b = [fa[s][i] for s in seeds], [fb[s][i] for s in seeds]
+        d = np.subtract(a, b)
+        t = stats.ttest_rel(a, b) if len(seeds) > 1 else None
+        lines.append(
+            f"{algo} {what}, {task_dir} - {other_dir}: mean {d.mean():+.1f} "
+            f"(per seed {', '.join(f'{x:+.0f}' for x in d)}; seeds {seeds})"
+            + (f", paired t({len(seeds) - 1}) = {t.statistic:.2f}, p = {t.pvalue:.3f}" if t else "")
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", required=True)
@@ -113,6 +143,13 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=list(ALGOS))
     parser.add_argument("--pairs", nargs="*", default=[], help="a:b condition pairs to test")
     parser.add_argument("--results", type=Path, default=Path("results/evaluative"))
+    parser.add_argument(
+        "--against",
+        type=Path,
+        default=None,
+        help="another results folder: paired tests of each of --algos, this one's runs "
+        "minus that one's, on the seeds both have",
+    )
     args = parser.parse_args()
     task_dir = args.results / args.task
     rows = table(task_dir, tuple(args.algos), args.window)
@@ -123,6 +160,9 @@ def main() -> None:
     for pair in args.pairs:
         a, b = pair.split(":")
         print(paired(task_dir, a, b))
+    if args.against is not None:
+        for algo in args.algos:
+            print(against(task_dir, args.against / args.task, algo))
 
 
 if __name__ == "__main__":
