@@ -178,6 +178,9 @@ class Trial(Base):
     code_version: Mapped[str | None] = mapped_column(String(80))
     learner_seed: Mapped[int | None] = mapped_column(Integer)
     checkpoint_sha256: Mapped[str | None] = mapped_column(String(64))
+    #: a done trial whose final policy evaluation is still to be stored (it runs after the
+    #: trial is done; ``app.workers.run_trial.evaluate_after_done``)
+    evaluation_pending: Mapped[bool | None] = mapped_column(Boolean)
     participant: Mapped[Participant] = relationship(back_populates="trials")
     condition: Mapped[Condition] = relationship()
     queries: Mapped[list[Query]] = relationship(

@@ -107,7 +107,11 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
     sessions = make_sessionmaker(make_engine(settings.database_url))
     with sessions() as db:
         trial = db.get(Trial, trial_id)
-        if trial is None or trial.worker_token != token or trial.status != TrialStatus.RUNNING:
+        if trial is None or trial.worker_token != token:
+            return 0
+        # a done trial whose evaluation's worker died first: only that evaluation, again
+        evaluation_only = trial.status == TrialStatus.DONE and bool(trial.evaluation_pending)
+        if trial.status != TrialStatus.RUNNING and not evaluation_only:
             return 0
         spec = trial_spec(trial, settings)
         catch_rate = trial.participant.study.catch_rate or 0.0
@@ -116,8 +120,9 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         # started_at when the participant arrives (flow.start / flow.advance)
         if trial.started_at is None and is_current(trial):
             trial.started_at = utcnow()
-        trial.code_version = code_version()
-        trial.learner_seed = spec.seed
+        if not evaluation_only:
+            trial.code_version = code_version()
+            trial.learner_seed = spec.seed
         trial.worker_pid = os.getpid()
         trial.worker_node = (remote.node if remote is not None else socket.gethostname())[:100]
         trial.heartbeat_at = utcnow()
@@ -155,6 +160,8 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
     task_entry = ALL_TASKS.get(spec.task)
     if task_entry is not None and task_entry.real:
         teacher.robot_stopped = stop_watch
+    if evaluation_only:
+        return evaluate_again(sessions, trial_id, token, factory.build(spec, teacher))
     last = [0.0]
 
     def progress(info: dict[str, Any]) -> None:
@@ -211,6 +218,10 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         row.status = TrialStatus.DONE
         row.error = None
         row.checkpoint_sha256 = tree_sha256(spec.checkpoint_dir)
+        # on a real arm the evaluation drives the robot: one that is cut short is not
+        # run again unattended (its metrics stay empty)
+        real = task_entry is not None and task_entry.real
+        row.evaluation_pending = result.evaluate is not None and not real
         started = as_utc(row.started_at) or row.finished_at
         print(f"trial {trial_id} done in {(row.finished_at - started).total_seconds():.1f} s")
         if settings.prestart:  # the next trial's robot starts while its result is read
@@ -218,8 +229,26 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         db.commit()
     if result.evaluate is not None:
         # on a real arm the evaluation drives the robot on its 200 ms grid: not niced
-        real = task_entry is not None and task_entry.real
         evaluate_after_done(sessions, trial_id, token, result.evaluate, nice=not real)
+    return 0
+
+
+def evaluate_again(sessions: Any, trial_id: int, token: str, learner: Any) -> int:
+    """The final evaluation of a done trial whose worker died before storing it: the
+    learner is rebuilt from its final checkpoint (the evaluation is deterministic from it:
+    ``EvaluativeLearner.evaluate_policy``). Exit code 0."""
+    from app.models import Trial
+
+    evaluate = getattr(learner, "evaluate", None)
+    if evaluate is None:  # its guidance type has no evaluation to run
+        with sessions() as db:
+            row = db.get(Trial, trial_id)
+            if row is not None and row.worker_token == token:
+                row.evaluation_pending = False
+                db.commit()
+        return 0
+    print(f"trial {trial_id}: running its final evaluation again (the first was cut short)")
+    evaluate_after_done(sessions, trial_id, token, evaluate)
     return 0
 
 
@@ -228,37 +257,56 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
 EVALUATION_NICE_STEP = 9
 
 
+def lower_priority(step: int) -> None:
+    """Raise every thread's niceness by ``step`` (on Linux a niceness belongs to a thread:
+    the torch, Mesa and watcher threads started earlier keep theirs otherwise)."""
+    try:
+        threads = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:  # not Linux
+        threads = [0]
+    for tid in threads:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + step)
+        except OSError:  # the thread ended meanwhile, or not permitted
+            continue
+
+
 def evaluate_after_done(
     sessions: Any, trial_id: int, token: str, evaluate: Any, nice: bool = True
 ) -> bool:
     """Run a done trial's final evaluation at a lower priority and store its metrics.
 
     The trial is already "done" (its participant sees the trial-done page, its next trial
-    may start); the supervisor leaves a done trial's worker running until it exits. A
-    failed evaluation leaves the metrics empty and the trial done: every answer and the
-    checkpoint are stored already, and the evaluation is deterministic from the checkpoint
-    (``EvaluativeLearner.evaluate_policy``), so it can be redone. Whether metrics were stored.
+    may start) with ``evaluation_pending`` set; the supervisor leaves a done trial's worker
+    running until it exits, and runs the evaluation again in a new worker when this one
+    dies before storing it (killed, the server stopped: ``Supervisor._start_evaluations``).
+    An evaluation that raises leaves the metrics empty and the trial done (every answer and
+    the checkpoint are stored already). Whether metrics were stored.
     nice: lower this process's priority first (not on a real arm: its steps keep time).
     """
     from app.models import Trial
 
     if nice:
-        try:
-            os.nice(EVALUATION_NICE_STEP)
-        except OSError:
-            pass
+        lower_priority(EVALUATION_NICE_STEP)
     try:
         final_return, final_success = evaluate()
     except Exception:
         traceback.print_exc()
         print(f"trial {trial_id}: the final evaluation failed; the trial stays done without it")
-        return False
+        final_return = final_success = None
+        failed = True
+    else:
+        failed = False
     with sessions() as db:
         row = db.get(Trial, trial_id)
         if row is None or row.worker_token != token:
             return False
+        # an evaluation that raised is not retried (it would raise again)
         row.final_return, row.final_success = final_return, final_success
+        row.evaluation_pending = False
         db.commit()
+    if failed:
+        return False
     print(
         f"trial {trial_id}: final evaluation stored (return {final_return}, success {final_success})"
     )

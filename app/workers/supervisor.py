@@ -89,6 +89,7 @@ class Supervisor:
         self._prepared: set[str] = set()  # tasks whose preference clips were prepared
         self._preparing: Any = None  # the background prepare_clips process
         self._prepare_checked = -1e9
+        self._rerunning: set[int] = set()  # final evaluations run again (_start_evaluations)
 
     def start(self) -> None:
         """Take the supervision lock if free (taking over left-over trials); start the thread."""
@@ -220,6 +221,7 @@ class Supervisor:
             self._reap(db)
             self._prestart_early(db)
             self._start_queued(db)
+            self._start_evaluations(db)
             self._prepare_clips(db)
             db.commit()
 
@@ -328,6 +330,35 @@ class Supervisor:
                 else:
                     trial.status = TrialStatus.QUEUED
                     log.warning("trial %s worker exited (%s); restarting", trial_id, code)
+
+    def _start_evaluations(self, db: Session) -> None:
+        """Run again the final evaluation of a done trial whose worker died before storing
+        it (killed, crashed, or the server stopped while it ran: ``evaluation_pending`` is
+        still set and no worker of this process has the trial). One at a time, from the
+        trial's final checkpoint (``run_trial.evaluate_again``); each try counts as a
+        restart, and after ``worker_max_restarts`` the evaluation is given up (metrics
+        left empty)."""
+        self._rerunning &= set(self.workers)
+        if self._rerunning:
+            return  # one at a time
+        query = select(Trial).where(
+            Trial.status == TrialStatus.DONE, Trial.evaluation_pending.is_(True)
+        )
+        for trial in db.scalars(query.order_by(Trial.id)):
+            if trial.id in self.workers:
+                continue
+            if trial.restarts >= self.settings.worker_max_restarts:
+                trial.evaluation_pending = False
+                db.commit()
+                log.error("trial %s: its final evaluation was given up", trial.id)
+                continue
+            trial.restarts += 1
+            trial.worker_token = secrets.token_hex(16)
+            db.commit()
+            self.workers[trial.id] = self._spawn(trial.id, trial.worker_token)
+            self._rerunning.add(trial.id)
+            log.warning("trial %s: running its final evaluation again", trial.id)
+            return
 
     def robot_holder(self, db: Session) -> int | None:
         """The participant who holds the robot arm now (None: the arm is free).

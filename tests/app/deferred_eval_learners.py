@@ -2,9 +2,11 @@
 
 As ``tests/app/scripted_learners.py`` (not a learning algorithm), except that an
 evaluative trial walks ``STEPS`` steps whatever its budget and hands its final evaluation
-back (``TrialResult.evaluate``), which the worker runs after storing the trial as done.
-The evaluation waits until the test creates the file ``release-evaluation`` in the
-trial's checkpoint folder, so a test can look at the trial while it runs.
+back (``TrialResult.evaluate``), which the worker runs after storing the trial as done
+(and a new worker runs again through ``evaluate``, if the first died). The evaluation
+waits until the test creates the file ``release-evaluation`` in the trial's checkpoint
+folder, so a test can look at the trial (or kill its worker) meanwhile; it returns
+``FINAL`` (return, success).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from tests.app.scripted_learners import ScriptedEvaluative, renderer  # noqa: F4
 
 STEPS = 10
 GATE = "release-evaluation"
+FINAL = (12.5, 1.0)
 
 
 class DeferredEvaluative(ScriptedEvaluative):
@@ -25,16 +28,14 @@ class DeferredEvaluative(ScriptedEvaluative):
 
     def run(self, progress) -> TrialResult:  # noqa: ANN001
         self.spec = dataclasses.replace(self.spec, budget=STEPS)
-        result = super().run(progress)
-        good = result.final_return
+        super().run(progress)
+        return TrialResult(evaluate=self.evaluate)
 
-        def evaluate() -> tuple[float, float]:
-            gate = self.spec.checkpoint_dir / GATE
-            while not gate.exists():
-                time.sleep(0.05)
-            return good, float(good > 0)
-
-        return TrialResult(evaluate=evaluate)
+    def evaluate(self) -> tuple[float, float]:
+        gate = self.spec.checkpoint_dir / GATE
+        while not gate.exists():
+            time.sleep(0.05)
+        return FINAL
 
 
 def build(spec, teacher):  # noqa: ANN001, ANN201
