@@ -9,7 +9,8 @@
   lambda, ...), final return and success, learned theta (preference), catch queries.
   T ends when the learner reached its budget; the final return and success of an
   evaluative trial come from the policy evaluation its worker runs after that (empty for
-  a few seconds after the trial finished, or if that evaluation failed).
+  a few seconds after the trial finished, or if that evaluation failed; one cut short is
+  run again, ``trial.evaluation_pending``).
 
 Every row also carries the participant's recruiter id (``external_id``), their catch
 accuracy over all trials (``catch_accuracy``, empty without catch queries) and the
