@@ -119,10 +119,17 @@ def run_study(out: Path, cluster: Cluster, doomed, database: pg.PgCluster) -> di
             by_node.pop("starting", None)
             nodes_seen |= set(by_node)
             on_doomed = [t for node, ids in by_node.items() if doomed_node in node for t in ids]
-            if killed_at is None and on_doomed and len(by_node) == 2 and len(acked) >= 6:
-                victims = on_doomed
+            # kill once answers are committed and the doomed node runs a trial (whether the
+            # other node runs one at that moment is timing: requiring it made the kill
+            # miss in about one run of three; nodes_seen shows both nodes were used)
+            if killed_at is None and on_doomed and len(acked) >= 6:
                 cluster.remove_node(doomed, allow_graceful=False)  # the node dies mid-trial
                 killed_at = time.monotonic()
+                # a trial that stored "done" between the read above and the node's death
+                # had finished there: not a victim (its workers are gone now, so nothing
+                # commits for them after this read)
+                finished = {t for (t,) in con.execute("select id from trial where status = 'done'")}
+                victims = [t for t in on_doomed if t not in finished]
             if killed_at is not None and resumed_s is None:
                 # back: running on the other node, or already finished there
                 back = [t for node, ids in by_node.items() if doomed_node not in node for t in ids]
