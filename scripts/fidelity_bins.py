@@ -87,18 +87,22 @@ def plot(rows: pd.DataFrame, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def finals(task_dir: Path, algo: str) -> dict[int, tuple[float, float]]:
+    """Per seed, a condition's final cumulative reward and successes (from its per-step logs)."""
+    out = {}
+    for p in (task_dir / "logs").glob(f"{algo}_seed*.csv.gz"):
+        seed = int(p.name.split("_seed")[1].split(".")[0])
+        log = pd.read_csv(p)
+        out[seed] = (float(log["reward"].sum()), float(log["success"].sum()))
+    return out
+
+
 def paired(task_dir: Path, a: str, b: str) -> str:
     """Paired t-test of the final cumulative reward, a - b, over the seeds both have."""
     from scipy import stats
 
-    def final(algo: str) -> dict[int, float]:
-        out = {}
-        for p in (task_dir / "logs").glob(f"{algo}_seed*.csv.gz"):
-            seed = int(p.name.split("_seed")[1].split(".")[0])
-            out[seed] = float(pd.read_csv(p)["reward"].sum())
-        return out
-
-    fa, fb = final(a), final(b)
+    fa = {s: v[0] for s, v in finals(task_dir, a).items()}
+    fb = {s: v[0] for s, v in finals(task_dir, b).items()}
     seeds = sorted(set(fa) & set(fb))
     d = np.array([fa[s] - fb[s] for s in seeds])
     t = stats.ttest_rel([fa[s] for s in seeds], [fb[s] for s in seeds])
@@ -113,15 +117,7 @@ def against(task_dir: Path, other_dir: Path, algo: str) -> str:
     runs minus another folder's (the same seeds; e.g. the same runs under another oracle rule)."""
     from scipy import stats
 
-    def final(folder: Path) -> dict[int, tuple[float, float]]:
-        out = {}
-        for p in (folder / "logs").glob(f"{algo}_seed*.csv.gz"):
-            seed = int(p.name.split("_seed")[1].split(".")[0])
-            log = pd.read_csv(p)
-            out[seed] = (float(log["reward"].sum()), float(log["success"].sum()))
-        return out
-
-    fa, fb = final(task_dir), final(other_dir)
+    fa, fb = finals(task_dir, algo), finals(other_dir, algo)
     seeds = sorted(set(fa) & set(fb))
     lines = []
     for i, what in enumerate(("cumulative reward", "successes")):

@@ -4,10 +4,12 @@ from tests.polling import pending_query, wait_until
 query = pending_query(http, token)  # the first pending query
 query = pending_query(http, token, after=query["id"])  # the next, a new one
 pid = wait_until(lambda: supervisor.pid)  # the first truthy value of a check
+wait_until(lambda: not pid_alive(pid))  # a process gone (a zombie counts as gone)
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import httpx
@@ -35,3 +37,13 @@ def wait_until(check, timeout: float = 60.0):  # noqa: ANN001, ANN201 (any truth
             return value
         time.sleep(0.05)
     raise AssertionError("timed out")
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, exited but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as fh:
+        return fh.read().rsplit(")", 1)[1].split()[0] != "Z"

@@ -6,7 +6,6 @@ trial runs the TEST-ONLY scripted learner (the point is the server and its worke
 
 from __future__ import annotations
 
-import os
 import time
 
 import httpx
@@ -16,15 +15,7 @@ from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_study
 from tests import pg
 from tests.polling import pending_query
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as fh:  # a zombie is dead too
-        return fh.read().split()[2] != "Z"
+from tests.polling import pid_alive as _alive
 
 
 def _one_participant_study(data, name: str) -> str:  # noqa: ANN001 (a Path)

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from tests.app.deferred_eval_learners import FINAL, GATE
+from tests.polling import pid_alive as _alive
 from tests.polling import wait_until
 
 FACTORY = str(Path(__file__).with_name("deferred_eval_learners.py"))
@@ -34,13 +35,15 @@ def _row(db: sqlite3.Connection, token: str, position: int) -> tuple:
     ).fetchone()
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as f:  # a zombie is not alive
-        return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+def _rerun_stores_the_metrics(db, token: str, trial_id: int, data, dead_pid: int) -> None:  # noqa: ANN001
+    """A new worker takes the evaluation up; released, it stores the metrics."""
+    wait_until(lambda: (_row(db, token, 0)[4] or dead_pid) != dead_pid, timeout=60)
+    rerun_pid = _row(db, token, 0)[4]
+    assert _alive(rerun_pid)
+    assert _row(db, token, 0)[1] == "done" and _row(db, token, 0)[5] == 1
+    (data / "checkpoints" / str(trial_id) / GATE).touch()
+    wait_until(lambda: _row(db, token, 0)[5] == 0, timeout=60)
+    assert _row(db, token, 0)[1:4] == ("done", *FINAL)
 
 
 def _first_trial_to_done(client, db: sqlite3.Connection, token: str) -> tuple:  # noqa: ANN001
@@ -101,14 +104,7 @@ def test_an_evaluation_whose_worker_is_killed_runs_again_in_a_new_worker(
         assert status == "done" and pending == 1
         os.kill(pid, signal.SIGKILL)  # mid-evaluation (it waits on the gate)
         # a new worker takes the evaluation up from the trial's checkpoint
-        wait_until(lambda: (_row(db, token, 0)[4] or pid) != pid, timeout=60)
-        rerun_pid = _row(db, token, 0)[4]
-        assert _alive(rerun_pid)
-        assert _row(db, token, 0)[1] == "done" and _row(db, token, 0)[5] == 1
-        (tmp_path / "checkpoints" / str(trial_id) / GATE).touch()
-        wait_until(lambda: _row(db, token, 0)[5] == 0, timeout=60)
-        _, status, final_return, final_success, _, _ = _row(db, token, 0)
-        assert status == "done" and (final_return, final_success) == FINAL
+        _rerun_stores_the_metrics(db, token, trial_id, tmp_path, pid)
         restarts = db.execute("select restarts from trial where id = ?", (trial_id,)).fetchone()
         assert restarts == (1,)
 
@@ -133,7 +129,4 @@ def test_an_evaluation_cut_short_by_a_server_stop_runs_after_the_next_start(
         data_dir=tmp_path, learner_factory=FACTORY, database_url=pg.url_for(tmp_path)
     )
     with TestClient(create_app(settings)):
-        wait_until(lambda: (_row(db, token, 0)[4] or pid) != pid, timeout=60)
-        (tmp_path / "checkpoints" / str(trial_id) / GATE).touch()
-        wait_until(lambda: _row(db, token, 0)[5] == 0, timeout=60)
-        assert _row(db, token, 0)[1:4] == ("done", *FINAL)
+        _rerun_stores_the_metrics(db, token, trial_id, tmp_path, pid)
