@@ -8,6 +8,13 @@ that work off the wait:
   reference, so an id cannot be reused while its entry lives). An evaluative clip starts
   with the moment the previous clip ended on, and preference segments are fragments of
   the same pooled trajectories: those frames are never rendered twice;
+- drawing as moments are recorded (``draw_soon``): an evaluative clip shows the steps
+  since the previous query, and each step's moment is handed over as the learner takes
+  it; a background thread draws it while the learner goes on (MuJoCo's rendering leaves
+  Python's lock free, so the learner's next steps run beside it on a second core), and
+  the query's clip finds its frames drawn. Measured in a real browser (BENCHMARKS.md,
+  browser wait): the slowest answers were those followed by several unasked steps, each
+  a step and then a frame, one after the other;
 - idle-time rendering: while the teacher waits for the participant's answer it calls
   ``idle(seconds)`` instead of sleeping, and the renderer draws queued moments then — in
   the worker's own thread, so the GL context never changes threads. Queued are the
@@ -28,8 +35,9 @@ frame is 230 KB, so the default 600 is about 140 MB per worker).
 from __future__ import annotations
 
 import os
+import threading
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -83,33 +91,94 @@ class RenderAhead(SpareCoreGate):
         self.rendered = 0  # frames drawn (for the benchmark and tests)
         self.hits = 0  # frames served from the cache
         self.ahead = 0  # frames drawn in idle time
+        self.soon = 0  # frames drawn by the background thread (draw_soon)
+        # one lock for the cache, the queue and the inner renderer: the worker's thread and
+        # the draw_soon thread take turns (a renderer draws one frame at a time anyway)
+        self._lock = threading.Lock()
+        self._soon: deque[Any] = deque()
+        self._soon_ready = threading.Condition(threading.Lock())
+        self._thread: threading.Thread | None = None
+        self._closed = False
 
     # -- the ClipRenderer interface --------------------------------------------------------
     def frames(self, snapshots: list[Any]) -> list[np.ndarray]:
-        """One frame per snapshot; cached ones are not drawn again."""
-        have = {id(s): self._cache[id(s)][1] for s in snapshots if id(s) in self._cache}
-        self.hits += sum(1 for s in snapshots if id(s) in have)
-        unique = list({id(s): s for s in snapshots if id(s) not in have}.values())
-        if unique:
-            for snap, frame in zip(unique, self.inner.frames(unique), strict=True):
-                have[id(snap)] = frame
+        """One frame per snapshot; cached ones are not drawn again.
+
+        A frame the draw_soon thread is drawing at the moment is waited for (one frame at
+        most); the moments it has not reached yet are drawn here.
+        """
+        with self._lock:
+            have = {id(s): self._cache[id(s)][1] for s in snapshots if id(s) in self._cache}
+            self.hits += sum(1 for s in snapshots if id(s) in have)
+            unique = list({id(s): s for s in snapshots if id(s) not in have}.values())
+            if unique:
+                for snap, frame in zip(unique, self.inner.frames(unique), strict=True):
+                    have[id(snap)] = frame
+                    self._store(snap, frame)
+                self.rendered += len(unique)
+            for key in have:
+                if key in self._cache:
+                    self._cache.move_to_end(key)
+            return [have[id(s)] for s in snapshots]
+
+    def draw_soon(self, snapshot: Any, keep: int = 0) -> None:
+        """Draw ``snapshot``'s frame now, in a background thread, for a clip asked soon.
+
+        keep: at most this many moments wait (the oldest go first; a clip shows only its
+        last ``clip_max_frames`` moments); 0: no limit.
+        """
+        with self._soon_ready:
+            if self._closed:
+                return
+            self._soon.append(snapshot)
+            while keep and len(self._soon) > keep:
+                self._soon.popleft()
+            if self._thread is None:
+                self._thread = threading.Thread(
+                    target=self._draw_soon_loop, name="render-ahead", daemon=True
+                )
+                self._thread.start()
+            self._soon_ready.notify()
+
+    def _draw_soon_loop(self) -> None:
+        while True:
+            with self._soon_ready:
+                while not self._soon and not self._closed:
+                    self._soon_ready.wait()
+                if self._closed:
+                    return
+                snap = self._soon.popleft()
+            with self._lock:
+                if id(snap) in self._cache:
+                    continue
+                try:
+                    frame = self.inner.frames([snap])[0]
+                except Exception:  # noqa: BLE001 (the asking thread draws it, and raises there)
+                    continue
                 self._store(snap, frame)
-            self.rendered += len(unique)
-        for key in have:
-            if key in self._cache:
-                self._cache.move_to_end(key)
-        return [have[id(s)] for s in snapshots]
+                self.rendered += 1
+                self.soon += 1
+
+    def close(self) -> None:
+        """Stop the background thread (waits for the frame it is drawing)."""
+        with self._soon_ready:
+            self._closed = True
+            self._soon.clear()
+            self._soon_ready.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
 
     # -- rendering ahead -------------------------------------------------------------------
     def prefetch(self, snapshots: Iterable[Any], first: bool = False) -> None:
         """Queue moments to draw in idle time (``first``: before everything queued)."""
-        for snap in snapshots:
-            key = id(snap)
-            if key in self._cache:
-                continue
-            self._queue[key] = snap
-            if first:
-                self._queue.move_to_end(key, last=False)
+        with self._lock:
+            for snap in snapshots:
+                key = id(snap)
+                if key in self._cache:
+                    continue
+                self._queue[key] = snap
+                if first:
+                    self._queue.move_to_end(key, last=False)
 
     def set_source(self, source: Callable[[], Iterable[Any]] | None) -> None:
         """A lazy supply of moments to draw when the queue is empty (e.g. a trajectory pool)."""
@@ -119,13 +188,14 @@ class RenderAhead(SpareCoreGate):
         """Use ``seconds`` of waiting: draw queued moments, sleep the rest."""
         deadline = time.monotonic() + seconds
         while self._has_spare_core() and time.monotonic() < deadline:
-            todo = self._next_batch(batch)
-            if not todo:
-                break
-            for snap, frame in zip(todo, self.inner.frames(todo), strict=True):
-                self._store(snap, frame)
-            self.rendered += len(todo)
-            self.ahead += len(todo)
+            with self._lock:
+                todo = self._next_batch(batch)
+                if not todo:
+                    break
+                for snap, frame in zip(todo, self.inner.frames(todo), strict=True):
+                    self._store(snap, frame)
+                self.rendered += len(todo)
+                self.ahead += len(todo)
         left = deadline - time.monotonic()
         if left > 0:
             time.sleep(left)

@@ -131,6 +131,16 @@ class WebTeacher:
             self._renderer = self._renderer()
         return self._renderer
 
+    def moment_recorded(self, snapshot: Any) -> None:
+        """A moment the next evaluative clip will show (``FeedbackEnv``): draw it now.
+
+        The render-ahead renderer draws it in a background thread while the learner takes
+        its next steps (``RenderAhead.draw_soon``); a plain renderer draws at the query.
+        """
+        draw = getattr(self.renderer, "draw_soon", None)
+        if draw is not None:
+            draw(snapshot, keep=self.max_frames)
+
     def evaluate(self, query: EvaluativeQuery) -> int:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
         info = _jsonable(query.info)

@@ -64,7 +64,10 @@ class FeedbackEnv(gym.Wrapper):
         aRPE needs the human critic's value on each answered query.
     record_snapshots: keep ``env.snapshot()`` after every step (and after reset) so a query
         carries the clip since the previous query: oldest first, from the state at the
-        previous query (or episode start) to the state after the queried action.
+        previous query (or episode start) to the state after the queried action. A teacher
+        with a ``moment_recorded(snapshot)`` method is handed each one as it is kept (the
+        web teacher draws its frame while the learner goes on, so a query's clip is mostly
+        drawn when it is asked).
     abstract_state_after: g = scene_graph(s_{t+1}, a_t) (True, the authors' rule) or
         scene_graph(s_t, a_t) (False, this project's earlier rule).
     reward_scale: the reward returned to the learner is the task's times this; counts and
@@ -107,7 +110,8 @@ class FeedbackEnv(gym.Wrapper):
         self.last_obs = np.asarray(obs)
         self.counts.episode_return = 0.0
         self.counts.episode_steps = 0
-        self.snapshots = [self.env.unwrapped.snapshot()] if self.record_snapshots else []
+        self.snapshots = []
+        self._record()
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -119,9 +123,8 @@ class FeedbackEnv(gym.Wrapper):
         c.episode_steps += 1
         c.cumulative_reward += float(reward)
         c.episode_return += float(reward)
-        if self.record_snapshots:
-            self.snapshots.append(self.env.unwrapped.snapshot())
-            del self.snapshots[:-MAX_CLIP_SNAPSHOTS]
+        self._record()
+        del self.snapshots[:-MAX_CLIP_SNAPSHOTS]
         assert state is not None, "step() before reset()"
         info = dict(info)
         info["feedback"] = self._maybe_query(state, np.asarray(action), np.asarray(obs), info)
@@ -184,4 +187,15 @@ class FeedbackEnv(gym.Wrapper):
         self.counts = FeedbackCounts(**state["counts"])
         self.last_obs = state["last_obs"]
         self.strategy.load_state_dict(state["strategy"])
-        self.snapshots = [self.env.unwrapped.snapshot()] if self.record_snapshots else []
+        self.snapshots = []
+        self._record()
+
+    def _record(self) -> None:
+        """Keep the env's present moment for the next query's clip (if snapshots are kept)."""
+        if not self.record_snapshots:
+            return
+        snapshot = self.env.unwrapped.snapshot()
+        self.snapshots.append(snapshot)
+        recorded = getattr(self.teacher, "moment_recorded", None)
+        if recorded is not None:
+            recorded(snapshot)

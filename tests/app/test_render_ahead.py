@@ -1,6 +1,10 @@
-"""Render-ahead of query clips: frames drawn once, drawn while idle, and the cache bounded."""
+"""Render-ahead of query clips: frames drawn once, drawn while idle or in the background as
+moments are recorded, and the cache bounded."""
 
 from __future__ import annotations
+
+import threading
+import time
 
 import numpy as np
 
@@ -90,3 +94,86 @@ def test_render_ahead_waits_for_a_spare_core() -> None:
     ahead._spare_at = 0.0  # the next check asks again (normally every 2 s)
     ahead.idle(0.2)
     assert sorted(inner.drawn) == [1, 2]
+
+
+class GatedRenderer(CountingRenderer):
+    """A CountingRenderer whose first frame waits for ``go``; notes each frame's thread."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.go = threading.Event()
+        self.threads: list[str] = []
+
+    def frames(self, snapshots: list) -> list[np.ndarray]:
+        self.go.wait(5.0)
+        self.threads += [threading.current_thread().name] * len(snapshots)
+        return super().frames(snapshots)
+
+
+def _until(check, timeout_s: float = 5.0) -> None:  # noqa: ANN001
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.01)
+
+
+def test_draw_soon_draws_in_the_background_and_the_clip_takes_its_frames() -> None:
+    inner = GatedRenderer()
+    ahead = RenderAhead(inner)
+    snaps = [Snap(i) for i in range(4)]
+    inner.go.set()
+    for snap in snaps[:3]:  # the learner's steps, one moment each
+        ahead.draw_soon(snap)
+    _until(lambda: ahead.soon == 3)
+    assert set(inner.threads) == {"render-ahead"}
+    frames = ahead.frames(snaps)  # the query: three frames ready, the last one drawn here
+    assert [f[0, 0, 0] for f in frames] == [0, 1, 2, 3]
+    assert inner.drawn == [0, 1, 2, 3] and ahead.hits == 3
+    assert inner.threads[-1] == threading.current_thread().name
+    ahead.close()
+    ahead.draw_soon(Snap(9))  # closed: nothing more is drawn
+    time.sleep(0.05)
+    assert 9 not in inner.drawn
+
+
+def test_draw_soon_keeps_only_the_last_moments_and_never_draws_one_twice() -> None:
+    inner = GatedRenderer()
+    ahead = RenderAhead(inner)
+    snaps = [Snap(i) for i in range(6)]
+    ahead.draw_soon(snaps[0])  # the thread takes it and waits in the renderer
+    _until(lambda: not ahead._soon)
+    for snap in snaps[1:]:
+        ahead.draw_soon(snap, keep=2)  # a clip shows its last 2 moments: 1-3 are dropped
+    inner.go.set()
+    frames = ahead.frames(snaps[4:])  # asked while the thread may still be drawing
+    assert [f[0, 0, 0] for f in frames] == [4, 5]
+    ahead.close()
+    assert sorted(inner.drawn) == [0, 4, 5]  # each drawn once, by whichever thread came first
+
+
+def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query() -> None:
+    # The real renderer (MuJoCo on Mesa's EGL): the GL context moves between the threads.
+    from app.workers.learners import SimClipRenderer
+
+    renderer = SimClipRenderer("reaching-sim")
+    ahead = RenderAhead(renderer)
+    env = renderer.env  # any env of the task makes moments the renderer can draw
+    import sim
+
+    learner_env = sim.make("reaching-sim")
+    learner_env.reset(seed=3)
+    snaps = []
+    for _ in range(3):
+        learner_env.step(learner_env.action_space.sample() * 0 + 0.5)
+        snaps.append(learner_env.snapshot())
+        ahead.draw_soon(snaps[-1])
+    _until(lambda: ahead.soon == 3, timeout_s=60.0)
+    drawn_behind = ahead.frames(snaps)
+    ahead.close()
+    drawn_here = RenderAhead(renderer).frames(snaps)  # a fresh cache: drawn in this thread
+    for a, b in zip(drawn_behind, drawn_here, strict=True):
+        assert a.shape == (240, 320, 3)
+        assert np.array_equal(a, b)
+    assert not np.array_equal(drawn_here[0], drawn_here[2])  # the arm moved
+    learner_env.close()
+    env.close()

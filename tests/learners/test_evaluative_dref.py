@@ -191,3 +191,38 @@ def test_ef_rates_parse_from_the_name_and_ef_match_needs_its_rate():
         "ef-match", PRESETS["placing-sim"].replace(query_probability=0.123), seed=0
     )
     assert matched.probability == pytest.approx(0.123) and matched.name == "ef-match"
+
+
+def test_feedback_env_hands_each_kept_moment_to_a_teacher_that_draws_ahead():
+    """A teacher with ``moment_recorded`` (the web teacher) gets every snapshot as it is kept,
+    the same objects a query's clip then carries."""
+    from learners.evaluative.feedback_env import FeedbackEnv
+    from learners.evaluative.tasks import make_env, scene_graph_fn
+    from learners.teacher import EvaluativeQuery
+
+    class Teacher:
+        def __init__(self):
+            self.recorded, self.asked = [], []
+
+        def moment_recorded(self, snapshot):
+            self.recorded.append(snapshot)
+
+        def evaluate(self, query: EvaluativeQuery) -> int:
+            self.asked.append(query)
+            return 1
+
+    teacher = Teacher()
+    env = make_env("reaching-sim", seed=0)
+    wrapper = FeedbackEnv(
+        env, "reaching-sim", teacher, make_strategy("ef-100", PRESETS["reaching-sim"], 0),
+        scene_graph_fn(env),
+        record_snapshots=True,
+    )  # fmt: skip
+    wrapper.reset(seed=0)
+    for _ in range(2):
+        wrapper.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert len(teacher.recorded) == 3  # the episode start, then one per step
+    first, second = teacher.asked
+    assert [id(s) for s in first.recent_snapshots] == [id(s) for s in teacher.recorded[:2]]
+    assert [id(s) for s in second.recent_snapshots] == [id(s) for s in teacher.recorded[1:]]
+    env.close()
