@@ -31,7 +31,9 @@ class Settings(BaseSettings):
         learners instead of the real ones (a test hook; empty in production).
     clip_max_frames: a query clip shows at most this many of the most recent steps.
     answer_poll_s: how often a waiting worker polls the database for the answer (its mean
-        half is part of every key -> next clip wait; one indexed read per poll).
+        half is part of every key -> next clip wait; one indexed read per poll). On SQLite
+        the worker also reads it as soon as anything is committed (``CommitWatch``, a
+        pragma every 10 ms), so there the answer is picked up in about 5 ms.
     demo_budget: training steps per trial of the demo study (``serve --demo``).
     demo_participants: participants of the demo study.
     worker_max_restarts: a trial whose worker crashed this many times is marked failed.

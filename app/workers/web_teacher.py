@@ -45,6 +45,46 @@ from app.workers.spec import ClipRenderer
 from learners import catalog
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
 
+# How often a waiting worker asks SQLite whether anything was committed (a cheap pragma on
+# one connection); the answer itself is read only then, or every ``poll_s``.
+WATCH_S = 0.01
+
+
+class CommitWatch:
+    """Whether another connection has committed since the last look: SQLite's data_version.
+
+    ``PRAGMA data_version`` on one kept connection changes when any other connection, in any
+    process, has committed. A worker waiting for an answer asks it every ``WATCH_S``
+    (about 30 microseconds) and reads the answer only when it changed, so an answer is
+    picked up about 5 ms after its commit on average instead of half of ``poll_s`` (25 ms),
+    without reading the database more often. Other databases have no such pragma: there the
+    worker polls every ``poll_s`` as before.
+    """
+
+    def __init__(self, engine: Any) -> None:
+        from app.db import poll_engine
+
+        self._engine = poll_engine(engine)  # one connection of its own (StaticPool)
+        self._version: Any = None
+
+    @classmethod
+    def of(cls, sessions: Any) -> CommitWatch | None:
+        engine = getattr(sessions, "kw", {}).get("bind")
+        if engine is None or engine.dialect.name != "sqlite":
+            return None
+        return cls(engine)
+
+    def changed(self) -> bool:
+        """True when something was committed elsewhere since the last call (and the first time)."""
+        try:
+            with self._engine.connect() as conn:
+                version = conn.exec_driver_sql("PRAGMA data_version").scalar()
+        except Exception:  # noqa: BLE001 (a busy or closed database: read the answer anyway)
+            return True
+        changed = version != self._version
+        self._version = version
+        return changed
+
 
 class LeaseLost(TeacherError):
     """This worker no longer owns its trial (withdrawn, or a new server took over)."""
@@ -110,6 +150,7 @@ class WebTeacher:
         self._clip_cache_salt = clip_cache_salt
         self._clip_cache: Any = None
         self._clip_cache_made = False
+        self._watch: Any = False  # the CommitWatch, made on the first wait
 
     @property
     def clip_cache(self) -> Any:
@@ -311,6 +352,8 @@ class WebTeacher:
         """
         checks, read_at = 0, 0.0
         prepared = not look_ahead
+        watch = self._commit_watch()
+        pause = self.poll_s if watch is None else min(self.poll_s, WATCH_S)
         while True:
             if self.robot_stopped is not None and self.robot_stopped.is_set():
                 # the arm already holds (the watcher stopped it); the trial pauses now,
@@ -321,7 +364,12 @@ class WebTeacher:
                 answer = inbox.take(query_id)
                 if answer is not None:
                     return answer
-            if inbox is None or time.monotonic() - read_at >= inbox.recheck_s:
+                due = time.monotonic() - read_at >= inbox.recheck_s
+            else:  # every poll_s, and on SQLite also as soon as anything was committed
+                due = time.monotonic() - read_at >= self.poll_s or (
+                    watch is not None and watch.changed()
+                )
+            if due:
                 read_at = time.monotonic()
                 with self.sessions() as db:
                     row = db.get(Query, query_id)
@@ -334,9 +382,9 @@ class WebTeacher:
                 prepared = True
                 self._prepare_catch()
                 continue
-            left = self.poll_s
+            left = pause
             if look_ahead and self.look_ahead is not None:  # the next query, for both answers
-                left = self.look_ahead.work(self.poll_s)
+                left = self.look_ahead.work(pause)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:
                 idle(left)
@@ -344,6 +392,12 @@ class WebTeacher:
                 inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
+
+    def _commit_watch(self) -> CommitWatch | None:
+        """The SQLite commit watch of this worker's database (built once), or None."""
+        if self._watch is False:
+            self._watch = CommitWatch.of(self.sessions)
+        return self._watch
 
     def _prepare_catch(self) -> None:
         """Draw the catch query due before the learner's next query, if one is due."""

@@ -1,0 +1,74 @@
+"""A waiting worker picks up an answer as soon as it is committed (SQLite's data_version).
+
+The worker's answer poll (``answer_poll_s``) is set to 5 s here: an answer committed by
+another connection (the web process) must still end the wait well before that, because
+the worker watches ``PRAGMA data_version`` (``CommitWatch``) and reads only on a change.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+from app.db import make_engine, make_sessionmaker, upgrade_to_head
+from app.models import Query, Response
+from app.services.studies import StudySpec, create_study
+from app.workers.web_teacher import CommitWatch, WebTeacher
+
+
+def _trial_with_query(url: str) -> tuple[int, int]:
+    sessions = make_sessionmaker(make_engine(url))
+    with sessions() as db:
+        study = create_study(db, StudySpec(name="watch", budget=20, n_participants=1))
+        trial = study.participants[0].trials[0]
+        trial.status, trial.worker_token = "running", "lease"
+        db.flush()
+        query = Query(trial_id=trial.id, seq=0, kind="evaluative", clip_path="x.mp4")
+        db.add(query)
+        db.commit()
+        return trial.id, query.id
+
+
+def test_an_answer_committed_elsewhere_ends_the_wait_long_before_the_poll(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'watch.db'}"
+    upgrade_to_head(url)
+    trial_id, query_id = _trial_with_query(url)
+    worker = make_sessionmaker(make_engine(url))  # the worker's own engine
+    teacher = WebTeacher(worker, trial_id, "lease", tmp_path, renderer=None, poll_s=5.0)
+    web = make_sessionmaker(make_engine(url))  # the web process's engine: other connections
+    answered: list[float] = []
+
+    def answer() -> None:
+        with web() as db:
+            db.add(Response(query_id=query_id, answer=1, key="u"))
+            db.commit()
+        answered.append(time.monotonic())
+
+    threading.Timer(0.4, answer).start()
+    started = time.monotonic()
+    assert teacher._wait(query_id) == 1
+    ended = time.monotonic()
+    assert ended - started > 0.35  # it did wait for the answer
+    assert ended - answered[0] < 0.5  # picked up at the commit, not at the 5 s poll
+
+
+def test_the_commit_watch_sees_other_connections_commits_only() -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{tmp}/w.db"
+        engine = make_engine(url)
+        with engine.begin() as conn:
+            conn.exec_driver_sql("create table t (x)")
+        watch = CommitWatch.of(make_sessionmaker(engine))
+        assert watch is not None
+        watch.changed()  # the first look
+        assert watch.changed() is False  # nothing committed since
+        with engine.begin() as conn:
+            conn.exec_driver_sql("insert into t values (1)")
+        assert watch.changed() is True
+        assert watch.changed() is False
+        engine.dispose()
+    postgres = make_sessionmaker(make_engine("postgresql+psycopg://nobody@127.0.0.1:1/none"))
+    assert CommitWatch.of(postgres) is None  # no such pragma there: the worker polls
