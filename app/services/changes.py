@@ -10,7 +10,7 @@ memory; one watcher per web process looks at the database instead, cheaply:
    the current trial's status and steps, its newest query and its answer count), and wakes
    the listeners whose signature changed. Each of those reads its own state once.
 
-So a new query reaches its page one ``interval_s`` (25 ms) plus one state read after its
+So a new query reaches its page one ``interval_s`` (10 ms on SQLite) plus one state read after its
 commit, and a commit elsewhere costs the other pages nothing. The reads run on the event
 loop on the poll engine's single connection, as the state poll's do.
 """
@@ -71,17 +71,21 @@ class ChangeFeed:
     """Wakes the listeners of participants whose state changed in the database.
 
     engine: the connection to watch on (the app's poll engine: one connection, the loop's).
-    interval_s: how often to look.
+    interval_s: how often to look; by default 10 ms on SQLite (a pragma of about 40
+        microseconds, the signatures read only after a commit) and 25 ms elsewhere (where
+        every look reads the signatures).
     """
 
-    def __init__(self, engine: Engine, interval_s: float = 0.025) -> None:
+    def __init__(self, engine: Engine, interval_s: float | None = None) -> None:
         self.engine = engine
-        self.interval_s = interval_s
+        self._sqlite = engine.url.get_backend_name() == "sqlite"
+        self.interval_s = (
+            interval_s if interval_s is not None else (0.01 if self._sqlite else 0.025)
+        )
         self._listeners: dict[str, set[asyncio.Event]] = {}
         self._signatures: dict[str, tuple[Any, ...]] = {}
         self._task: asyncio.Task | None = None
         self._version: int | None = None
-        self._sqlite = engine.url.get_backend_name() == "sqlite"
 
     def subscribe(self, token: str) -> asyncio.Event:
         """An event set whenever ``token``'s state may have changed (``unsubscribe`` after)."""
