@@ -30,7 +30,10 @@ Beside each row, where the CPU went while the participants ran (``bench.proc_cpu
 server's process tree (web process, fork server, trial workers), Chromium, and the rest
 of the machine, in cores on average, and the server's CPU seconds per answer. ``--look-s
 S`` makes each participant watch a query for S seconds before the key (a person's pace;
-the recorded figures use 0), ``--no-cold`` skips the cold rows.
+the recorded figures use 0), ``--no-cold`` skips the cold rows. ``--learning-starts N``
+makes the evaluative learners train from step N (``bench/training_factory.py``): a
+human-study trial trains after every step from its 500th, which these short trials never
+reach otherwise.
 
 The warm settings run on a machine whose preference clip cache has been filled (what the
 server does in the background for its preference studies, once per machine:
@@ -188,7 +191,11 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         env = {"DUALGUIDE_MAX_CONCURRENT_LEARNERS": str(max(n * args.slots, 2))}
         if args.cold:
             env["DUALGUIDE_CACHE"] = str(Path(tmp) / "cache")
-        server = LoopbackServer(data, learner_factory="", env=env, nice=args.nice)
+        factory = ""
+        if args.learning_starts is not None:  # the learners train from this step on
+            factory = str(ROOT / "bench" / "training_factory.py")
+            env["DUALGUIDE_BENCH_LEARNING_STARTS"] = str(args.learning_starts)
+        server = LoopbackServer(data, learner_factory=factory, env=env, nice=args.nice)
         started = time.monotonic()
         server.start()
         if args.wait_ready:  # participants arrive once the server says its workers are ready
@@ -300,6 +307,13 @@ def main() -> None:
         help="seconds watching each query before the key (0: at once, the recorded figure)",
     )
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
+    parser.add_argument(
+        "--learning-starts",
+        type=int,
+        default=None,
+        help="evaluative learners train (8 gradient steps per step on Reaching-Sim) from this "
+        "step on (bench/training_factory.py; default: the preset's 500, past these trials)",
+    )
     parser.add_argument(
         "--slots",
         type=int,

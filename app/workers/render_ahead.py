@@ -12,9 +12,9 @@ that work off the wait:
   since the previous query, and each step's moment is handed over as the learner takes
   it; a background thread draws it while the learner goes on (MuJoCo's rendering leaves
   Python's lock free, so the learner's next steps run beside it on a second core), and
-  the query's clip finds its frames drawn. Measured in a real browser (BENCHMARKS.md,
-  browser wait): the slowest answers were those followed by several unasked steps, each
-  a step and then a frame, one after the other;
+  the query's clip finds its frames drawn (while the server has a core to spare). Measured
+  in a real browser (BENCHMARKS.md, browser wait): the slowest answers were those followed
+  by several unasked steps, each a step and then a frame, one after the other;
 - idle-time rendering: while the teacher waits for the participant's answer it calls
   ``idle(seconds)`` instead of sleeping, and the renderer draws queued moments then — in
   the worker's own thread, so the GL context never changes threads. Queued are the
@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from app.status import TrialStatus
+from app.status import Phase, TrialStatus
 from app.workers.spec import ClipRenderer, OffersMoments
 
 
@@ -126,7 +126,13 @@ class RenderAhead(SpareCoreGate):
 
         keep: at most this many moments wait (the oldest go first; a clip shows only its
         last ``clip_max_frames`` moments); 0: no limit.
+
+        Only while the server has a core to spare (``spare``, as for idle-time rendering):
+        with every core busy the thread would only take turns with other learners (four
+        participants on two cores waited a little longer with it), so the query draws them.
         """
+        if not self._has_spare_core():
+            return
         with self._soon_ready:
             if self._closed:
                 return
@@ -239,17 +245,31 @@ def render_ahead(
 
 
 def spare_core(sessions: Any) -> Callable[[], bool]:
-    """Whether this server's running learners leave a core free (at most half the cores)."""
+    """Whether this server's learners leave a core free: at most half the cores have a
+    running trial that its participant is on.
+
+    A trial started ahead (``app.services.flow.prestart``: its participant is still on the
+    previous trial's result, or on the one before) is running too, but it only waits for
+    its first answer: it is not counted. (Counting it, one participant with the next trial
+    built ahead had no spare core on two cores, and drew nothing ahead.)
+    """
     from sqlalchemy import func, select
 
-    from app.models import Trial
+    from app.models import Participant, Trial
 
     cores = os.cpu_count() or 1
 
     def spare() -> bool:
         with sessions() as db:
             running = db.scalar(
-                select(func.count()).select_from(Trial).where(Trial.status == TrialStatus.RUNNING)
+                select(func.count())
+                .select_from(Trial)
+                .join(Participant, Participant.id == Trial.participant_id)
+                .where(
+                    Trial.status == TrialStatus.RUNNING,
+                    Participant.phase == Phase.TRIAL,
+                    Trial.position == Participant.current_position,
+                )
             )
         return int(running or 0) <= max(1, cores // 2)
 

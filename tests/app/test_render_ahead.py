@@ -177,3 +177,46 @@ def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query() -> N
     assert not np.array_equal(drawn_here[0], drawn_here[2])  # the arm moved
     learner_env.close()
     env.close()
+
+
+def test_draw_soon_leaves_the_frames_to_the_query_without_a_spare_core() -> None:
+    inner = GatedRenderer()
+    inner.go.set()
+    ahead = RenderAhead(inner, spare=lambda: False)  # other learners use every core
+    snaps = [Snap(1), Snap(2)]
+    for snap in snaps:
+        ahead.draw_soon(snap)
+    time.sleep(0.05)
+    assert inner.drawn == [] and ahead.soon == 0 and ahead._thread is None
+    ahead.frames(snaps)  # drawn at the query, in the asking thread
+    assert inner.drawn == [1, 2] and set(inner.threads) == {threading.current_thread().name}
+
+
+def test_spare_core_counts_the_trials_participants_are_on(tmp_path, monkeypatch) -> None:
+    # two cores: a spare one while at most one participant's trial runs; a trial started
+    # ahead of its participant (they are still on the previous one) only waits: not counted
+    from app.db import make_engine, make_sessionmaker, upgrade_to_head
+    from app.services.studies import StudySpec, create_study
+    from app.status import Phase
+    from app.workers import render_ahead as module
+
+    monkeypatch.setattr(module.os, "cpu_count", lambda: 2)
+    url = f"sqlite:///{tmp_path / 'spare.db'}"
+    upgrade_to_head(url)
+    sessions = make_sessionmaker(make_engine(url))
+    with sessions() as db:
+        study = create_study(db, StudySpec(name="spare", budget=20, n_participants=2))
+        first, second = study.participants
+        for p in (first, second):
+            p.phase, p.current_position = Phase.TRIAL, 0
+        first.trials[0].status = "running"
+        first.trials[1].status = "running"  # started ahead: first is still on trial 0
+        db.commit()
+        spare = module.spare_core(sessions)
+        assert spare() is True
+        second.trials[0].status = "running"  # a second participant's learner: none spare
+        db.commit()
+        assert spare() is False
+        second.phase = Phase.INSTRUCTIONS  # not on it yet: it only waits for them
+        db.commit()
+        assert spare() is True
