@@ -7,6 +7,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from app.workers.render_ahead import RenderAhead, moments_of
 
@@ -151,16 +152,18 @@ def test_draw_soon_keeps_only_the_last_moments_and_never_draws_one_twice() -> No
     assert sorted(inner.drawn) == [0, 4, 5]  # each drawn once, by whichever thread came first
 
 
-def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query() -> None:
-    # The real renderer (MuJoCo on Mesa's EGL): the GL context moves between the threads.
+@pytest.mark.parametrize("task", ["reaching-sim", "lunar-lander"])
+def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query(task: str) -> None:
+    # The real renderers: MuJoCo on Mesa's EGL (the GL context moves between the threads),
+    # and Box2D drawn with pygame.
     from app.workers.learners import SimClipRenderer
 
-    renderer = SimClipRenderer("reaching-sim")
+    renderer = SimClipRenderer(task)
     ahead = RenderAhead(renderer)
     env = renderer.env  # any env of the task makes moments the renderer can draw
     import sim
 
-    learner_env = sim.make("reaching-sim")
+    learner_env = sim.make(task)
     learner_env.reset(seed=3)
     snaps = []
     for _ in range(3):
@@ -172,7 +175,7 @@ def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query() -> N
     ahead.close()
     drawn_here = RenderAhead(renderer).frames(snaps)  # a fresh cache: drawn in this thread
     for a, b in zip(drawn_behind, drawn_here, strict=True):
-        assert a.shape == (240, 320, 3)
+        assert a.ndim == 3 and a.shape[2] == 3
         assert np.array_equal(a, b)
     assert not np.array_equal(drawn_here[0], drawn_here[2])  # the arm moved
     learner_env.close()
