@@ -163,6 +163,7 @@ class RobotTaskEnv(TaskEnv):
 
     decision_hz = CONTROL_FREQ
     camera: FreeCamera
+    renders_beside_python = True
 
     def __init__(
         self, task: TabletopTask, max_episode_steps: int, render_size: tuple[int, int]

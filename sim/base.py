@@ -43,6 +43,9 @@ class TaskEnv(gym.Env, abc.ABC):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"]}
     name: ClassVar[str]
     decision_hz: ClassVar[int]
+    #: render() leaves Python's lock free for most of a frame (MuJoCo on EGL), so a frame
+    #: drawn in a second thread runs beside the learner's steps (Box2D + pygame does not)
+    renders_beside_python: ClassVar[bool] = False
     scene_graph_names: list[str]
 
     def __init__(self, max_episode_steps: int, render_size: tuple[int, int]) -> None:

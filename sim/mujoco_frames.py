@@ -137,10 +137,11 @@ class MujocoFrames:
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """One frame; callable from any thread (one at a time: the GL context is shared)."""
         with self._lock:
-            self._renderer.update_scene(data, camera=self._camera, scene_option=self._option)
-            frame = self._renderer.render().copy()
-            self._release_context()
-            return frame
+            try:
+                self._renderer.update_scene(data, camera=self._camera, scene_option=self._option)
+                return self._renderer.render().copy()
+            finally:  # (a failed frame must not leave the context current on this thread)
+                self._release_context()
 
     def _release_context(self) -> None:
         # An EGL context stays current to the thread that used it last, and no other thread

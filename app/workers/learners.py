@@ -36,6 +36,8 @@ class SimClipRenderer:
         self.env = sim.make(task)
         self.env.reset(seed=0)
         self.fps = float(self.env.decision_hz)
+        # frames worth drawing in a thread beside the learner (RenderAhead.draw_soon)
+        self.draws_beside = bool(getattr(self.env.unwrapped, "renders_beside_python", False))
         # a simulated scene looks the same from the same snapshots: its clips are cached
         # by content (app.workers.clip_cache)
         self.clip_cache_salt = clip_cache_salt(task)

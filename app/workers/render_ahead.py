@@ -34,6 +34,7 @@ frame is 230 KB, so the default 600 is about 140 MB per worker).
 
 from __future__ import annotations
 
+import logging
 import os
 import threading
 import time
@@ -45,6 +46,8 @@ import numpy as np
 
 from app.status import Phase, TrialStatus
 from app.workers.spec import ClipRenderer, OffersMoments
+
+log = logging.getLogger("dualguide.worker")
 
 
 class SpareCoreGate:
@@ -92,6 +95,7 @@ class RenderAhead(SpareCoreGate):
         self.hits = 0  # frames served from the cache
         self.ahead = 0  # frames drawn in idle time
         self.soon = 0  # frames drawn by the background thread (draw_soon)
+        self.failed = 0  # frames the background thread failed to draw (the first is logged)
         # one lock for the cache, the queue and the inner renderer: the worker's thread and
         # the draw_soon thread take turns (a renderer draws one frame at a time anyway)
         self._lock = threading.Lock()
@@ -127,11 +131,13 @@ class RenderAhead(SpareCoreGate):
         keep: at most this many moments wait (the oldest go first; a clip shows only its
         last ``clip_max_frames`` moments); 0: no limit.
 
-        Only while the server has a core to spare (``spare``, as for idle-time rendering):
+        Only for a renderer that draws beside Python (``draws_beside``: MuJoCo's frames leave
+        Python's lock free; Box2D's pygame frames would only take turns with the learner), and
+        only while the server has a core to spare (``spare``, as for idle-time rendering):
         with every core busy the thread would only take turns with other learners (four
         participants on two cores waited a little longer with it), so the query draws them.
         """
-        if not self._has_spare_core():
+        if not getattr(self.inner, "draws_beside", False) or not self._has_spare_core():
             return
         with self._soon_ready:
             if self._closed:
@@ -160,6 +166,9 @@ class RenderAhead(SpareCoreGate):
                 try:
                     frame = self.inner.frames([snap])[0]
                 except Exception:  # noqa: BLE001 (the asking thread draws it, and raises there)
+                    if not self.failed:
+                        log.exception("drawing a frame ahead failed; the query draws it")
+                    self.failed += 1
                     continue
                 self._store(snap, frame)
                 self.rendered += 1

@@ -25,6 +25,7 @@ clip it has ready is moved into place instead of drawn, and the rest is dropped.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from collections.abc import Callable
@@ -44,6 +45,8 @@ from app.workers.clips import write_clip
 from app.workers.spec import ClipRenderer
 from learners import catalog
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
+
+log = logging.getLogger("dualguide.worker")
 
 # How often a waiting worker asks SQLite whether anything was committed (a cheap pragma on
 # one connection); the answer itself is read only then, or every ``poll_s``.
@@ -66,6 +69,7 @@ class CommitWatch:
 
         self._engine = poll_engine(engine)  # one connection of its own (StaticPool)
         self._version: Any = None
+        self.broken = False  # a look failed: the worker goes back to polling every poll_s
 
     @classmethod
     def of(cls, sessions: Any) -> CommitWatch | None:
@@ -80,6 +84,7 @@ class CommitWatch:
             with self._engine.connect() as conn:
                 version = conn.exec_driver_sql("PRAGMA data_version").scalar()
         except Exception:  # noqa: BLE001 (a busy or closed database: read the answer anyway)
+            self.broken = True
             return True
         changed = version != self._version
         self._version = version
@@ -151,6 +156,7 @@ class WebTeacher:
         self._clip_cache: Any = None
         self._clip_cache_made = False
         self._watch: Any = False  # the CommitWatch, made on the first wait
+        self._drawing_failed = False
 
     @property
     def clip_cache(self) -> Any:
@@ -178,9 +184,17 @@ class WebTeacher:
         The render-ahead renderer draws it in a background thread while the learner takes
         its next steps (``RenderAhead.draw_soon``); a plain renderer draws at the query.
         """
-        draw = getattr(self.renderer, "draw_soon", None)
-        if draw is not None:
-            draw(snapshot, keep=self.max_frames)
+        if self._drawing_failed:
+            return
+        try:
+            draw = getattr(self.renderer, "draw_soon", None)
+            if draw is not None:
+                draw(snapshot, keep=self.max_frames)
+        except Exception:  # noqa: BLE001 (drawing ahead is an optimisation: the query draws)
+            self._drawing_failed = True
+            log.exception(
+                "trial %s: drawing clip frames ahead failed; drawn at the query", self.trial_id
+            )
 
     def evaluate(self, query: EvaluativeQuery) -> int:
         """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
@@ -352,8 +366,7 @@ class WebTeacher:
         """
         checks, read_at = 0, 0.0
         prepared = not look_ahead
-        watch = self._commit_watch()
-        pause = self.poll_s if watch is None else min(self.poll_s, WATCH_S)
+        watch = self._commit_watch() if self.inbox is None else None
         while True:
             if self.robot_stopped is not None and self.robot_stopped.is_set():
                 # the arm already holds (the watcher stopped it); the trial pauses now,
@@ -366,6 +379,8 @@ class WebTeacher:
                     return answer
                 due = time.monotonic() - read_at >= inbox.recheck_s
             else:  # every poll_s, and on SQLite also as soon as anything was committed
+                if watch is not None and watch.broken:
+                    watch = self._watch = None  # polled every poll_s from now on
                 due = time.monotonic() - read_at >= self.poll_s or (
                     watch is not None and watch.changed()
                 )
@@ -382,6 +397,7 @@ class WebTeacher:
                 prepared = True
                 self._prepare_catch()
                 continue
+            pause = self.poll_s if watch is None else min(self.poll_s, WATCH_S)
             left = pause
             if look_ahead and self.look_ahead is not None:  # the next query, for both answers
                 left = self.look_ahead.work(pause)

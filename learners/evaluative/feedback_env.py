@@ -188,14 +188,18 @@ class FeedbackEnv(gym.Wrapper):
         self.last_obs = state["last_obs"]
         self.strategy.load_state_dict(state["strategy"])
         self.snapshots = []
-        self._record()
+        self._record(announce=False)
 
-    def _record(self) -> None:
-        """Keep the env's present moment for the next query's clip (if snapshots are kept)."""
+    def _record(self, announce: bool = True) -> None:
+        """Keep the env's present moment for the next query's clip (if snapshots are kept).
+
+        announce: hand it to the teacher's ``moment_recorded`` (not while a checkpoint is
+        loaded, and never for a strategy that does not ask: plain SAC's clips are never shown).
+        """
         if not self.record_snapshots:
             return
         snapshot = self.env.unwrapped.snapshot()
         self.snapshots.append(snapshot)
         recorded = getattr(self.teacher, "moment_recorded", None)
-        if recorded is not None:
+        if announce and recorded is not None and getattr(self.strategy, "may_query", True):
             recorded(snapshot)

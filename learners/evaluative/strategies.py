@@ -16,7 +16,11 @@ from learners.evaluative.config import ConfigError, EvaluativeConfig, check_algo
 
 
 class QueryStrategy(Protocol):
-    """Decides at each environment step whether to ask the teacher."""
+    """Decides at each environment step whether to ask the teacher.
+
+    A strategy that never asks may say so with ``may_query = False`` (``FeedbackEnv`` then
+    hands its teacher no moments to draw ahead).
+    """
 
     name: str
 
@@ -41,6 +45,7 @@ class NeverQuery:
     """Plain SAC: never asks."""
 
     name = "sac"
+    may_query = False  # (FeedbackEnv hands its teacher no moments to draw ahead)
 
     def should_query(self, abstract_state: np.ndarray) -> bool:
         """Never."""

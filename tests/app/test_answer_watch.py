@@ -38,19 +38,31 @@ def test_an_answer_committed_elsewhere_ends_the_wait_long_before_the_poll(tmp_pa
     teacher = WebTeacher(worker, trial_id, "lease", tmp_path, renderer=None, poll_s=5.0)
     web = make_sessionmaker(make_engine(url))  # the web process's engine: other connections
     answered: list[float] = []
+    reads = [0]
+
+    def counted():  # noqa: ANN202 (the worker's sessions, counted: one per database read)
+        reads[0] += 1
+        return worker()
+
+    counted.kw = worker.kw  # (where CommitWatch finds the engine)
+    teacher.sessions = counted
 
     def answer() -> None:
+        answered.append(time.monotonic())  # (before the commit: the wait may end at once)
         with web() as db:
             db.add(Response(query_id=query_id, answer=1, key="u"))
             db.commit()
-        answered.append(time.monotonic())
 
-    threading.Timer(0.4, answer).start()
+    timer = threading.Timer(0.4, answer)
+    timer.start()
     started = time.monotonic()
     assert teacher._wait(query_id) == 1
     ended = time.monotonic()
+    timer.join()
     assert ended - started > 0.35  # it did wait for the answer
     assert ended - answered[0] < 0.5  # picked up at the commit, not at the 5 s poll
+    # read at the start and after the commit, not at every 10 ms look (about 40 here)
+    assert reads[0] <= 4
 
 
 def test_the_commit_watch_sees_other_connections_commits_only() -> None:

@@ -100,6 +100,8 @@ def test_render_ahead_waits_for_a_spare_core() -> None:
 class GatedRenderer(CountingRenderer):
     """A CountingRenderer whose first frame waits for ``go``; notes each frame's thread."""
 
+    draws_beside = True  # (as MuJoCo's frames: worth a thread beside the learner)
+
     def __init__(self) -> None:
         super().__init__()
         self.go = threading.Event()
@@ -159,6 +161,8 @@ def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query(task: 
     from app.workers.learners import SimClipRenderer
 
     renderer = SimClipRenderer(task)
+    assert renderer.draws_beside is (task != "lunar-lander")
+    renderer.draws_beside = True  # drawn in the thread either way here: the frames must agree
     ahead = RenderAhead(renderer)
     env = renderer.env  # any env of the task makes moments the renderer can draw
     import sim
@@ -182,10 +186,15 @@ def test_draw_soon_frames_of_a_real_scene_equal_frames_drawn_at_the_query(task: 
     env.close()
 
 
-def test_draw_soon_leaves_the_frames_to_the_query_without_a_spare_core() -> None:
+@pytest.mark.parametrize("why", ["no spare core", "a renderer that holds Python's lock"])
+def test_draw_soon_leaves_the_frames_to_the_query(why: str) -> None:
     inner = GatedRenderer()
     inner.go.set()
-    ahead = RenderAhead(inner, spare=lambda: False)  # other learners use every core
+    if why == "no spare core":
+        ahead = RenderAhead(inner, spare=lambda: False)  # other learners use every core
+    else:
+        inner.draws_beside = False  # e.g. Box2D drawn with pygame
+        ahead = RenderAhead(inner)
     snaps = [Snap(1), Snap(2)]
     for snap in snaps:
         ahead.draw_soon(snap)
@@ -193,6 +202,23 @@ def test_draw_soon_leaves_the_frames_to_the_query_without_a_spare_core() -> None
     assert inner.drawn == [] and ahead.soon == 0 and ahead._thread is None
     ahead.frames(snaps)  # drawn at the query, in the asking thread
     assert inner.drawn == [1, 2] and set(inner.threads) == {threading.current_thread().name}
+
+
+def test_a_frame_that_fails_in_the_thread_is_drawn_and_raises_at_the_query() -> None:
+    class Failing(GatedRenderer):
+        def frames(self, snapshots: list) -> list[np.ndarray]:
+            if threading.current_thread().name == "render-ahead":
+                raise RuntimeError("EGL went away")
+            return super().frames(snapshots)
+
+    inner = Failing()
+    inner.go.set()
+    ahead = RenderAhead(inner)
+    snap = Snap(4)
+    ahead.draw_soon(snap)
+    _until(lambda: ahead.failed == 1)
+    assert ahead.frames([snap])[0][0, 0, 0] == 4 and inner.drawn == [4]
+    ahead.close()
 
 
 def test_spare_core_counts_the_trials_participants_are_on(tmp_path, monkeypatch) -> None:

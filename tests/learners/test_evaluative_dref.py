@@ -225,4 +225,15 @@ def test_feedback_env_hands_each_kept_moment_to_a_teacher_that_draws_ahead():
     first, second = teacher.asked
     assert [id(s) for s in first.recent_snapshots] == [id(s) for s in teacher.recorded[:2]]
     assert [id(s) for s in second.recent_snapshots] == [id(s) for s in teacher.recorded[1:]]
+    state = wrapper.state_dict()
+    wrapper.load_state_dict(state)  # a checkpoint load keeps a moment but announces none
+    assert len(teacher.recorded) == 3 and len(wrapper.snapshots) == 1
+    # plain SAC never asks: its moments are never shown, so none is handed over
+    sac = FeedbackEnv(
+        env, "reaching-sim", teacher, make_strategy("sac", PRESETS["reaching-sim"], 0),
+        scene_graph_fn(env), record_snapshots=True,
+    )  # fmt: skip
+    sac.reset(seed=0)
+    sac.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert len(teacher.recorded) == 3 and len(sac.snapshots) == 2
     env.close()
