@@ -9,6 +9,10 @@ not done has no T/NFC; a rating not given is empty; so an unfinished participant
 excluded by the analysis with the reason, to which ``participant_context`` adds where the
 participant is ("phase trial, 1 of 3 trials done").
 
+A trial whose final policy evaluation is still running (``evaluation_pending``: the worker
+stores ``final_return`` / ``final_success`` a few seconds after the trial is done) has those
+two cells empty; its participant's context says so.
+
 ``min_catch``: participants whose catch-query accuracy (``catch_accuracy`` of the exports)
 is below it are left out, with that reason; participants without answered catch queries
 are kept.
@@ -88,7 +92,7 @@ def load_study(db: Session, study_id: int, min_catch: float | None = None) -> St
     context = {
         str(p.number + 1): (
             f"phase {p.phase}, {sum(t.status == 'done' for t in p.trials)} of "
-            f"{len(study.conditions)} trials done"
+            f"{len(study.conditions)} trials done{_evaluations_pending(p.trials)}"
         )
         for p in study.participants
     }
@@ -110,6 +114,21 @@ def load_study(db: Session, study_id: int, min_catch: float | None = None) -> St
         table=table.reset_index(drop=True),
         context=context,
         catch_excluded=excluded,
+    )
+
+
+def _evaluations_pending(trials: list) -> str:
+    """ ", trial 2's final evaluation still running" for done trials whose final policy is
+    still being evaluated (its worker stores ``final_return`` / ``final_success`` a few
+    seconds after the trial is done); an analysis of those metrics run now leaves such a
+    participant out, and this says why."""
+    pending = [t.position + 1 for t in trials if t.status == "done" and t.evaluation_pending]
+    if not pending:
+        return ""
+    which = ", ".join(str(k) for k in pending)
+    return (
+        f", the final evaluation of trial{'s' * (len(pending) > 1)} {which} still running "
+        "(final_return / final_success come when it ends)"
     )
 
 

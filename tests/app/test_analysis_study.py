@@ -171,3 +171,35 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
         assert client.get("/admin/studies/999/analysis.csv").status_code == 404
         missing = client.get("/admin/studies/999/analysis", headers={"accept": "text/html"})
         assert missing.status_code == 404 and "no study with id 999" in missing.text
+
+
+def test_a_final_evaluation_still_running_is_given_as_the_reason(tmp_path: Path) -> None:
+    # A trial is stored done before its final policy evaluation ends (the worker evaluates
+    # after): an analysis of final_return run meanwhile leaves its participant out, and
+    # says why instead of "3 of 3 trials done".
+    url = pg.url_for(tmp_path)
+    upgrade_to_head(url)
+    study_id = _fill_study(url)
+    sessions = make_sessionmaker(make_engine(url))
+    with sessions() as db:
+        from app.models import Participant, Trial
+
+        for trial in db.query(Trial).all():
+            if trial.status == "done":
+                trial.final_return = 1.0 + trial.position + trial.participant.number % 3
+        pending = (
+            db.query(Trial)
+            .join(Participant)
+            .filter(Participant.number == 2, Trial.position == 1)
+            .one()
+        )
+        pending.final_return, pending.evaluation_pending = None, True
+        db.commit()
+    with sessions() as db:
+        data = load_study(db, study_id)
+    report = analyse_study(data, extra=["final_return"])
+    final = {a.measure.key: a for a in report.analyses}["final_return"]
+    reasons = {e.subject: e.reason for e in final.exclusions}
+    assert set(reasons) == {"3", "7"}
+    assert "final evaluation of trial 2 still running" in reasons["3"]
+    assert "still running" not in data.context["1"]
