@@ -30,7 +30,8 @@ Beside each row, where the CPU went while the participants ran (``bench.proc_cpu
 server's process tree (web process, fork server, trial workers), Chromium, and the rest
 of the machine, in cores on average, and the server's CPU seconds per answer. ``--look-s
 S`` makes each participant watch a query for S seconds before the key (a person's pace;
-the recorded figures use 0), ``--no-cold`` skips the cold rows. ``--learning-starts N``
+the recorded figures use 0), ``--no-cold`` skips the cold rows. ``--repeat N`` runs each warm setting N
+times (a fresh server each) and pools the waits. ``--learning-starts N``
 makes the evaluative learners train from step N (``bench/training_factory.py``): a
 human-study trial trains after every step from its 500th, which these short trials never
 reach otherwise.
@@ -223,6 +224,19 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
     return waits, load
 
 
+def pooled(runs: list[Waits]) -> Waits:
+    """The waits of repeated runs of one setting together (CPU seconds and wall time add)."""
+    out = Waits()
+    for w in runs:
+        out.answers += w.answers
+        out.next_trial += w.next_trial
+        out.trial_done += w.trial_done
+        out.first_clip += w.first_clip
+        for key, value in w.cpu.items():
+            out.cpu[key] = value if key == "cores" else out.cpu.get(key, 0.0) + value
+    return out
+
+
 def wait_ready(url: str, timeout_s: float = 120.0) -> None:
     """Until ``/healthz?ready=1`` answers 200 (the worker fork server has warmed up)."""
     import httpx
@@ -308,6 +322,13 @@ def main() -> None:
     )
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
     parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="run each warm setting this many times (a fresh server each) and pool its "
+        "waits: a p95 of 50 answers is their third largest",
+    )
+    parser.add_argument(
         "--learning-starts",
         type=int,
         default=None,
@@ -347,8 +368,12 @@ def main() -> None:
     all_done: list[float] = []
     for guidance, n in settings:
         args.cold, args.wait_ready = False, False
-        waits, load = asyncio.run(run_setting(guidance, n, args))
-        rows.append(row(f"{guidance}, {n} participant{'s' * (n > 1)}", waits, load))
+        runs = [asyncio.run(run_setting(guidance, n, args)) for _ in range(max(1, args.repeat))]
+        waits, load = pooled([w for w, _ in runs]), max(load for _, load in runs)
+        name = f"{guidance}, {n} participant{'s' * (n > 1)}"
+        if len(runs) > 1:
+            name += f" ({len(runs)} runs pooled)"
+        rows.append(row(name, waits, load))
         results["browser_wait_cpu"][f"{guidance}-{n}"] = cpu_shares(waits)
         print(rows[-1], flush=True)
         # The figure of a guidance type: the worse p95 of its 1- and 4-participant runs.
@@ -384,6 +409,8 @@ def main() -> None:
 
         update_results(results)
         command = "nice -n 5 .venv/bin/python -m bench.browser_wait"
+        if args.repeat > 1:
+            command += f" --repeat {args.repeat}"
         write_rows("browser_wait", [f"\n**Browser wait** (`{command}`)\n", *header, *rows])
 
 
