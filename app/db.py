@@ -35,6 +35,23 @@ def make_engine(url: str, **kwargs: Any) -> Engine:
     return create_engine(url, pool_pre_ping=True, **kwargs)
 
 
+class DataVersion:
+    """Whether another connection has committed since the last look: SQLite's
+    ``PRAGMA data_version``, read on ``engine`` (keep it one connection, e.g. a
+    :func:`poll_engine`: the value is per connection). The first look counts as a change."""
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self._version: Any = None
+
+    def changed(self) -> bool:
+        with self.engine.connect() as conn:
+            version = conn.exec_driver_sql("PRAGMA data_version").scalar()
+        changed = version != self._version
+        self._version = version
+        return changed
+
+
 def poll_engine(engine: Engine) -> Engine:
     """One connection, for the reads the event loop itself makes (the participant's poll).
 

@@ -118,7 +118,7 @@ def load_study(db: Session, study_id: int, min_catch: float | None = None) -> St
 
 
 def _evaluations_pending(trials: list) -> str:
-    """ ", trial 2's final evaluation still running" for done trials whose final policy is
+    """", the final evaluation of trial 2 still running ..." for done trials whose final policy is
     still being evaluated (its worker stores ``final_return`` / ``final_success`` a few
     seconds after the trial is done); an analysis of those metrics run now leaves such a
     participant out, and this says why."""

@@ -23,9 +23,10 @@ import logging
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import bindparam, func, select, text
+from sqlalchemy import bindparam, func, select
 from sqlalchemy.engine import Engine
 
+from app.db import DataVersion
 from app.models import Participant, Query, Response, Trial
 
 log = logging.getLogger("dualguide.changes")
@@ -85,7 +86,7 @@ class ChangeFeed:
         self._listeners: dict[str, set[asyncio.Event]] = {}
         self._signatures: dict[str, tuple[Any, ...]] = {}
         self._task: asyncio.Task | None = None
-        self._version: int | None = None
+        self._data_version = DataVersion(engine) if self._sqlite else None
 
     def subscribe(self, token: str) -> asyncio.Event:
         """An event set whenever ``token``'s state may have changed (``unsubscribe`` after)."""
@@ -127,13 +128,7 @@ class ChangeFeed:
 
     def _committed(self) -> bool:
         """Whether anything was committed since the last look (always True off SQLite)."""
-        if not self._sqlite:
-            return True
-        with self.engine.connect() as conn:
-            version = conn.execute(text("PRAGMA data_version")).scalar()
-        changed = version != self._version
-        self._version = version
-        return changed
+        return self._data_version is None or self._data_version.changed()
 
     def _changed(self, tokens: list[str]) -> Iterable[str]:
         with self.engine.connect() as conn:

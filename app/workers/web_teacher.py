@@ -58,17 +58,17 @@ class CommitWatch:
 
     ``PRAGMA data_version`` on one kept connection changes when any other connection, in any
     process, has committed. A worker waiting for an answer asks it every ``WATCH_S``
-    (about 30 microseconds) and reads the answer only when it changed, so an answer is
+    (about 40 microseconds) and reads the answer only when it changed, so an answer is
     picked up about 5 ms after its commit on average instead of half of ``poll_s`` (25 ms),
     without reading the database more often. Other databases have no such pragma: there the
     worker polls every ``poll_s`` as before.
     """
 
     def __init__(self, engine: Any) -> None:
-        from app.db import poll_engine
+        from app.db import DataVersion, poll_engine
 
-        self._engine = poll_engine(engine)  # one connection of its own (StaticPool)
-        self._version: Any = None
+        # on one connection of its own (StaticPool)
+        self._versions = DataVersion(poll_engine(engine))
         self.broken = False  # a look failed: the worker goes back to polling every poll_s
 
     @classmethod
@@ -81,14 +81,10 @@ class CommitWatch:
     def changed(self) -> bool:
         """True when something was committed elsewhere since the last call (and the first time)."""
         try:
-            with self._engine.connect() as conn:
-                version = conn.exec_driver_sql("PRAGMA data_version").scalar()
+            return self._versions.changed()
         except Exception:  # noqa: BLE001 (a busy or closed database: read the answer anyway)
             self.broken = True
             return True
-        changed = version != self._version
-        self._version = version
-        return changed
 
 
 class LeaseLost(TeacherError):
