@@ -118,10 +118,10 @@ def load_study(db: Session, study_id: int, min_catch: float | None = None) -> St
 
 
 def _evaluations_pending(trials: list) -> str:
-    """", the final evaluation of trial 2 still running ..." for done trials whose final policy is
-    still being evaluated (its worker stores ``final_return`` / ``final_success`` a few
-    seconds after the trial is done); an analysis of those metrics run now leaves such a
-    participant out, and this says why."""
+    """The context's note on done trials whose final policy is still being evaluated
+    (", the final evaluation of trial 2 still running ..."): its worker stores
+    ``final_return`` / ``final_success`` a few seconds after the trial is done, and an
+    analysis of those metrics run meanwhile leaves the participant out; this says why."""
     pending = [t.position + 1 for t in trials if t.status == "done" and t.evaluation_pending]
     if not pending:
         return ""
