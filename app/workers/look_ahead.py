@@ -7,14 +7,18 @@ work ahead, for each possible answer, in small pieces between the teacher's answ
 polls (the worker's own thread, so the GL context never changes threads):
 
 1. the branch of the more likely answer (the belief's P(first preferred)):
-   ``PreferenceLearner.look_ahead(answer)`` learns it on a copy and chooses query t+1;
+   ``PreferenceLearner.look_ahead_pieces(answer)`` learns it on a copy and chooses query
+   t+1, in pieces of about 5 ms (the MH chain pauses every 100 steps), so that the
+   teacher sees an answer committed meanwhile at once, not after a whole chain;
 2. that branch's two clips, drawn (two frames per piece, through the worker's renderer
    and so its frame cache) and encoded into ``<clips>/<trial>/ahead/``;
 3. the same for the other answer, but only while the server has a core to spare
    (``spare``, as render-ahead's rule: at most half the cores run learners). With more
    learners than that, the other answer's work would be another participant's wait.
 
-When the answer arrives the learner adopts the matching branch (the same query it would
+When the answer arrives and its branch is being computed, the teacher finishes it first
+(:meth:`LookAhead.finish`: only the rest of its chain), and a branch of the other answer
+being computed is dropped. The learner adopts the matching branch (the same query it would
 have chosen; :mod:`learners.preference.learner`), and the web teacher moves the ready clip
 files into place (:meth:`LookAhead.take`) instead of drawing them; what is not ready is
 drawn then as before, from the frames already cached, so an unfinished look-ahead is
@@ -79,6 +83,7 @@ class LookAhead(SpareCoreGate):
         self._init_spare(spare)
         self._k: int | None = None
         self._plan: Iterator[None] | None = None
+        self._computing: int | None = None  # the answer whose branch is in progress
         self._ready: dict[tuple[int, ...], Path] = {}
         self._made = 0
         self.branches = 0  # branches computed (for the benchmark and tests)
@@ -112,6 +117,20 @@ class LookAhead(SpareCoreGate):
                 self._plan = None
         return max(0.0, deadline - time.monotonic())
 
+    def finish(self, answer: int) -> None:
+        """The answer came: finish its branch if it is being computed now (the rest of it).
+
+        The learner then adopts it instead of learning the answer from the start; the
+        branch's clips are not waited for (the teacher draws or copies what is not ready).
+        """
+        if self._k is None or self._k != self.learner.pending_index():
+            return  # a plan for an earlier query (dropped at the next piece)
+        while self._plan is not None and self._computing == answer:
+            try:
+                next(self._plan)
+            except StopIteration:
+                self._plan = None
+
     def take(self, snapshots: list[Any]) -> Path | None:
         """The ready clip file of these moments (the caller moves it), or None."""
         path = self._ready.pop(self.key(snapshots), None)
@@ -128,7 +147,7 @@ class LookAhead(SpareCoreGate):
             except OSError:
                 pass
         self._ready.clear()
-        self._k, self._plan = None, None
+        self._k, self._plan, self._computing = None, None, None
 
     # -- the work, in pieces ---------------------------------------------------------------
     def _pieces(self, k: int) -> Iterator[None]:
@@ -137,7 +156,9 @@ class LookAhead(SpareCoreGate):
         for n, answer in enumerate(order):
             if n > 0 and not self._has_spare_core():
                 return
-            branch = self.learner.look_ahead(answer)
+            self._computing = answer
+            branch = yield from self.learner.look_ahead_pieces(answer)
+            self._computing = None
             self.branches += 1
             yield
             if branch is None or branch.next_segments is None:

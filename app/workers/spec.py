@@ -20,7 +20,7 @@ what it gives into a :class:`CatchQuery`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Generator, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -121,8 +121,9 @@ class LookAheadLearner(Protocol):
         """P(answer 0) to the pending query under the learner's current belief."""
         ...
 
-    def look_ahead(self, answer: int) -> LookAheadBranch | None:
-        """Learn ``answer`` on a copy and choose the next query (adopted if it comes)."""
+    def look_ahead_pieces(self, answer: int) -> Generator[None, None, LookAheadBranch | None]:
+        """Learn ``answer`` on a copy and choose the next query (adopted if it comes): a
+        generator that pauses every few milliseconds; its value is the branch."""
         ...
 
 

@@ -20,7 +20,9 @@ it``, the same after a restart. Every clip's SHA-256 is stored with its query.
 
 While it waits, a preference trial's look-ahead (``look_ahead``, see
 :mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
-clip it has ready is moved into place instead of drawn, and the rest is dropped.
+clip it has ready is moved into place instead of drawn, and the rest is dropped. It works
+in pieces of a few milliseconds between the answer checks; an answer whose branch it is
+computing then has that branch finished (the rest of it) before it is returned.
 """
 
 from __future__ import annotations
@@ -372,7 +374,7 @@ class WebTeacher:
             if inbox is not None:
                 answer = inbox.take(query_id)
                 if answer is not None:
-                    return answer
+                    return self._answered(answer, look_ahead)
                 due = time.monotonic() - read_at >= inbox.recheck_s
             else:  # every poll_s, and on SQLite also as soon as anything was committed
                 if watch is not None and watch.broken:
@@ -385,7 +387,7 @@ class WebTeacher:
                 with self.sessions() as db:
                     row = db.get(Query, query_id)
                     if row is not None and row.response is not None:
-                        return row.response.answer
+                        return self._answered(row.response.answer, look_ahead)
                     checks += 1
                     if inbox is not None or checks % 10 == 0:
                         self.check_lease(db)
@@ -404,6 +406,12 @@ class WebTeacher:
                 inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
+
+    def _answered(self, answer: int, look_ahead: bool) -> int:
+        """The answer, once the look-ahead has finished its branch if it was computing it."""
+        if look_ahead and self.look_ahead is not None:
+            self.look_ahead.finish(answer)
+        return answer
 
     def _commit_watch(self) -> CommitWatch | None:
         """The SQLite commit watch of this worker's database (built once), or None."""

@@ -5,17 +5,36 @@ burn-in of ``burnin`` steps (200), one every ``thin`` steps (20); proposal theta
 N(0, sigma^2 I) with sigma = 0.05, renormalised to the unit sphere; a uniform prior on the
 unit ball (so every proposal has the same prior). Each chain starts from the previous
 estimate. The likelihood of every answer so far is one matrix product per MH step.
+
+The chain can also run in pieces (:meth:`SamplingBasedBelief.update_pieces`, a generator
+that pauses every ``MH_STEPS_PER_PIECE`` steps): the same steps on the same numbers, so
+the same samples bit for bit, but a caller can stop between pieces (the web worker's
+look-ahead, which must notice an answer within milliseconds, not after a whole chain).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
+from typing import TypeVar
 
 import numpy as np
 
 from learners.preference.data_types import Preference
 from learners.preference.numerics import norm
 from learners.preference.user_models import SoftmaxUser
+
+MH_STEPS_PER_PIECE = 100  # a few milliseconds of the chain between two pauses
+T = TypeVar("T")
+
+
+def drain(pieces: Generator[None, None, T]) -> T:
+    """Run a generator of pieces to its end and return its value."""
+    while True:
+        try:
+            next(pieces)
+        except StopIteration as stop:
+            return stop.value
 
 
 def random_unit_vector(dim: int, rng: np.random.Generator) -> np.ndarray:
@@ -80,13 +99,21 @@ class SamplingBasedBelief:
 
     def update(self, data: Preference | list[Preference]) -> None:
         """Add answers and resample the posterior."""
+        drain(self.update_pieces(data))
+
+    def update_pieces(self, data: Preference | list[Preference]) -> Generator[None, None, None]:
+        """:meth:`update`, pausing every ``MH_STEPS_PER_PIECE`` steps of the chain."""
         data = [data] if isinstance(data, Preference) else list(data)
         self.set_dataset(self.dataset + data)
         start = self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
-        self.samples = self.create_samples(start)
+        self.samples = yield from self.sample_pieces(start)
 
     def create_samples(self, initial_point: np.ndarray) -> np.ndarray:
         """Run one MH chain from ``initial_point`` and keep its thinned samples."""
+        return drain(self.sample_pieces(initial_point))
+
+    def sample_pieces(self, initial_point: np.ndarray) -> Generator[None, None, np.ndarray]:
+        """:meth:`create_samples` in pieces: pauses every ``MH_STEPS_PER_PIECE`` steps."""
         steps = self.burnin + self.thin * self.num_samples
         noise = self.rng.normal(scale=self.proposal_sigma, size=(steps, self.dim))
         log_u = np.log(self.rng.random(steps))
@@ -104,5 +131,7 @@ class SamplingBasedBelief:
             k = t - self.burnin
             if k >= 0 and (k + 1) % self.thin == 0:
                 kept[k // self.thin] = cur
+            if (t + 1) % MH_STEPS_PER_PIECE == 0:
+                yield
         self.acceptance_rate = accepted / steps
         return kept

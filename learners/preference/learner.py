@@ -21,13 +21,13 @@ dropped. A branch that chose the next query leaves it "planned" (saved in
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from learners.preference.belief_models import SamplingBasedBelief
+from learners.preference.belief_models import SamplingBasedBelief, drain
 from learners.preference.config import PreferenceConfig, preset
 from learners.preference.data_types import FragmentKey, Preference, PreferenceQuery
 from learners.preference.features import TRUE_THETA
@@ -207,6 +207,15 @@ class PreferenceLearner:
         (``next_segments``). None when no query is pending. Computing a branch twice
         returns the kept one.
         """
+        return drain(self.look_ahead_pieces(answer))
+
+    def look_ahead_pieces(self, answer: int) -> Generator[None, None, LookAheadBranch | None]:
+        """:meth:`look_ahead` in pieces (a generator: it pauses within the MH chain).
+
+        Its value is the branch. Stopped before its end (the answer came, or another
+        query is pending), it keeps nothing; a branch finished after its query was
+        answered is not kept either.
+        """
         if self.pending is None or answer not in (0, 1):
             return None
         if answer in self._branches:
@@ -221,7 +230,9 @@ class PreferenceLearner:
         strategy = copy.copy(self.strategy)
         strategy.load_state_dict(copy.deepcopy(self.strategy.state_dict()))
         query = PreferenceQuery(key_a, key_b, seg_a.features, seg_b.features)
-        belief.update(Preference(query, answer))
+        yield from belief.update_pieces(Preference(query, answer))
+        if self.pending is None or self.pending[0] != k:  # answered meanwhile: moot
+            return None
         next_keys, next_segments = None, None
         if k + 1 < self.config.queries:
             next_keys = strategy.select(k + 1, belief, rng)

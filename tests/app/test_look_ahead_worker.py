@@ -119,3 +119,73 @@ def test_look_ahead_without_a_spare_core_prepares_the_likely_answer_only(pool, t
         if answers[k - 1] == likely:
             assert e["taken"] == 2, (k, e, answers)
     assert renderer.drawn > 0
+
+
+class AnsweringMidBranchTeacher(PreferenceOracle):
+    """Works the look-ahead until a branch is part way, then answers (as the web teacher's
+    ``_wait`` does: ``finish`` before the answer is returned).
+
+    which: "same" answers with the answer whose branch is in progress (the oracle's answer
+    decides which branch is let run); "other" lets the other answer's branch run.
+    """
+
+    def __init__(self, theta, box: list, which: str) -> None:
+        super().__init__(theta)
+        self.box, self.which = box, which
+        self.log: list[dict] = []
+
+    def compare(self, a, b):
+        learner, ahead = self.box[0], self.box[1]
+        ahead.discard()  # as the web teacher's _store, once the query is stored
+        answer = super().compare(a, b)
+        p0 = learner.first_preferred_probability()
+        likely = 0 if p0 is None or p0 >= 0.5 else 1
+        # the first branch computed is the likely answer's: answer it, or the other one
+        wanted = answer if self.which == "same" else 1 - answer
+        if likely == wanted:
+            ahead.work(0.0)  # plans the pending query's answers (no piece in no time)
+            for _ in range(50):
+                if ahead._computing is not None:
+                    break
+                next(ahead._plan)  # one piece
+            for _ in range(2):  # part way into the chain
+                next(ahead._plan)
+        in_progress = ahead._computing
+        branches = ahead.branches
+        ahead.finish(answer)
+        self.log.append(
+            {
+                "in_progress": in_progress,
+                "answer": answer,
+                "kept": sorted(learner._branches),
+                "finished": ahead.branches - branches,
+            }
+        )
+        return answer
+
+
+@pytest.mark.parametrize("which", ["same", "other"])
+def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
+    pool, tmp_path, monkeypatch, which
+):
+    from learners.preference import belief_models
+
+    monkeypatch.setattr(belief_models, "MH_STEPS_PER_PIECE", 5)
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    box: list = []
+    teacher = AnsweringMidBranchTeacher(theta, box, which)
+    learner = PreferenceLearner(TASK, "drpl", teacher, config(), seed=5, pool=pool)
+    box += [learner, LookAhead(learner, CountingRenderer(), tmp_path / "a", spare=lambda: True)]
+    learner.run()
+    plain = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=5, pool=pool)
+    plain.run()
+    assert learner.answers == plain.answers  # the same queries, whichever way
+    assert np.array_equal(learner.belief.samples, plain.belief.samples)
+    mid = [e for e in teacher.log if e["in_progress"] is not None]
+    assert mid, "some answer must have come while a branch was being computed"
+    for e in mid:
+        if e["in_progress"] == e["answer"]:  # finished: the rest of its chain, then kept
+            assert e["finished"] == 1 and e["kept"] == [e["answer"]]
+        else:  # the other answer's branch: not finished for this answer, nothing kept
+            assert e["finished"] == 0 and e["answer"] not in e["kept"]
+    assert any(e["in_progress"] == e["answer"] for e in mid) == (which == "same")

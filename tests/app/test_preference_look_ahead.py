@@ -213,8 +213,9 @@ def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:
         def first_preferred_probability(self):  # noqa: ANN202
             return None
 
-        def look_ahead(self, answer):  # noqa: ANN001, ANN202
+        def look_ahead_pieces(self, answer):  # noqa: ANN001, ANN202
             return None
+            yield
 
     class Trial:
         def look_ahead_learner(self):  # noqa: ANN202

@@ -132,3 +132,69 @@ def test_look_ahead_needs_a_pending_query(pool):
     learner = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=3, pool=pool)
     assert learner.look_ahead(0) is None
     assert learner.first_preferred_probability() is None
+
+
+def test_the_chain_in_pieces_is_the_chain(pool, monkeypatch):
+    """The MH chain run in pieces pauses within it and leaves every bit as run at once."""
+    from learners.preference import belief_models
+
+    monkeypatch.setattr(belief_models, "MH_STEPS_PER_PIECE", 7)
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    learner = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=3, pool=pool)
+    for _ in range(3):
+        learner.step()
+    belief = learner.belief
+    state = belief.rng.bit_generator.state
+    start = belief.mean
+    whole = belief.create_samples(start)
+    after_whole = belief.rng.bit_generator.state
+    belief.rng.bit_generator.state = state
+    pieces = belief.sample_pieces(start)
+    pauses = 0
+    while True:
+        try:
+            next(pieces)
+            pauses += 1
+        except StopIteration as stop:
+            in_pieces = stop.value
+            break
+    steps = belief.burnin + belief.thin * belief.num_samples
+    assert pauses == steps // 7
+    assert np.array_equal(in_pieces, whole)
+    assert belief.rng.bit_generator.state == after_whole
+
+
+class StoppingTeacher(PreferenceOracle):
+    """Starts a look-ahead branch of either answer, stops it part way, then answers."""
+
+    def __init__(self, theta, learner_box: list, pieces: int):
+        super().__init__(theta)
+        self.box, self.pieces = learner_box, pieces
+        self.left: list[bool] = []
+
+    def compare(self, a, b):
+        learner = self.box[0]
+        for answer in (0, 1):
+            branch = learner.look_ahead_pieces(answer)
+            for _ in range(self.pieces):
+                next(branch)
+            branch.close()  # the answer came: dropped part way
+            self.left.append(answer in learner._branches)
+        return super().compare(a, b)
+
+
+def test_a_branch_stopped_part_way_keeps_nothing(pool, monkeypatch):
+    from learners.preference import belief_models
+
+    monkeypatch.setattr(belief_models, "MH_STEPS_PER_PIECE", 10)
+    plain, _ = run(pool, "index", answers=None)
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    box: list = []
+    teacher = StoppingTeacher(theta, box, pieces=3)
+    learner = PreferenceLearner(TASK, "drpl", teacher, config(), seed=3, pool=pool)
+    box.append(learner)
+    learner.run()
+    assert teacher.left and not any(teacher.left)  # nothing kept of a stopped branch
+    assert learner.answers == plain.answers
+    assert np.array_equal(learner.belief.samples, plain.belief.samples)
+    assert learner.rng.bit_generator.state == plain.rng.bit_generator.state
