@@ -6,15 +6,19 @@ While the web teacher waits for the answer to query t, :class:`LookAhead` does t
 work ahead, for each possible answer, in small pieces between the teacher's answer
 polls (the worker's own thread, so the GL context never changes threads):
 
-1. the branch of the more likely answer (the belief's P(first preferred)):
-   ``PreferenceLearner.look_ahead_pieces(answer)`` learns it on a copy and chooses query
-   t+1, in pieces of about 5 ms (the MH chain pauses every 100 steps), so that the
-   teacher sees an answer committed meanwhile at once, not after a whole chain;
-2. that branch's two clips, drawn (two frames per piece, through the worker's renderer
-   and so its frame cache) and encoded into ``<clips>/<trial>/ahead/``;
-3. the same for the other answer, but only while the server has a core to spare
-   (``spare``, as render-ahead's rule: at most half the cores run learners). With more
-   learners than that, the other answer's work would be another participant's wait.
+1. the branches: while the server has a core to spare (``spare``, as render-ahead's
+   rule: at most half the cores run learners), both answers' at once
+   (``PreferenceLearner.look_ahead_both_pieces``: each learns its answer on a copy and
+   chooses query t+1; their MH chains run in lockstep on the same random numbers, one
+   NumPy operation per step for both, about the cost of one chain); otherwise only the
+   more likely answer's (the belief's P(first preferred);
+   ``PreferenceLearner.look_ahead_pieces``), since with more learners than that the
+   other answer's work would be another participant's wait. Either way in pieces of
+   about 5 ms (the chains pause every 100 steps), so that the teacher sees an answer
+   committed meanwhile at once, not after a whole chain;
+2. the two clips of each branch's next query, the likely answer's first, drawn (two
+   frames per piece, through the worker's renderer and so its frame cache) and encoded
+   into ``<clips>/<trial>/ahead/``.
 
 When the answer arrives and its branch is being computed, the teacher finishes it first
 (:meth:`LookAhead.finish`: only the rest of its chain), and a branch of the other answer
@@ -48,6 +52,7 @@ from app.workers.render_ahead import SpareCoreGate
 from app.workers.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
+BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being computed
 
 
 class LookAhead(SpareCoreGate):
@@ -125,7 +130,7 @@ class LookAhead(SpareCoreGate):
         """
         if self._k is None or self._k != self.learner.pending_index():
             return  # a plan for an earlier query (dropped at the next piece)
-        while self._plan is not None and self._computing == answer:
+        while self._plan is not None and self._computing in (answer, BOTH):
             try:
                 next(self._plan)
             except StopIteration:
@@ -153,14 +158,19 @@ class LookAhead(SpareCoreGate):
     def _pieces(self, k: int) -> Iterator[None]:
         p0 = self.learner.first_preferred_probability()
         order = (0, 1) if p0 is None or p0 >= 0.5 else (1, 0)
-        for n, answer in enumerate(order):
-            if n > 0 and not self._has_spare_core():
-                return
-            self._computing = answer
-            branch = yield from self.learner.look_ahead_pieces(answer)
+        if self._has_spare_core():  # both answers' chains in lockstep (about one's cost)
+            self._computing = BOTH
+            made = yield from self.learner.look_ahead_both_pieces()
+            self._computing = None
+            self.branches += len(made)
+            branches = [made.get(answer) for answer in order]
+        else:  # the likely answer's only: the other's would be another participant's wait
+            self._computing = order[0]
+            branches = [(yield from self.learner.look_ahead_pieces(order[0]))]
             self._computing = None
             self.branches += 1
-            yield
+        yield
+        for branch in branches:
             if branch is None or branch.next_segments is None:
                 continue
             for segment in branch.next_segments:

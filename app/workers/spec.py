@@ -126,6 +126,11 @@ class LookAheadLearner(Protocol):
         generator that pauses every few milliseconds; its value is the branch."""
         ...
 
+    def look_ahead_both_pieces(self) -> Generator[None, None, Mapping[int, LookAheadBranch]]:
+        """Both answers' branches (as ``look_ahead_pieces``), computed together: a generator
+        whose value maps each answer to its branch."""
+        ...
+
 
 @runtime_checkable
 class OffersLookAhead(Protocol):

@@ -6,6 +6,12 @@ N(0, sigma^2 I) with sigma = 0.05, renormalised to the unit sphere; a uniform pr
 unit ball (so every proposal has the same prior). Each chain starts from the previous
 estimate. The likelihood of every answer so far is one matrix product per MH step.
 
+Look-ahead copies of one belief (the same samples and random generator's state), each
+with another possible answer added, can resample together (:func:`lockstep_update_pieces`):
+their chains use the same random numbers, so their steps are computed as one NumPy
+operation over the chains, which costs about what one chain does, and each copy ends bit
+for bit as its own :meth:`SamplingBasedBelief.update` would leave it.
+
 The chain can also run in pieces (:meth:`SamplingBasedBelief.update_pieces`, a generator
 that pauses every ``MH_STEPS_PER_PIECE`` steps): the same steps on the same numbers, so
 the same samples bit for bit, but a caller can stop between pieces (the web worker's
@@ -15,7 +21,7 @@ look-ahead, which must notice an answer within milliseconds, not after a whole c
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
+from collections.abc import Generator, Sequence
 from typing import TypeVar
 
 import numpy as np
@@ -117,6 +123,13 @@ class SamplingBasedBelief:
         steps = self.burnin + self.thin * self.num_samples
         noise = self.rng.normal(scale=self.proposal_sigma, size=(steps, self.dim))
         log_u = np.log(self.rng.random(steps))
+        return (yield from self._chain(initial_point, noise, log_u))
+
+    def _chain(
+        self, initial_point: np.ndarray, noise: np.ndarray, log_u: np.ndarray
+    ) -> Generator[None, None, np.ndarray]:
+        """The MH chain on drawn numbers (proposal noise, log uniforms), in pieces."""
+        steps = len(noise)
         cur = np.asarray(initial_point, float) / norm(initial_point)
         cur_lp = self.user_model.loglikelihood(cur, self._diffs)
         kept = np.empty((self.num_samples, self.dim))
@@ -135,3 +148,81 @@ class SamplingBasedBelief:
                 yield
         self.acceptance_rate = accepted / steps
         return kept
+
+
+def lockstep_update_pieces(
+    beliefs: Sequence[SamplingBasedBelief], data: Sequence[Preference]
+) -> Generator[None, None, None]:
+    """``beliefs[c].update(data[c])`` for every c, the chains run together, in pieces.
+
+    The beliefs must be copies of one belief (same samples, same user model and chain
+    settings, random generators in the same state); then each draws the same noise, and
+    their chains step in lockstep: one NumPy operation per step for all of them. Each
+    belief ends with exactly the samples, acceptance rate and generator state of its own
+    ``update`` (tests/learners/test_preference_lookahead.py). Beliefs that are not such
+    copies are updated one after the other (the same result, without the saving).
+    """
+    if len(beliefs) != len(data):
+        raise ValueError("one answer per belief")
+    for belief, answer in zip(beliefs, data, strict=True):
+        belief.set_dataset([*belief.dataset, answer])
+    # each generator draws its own numbers (so each is left as its update leaves it)
+    starts, noises, log_us = [], [], []
+    for b in beliefs:
+        starts.append(b.mean if norm(b.mean) > 0 else random_unit_vector(b.dim, b.rng))
+        steps = b.burnin + b.thin * b.num_samples
+        noises.append(b.rng.normal(scale=b.proposal_sigma, size=(steps, b.dim)))
+        log_us.append(np.log(b.rng.random(steps)))
+    first = beliefs[0]
+    together = all(
+        b.user_model.beta == first.user_model.beta
+        and (b.burnin, b.thin, b.num_samples) == (first.burnin, first.thin, first.num_samples)
+        and b._diffs.shape == first._diffs.shape
+        and np.array_equal(s, starts[0])
+        and np.array_equal(n, noises[0])
+        and np.array_equal(u, log_us[0])
+        for b, s, n, u in zip(beliefs, starts, noises, log_us, strict=True)
+    )
+    if not together:
+        for b, s, n, u in zip(beliefs, starts, noises, log_us, strict=True):
+            b.samples = yield from b._chain(s, n, u)
+        return
+    kept = yield from _lockstep_chain(beliefs, np.stack(starts), noises[0], log_us[0])
+    for c, b in enumerate(beliefs):
+        b.samples = kept[c]
+
+
+def _lockstep_chain(
+    beliefs: Sequence[SamplingBasedBelief],
+    starts: np.ndarray,
+    noise: np.ndarray,
+    log_u: np.ndarray,
+) -> Generator[None, None, np.ndarray]:
+    """:meth:`SamplingBasedBelief._chain` of every belief at once: [C, num_samples, d]."""
+    first = beliefs[0]
+    diffs = np.stack([b._diffs for b in beliefs])  # [C, n, d]
+    model = first.user_model
+    cur = starts / norm(starts, axis=1, keepdims=True)
+    cur_lp = model.loglikelihood_each(cur, diffs)
+    kept = np.empty((len(beliefs), first.num_samples, first.dim))
+    accepted = np.zeros(len(beliefs), dtype=int)
+    for t in range(len(noise)):
+        nxt = cur + noise[t]
+        nxt /= np.sqrt((nxt * nxt).sum(axis=1))[:, None]  # each row as the chain's norm
+        nxt_lp = model.loglikelihood_each(nxt, diffs)
+        move = log_u[t] < nxt_lp - cur_lp
+        if move.all():  # (the common case: no masking)
+            cur, cur_lp = nxt, nxt_lp
+            accepted += 1
+        elif move.any():
+            cur = np.where(move[:, None], nxt, cur)
+            cur_lp = np.where(move, nxt_lp, cur_lp)
+            accepted += move
+        k = t - first.burnin
+        if k >= 0 and (k + 1) % first.thin == 0:
+            kept[:, k // first.thin] = cur
+        if (t + 1) % MH_STEPS_PER_PIECE == 0:
+            yield
+    for c, b in enumerate(beliefs):
+        b.acceptance_rate = int(accepted[c]) / len(noise)
+    return kept

@@ -27,7 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from learners.preference.belief_models import SamplingBasedBelief, drain
+from learners.preference.belief_models import (
+    SamplingBasedBelief,
+    drain,
+    lockstep_update_pieces,
+)
 from learners.preference.config import PreferenceConfig, preset
 from learners.preference.data_types import FragmentKey, Preference, PreferenceQuery
 from learners.preference.features import TRUE_THETA
@@ -220,7 +224,32 @@ class PreferenceLearner:
             return None
         if answer in self._branches:
             return self._branches[answer]
-        k, key_a, key_b, seg_a, seg_b = self.pending
+        k = self.pending[0]
+        belief, rng, strategy, preference = self._branch_copy(answer)
+        yield from belief.update_pieces(preference)
+        return self._branch_end(k, answer, belief, rng, strategy)
+
+    def look_ahead_both_pieces(self) -> Generator[None, None, dict[int, LookAheadBranch]]:
+        """Both answers' branches at once, in pieces: their MH chains run in lockstep
+        (:func:`~learners.preference.belief_models.lockstep_update_pieces`: about the cost
+        of one), then each chooses its next query. Its value maps answer -> branch (empty
+        when no query is pending); the branches are the ones :meth:`look_ahead` computes.
+        """
+        if self.pending is None:
+            return {}
+        k = self.pending[0]
+        todo = [a for a in (0, 1) if a not in self._branches]
+        copies = [self._branch_copy(a) for a in todo]
+        yield from lockstep_update_pieces([c[0] for c in copies], [c[3] for c in copies])
+        for answer, (belief, rng, strategy, _) in zip(todo, copies, strict=True):
+            if self._branch_end(k, answer, belief, rng, strategy) is None:
+                return {}
+            yield
+        return dict(self._branches)
+
+    def _branch_copy(self, answer: int) -> tuple[SamplingBasedBelief, Any, Any, Preference]:
+        """Copies of the belief, generator and strategy for a branch, and its answer."""
+        _, key_a, key_b, seg_a, seg_b = self.pending
         rng = np.random.Generator(type(self.rng.bit_generator)())
         rng.bit_generator.state = self.rng.bit_generator.state
         belief = copy.copy(self.belief)
@@ -230,7 +259,13 @@ class PreferenceLearner:
         strategy = copy.copy(self.strategy)
         strategy.load_state_dict(copy.deepcopy(self.strategy.state_dict()))
         query = PreferenceQuery(key_a, key_b, seg_a.features, seg_b.features)
-        yield from belief.update_pieces(Preference(query, answer))
+        return belief, rng, strategy, Preference(query, answer)
+
+    def _branch_end(
+        self, k: int, answer: int, belief: SamplingBasedBelief, rng: Any, strategy: Any
+    ) -> LookAheadBranch | None:
+        """A branch's next query chosen after its belief learnt the answer; kept while its
+        query is pending (None, nothing kept, once it was answered meanwhile)."""
         if self.pending is None or self.pending[0] != k:  # answered meanwhile: moot
             return None
         next_keys, next_segments = None, None
@@ -238,8 +273,7 @@ class PreferenceLearner:
             next_keys = strategy.select(k + 1, belief, rng)
             next_segments = self._segments(k + 1, *next_keys)
         branch = LookAheadBranch(k, answer, belief, rng, strategy, next_keys, next_segments)
-        if self.pending is not None and self.pending[0] == k:
-            self._branches[answer] = branch
+        self._branches[answer] = branch
         return branch
 
     def _adopt(self, branch: LookAheadBranch) -> None:

@@ -41,6 +41,16 @@ class SoftmaxUser:
             out = log_sigmoid(self.beta * outer_dot(w, signed_differences)).sum(axis=1)
         return out if np.ndim(weights) == 2 else out[0]
 
+    def loglikelihood_each(self, weights: np.ndarray, signed_differences: np.ndarray) -> np.ndarray:
+        """log P(answers_c | theta_c) for C chains at once: weights [C, d], answers [C, n, d].
+
+        Row c equals ``loglikelihood(weights[c], signed_differences[c])`` bit for bit: the
+        same products, summed along the same axes over the same lengths (NumPy's pairwise
+        sum per row), so chains run together step as each would alone.
+        """
+        z = (signed_differences * weights[:, None, :]).sum(axis=2)
+        return log_sigmoid(self.beta * z).sum(axis=1)
+
     def first_preferred_probability(self, weights: np.ndarray, differences: np.ndarray):
         """P(first better) for candidate pairs [C, d] under samples [S, d]: a [C, S] array."""
         z = self.beta * outer_dot(differences, weights)

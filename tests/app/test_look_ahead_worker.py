@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.workers.look_ahead import LookAhead
+from app.workers.look_ahead import BOTH, LookAhead
 from learners.preference import PreferenceLearner, PreferenceOracle, load_or_collect_pool, preset
 
 TASK = "lunar-lander"
@@ -126,7 +126,8 @@ class AnsweringMidBranchTeacher(PreferenceOracle):
     ``_wait`` does: ``finish`` before the answer is returned).
 
     which: "same" answers with the answer whose branch is in progress (the oracle's answer
-    decides which branch is let run); "other" lets the other answer's branch run.
+    decides which branch is let run); "other" lets the other answer's branch run; "both":
+    both answers' branches run together (a spare core).
     """
 
     def __init__(self, theta, box: list, which: str) -> None:
@@ -140,8 +141,8 @@ class AnsweringMidBranchTeacher(PreferenceOracle):
         answer = super().compare(a, b)
         p0 = learner.first_preferred_probability()
         likely = 0 if p0 is None or p0 >= 0.5 else 1
-        # the first branch computed is the likely answer's: answer it, or the other one
-        wanted = answer if self.which == "same" else 1 - answer
+        # alone, the likely answer's branch is computed: answer it, or the other one
+        wanted = {"same": answer, "other": 1 - answer}.get(self.which, likely)
         if likely == wanted:
             ahead.work(0.0)  # plans the pending query's answers (no piece in no time)
             for _ in range(50):
@@ -164,7 +165,7 @@ class AnsweringMidBranchTeacher(PreferenceOracle):
         return answer
 
 
-@pytest.mark.parametrize("which", ["same", "other"])
+@pytest.mark.parametrize("which", ["same", "other", "both"])
 def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
     pool, tmp_path, monkeypatch, which
 ):
@@ -175,17 +176,25 @@ def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
     box: list = []
     teacher = AnsweringMidBranchTeacher(theta, box, which)
     learner = PreferenceLearner(TASK, "drpl", teacher, config(), seed=5, pool=pool)
-    box += [learner, LookAhead(learner, CountingRenderer(), tmp_path / "a", spare=lambda: True)]
+    spare = which == "both"
+    box += [learner, LookAhead(learner, CountingRenderer(), tmp_path / "a", spare=lambda: spare)]
     learner.run()
     plain = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=5, pool=pool)
     plain.run()
     assert learner.answers == plain.answers  # the same queries, whichever way
     assert np.array_equal(learner.belief.samples, plain.belief.samples)
+    assert learner.rng.bit_generator.state == plain.rng.bit_generator.state
     mid = [e for e in teacher.log if e["in_progress"] is not None]
-    assert mid, "some answer must have come while a branch was being computed"
+    assert mid, "some answer must come while a branch is being computed"
+    if which == "both":  # (alone, a branch is let run only when the likely one is wanted)
+        assert len(mid) == len(teacher.log)
     for e in mid:
-        if e["in_progress"] == e["answer"]:  # finished: the rest of its chain, then kept
+        if e["in_progress"] == BOTH:  # the lockstep chains finished: both branches kept
+            assert e["finished"] == 2 and e["kept"] == [0, 1]
+        elif e["in_progress"] == e["answer"]:  # finished: the rest of its chain, then kept
             assert e["finished"] == 1 and e["kept"] == [e["answer"]]
         else:  # the other answer's branch: not finished for this answer, nothing kept
             assert e["finished"] == 0 and e["answer"] not in e["kept"]
-    assert any(e["in_progress"] == e["answer"] for e in mid) == (which == "same")
+    expected = {"same": lambda e: e["answer"], "other": lambda e: 1 - e["answer"]}
+    for e in mid:
+        assert e["in_progress"] == expected.get(which, lambda e: BOTH)(e)

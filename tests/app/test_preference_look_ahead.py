@@ -217,6 +217,10 @@ def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:
             return None
             yield
 
+        def look_ahead_both_pieces(self):  # noqa: ANN202
+            return {}
+            yield
+
     class Trial:
         def look_ahead_learner(self):  # noqa: ANN202
             return Learner()

@@ -198,3 +198,82 @@ def test_a_branch_stopped_part_way_keeps_nothing(pool, monkeypatch):
     assert learner.answers == plain.answers
     assert np.array_equal(learner.belief.samples, plain.belief.samples)
     assert learner.rng.bit_generator.state == plain.rng.bit_generator.state
+
+
+class BothWaysTeacher(PreferenceOracle):
+    """Computes both branches alone and then in lockstep, and records both."""
+
+    def __init__(self, theta, learner_box: list):
+        super().__init__(theta)
+        self.box = learner_box
+        self.pairs: list[tuple] = []
+
+    def compare(self, a, b):
+        from learners.preference.belief_models import drain
+
+        learner = self.box[0]
+        alone = {answer: learner.look_ahead(answer) for answer in (0, 1)}
+        learner._branches = {}
+        both = drain(learner.look_ahead_both_pieces())
+        self.pairs.append((alone, both))
+        return super().compare(a, b)
+
+
+def test_both_branches_in_lockstep_are_the_branches_alone(pool):
+    """The lockstep chains leave each branch bit for bit as computed alone (12 answers:
+    the likelihood's sums over the answers then run NumPy's pairwise blocks)."""
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    box: list = []
+    teacher = BothWaysTeacher(theta, box)
+    cfg = config().with_(queries=13)
+    learner = PreferenceLearner(TASK, "drpl", teacher, cfg, seed=4, pool=pool)
+    box.append(learner)
+    learner.run()
+    plain = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), cfg, seed=4, pool=pool)
+    plain.run()
+    assert learner.answers == plain.answers
+    assert len(teacher.pairs) == 13
+    for alone, both in teacher.pairs:
+        assert sorted(both) == [0, 1]
+        for answer in (0, 1):
+            x, y = alone[answer], both[answer]
+            assert np.array_equal(x.belief.samples, y.belief.samples)
+            assert x.belief.acceptance_rate == y.belief.acceptance_rate
+            assert x.rng.bit_generator.state == y.rng.bit_generator.state
+            assert x.next_keys == y.next_keys
+            assert x.strategy.state_dict() == y.strategy.state_dict()
+        assert not np.array_equal(both[0].belief.samples, both[1].belief.samples)
+
+
+def test_lockstep_of_beliefs_that_are_not_copies_updates_each_alone(pool):
+    from learners.preference.belief_models import drain, lockstep_update_pieces
+    from learners.preference.data_types import Preference, PreferenceQuery
+
+    theta = np.ones(pool.dim) / np.sqrt(pool.dim)
+    learners = [
+        PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=s, pool=pool)
+        for s in (1, 2)
+    ]
+    for learner in learners:
+        learner.step()
+    q = PreferenceQuery((0, 0, 5), (1, 0, 5), np.ones(pool.dim), np.zeros(pool.dim))
+    expected = []
+    for learner in learners:  # each alone, from a copy of its state
+        b = copy_belief(learner.belief)
+        b.update(Preference(q, 0))
+        expected.append(b.samples)
+    beliefs = [learner.belief for learner in learners]
+    drain(lockstep_update_pieces(beliefs, [Preference(q, 0), Preference(q, 0)]))
+    for b, want in zip(beliefs, expected, strict=True):
+        assert np.array_equal(b.samples, want)
+
+
+def copy_belief(belief):
+    import copy
+
+    out = copy.copy(belief)
+    out.rng = np.random.Generator(type(belief.rng.bit_generator)())
+    out.rng.bit_generator.state = belief.rng.bit_generator.state
+    out.dataset = list(belief.dataset)
+    out.samples = belief.samples.copy()
+    return out
