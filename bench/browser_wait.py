@@ -376,6 +376,11 @@ def main() -> None:
         rows.append(row(name, waits, load))
         results["browser_wait_cpu"][f"{guidance}-{n}"] = cpu_shares(waits)
         print(rows[-1], flush=True)
+        print(
+            f"  Continue -> first clip (s): {[round(x, 2) for x in waits.next_trial]}; "
+            f"slowest answers (s): {[round(x, 2) for x in sorted(waits.answers)[-5:]]}",
+            flush=True,
+        )
         # The figure of a guidance type: the worse p95 of its 1- and 4-participant runs.
         worst = results["browser_wait_p95_s"].get(guidance, 0.0)
         results["browser_wait_p95_s"][guidance] = max(worst, p95(waits.answers))
