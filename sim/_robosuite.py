@@ -42,7 +42,7 @@ from robosuite.models.arenas import TableArena  # noqa: E402
 from robosuite.models.tasks import ManipulationTask  # noqa: E402
 
 from sim.base import TaskEnv, TaskError  # noqa: E402
-from sim.mujoco_frames import FreeCamera, MujocoFrames  # noqa: E402
+from sim.mujoco_frames import FreeCamera, MujocoFrames, simplify_visual_meshes  # noqa: E402
 
 TABLE_TOP_Z = 0.8
 """World height of the table surface (robosuite's TableArena with offset (0, 0, 0.8))."""
@@ -186,6 +186,7 @@ class RobotTaskEnv(TaskEnv):
         self._home_qpos = self._data.qpos.copy()
         self.goal = self.eef_pos()
         self._frames: MujocoFrames | None = None
+        self._meshes_cell: float | None = None  # the cell the visual meshes are coarsened to
         self._np_random_seeded = False
 
     # -- reading the arm ----------------------------------------------------------------
@@ -261,10 +262,21 @@ class RobotTaskEnv(TaskEnv):
     # -- rendering ----------------------------------------------------------------------
     def render(self) -> np.ndarray:
         if self._frames is None:
-            # ~2 pixels per cell at the scene's scale: 6 mm at 320 px wide, 3 mm at 640.
-            cell = 0.006 * 320 / self.render_size[0]
-            self._frames = MujocoFrames(self._model, self.render_size, self.camera, mesh_cell=cell)
+            self.prepare_frames()
+            self._frames = MujocoFrames(self._model, self.render_size, self.camera)
         return self._frames.render(self._data)
+
+    def prepare_frames(self) -> None:
+        """The first frame's work that needs no GL context, done now: the visual meshes
+        coarsened for the offscreen renderer (``simplify_visual_meshes``, 0.27-0.44 s of
+        NumPy for the Panda scenes on the 2-core machine). Idempotent; physics untouched
+        (only meshes no colliding geom uses). ``sim.registry.prebuild`` calls it, so that a
+        forked trial worker's first clip does not pay it."""
+        # ~2 pixels per cell at the scene's scale: 6 mm at 320 px wide, 3 mm at 640.
+        cell = 0.006 * 320 / self.render_size[0]
+        if self._meshes_cell != cell:
+            simplify_visual_meshes(self._model, cell)
+            self._meshes_cell = cell
 
     def close(self) -> None:
         if self._frames is not None:

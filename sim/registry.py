@@ -54,15 +54,21 @@ def prebuild(name: str, count: int) -> int:
     buffer (``mj_makeModel``), three builds per evaluative trial (learner, clip renderer,
     final evaluation). An env built ahead is as ``make`` builds it (building draws on no
     global random state; a task is seeded at ``reset``), its offscreen renderer is made on
-    its first frame, in the child (no GL context crosses the fork), and each is handed out
-    once per process. Returns how many are ready for ``name``.
+    its first frame, in the child (no GL context crosses the fork), but the part of that
+    first frame that needs no GL (``prepare_frames``: coarsening the visual meshes, ~0.3 s)
+    is done here; each env is handed out once per process. Returns how many are ready for
+    ``name``.
     """
     key = _key(name)
     if key not in _BUILDERS:
         raise TaskError(f"{name!r} is built on its robot, not ahead")
     stash = _PREBUILT.setdefault(key, [])
     while len(stash) < count:
-        stash.append(_BUILDERS[key]())
+        env = _BUILDERS[key]()
+        prepare = getattr(env.unwrapped, "prepare_frames", None)
+        if prepare is not None:  # its first frame's GL-free work, paid once here
+            prepare()
+        stash.append(env)
     return len(stash)
 
 

@@ -76,3 +76,25 @@ def test_each_forked_child_gets_its_own_copy(clean_stash) -> None:
     fresh = sim.make("reaching-sim", render_size=(320, 240))
     np.testing.assert_allclose(results[0][1], _rollout(fresh, 4), rtol=0, atol=1e-9)
     fresh.close()
+
+
+def test_a_prebuilt_env_has_its_first_frames_gl_free_work_done(clean_stash) -> None:
+    """prebuild coarsens the visual meshes ahead (``prepare_frames``, no GL context): the
+    prebuilt env's frames equal a fresh env's, whose first frame does that work itself."""
+    registry.prebuild("reaching-sim", 1)
+    ahead = sim.make("reaching-sim")
+    fresh = sim.make("reaching-sim")
+    assert ahead.unwrapped._meshes_cell is not None and fresh.unwrapped._meshes_cell is None
+    faces_ahead = int(ahead.unwrapped._model.mesh_facenum.sum())
+    assert faces_ahead < int(fresh.unwrapped._model.mesh_facenum.sum())
+    ahead.unwrapped.prepare_frames()  # idempotent: nothing coarsened twice
+    assert int(ahead.unwrapped._model.mesh_facenum.sum()) == faces_ahead
+    frames = []
+    for env in (ahead, fresh):
+        env.reset(seed=2)
+        env.step(np.full(env.action_space.shape, 0.5))
+        frames.append(np.asarray(env.render()))
+    assert int(fresh.unwrapped._model.mesh_facenum.sum()) == faces_ahead
+    assert frames[0].std() > 0 and np.array_equal(frames[0], frames[1])
+    for env in (ahead, fresh):
+        env.close()
