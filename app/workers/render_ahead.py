@@ -255,23 +255,18 @@ def render_ahead(
 
 def spare_core(sessions: Any) -> Callable[[], bool]:
     """Whether this server's learners leave a core free: at most half the cores have a
-    running trial that its participant is on or that computes toward its first query.
+    running trial that its participant is on.
 
     A trial started ahead (``app.services.flow.prestart``: its participant is still on the
-    previous trial's result, or on the one before) is running too; once its first query is
-    stored it only waits for the answer and is not counted. (Counting it, one participant
-    with the next trial built ahead had no spare core on two cores, and drew nothing
-    ahead.) Until then it builds its learner and draws its first clip, a few seconds of
-    CPU that must be done before its participant clicks "Continue": measured
-    (``bench.browser_wait``, one participant, two cores), with the current trial's draw
-    thread beside it, the next trial's first query came 0.4-1.3 s after the click.
+    previous trial's result, or on the one before) is running too, but it only waits for
+    its first answer: it is not counted. (Counting it, one participant with the next trial
+    built ahead had no spare core on two cores, and drew nothing ahead.)
     """
-    from sqlalchemy import func, or_, select
+    from sqlalchemy import func, select
 
-    from app.models import Participant, Query, Trial
+    from app.models import Participant, Trial
 
     cores = os.cpu_count() or 1
-    asked = select(Query.id).where(Query.trial_id == Trial.id).exists()
 
     def spare() -> bool:
         with sessions() as db:
@@ -281,11 +276,8 @@ def spare_core(sessions: Any) -> Callable[[], bool]:
                 .join(Participant, Participant.id == Trial.participant_id)
                 .where(
                     Trial.status == TrialStatus.RUNNING,
-                    or_(
-                        (Participant.phase == Phase.TRIAL)
-                        & (Trial.position == Participant.current_position),
-                        ~asked,
-                    ),
+                    Participant.phase == Phase.TRIAL,
+                    Trial.position == Participant.current_position,
                 )
             )
         return int(running or 0) <= max(1, cores // 2)

@@ -222,11 +222,9 @@ def test_a_frame_that_fails_in_the_thread_is_drawn_and_raises_at_the_query() -> 
 
 
 def test_spare_core_counts_the_trials_participants_are_on(tmp_path, monkeypatch) -> None:
-    # two cores: a spare one while at most one trial runs that its participant is on or
-    # that computes toward its first query; a trial started ahead of its participant (they
-    # are still on the previous one) only waits once its first query is stored: not counted
+    # two cores: a spare one while at most one participant's trial runs; a trial started
+    # ahead of its participant (they are still on the previous one) only waits: not counted
     from app.db import make_engine, make_sessionmaker, upgrade_to_head
-    from app.models import Query
     from app.services.studies import StudySpec, create_study
     from app.status import Phase
     from app.workers import render_ahead as module
@@ -241,16 +239,11 @@ def test_spare_core_counts_the_trials_participants_are_on(tmp_path, monkeypatch)
         for p in (first, second):
             p.phase, p.current_position = Phase.TRIAL, 0
         first.trials[0].status = "running"
-        db.add(Query(trial_id=first.trials[0].id, seq=0, kind="evaluative"))
         first.trials[1].status = "running"  # started ahead: first is still on trial 0
         db.commit()
         spare = module.spare_core(sessions)
-        assert spare() is False  # it builds toward its first query: it computes
-        db.add(Query(trial_id=first.trials[1].id, seq=0, kind="evaluative"))
-        db.commit()
-        assert spare() is True  # its first query stored: it only waits
+        assert spare() is True
         second.trials[0].status = "running"  # a second participant's learner: none spare
-        db.add(Query(trial_id=second.trials[0].id, seq=0, kind="evaluative"))
         db.commit()
         assert spare() is False
         second.phase = Phase.INSTRUCTIONS  # not on it yet: it only waits for them
