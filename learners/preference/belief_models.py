@@ -164,6 +164,8 @@ def lockstep_update_pieces(
     """
     if len(beliefs) != len(data):
         raise ValueError("one answer per belief")
+    if not beliefs:
+        return
     for belief, answer in zip(beliefs, data, strict=True):
         belief.set_dataset([*belief.dataset, answer])
     # each generator draws its own numbers (so each is left as its update leaves it)

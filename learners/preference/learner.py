@@ -16,6 +16,10 @@ very computation :meth:`step` would do (same random numbers, same order), so the
 sequence is the same with and without look-ahead; the branch of the other answer is
 dropped. A branch that chose the next query leaves it "planned" (saved in
 :meth:`state_dict`), so a restarted worker asks that query without choosing again.
+A branch can also be computed in pieces (:meth:`PreferenceLearner.look_ahead_pieces`, a
+generator that pauses within the MH chain, so a caller notices an answer meanwhile), and
+both answers' branches at once (:meth:`PreferenceLearner.look_ahead_both_pieces`: their
+chains share their random numbers and run in lockstep), with the same results.
 """
 
 from __future__ import annotations
@@ -240,7 +244,8 @@ class PreferenceLearner:
         k = self.pending[0]
         todo = [a for a in (0, 1) if a not in self._branches]
         copies = [self._branch_copy(a) for a in todo]
-        yield from lockstep_update_pieces([c[0] for c in copies], [c[3] for c in copies])
+        if copies:
+            yield from lockstep_update_pieces([c[0] for c in copies], [c[3] for c in copies])
         for answer, (belief, rng, strategy, _) in zip(todo, copies, strict=True):
             if self._branch_end(k, answer, belief, rng, strategy) is None:
                 return {}
