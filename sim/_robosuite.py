@@ -274,9 +274,11 @@ class RobotTaskEnv(TaskEnv):
         forked trial worker's first clip does not pay it."""
         # ~2 pixels per cell at the scene's scale: 6 mm at 320 px wide, 3 mm at 640.
         cell = 0.006 * 320 / self.render_size[0]
-        if self._meshes_cell != cell:
+        if self._meshes_cell is None:
             simplify_visual_meshes(self._model, cell)
             self._meshes_cell = cell
+        elif self._meshes_cell != cell:  # (render_size is fixed when the env is built)
+            raise RuntimeError(f"meshes coarsened for {self._meshes_cell} m, not {cell} m")
 
     def close(self) -> None:
         if self._frames is not None:

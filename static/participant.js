@@ -99,7 +99,12 @@
         if (pair !== together) return;
         ready += 1;
         if (ready === shown.length) {
-          shown.forEach((v) => { v.currentTime = 0; v.play().catch(() => {}); });
+          // (from their first frame; setting currentTime seeks even to where a clip is,
+          // so only a clip that ran ahead is put back)
+          shown.forEach((v) => {
+            if (v.currentTime !== 0) v.currentTime = 0;
+            v.play().catch(() => {});
+          });
         }
       }, {once: true});
       video.dataset.src = urls[i];

@@ -21,8 +21,9 @@ polls (the worker's own thread, so the GL context never changes threads):
    into ``<clips>/<trial>/ahead/``.
 
 When the answer arrives and its branch is being computed, the teacher finishes it first
-(:meth:`LookAhead.finish`: only the rest of its chain), and a branch of the other answer
-being computed is dropped. The learner adopts the matching branch (the same query it would
+(:meth:`LookAhead.finish`: only the rest of its chain; of chains run together, the rest
+of both, then only the answer's query choice), and a branch of the other answer being
+computed is dropped. The learner adopts the matching branch (the same query it would
 have chosen; :mod:`learners.preference.learner`), and the web teacher moves the ready clip
 files into place (:meth:`LookAhead.take`) instead of drawing them; what is not ready is
 drawn then as before, from the frames already cached, so an unfinished look-ahead is
@@ -89,6 +90,7 @@ class LookAhead(SpareCoreGate):
         self._k: int | None = None
         self._plan: Iterator[None] | None = None
         self._computing: int | None = None  # the answer whose branch is in progress
+        self._answered: int | None = None  # the answer, once ``finish`` was told it
         self._ready: dict[tuple[int, ...], Path] = {}
         self._made = 0
         self.branches = 0  # branches computed (for the benchmark and tests)
@@ -130,6 +132,7 @@ class LookAhead(SpareCoreGate):
         """
         if self._k is None or self._k != self.learner.pending_index():
             return  # a plan for an earlier query (dropped at the next piece)
+        self._answered = answer  # (both branches in progress: only this one's query chosen)
         while self._plan is not None and self._computing in (answer, BOTH):
             try:
                 next(self._plan)
@@ -152,7 +155,7 @@ class LookAhead(SpareCoreGate):
             except OSError:
                 pass
         self._ready.clear()
-        self._k, self._plan, self._computing = None, None, None
+        self._k, self._plan, self._computing, self._answered = None, None, None, None
 
     # -- the work, in pieces ---------------------------------------------------------------
     def _pieces(self, k: int) -> Iterator[None]:
@@ -160,7 +163,7 @@ class LookAhead(SpareCoreGate):
         order = (0, 1) if p0 is None or p0 >= 0.5 else (1, 0)
         if self._has_spare_core():  # both answers' chains in lockstep (about one's cost)
             self._computing = BOTH
-            made = yield from self.learner.look_ahead_both_pieces()
+            made = yield from self.learner.look_ahead_both_pieces(lambda: self._answered)
             self._computing = None
             self.branches += len(made)
             branches = [made.get(answer) for answer in order]

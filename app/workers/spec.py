@@ -126,9 +126,12 @@ class LookAheadLearner(Protocol):
         generator that pauses every few milliseconds; its value is the branch."""
         ...
 
-    def look_ahead_both_pieces(self) -> Generator[None, None, Mapping[int, LookAheadBranch]]:
+    def look_ahead_both_pieces(
+        self, answered: Callable[[], int | None] | None = None
+    ) -> Generator[None, None, Mapping[int, LookAheadBranch]]:
         """Both answers' branches (as ``look_ahead_pieces``), computed together: a generator
-        whose value maps each answer to its branch."""
+        whose value maps each answer to its branch; once ``answered()`` tells the answer,
+        only that one's branch is finished."""
         ...
 
 

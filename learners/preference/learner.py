@@ -233,22 +233,34 @@ class PreferenceLearner:
         yield from belief.update_pieces(preference)
         return self._branch_end(k, answer, belief, rng, strategy)
 
-    def look_ahead_both_pieces(self) -> Generator[None, None, dict[int, LookAheadBranch]]:
+    def look_ahead_both_pieces(
+        self, answered: Callable[[], int | None] | None = None
+    ) -> Generator[None, None, dict[int, LookAheadBranch]]:
         """Both answers' branches at once, in pieces: their MH chains run in lockstep
         (:func:`~learners.preference.belief_models.lockstep_update_pieces`: about the cost
         of one), then each chooses its next query. Its value maps answer -> branch (empty
         when no query is pending); the branches are the ones :meth:`look_ahead` computes.
+
+        answered: returns the answer once it is known (else None): after the chains, that
+        answer's branch chooses its next query first and the other's is not computed (a
+        caller finishing the plan on the answer path does only the answer's work).
         """
         if self.pending is None:
             return {}
         k = self.pending[0]
         todo = [a for a in (0, 1) if a not in self._branches]
-        copies = [self._branch_copy(a) for a in todo]
+        copies = dict(zip(todo, (self._branch_copy(a) for a in todo), strict=True))
         if copies:
-            yield from lockstep_update_pieces([c[0] for c in copies], [c[3] for c in copies])
-        for answer, (belief, rng, strategy, _) in zip(todo, copies, strict=True):
+            beliefs = [c[0] for c in copies.values()]
+            yield from lockstep_update_pieces(beliefs, [c[3] for c in copies.values()])
+        known = answered() if answered is not None else None
+        order = sorted(copies, key=lambda a: a != known)  # the answered one first
+        for answer in order:
+            belief, rng, strategy, _ = copies[answer]
             if self._branch_end(k, answer, belief, rng, strategy) is None:
                 return {}
+            if answered is not None and answered() is not None:
+                break  # the answer is known: the other branch is not needed
             yield
         return dict(self._branches)
 

@@ -189,8 +189,8 @@ def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
     if which == "both":  # (alone, a branch is let run only when the likely one is wanted)
         assert len(mid) == len(teacher.log)
     for e in mid:
-        if e["in_progress"] == BOTH:  # the lockstep chains finished: both branches kept
-            assert e["finished"] == 2 and e["kept"] == [0, 1]
+        if e["in_progress"] == BOTH:  # the lockstep chains finished, then only the
+            assert e["finished"] == 1 and e["kept"] == [e["answer"]]  # answer's query chosen
         elif e["in_progress"] == e["answer"]:  # finished: the rest of its chain, then kept
             assert e["finished"] == 1 and e["kept"] == [e["answer"]]
         else:  # the other answer's branch: not finished for this answer, nothing kept

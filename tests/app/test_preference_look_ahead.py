@@ -217,7 +217,7 @@ def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:
             return None
             yield
 
-        def look_ahead_both_pieces(self):  # noqa: ANN202
+        def look_ahead_both_pieces(self, answered=None):  # noqa: ANN001, ANN202
             return {}
             yield
 

@@ -219,9 +219,19 @@ class BothWaysTeacher(PreferenceOracle):
         return super().compare(a, b)
 
 
-def test_both_branches_in_lockstep_are_the_branches_alone(pool):
+def test_both_branches_in_lockstep_are_the_branches_alone(pool, monkeypatch):
     """The lockstep chains leave each branch bit for bit as computed alone (12 answers:
     the likelihood's sums over the answers then run NumPy's pairwise blocks)."""
+    from learners.preference import belief_models
+
+    together = belief_models._lockstep_chain
+    calls = []
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return (yield from together(*args, **kwargs))
+
+    monkeypatch.setattr(belief_models, "_lockstep_chain", counted)
     theta = np.ones(pool.dim) / np.sqrt(pool.dim)
     box: list = []
     teacher = BothWaysTeacher(theta, box)
@@ -243,6 +253,7 @@ def test_both_branches_in_lockstep_are_the_branches_alone(pool):
             assert x.next_keys == y.next_keys
             assert x.strategy.state_dict() == y.strategy.state_dict()
         assert not np.array_equal(both[0].belief.samples, both[1].belief.samples)
+    assert len(calls) == 13  # the chains ran together, not one after the other
 
 
 def test_lockstep_of_beliefs_that_are_not_copies_updates_each_alone(pool):
@@ -261,11 +272,13 @@ def test_lockstep_of_beliefs_that_are_not_copies_updates_each_alone(pool):
     for learner in learners:  # each alone, from a copy of its state
         b = copy_belief(learner.belief)
         b.update(Preference(q, 0))
-        expected.append(b.samples)
+        expected.append(b)
     beliefs = [learner.belief for learner in learners]
     drain(lockstep_update_pieces(beliefs, [Preference(q, 0), Preference(q, 0)]))
     for b, want in zip(beliefs, expected, strict=True):
-        assert np.array_equal(b.samples, want)
+        assert np.array_equal(b.samples, want.samples)
+        assert b.acceptance_rate == want.acceptance_rate
+        assert b.rng.bit_generator.state == want.rng.bit_generator.state
 
 
 def copy_belief(belief):
