@@ -72,7 +72,13 @@ def simplify_visual_meshes(model: mujoco.MjModel, cell: float) -> tuple[int, int
         va, vn = model.mesh_vertadr[i], model.mesh_vertnum[i]
         fa, fn = model.mesh_faceadr[i], model.mesh_facenum[i]
         cells = np.floor(model.mesh_vert[va : va + vn] / cell).astype(np.int64)
-        _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        # one integer per cell (x, y, z offset to 0 and mixed by the spans: one-to-one),
+        # so that np.unique sorts integers, not rows (~10x faster); each vertex still maps
+        # to the first vertex of its cell, whatever order the cells are sorted in
+        cells -= cells.min(axis=0)
+        span = cells.max(axis=0) + 1
+        keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         faces = first[inverse.reshape(-1)][model.mesh_face[fa : fa + fn]]
         keep = (
             (faces[:, 0] != faces[:, 1])

@@ -197,3 +197,27 @@ def test_render_from_another_thread(env):
     worker.join()
     assert np.array_equal(out["frame"], here)
     assert np.array_equal(env.render(), here)
+
+
+def test_visual_meshes_cluster_each_vertex_to_the_first_of_its_cell():
+    """The integer cell keys cluster as row-wise np.unique does: the same faces kept."""
+    import sim
+    from sim.mujoco_frames import simplify_visual_meshes
+
+    fast = sim.make("reaching-sim", render_size=(160, 120)).unwrapped._model
+    rows = sim.make("reaching-sim", render_size=(160, 120)).unwrapped._model
+    cell = 0.006
+    simplify_visual_meshes(fast, cell)
+    for i in range(rows.nmesh):  # the reference: unique rows of cell indices
+        va, vn = rows.mesh_vertadr[i], rows.mesh_vertnum[i]
+        fa, fn = rows.mesh_faceadr[i], rows.mesh_facenum[i]
+        cells = np.floor(rows.mesh_vert[va : va + vn] / cell).astype(np.int64)
+        _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        faces = first[inverse.reshape(-1)][rows.mesh_face[fa : fa + fn]]
+        keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+        keep &= faces[:, 0] != faces[:, 2]
+        if int(fast.mesh_facenum[i]) == fn:  # left whole: colliding, or too few faces
+            continue
+        assert int(fast.mesh_facenum[i]) == int(keep.sum())
+        assert np.array_equal(fast.mesh_face[fa : fa + int(keep.sum())], faces[keep])
+    assert int(fast.mesh_facenum.sum()) < int(rows.mesh_facenum.sum())
