@@ -268,7 +268,7 @@ class RobotTaskEnv(TaskEnv):
 
     def prepare_frames(self) -> None:
         """The first frame's work that needs no GL context, done now: the visual meshes
-        coarsened for the offscreen renderer (``simplify_visual_meshes``, 0.27-0.44 s of
+        coarsened for the offscreen renderer (``simplify_visual_meshes``, 0.04-0.07 s of
         NumPy for the Panda scenes on the 2-core machine). Idempotent; physics untouched
         (only meshes no colliding geom uses). ``sim.registry.prebuild`` calls it, so that a
         forked trial worker's first clip does not pay it."""

@@ -101,8 +101,8 @@ def simplify_visual_meshes(model: mujoco.MjModel, cell: float) -> tuple[int, int
 class MujocoFrames:
     """One off-screen ``mujoco.Renderer`` kept open for the env's life, with a fixed camera.
 
-    ``mesh_cell`` (metres, 0 = full detail) coarsens the visual meshes before the renderer
-    uploads them (see ``simplify_visual_meshes``).
+    It draws the model's meshes as they are: coarsen the visual ones first, if wanted
+    (``simplify_visual_meshes``; the arm tasks' ``prepare_frames``).
     """
 
     def __init__(
@@ -111,11 +111,8 @@ class MujocoFrames:
         size: tuple[int, int],
         camera: FreeCamera,
         samples: int = 0,
-        mesh_cell: float = 0.0,
     ) -> None:
         width, height = size
-        if mesh_cell > 0:
-            simplify_visual_meshes(model, mesh_cell)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         _ensure_egl()

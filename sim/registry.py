@@ -55,7 +55,7 @@ def prebuild(name: str, count: int) -> int:
     final evaluation). An env built ahead is as ``make`` builds it (building draws on no
     global random state; a task is seeded at ``reset``), its offscreen renderer is made on
     its first frame, in the child (no GL context crosses the fork), but the part of that
-    first frame that needs no GL (``prepare_frames``: coarsening the visual meshes, ~0.3 s)
+    first frame that needs no GL (``prepare_frames``: coarsening the visual meshes, ~0.05 s)
     is done here; each env is handed out once per process. Returns how many are ready for
     ``name``.
     """

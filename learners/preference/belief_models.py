@@ -111,8 +111,7 @@ class SamplingBasedBelief:
         """:meth:`update`, pausing every ``MH_STEPS_PER_PIECE`` steps of the chain."""
         data = [data] if isinstance(data, Preference) else list(data)
         self.set_dataset(self.dataset + data)
-        start = self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
-        self.samples = yield from self.sample_pieces(start)
+        self.samples = yield from self.sample_pieces(self._start())
 
     def create_samples(self, initial_point: np.ndarray) -> np.ndarray:
         """Run one MH chain from ``initial_point`` and keep its thinned samples."""
@@ -120,10 +119,17 @@ class SamplingBasedBelief:
 
     def sample_pieces(self, initial_point: np.ndarray) -> Generator[None, None, np.ndarray]:
         """:meth:`create_samples` in pieces: pauses every ``MH_STEPS_PER_PIECE`` steps."""
+        return (yield from self._chain(initial_point, *self._chain_numbers()))
+
+    def _start(self) -> np.ndarray:
+        """Where an update's chain starts: the estimate, or a random direction before any."""
+        return self.mean if norm(self.mean) > 0 else random_unit_vector(self.dim, self.rng)
+
+    def _chain_numbers(self) -> tuple[np.ndarray, np.ndarray]:
+        """A chain's random numbers, drawn up front: proposal noise and log uniforms."""
         steps = self.burnin + self.thin * self.num_samples
         noise = self.rng.normal(scale=self.proposal_sigma, size=(steps, self.dim))
-        log_u = np.log(self.rng.random(steps))
-        return (yield from self._chain(initial_point, noise, log_u))
+        return noise, np.log(self.rng.random(steps))
 
     def _chain(
         self, initial_point: np.ndarray, noise: np.ndarray, log_u: np.ndarray
@@ -171,10 +177,10 @@ def lockstep_update_pieces(
     # each generator draws its own numbers (so each is left as its update leaves it)
     starts, noises, log_us = [], [], []
     for b in beliefs:
-        starts.append(b.mean if norm(b.mean) > 0 else random_unit_vector(b.dim, b.rng))
-        steps = b.burnin + b.thin * b.num_samples
-        noises.append(b.rng.normal(scale=b.proposal_sigma, size=(steps, b.dim)))
-        log_us.append(np.log(b.rng.random(steps)))
+        starts.append(b._start())
+        noise, log_u = b._chain_numbers()
+        noises.append(noise)
+        log_us.append(log_u)
     first = beliefs[0]
     together = all(
         b.user_model.beta == first.user_model.beta
