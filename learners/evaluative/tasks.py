@@ -1,6 +1,6 @@
 """The task environments the evaluative learners train on: ``sim.make`` and its contract.
 
-The sim package (issue 2) returns the task env itself (no wrappers) with
+``sim.make`` returns the task env itself (no wrappers) with
 ``scene_graph(state, action)``, ``snapshot()``/``restore()``, the horizon reported as
 ``truncated`` and ``info["is_success"]`` on every step.
 """

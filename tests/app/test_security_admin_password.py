@@ -1,6 +1,6 @@
 """``dualguide admin create`` takes the password from a prompt or standard input
-(``--password-stdin``), not the command line; ``--password`` still works, with a warning
-(issue 11 "Smaller ones"). Each way, the experimenter can then log in to a real server.
+(``--password-stdin``), not the command line; ``--password`` still works, with a warning.
+Each way, the experimenter can then log in to a real server.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The analysis page and statistics CSV answer 200 for a three-condition study with two
-complete participants, and say what is missing (issue 11: it was a 500, a
-ZeroDivisionError in ``pingouin.sphericity``).
+complete participants, and say what is missing (``pingouin.sphericity`` divides by zero
+there, so the page must not call it).
 
 Against ``dualguide serve`` on loopback with two scripted participants (``run_bot``).
 """

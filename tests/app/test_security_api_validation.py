@@ -1,6 +1,6 @@
 """The JSON API validates a study like the form does: a name of spaces, too many
-conditions, blank labels and over-long texts are 422 with a short message (issue 11
-"Smaller ones": the API stored a study named "   " and any number of conditions).
+conditions, blank labels and over-long texts are 422 with a short message (the API must
+not store a study named "   " or any number of conditions).
 
 Against ``dualguide serve`` on loopback.
 """

@@ -1,8 +1,8 @@
 """Every request body has a cap: 413 over it, before the body is read whole, and no error
-echoes a huge input (DESIGN.md "Security"; issue 11 "Request size").
+echoes a huge input (DESIGN.md "Security", "Request size").
 
-Against ``dualguide serve`` on loopback. Before this, a 10 MB instructions text was
-stored, 50 MB bodies to an unknown token were read into memory, and a 50 MB key came
+Against ``dualguide serve`` on loopback. Without the caps, a 10 MB instructions text
+would be stored, 50 MB bodies to an unknown token read into memory, and a 50 MB key sent
 back in the 422.
 """
 

@@ -1,9 +1,9 @@
 """Every state-changing experimenter request needs the CSRF token and this site's Origin,
-login and logout included (DESIGN.md "Security"; issue 11 "CSRF").
+login and logout included (DESIGN.md "Security", "CSRF").
 
 Against ``dualguide serve`` on loopback; a route walk over the in-process app checks that
-no state-changing ``/admin`` route lacks the check. Before this, a logged-in browser could
-be made to create studies, withdraw participants or log in from any site.
+no state-changing ``/admin`` route lacks the check. Without it, any site could make a
+logged-in browser create studies, withdraw participants or log in.
 """
 
 from __future__ import annotations

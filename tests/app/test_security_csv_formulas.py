@@ -1,12 +1,12 @@
 """Every CSV export neutralises spreadsheet formulas: a text cell starting with = + - @ tab
-or CR gets a leading apostrophe, numbers stay numbers (DESIGN.md "Security"; issue 11
+or CR gets a leading apostrophe, numbers stay numbers (DESIGN.md "Security",
 "CSV exports"); ``dualguide bot --comment TEXT`` submits that survey comment.
 
 Against ``dualguide serve`` on loopback: two scripted participants (the CLI bot with
 ``--comment "=1+1"`` and the bot function with a ``=HYPERLINK`` comment) in a study whose
 condition labels start with = + @; then the web's survey, responses, trials and
-statistics exports and the CLI's ``export`` and ``analyze --out``. Before this, the
-comment came out raw, a live formula in the experimenter's spreadsheet.
+statistics exports and the CLI's ``export`` and ``analyze --out``. A raw comment would be
+a live formula in the experimenter's spreadsheet.
 """
 
 from __future__ import annotations

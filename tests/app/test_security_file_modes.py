@@ -1,5 +1,5 @@
-"""The data folder is 0700 and the database and secret files 0600 (issue 11 "Smaller
-ones": ``dualguide.db`` was world-readable under the usual umask).
+"""The data folder is 0700 and the database and secret files 0600 (under the
+usual umask ``dualguide.db`` would be world-readable).
 
 Against ``dualguide serve`` on loopback, started on a fresh folder and on one made
 world-readable before.

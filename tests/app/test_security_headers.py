@@ -1,11 +1,11 @@
 """Security headers: CSP without inline script, nosniff, frame-ancestors 'none' /
 X-Frame-Options DENY, Referrer-Policy no-referrer on participant pages, Cache-Control
 no-store on experimenter pages, progress JSON and exports, and no Server banner
-(DESIGN.md "Security"; issue 11 "Headers").
+(DESIGN.md "Security", "Headers").
 
 Against ``dualguide serve`` on loopback, and the pages in Chromium: they must work under
-their CSP with no violation reported. Before this, no such header was sent and the pages
-passed their data in inline ``<script>`` blocks.
+their CSP with no violation reported, so no page may pass its data in an inline
+``<script>`` block.
 """
 
 from __future__ import annotations

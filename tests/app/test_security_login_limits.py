@@ -1,10 +1,10 @@
 """Login is rate-limited per client address and per username (429 + Retry-After), argon2
 runs a few at a time, and an unknown username costs what a wrong password costs
-(DESIGN.md "Security"; issue 11 "Login").
+(DESIGN.md "Security", "Login").
 
-Against ``dualguide serve`` on loopback. Before this, any number of guesses went through,
-8 parallel logins took about 525 MB more memory, and an unknown username was answered
-in about a millisecond (a wrong password in tens of milliseconds).
+Against ``dualguide serve`` on loopback. Without the limits, any number of guesses would
+go through, 8 parallel logins would take about 525 MB more memory, and an unknown username
+would be answered in about a millisecond (a wrong password in tens of milliseconds).
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""Issue 11's "Must show" list, against ``dualguide serve --demo`` (real learners, tiny
-budgets): the demo's printed login and links, two scripted participants, then
+"""The security checks a lab can see from outside, against ``dualguide serve --demo``
+(real learners, tiny budgets): the demo's printed login and links, two scripted
+participants, then
 
 - a cookie replayed after logout gets 401;
 - a logged-in POST without the CSRF token gets 403;

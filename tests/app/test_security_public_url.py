@@ -1,8 +1,8 @@
 """Participant links come from the configured ``public_url``, never from the request's
-Host header; the CSRF origin is that URL's (DESIGN.md "Security"; issue 11 "Links").
+Host header; the CSRF origin is that URL's (DESIGN.md "Security", "Links").
 
-Against ``dualguide serve`` on loopback. Before this, ``Host: evil.example`` made the
-dashboard, the progress JSON and the study API hand out ``http://evil.example/p/<token>``.
+Against ``dualguide serve`` on loopback: ``Host: evil.example`` must not make the
+dashboard, the progress JSON or the study API hand out ``http://evil.example/p/<token>``.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Experimenter logins are server-side rows: logout and a new password revoke them at once,
-and they expire (DESIGN.md "Security"; issue 11 "Sessions").
+and they expire (DESIGN.md "Security", "Sessions").
 
-Against ``dualguide serve`` on loopback. Before this, the login was a signed cookie: a copy
-taken before logout still worked afterwards, and a password change logged nobody out.
+Against ``dualguide serve`` on loopback. A signed cookie alone would not do: a copy taken
+before logout would still work afterwards, and a password change would log nobody out.
 """
 
 from __future__ import annotations

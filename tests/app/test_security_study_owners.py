@@ -1,10 +1,10 @@
 """Studies belong to the experimenter who created them: another experimenter gets 404 for
 the study, its progress, exports, analysis and participants, unless the owner adds them as
-a collaborator on the study page (issue 11 "Smaller ones"). ``/docs`` and
+a collaborator on the study page. ``/docs`` and
 ``/openapi.json`` are for logged-in experimenters only.
 
-Against ``dualguide serve`` on loopback. Before this, every experimenter saw and could
-withdraw in every study, and the API description was public.
+Against ``dualguide serve`` on loopback: no experimenter sees or withdraws in another's
+study, and the API description is not public.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""A participant who finished the study cannot be withdrawn (issue 11 "Smaller ones": the
-API allowed it, turning complete data into a withdrawal).
+"""A participant who finished the study cannot be withdrawn (through the
+API that would turn complete data into a withdrawal).
 
 Against ``dualguide serve`` on loopback, with one scripted participant (``run_bot``).
 """
