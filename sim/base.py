@@ -37,6 +37,28 @@ class TaskError(ValueError):
     """A task was asked for something it cannot do (unknown name, bad position ...)."""
 
 
+TASK_RULES: tuple[str, ...] = ("appendix", "authors")
+"""The task rules a robot task can run on: ``appendix`` (this project's reading of appendix
+section 1, the default everywhere) and ``authors`` (the rules of the authors' robosuite
+envs, misoshiruseijin/robosuite: start, horizon, success and reward as their learners had
+them; each task module documents what changes)."""
+
+SCENE_GRAPHS: tuple[str, ...] = ("appendix", "authors")
+"""The abstract-state encodings a task offers: ``appendix`` (Tables 1-3) and, where the
+authors' code used another partition, ``authors`` (Placing-Sim; Reaching's is the same)."""
+
+
+def check_rules(rules: str, scene_graph: str = "appendix") -> tuple[str, str]:
+    """``(rules, scene_graph)`` if both are known, else a :class:`TaskError` naming them."""
+    if rules not in TASK_RULES:
+        raise TaskError(f"unknown task rules {rules!r}; choose one of {', '.join(TASK_RULES)}")
+    if scene_graph not in SCENE_GRAPHS:
+        raise TaskError(
+            f"unknown scene graph {scene_graph!r}; choose one of {', '.join(SCENE_GRAPHS)}"
+        )
+    return rules, scene_graph
+
+
 class TaskEnv(gym.Env, abc.ABC):
     """Base class of the three simulated tasks: the shared contract, see the module doc."""
 

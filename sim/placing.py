@@ -34,6 +34,29 @@ MDP choices where the appendix is silent:
   inside that step) and ends the episode: +1 if the ball passes down through the ring
   (it crosses the hoop's plane inside the inner radius) after a release above the hoop,
   -1 otherwise (dropped elsewhere). Horizon: 50 decisions (10 s), ``truncated``.
+
+The authors' rules (``rules="authors"``, their ``ball_basket.py`` in
+misoshiruseijin/robosuite, as their learners ran it):
+
+- success is counted as the ball leaves the hand: a release while the grip site is above
+  the hoop's footprint (inside the beams' square, i.e. the hoop's half size in x and y,
+  and higher than its top) succeeds, reward +1; there is no ring to pass;
+- a release anywhere else pays 0 (their drop penalty is commented out);
+- the episode ends on success, on a release elsewhere or on a collision, as here;
+  horizon 1000 decisions;
+- the ball still falls for up to 1 s inside the release step, so clips show it.
+
+``scene_graph="authors"`` is their abstract state: one-hot 3 x-cells (left of beam1,
+between, right of beam2) x 3 y-cells (in front of beam3, between, behind beam4) of Table
+3's thresholds, x whether the grip site is higher than the hoop's top, x the sign of the
+last gripper command (closed >= 0): 8 booleans, 36 abstract states in principle. Their
+height split is z = 0.875 m with their table top at 0.75 m (12.5 cm above the table, about
+their hoop's top); here the split is this hoop's top (20.8 cm above the table): a split
+at 12.5 cm would lie 2.5 cm above the bottom of this task's boundary P and split off
+almost nothing.
+
+The reward stays 1 per success in the env; the authors' 100 per success is the learner's
+``reward_scale`` (``learners.evaluative.config.AUTHORS_REWARD_SCALE``).
 """
 
 from __future__ import annotations
@@ -57,9 +80,20 @@ from sim._robosuite import (
     RobotTaskEnv,
     TabletopTask,
 )
-from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
+from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action, check_rules
 
 PLACING_SCENE_GRAPH_NAMES: list[str] = list(catalog.PLACING_SIM.scene_graph_names)
+PLACING_AUTHORS_SCENE_GRAPH_NAMES: list[str] = [
+    "left(gripper, beam1)",
+    "between(gripper, beam1, beam2)",
+    "right(gripper, beam2)",
+    "inFront(gripper, beam3)",
+    "between(gripper, beam3, beam4)",
+    "behind(gripper, beam4)",
+    "above(gripper, hoopTop)",
+    "closed(gripperCommand)",
+]
+AUTHORS_HORIZON = 1000
 STEP_SIZE = 0.025
 _OBSTACLE_BITS = "3"  # table, floor, hoop: collide with the arm (bit 1) and the ball (bit 2)
 # Physical geoms we add are drawn from group 2: robosuite hides group 0 (its collision
@@ -126,6 +160,24 @@ def placing_scene_graph(state: np.ndarray, layout: PlacingLayout = PLACING_LAYOU
     x, y, z = s[0], s[1], s[2]
     above = b1 <= x <= b2 and b3 <= y <= b4 and z > layout.hoop_top
     return np.array([x < b1, x < b2, y < b3, y < b4, above, s[3] > 0.0], dtype=bool)
+
+
+def placing_authors_scene_graph(
+    state: np.ndarray, action: np.ndarray, layout: PlacingLayout = PLACING_LAYOUT
+) -> np.ndarray:
+    """The authors' abstract state of (x, y, z, gripper) and the action's gripper command:
+    one-hot x-cell, one-hot y-cell, above the hoop's top, command closed (module doc)."""
+    s = np.asarray(state, dtype=np.float64)
+    b1, b2, b3, b4 = layout.beams()
+    x, y, z = s[0], s[1], s[2]
+    x_cell = 0 if x < b1 else (1 if x < b2 else 2)
+    y_cell = 0 if y < b3 else (1 if y < b4 else 2)
+    g = np.zeros(8, dtype=bool)
+    g[x_cell] = True
+    g[3 + y_cell] = True
+    g[6] = z > layout.hoop_top
+    g[7] = float(np.asarray(action, dtype=np.float64).reshape(-1)[3]) >= 0.0
+    return g
 
 
 def _geom(parent: ET.Element, **attrib: str) -> None:
@@ -274,10 +326,13 @@ class PlacingSimEnv(RobotTaskEnv):
     """Placing-Sim as a gymnasium env (see the module doc for the MDP).
 
     Parameters:
-        max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
+        max_episode_steps: horizon in decisions (None: 50 = 10 s at 5 Hz under the
+            appendix rules, 1000 under the authors')
         render_size: (width, height) of ``render()`` frames
         step_size: metres per decision for a unit action
         physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
+        rules: ``appendix`` or ``authors`` (success, miss and horizon, see the module doc)
+        scene_graph: ``appendix`` (Table 3) or ``authors`` (their 36-cell partition)
     """
 
     name = "placing-sim"
@@ -285,11 +340,16 @@ class PlacingSimEnv(RobotTaskEnv):
 
     def __init__(
         self,
-        max_episode_steps: int = 50,
+        max_episode_steps: int | None = None,
         render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
         step_size: float = STEP_SIZE,
         physics: RobotPhysics = FAST_PHYSICS,
+        rules: str = "appendix",
+        scene_graph: str = "appendix",
     ) -> None:
+        self.rules, self.scene_graph_kind = check_rules(rules, scene_graph)
+        if max_episode_steps is None:
+            max_episode_steps = AUTHORS_HORIZON if rules == "authors" else 50
         self.holding = True
         super().__init__(PlacingTask(physics), max_episode_steps, render_size)
         self.layout = PLACING_LAYOUT
@@ -298,7 +358,11 @@ class PlacingSimEnv(RobotTaskEnv):
         hi = np.asarray([*self.layout.workspace_high, 1.0]) + [0.05, 0.05, 0.05, 0.0]
         self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self.scene_graph_names = list(PLACING_SCENE_GRAPH_NAMES)
+        self.scene_graph_names = list(
+            PLACING_AUTHORS_SCENE_GRAPH_NAMES
+            if scene_graph == "authors"
+            else PLACING_SCENE_GRAPH_NAMES
+        )
         self.last_action = np.zeros(4)
         m = self._model
         self._obstacles = {
@@ -379,7 +443,7 @@ class PlacingSimEnv(RobotTaskEnv):
 
     def _release(self):
         """Open the gripper and let the ball fall; the outcome ends the episode."""
-        above = bool(self.scene_graph()[4])
+        above = bool(placing_scene_graph(self.state(), self.layout)[4])
         t = self.task
         self._data.eq_active[t.grasp_eq] = 0
         self.holding = False
@@ -391,11 +455,14 @@ class PlacingSimEnv(RobotTaskEnv):
             self._drive(gripper=-1.0)
             if self.ball_pos()[2] < hz - 0.05:
                 break
-        through = False
-        if above and t.ball_crossing is not None:
-            offset = np.linalg.norm(t.ball_crossing - np.asarray(self.layout.hoop_centre[:2]))
-            through = bool(offset < self.layout.inner_radius)
-        reward = 1.0 if through else -1.0
+        if self.rules == "authors":
+            through, miss = above, 0.0  # counted as the ball leaves the hand
+        else:
+            through, miss = False, -1.0
+            if above and t.ball_crossing is not None:
+                offset = np.linalg.norm(t.ball_crossing - np.asarray(self.layout.hoop_centre[:2]))
+                through = bool(offset < self.layout.inner_radius)
+        reward = 1.0 if through else miss
         info = {"is_success": through, "blocked": False, "collision": False, "released": True}
         return self.state(), reward, True, False, info
 
@@ -412,8 +479,13 @@ class PlacingSimEnv(RobotTaskEnv):
     def scene_graph(
         self, state: np.ndarray | None = None, action: np.ndarray | None = None
     ) -> np.ndarray:
-        """Table 3's 6 predicates of a state (x, y, z, gripper); the action plays no part."""
+        """Table 3's 6 predicates of a state (x, y, z, gripper), where the action plays no
+        part; or the authors' 8 (``scene_graph="authors"``), where its gripper command does
+        (default: the last action)."""
         s = self.state() if state is None else state
+        if self.scene_graph_kind == "authors":
+            a = self.last_action if action is None else action
+            return placing_authors_scene_graph(s, a, self.layout)
         return placing_scene_graph(s, self.layout)
 
     # -- moments -------------------------------------------------------------------------

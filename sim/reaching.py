@@ -26,6 +26,23 @@ MDP choices where the appendix is silent or literal reading fails:
 - reward +1 when the end effector is inside the target area, which completes the episode
   (``terminated``, ``is_success``); otherwise 0. Horizon: 50 decisions (10 s), reported
   as ``truncated``.
+
+The authors' rules (``rules="authors"``, their ``reaching_saywerEF.py`` in
+misoshiruseijin/robosuite) change the start and the horizon, nothing else:
+
+- s0: the arm's home pose (grip site at about (-0.103, 0.0)) moved by 100 random steps,
+  each drawn U(-1, 1) x 0.05 per axis in the controller's normalised units, i.e. up to
+  2.5 mm (robosuite's OSC_POSITION maps 1 to its default ``output_max`` of 0.05 m); a
+  step that would leave the boundary P is ignored, as in any decision. The end point has
+  a standard deviation of about 1.4 cm per axis around home, 5 cm left of the red line;
+- horizon 1000 decisions; the episode ends on success, as under the appendix rules;
+- what stays this project's: decisions at 5 Hz with ``STEP_SIZE`` per unit action and the
+  height held by the controller, so the action is (dx, dy): the authors' 4-d action with
+  dz locked and a gripper dimension that does nothing (SB3's automatic target entropy is
+  then -2 here against their -4).
+
+The reward stays 1 per success in the env; the authors' 100 per success is the learner's
+``reward_scale`` (``learners.evaluative.config.AUTHORS_REWARD_SCALE``).
 """
 
 from __future__ import annotations
@@ -47,11 +64,16 @@ from sim._robosuite import (
     RobotTaskEnv,
     TabletopTask,
 )
-from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action
+from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action, check_rules
 
 REACHING_SCENE_GRAPH_NAMES: list[str] = list(catalog.REACHING_SIM.scene_graph_names)
 STEP_SIZE = 0.025
 EEF_HEIGHT = 0.10
+AUTHORS_HORIZON = 1000
+AUTHORS_START_STEPS = 100
+AUTHORS_START_NOISE = 0.05 * 0.05
+"""Largest displacement per axis of one start step under the authors' rules (metres):
+their noise strength 0.05 times OSC_POSITION's output_max 0.05 m."""
 
 
 @dataclass(frozen=True)
@@ -123,10 +145,14 @@ class ReachingSimEnv(RobotTaskEnv):
     """Reaching-Sim as a gymnasium env (see the module doc for the MDP).
 
     Parameters:
-        max_episode_steps: horizon in decisions (50 = 10 s at 5 Hz)
+        max_episode_steps: horizon in decisions (None: 50 = 10 s at 5 Hz under the
+            appendix rules, 1000 under the authors')
         render_size: (width, height) of ``render()`` frames
         step_size: metres per decision for a unit action
         physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
+        rules: ``appendix`` or ``authors`` (the start and horizon, see the module doc)
+        scene_graph: ``appendix`` or ``authors``: the same partition here (the authors'
+            one-hot 3 x 3 cells of the post-step position are Table 2's four lines)
     """
 
     name = "reaching-sim"
@@ -134,12 +160,18 @@ class ReachingSimEnv(RobotTaskEnv):
 
     def __init__(
         self,
-        max_episode_steps: int = 50,
+        max_episode_steps: int | None = None,
         render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
         step_size: float = STEP_SIZE,
         physics: RobotPhysics = FAST_PHYSICS,
+        rules: str = "appendix",
+        scene_graph: str = "appendix",
     ) -> None:
+        self.rules, self.scene_graph_kind = check_rules(rules, scene_graph)
+        if max_episode_steps is None:
+            max_episode_steps = AUTHORS_HORIZON if rules == "authors" else 50
         super().__init__(ReachingTask(physics), max_episode_steps, render_size)
+        self.home_xy = self.eef_pos()[:2].copy()
         self.layout = REACHING_LAYOUT
         self.step_size = float(step_size)
         self.height = TABLE_TOP_Z + EEF_HEIGHT
@@ -156,12 +188,27 @@ class ReachingSimEnv(RobotTaskEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        x = self.np_random.uniform(self.layout.red_x, self.layout.green_x)
-        y = self.np_random.uniform(*self.layout.start_y)
+        if self.rules == "authors":
+            x, y = self.authors_start()
+        else:
+            x = self.np_random.uniform(self.layout.red_x, self.layout.green_x)
+            y = self.np_random.uniform(*self.layout.start_y)
         self._teleport(np.array([x, y, self.height]))
         self.elapsed_steps = 0
         self.last_action = np.zeros(2)
         return self.state(), {"is_success": False}
+
+    def authors_start(self) -> np.ndarray:
+        """The authors' s0: home moved by 100 random steps, each kept only inside P (drawn
+        again in the rare case that it ends inside the target)."""
+        while True:
+            xy = self.home_xy.copy()
+            steps = self.np_random.uniform(-1.0, 1.0, size=(AUTHORS_START_STEPS, 2))
+            for d in steps * AUTHORS_START_NOISE:
+                if self.layout.in_workspace(xy + d):
+                    xy = xy + d
+            if not self.layout.in_target(xy):
+                return xy
 
     def step(self, action: Any):
         a = check_action(self.action_space, action)

@@ -20,16 +20,32 @@ def train_oracle_command(
     seed: int = typer.Option(0, help="Seed of env and SAC."),
     resume: Path | None = typer.Option(None, help="An SB3 SAC zip to continue training."),
     ship: bool = typer.Option(False, help="Copy the best oracle into learners/evaluative/oracles."),
+    task_rules: str = typer.Option(
+        "appendix",
+        help="'appendix' (shaped reward, this project's rules) or 'authors' (their way: sparse "
+        "reward, their task rules, 150k steps; resumes from OUT/TASK-authors if stopped).",
+    ),
 ) -> None:
-    """Train the SAC oracle (synthetic human) of a task; Reaching/Placing use a shaped reward."""
+    """Train the SAC oracle (synthetic human) of a task."""
     import dataclasses
 
-    from experiments.evaluative.oracle_training import ORACLE_PRESETS, train_oracle
+    from experiments.evaluative.oracle_training import (
+        AUTHORS_ORACLE_PRESETS,
+        ORACLE_PRESETS,
+        train_oracle,
+    )
 
-    config = ORACLE_PRESETS[task]
+    if task_rules == "authors":
+        if task not in AUTHORS_ORACLE_PRESETS:
+            raise typer.BadParameter(f"no authors' oracle preset for {task}")
+        config, folder = AUTHORS_ORACLE_PRESETS[task], out / f"{task}-authors"
+    elif task_rules == "appendix":
+        config, folder = ORACLE_PRESETS[task], out / task
+    else:
+        raise typer.BadParameter("--task-rules must be 'appendix' or 'authors'")
     if steps is not None:
         config = dataclasses.replace(config, total_steps=steps)
-    result = train_oracle(task, out / task, config, seed=seed, resume=resume, ship=ship)
+    result = train_oracle(task, folder, config, seed=seed, resume=resume, ship=ship)
     typer.echo(f"best: {result['best']}")
 
 

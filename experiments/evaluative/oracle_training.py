@@ -46,8 +46,11 @@ class OracleConfig:
 
     total_steps: most env steps to train.
     eval_every / eval_episodes: evaluation of the deterministic policy (task reward).
-    target_return / target_success: stop once an evaluation reaches either.
-    reward_scale: factor on the task reward while training (shaped tasks).
+    target_return / target_success: stop once an evaluation reaches either (None for both:
+        train the whole budget; the best evaluation is kept as ``best.zip``).
+    reward_scale: factor on the task reward while training.
+    shaped: add the task's potential-based shaping (False: the sparse task reward alone).
+    task_rules: the task rules the oracle trains and is evaluated on (``sim.base.TASK_RULES``).
     The other fields are SB3 SAC's.
     """
 
@@ -65,6 +68,8 @@ class OracleConfig:
     target_return: float | None = None
     target_success: float | None = None
     reward_scale: float = 1.0
+    shaped: bool = True
+    task_rules: str = "appendix"
 
 
 ORACLE_PRESETS: dict[str, OracleConfig] = {
@@ -95,16 +100,46 @@ ORACLE_PRESETS: dict[str, OracleConfig] = {
 }
 
 
-class PotentialShaping(gym.Wrapper):
-    """Adds gamma Phi(s') - Phi(s) to the (scaled) task reward; Phi is per task."""
+# The authors' oracles (DESIGN.md "Their oracles"): SAC on the sparse task reward (10 per
+# success on Reaching, 100 on Placing), no shaping, the learner's nets (Table 4: [64, 64]
+# Reaching, [128, 128] Placing) and training settings (lr 7.5e-4, batch 512, tau 0.01,
+# learning_starts 0, one gradient step, automatic entropy), 150,000 steps on their task
+# rules, with no early stop at the first good evaluation.
+_AUTHORS_ORACLE = dict(
+    total_steps=150_000,
+    learning_rate=7.5e-4,
+    batch_size=512,
+    buffer_size=1_000_000,
+    learning_starts=0,
+    tau=0.01,
+    gradient_steps=1,
+    eval_every=5_000,
+    eval_episodes=20,
+    shaped=False,
+    task_rules="authors",
+)
+AUTHORS_ORACLE_PRESETS: dict[str, OracleConfig] = {
+    "reaching-sim": OracleConfig(net_arch=(64, 64), reward_scale=10.0, **_AUTHORS_ORACLE),
+    "placing-sim": OracleConfig(net_arch=(128, 128), reward_scale=100.0, **_AUTHORS_ORACLE),
+}
 
-    def __init__(self, env: gym.Env, task: str, gamma: float, reward_scale: float) -> None:
+
+class PotentialShaping(gym.Wrapper):
+    """Adds gamma Phi(s') - Phi(s) to the (scaled) task reward; Phi is per task (and 0
+    everywhere with ``shaped=False``: the scaled task reward alone)."""
+
+    def __init__(
+        self, env: gym.Env, task: str, gamma: float, reward_scale: float, shaped: bool = True
+    ) -> None:
         super().__init__(env)
         self.task, self.gamma, self.reward_scale = task, gamma, reward_scale
+        self.shaped = shaped
         self._phi = 0.0
 
     def potential(self, state: np.ndarray) -> float:
         """Phi(s) of the task (0 where the task is not shaped)."""
+        if not self.shaped:
+            return 0.0
         base = self.env.unwrapped
         if self.task == "reaching-sim":
             lay = base.layout
@@ -135,25 +170,32 @@ class PotentialShaping(gym.Wrapper):
         return obs, shaped, terminated, truncated, info
 
 
-def evaluate_oracle(model: Any, task: str, episodes: int, seed: int = 100_000) -> dict[str, float]:
-    """Mean return, its sd and success rate of the deterministic policy (task reward)."""
-    env = make_env(task)
-    returns, successes = [], 0
+def evaluate_oracle(
+    model: Any, task: str, episodes: int, seed: int = 100_000, rules: str = "appendix"
+) -> dict[str, float]:
+    """Mean return, its sd, success rate and mean steps of a success of the deterministic
+    policy (task reward, on the given task rules)."""
+    env = make_env(task, rules=rules)
+    returns, successes, success_steps = [], 0, []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
-        total, done, info = 0.0, False, {}
+        total, done, info, steps = 0.0, False, {}, 0
         while not done:
             action, _ = model.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
+            steps += 1
             done = terminated or truncated
         returns.append(total)
-        successes += int(bool(info.get("is_success", False)))
+        if info.get("is_success", False):
+            successes += 1
+            success_steps.append(steps)
     env.close()
     return {
         "mean_return": float(np.mean(returns)),
         "sd_return": float(np.std(returns)),
         "success_rate": successes / episodes,
+        "mean_success_steps": float(np.mean(success_steps)) if success_steps else None,
         "episodes": episodes,
     }
 
@@ -165,10 +207,16 @@ def _reached(config: OracleConfig, result: dict[str, float]) -> bool:
 
 
 def _better(a: dict[str, float], b: dict[str, float] | None) -> bool:
-    return b is None or (a["success_rate"], a["mean_return"]) > (
-        b["success_rate"],
-        b["mean_return"],
-    )
+    """Whether evaluation ``a`` beats ``b``: success rate, then return, then fewer steps to
+    a success; a tie goes to ``a``, the later one (trained longer)."""
+    if b is None:
+        return True
+
+    def key(r: dict[str, float]) -> tuple[float, float, float]:
+        steps = r.get("mean_success_steps")
+        return (r["success_rate"], r["mean_return"], -(steps if steps is not None else 1e9))
+
+    return key(a) >= key(b)
 
 
 def train_oracle(
@@ -197,7 +245,8 @@ def train_oracle(
     out.mkdir(parents=True, exist_ok=True)
 
     def shaped_env() -> gym.Env:
-        return PotentialShaping(make_env(task, seed=seed), task, config.gamma, config.reward_scale)
+        env = make_env(task, seed=seed, rules=config.task_rules)
+        return PotentialShaping(env, task, config.gamma, config.reward_scale, config.shaped)
 
     def make_sac(env: gym.Env) -> Any:
         return SAC(
@@ -206,7 +255,7 @@ def train_oracle(
             **sac_kwargs(config, seed),
         )
 
-    if task == "placing-sim":
+    if task == "placing-sim" and config.shaped:
         from experiments.evaluative.placing_curriculum import PlacingCurriculum, run_curriculum
         from experiments.evaluative.placing_oracle import PLACING_SACFD, run_sacfd
 
@@ -226,30 +275,56 @@ def train_oracle(
             )
         return _finish(task, seed, resume, config, model, record, out, ship)
     env = shaped_env()
-    model = SAC.load(resume, env=env, device="cpu") if resume is not None else make_sac(env)
     record: dict[str, Any] = {"best": None, "history": []}
+    buffer = out / "last_buffer.pkl"
+    if resume is None and (out / "last.zip").exists() and buffer.exists():
+        resume = out / "last.zip"  # an interrupted run continues where it last saved
+    if resume is not None:
+        model = SAC.load(resume, env=env, device="cpu")
+        if Path(resume).resolve() == (out / "last.zip").resolve() and buffer.exists():
+            model.load_replay_buffer(buffer)
+            record["history"] = _read_log(out / "log.jsonl")
+            for past in record["history"]:
+                if _better(past, record["best"]):
+                    record["best"] = past
+    else:
+        model = make_sac(env)
     started = time.time()
+
+    def judge() -> dict[str, float]:
+        return evaluate_oracle(model, task, config.eval_episodes, rules=config.task_rules)
 
     class _Eval(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % config.eval_every:
                 return True
-            result = evaluate_oracle(self.model, task, config.eval_episodes)
+            result = judge()
             result.update(step=self.num_timesteps, wall_s=round(time.time() - started, 1))
             record["history"].append(result)
             with open(out / "log.jsonl", "a") as log:
                 log.write(json.dumps(result) + "\n")
-            self.model.save(out / "last.zip")
             if _better(result, record["best"]):
                 record["best"] = result
                 self.model.save(out / "best.zip")
+            # last.zip and its replay buffer: what a resumed run continues from
+            self.model.save(out / "last.zip")
+            self.model.save_replay_buffer(buffer)
             return not _reached(config, result)
 
-    model.learn(config.total_steps, callback=_Eval(), progress_bar=True, reset_num_timesteps=False)
+    remaining = config.total_steps - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(remaining, callback=_Eval(), progress_bar=True, reset_num_timesteps=False)
     if record["best"] is None:  # budget below one evaluation period
-        record["best"] = evaluate_oracle(model, task, config.eval_episodes)
+        record["best"] = judge()
         model.save(out / "best.zip")
     return _finish(task, seed, resume, config, model, record, out, ship)
+
+
+def _read_log(path: Path) -> list[dict[str, Any]]:
+    """The evaluations a training run logged so far (``log.jsonl``), oldest first."""
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def _finish(
@@ -281,7 +356,7 @@ def _finish(
 
 def ship_oracle(task: str, model_zip: str | Path, provenance: dict[str, Any]) -> Path:
     """Copy an oracle into ``learners/evaluative/oracles/`` with its provenance JSON."""
-    target = oracle_path(task)
+    target = oracle_path(task, provenance.get("config", {}).get("task_rules", "appendix"))
     target.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model_zip, target)
     target.with_suffix(".json").write_text(json.dumps(provenance, indent=2) + "\n")

@@ -22,11 +22,14 @@ TASKS = (*catalog.TASK_NAMES, *catalog.REAL_TASK_NAMES)
 ALGOS = catalog.EVALUATIVE_ALGOS
 # The authors' EF runs at DREF's final query rates (DESIGN.md, the paper's figures).
 PAPER_RATE_ALGO = catalog.PAPER_RATE_ALGO
-# The authors' robosuite runs used reward_scale 100 at control_freq 20: in their logs a
-# success was worth about 2.5 in Reaching and 25 in Placing (DESIGN.md). ``reward_scale``
-# multiplies the task reward the SAC critic learns from (the logged reward stays in task
-# units); this is the authors' scale as a preset. Lunar-Lander is gymnasium's own reward.
-AUTHORS_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 2.5, "placing-sim": 25.0}
+# The authors' feedback learners were paid 100 per success on Reaching and Placing (their
+# env's reward_scale 100: every TAMER/DREF run logs per-step training rewards in {0, 100},
+# DESIGN.md "What the authors' learners were really given"). ``reward_scale`` multiplies
+# the task reward (1 per success) that the SAC critic learns from; logs and summaries stay
+# in task units. Lunar-Lander is gymnasium's own reward. Their plain-SAC Reaching baseline
+# ran at 10 (the ``sac-10`` condition).
+AUTHORS_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 100.0, "placing-sim": 100.0}
+AUTHORS_SAC_REWARD_SCALE = {"reaching-sim": 10.0}
 DREF_STATES = ("after", "before")
 ACTOR_OBJECTIVES = ("min-of-mix", "mix-of-mins")
 
@@ -58,6 +61,10 @@ class EvaluativeConfig:
         task units.
     query_probability: EF's p for ``ef-match`` (set by the sweep from the DREF run); None
         for every other algorithm (``ef-<p>`` carries p in its name).
+    task_rules: ``appendix`` or ``authors``: the robot task's start, horizon, success and
+        reward rules (``sim.base.TASK_RULES``; each task module documents them).
+    scene_graph: ``appendix`` (Tables 1-3) or ``authors`` (Placing-Sim's 36-cell
+        partition of the authors' code): the abstract state DREF counts and ranks.
 
     Where the appendix is silent the defaults follow the authors' code (DESIGN.md "Where
     the authors' code pins what the appendix leaves open"); the earlier behaviour of this
@@ -91,6 +98,8 @@ class EvaluativeConfig:
     torch_threads: int = 1
     reward_scale: float = 1.0
     query_probability: float | None = None
+    task_rules: str = "appendix"
+    scene_graph: str = "appendix"
     dref_state: str = "after"
     dref_count_no_feedback: bool = True
     dref_rank_over_feedback: bool = True
@@ -104,6 +113,11 @@ class EvaluativeConfig:
             raise ConfigError(
                 f"actor_objective must be one of {ACTOR_OBJECTIVES}, got {self.actor_objective!r}"
             )
+        for name in ("task_rules", "scene_graph"):
+            if getattr(self, name) not in ("appendix", "authors"):
+                raise ConfigError(
+                    f"{name} must be 'appendix' or 'authors', got {getattr(self, name)!r}"
+                )
         if not self.reward_scale > 0:
             raise ConfigError(f"reward_scale must be > 0, got {self.reward_scale}")
         p = self.query_probability

@@ -69,7 +69,9 @@ class EvaluativeLearner:
         self.config = config if config is not None else PRESETS[task]
         th.set_num_threads(self.config.torch_threads)
         self.teacher = teacher
-        base_env = make_env(task, seed=seed)
+        base_env = make_env(
+            task, seed=seed, rules=self.config.task_rules, scene_graph=self.config.scene_graph
+        )
         wants_snapshots = bool(getattr(teacher, "wants_snapshots", True)) if teacher else False
         self.env = FeedbackEnv(
             base_env,
@@ -204,7 +206,9 @@ class EvaluativeLearner:
             from sim.catalog import task as catalog_task
 
             real = catalog_task(self.task).real
-            self._eval_env = self.env.unwrapped if real else make_env(self.task)
+            self._eval_env = (
+                self.env.unwrapped if real else make_env(self.task, rules=self.config.task_rules)
+            )
         env = self._eval_env
         returns, successes = [], 0
         for i in range(int(episodes)):

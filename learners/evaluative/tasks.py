@@ -14,18 +14,26 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from learners.evaluative.config import check_task
+from learners.evaluative.config import ConfigError, check_task
 
 SceneGraphFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def make_env(task: str, seed: int | None = None) -> gym.Env:
-    """A fresh environment of the task, from ``sim.make``."""
+def make_env(
+    task: str, seed: int | None = None, rules: str = "appendix", scene_graph: str = "appendix"
+) -> gym.Env:
+    """A fresh environment of the task, from ``sim.make``, on the given task rules and
+    scene graph (``sim.base.TASK_RULES``; Lunar-Lander has only the appendix's)."""
     check_task(task)
     os.environ.setdefault("MUJOCO_GL", "egl")
     import sim
 
-    env = sim.make(task)
+    kwargs: dict[str, str] = {}
+    if rules != "appendix" or scene_graph != "appendix":
+        if task == "lunar-lander":
+            raise ConfigError("lunar-lander runs on gymnasium's own rules only")
+        kwargs = {"rules": rules, "scene_graph": scene_graph}
+    env = sim.make(task, **kwargs)
     if seed is not None:
         env.action_space.seed(seed)
     return env

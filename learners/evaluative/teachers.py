@@ -36,9 +36,11 @@ def alpha_schedule(step: int) -> float:
     return 0.999 + 1e-8 * float(step)
 
 
-def oracle_path(task: str) -> Path:
-    """Where the shipped oracle of a task lives (``learners/evaluative/oracles/<task>.zip``)."""
-    return ORACLE_DIR / f"{task}.zip"
+def oracle_path(task: str, rules: str = "appendix") -> Path:
+    """Where the shipped oracle of a task lives: ``learners/evaluative/oracles/<task>.zip``
+    for the appendix rules, ``<task>.authors.zip`` for the oracle trained the authors' way
+    on their task rules (``experiments.evaluative.oracle_training.AUTHORS_ORACLE_PRESETS``)."""
+    return ORACLE_DIR / (f"{task}.zip" if rules == "appendix" else f"{task}.{rules}.zip")
 
 
 class EFOracle:
