@@ -25,6 +25,7 @@ import app.routes
 from app.core.config import Settings, load_settings, private_file
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.limits import BodyLimitMiddleware, HashSlots, LoginLimiter
+from app.core.server_log import log_to_stderr
 from app.core.timing import TimingMiddleware
 from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
@@ -37,6 +38,7 @@ log = logging.getLogger("dualguide")
 
 def create_app(settings: Settings | None = None, start_workers: bool = True) -> FastAPI:
     """The application for ``settings`` (default: from the environment)."""
+    log_to_stderr()
     settings = (settings or load_settings()).resolved()
     problem = probe_storage(settings.data_dir)
     if problem is not None:  # full or read-only: every page says so (503), nothing hangs

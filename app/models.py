@@ -26,6 +26,7 @@ from sqlalchemy import (
     UniqueConstraint,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+from sqlalchemy.sql.expression import false
 
 from app.status import Phase, TrialStatus
 
@@ -54,6 +55,9 @@ class Experimenter(Base):
     username: Mapped[str] = mapped_column(String(80), unique=True)
     password_hash: Mapped[str] = mapped_column(String(200))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    #: an admin (``dualguide admin create --admin``) may also STOP and release the robot
+    #: arm, which otherwise only the experimenters of a study on it may (``app.services.robot``)
+    is_admin: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
 
 class Study(Base):
@@ -81,6 +85,9 @@ class Study(Base):
     recruit_cap: Mapped[int | None] = mapped_column(Integer)
     #: share of a trial's queries that are known-answer catch queries (None / 0: none)
     catch_rate: Mapped[float | None] = mapped_column(Float)
+    #: the recruiter's ids are trusted: a returning id reaches its slot from any browser
+    #: (default: only from the browser that started it, ``app.services.recruit``)
+    trust_external_ids: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
     conditions: Mapped[list[Condition]] = relationship(
         back_populates="study", order_by="Condition.index", cascade="all, delete-orphan"
     )
@@ -124,6 +131,11 @@ class Participant(Base):
     external_id: Mapped[str | None] = mapped_column(String(200))
     #: when the public study link handed this slot out (None: not through it)
     recruited_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    #: SHA-256 of the browser cookie of the public-link visit that got this slot
+    recruit_browser: Mapped[str | None] = mapped_column(String(64))
+    #: when the participant link was first opened (a slot opened by its direct link is
+    #: never handed out by the public link)
+    opened_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     token: Mapped[str] = mapped_column(String(64), unique=True, index=True)
     order: Mapped[list[int]] = mapped_column(JSON)
     phase: Mapped[str] = mapped_column(String(20), default=Phase.INSTRUCTIONS)

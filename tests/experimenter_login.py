@@ -47,8 +47,9 @@ def add_experimenter(data_dir: Path, username: str, password: str) -> None:
     from app.core.config import load_settings
     from app.db import make_engine, make_sessionmaker, session_scope, upgrade_to_head
     from app.services.studies import create_experimenter
+    from tests import pg
 
-    settings = load_settings(data_dir=Path(data_dir))
+    settings = load_settings(data_dir=Path(data_dir), database_url=pg.url_for(data_dir))
     upgrade_to_head(settings.database_url)
     engine = make_engine(settings.database_url)
     try:

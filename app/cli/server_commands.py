@@ -221,6 +221,12 @@ def admin_create(
         help="Password on the command line (deprecated: other users see it in the process "
         "list and it stays in the shell history; use the prompt or --password-stdin).",
     ),
+    admin: bool = typer.Option(
+        None,
+        "--admin/--no-admin",
+        help="Make them an admin (may STOP and release the robot arm without a study on "
+        "it) or not; without either an existing experimenter keeps their role.",
+    ),
 ) -> None:
     """Create an experimenter (or set a new password for an existing one, logging out
     every session of theirs).
@@ -250,7 +256,8 @@ def admin_create(
     _, sessions = _sessions(data_dir, must_exist=False)
     try:
         with session_scope(sessions) as db:
-            create_experimenter(db, username, password)
+            user = create_experimenter(db, username, password, admin=admin)
+            role = "admin" if user.is_admin else "experimenter"
     except StudyError as exc:
         raise typer.BadParameter(exc.message) from None
-    typer.echo(f"experimenter {username!r} ready")
+    typer.echo(f"{role} {username!r} ready")

@@ -7,6 +7,7 @@ Every experimenter sees only their own studies and those they were added to
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from fastapi import APIRouter, Depends, Form, Request
@@ -25,7 +26,7 @@ from app.services.access import (
     study_for,
     visible_studies,
 )
-from app.services.errors import Invalid, StudyError
+from app.services.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
 from app.services.studies import (
     MAX_CONDITIONS,
@@ -241,19 +242,41 @@ def progress(
     return study_progress(db, study_for(db, study_id, user), get_settings(request).link_base())
 
 
+def _robot_operator(request: Request, db: DbSession, user: Experimenter) -> Experimenter:
+    """``user`` if they may STOP and release the arm (``robot.may_operate``), else 404."""
+    if not robot.may_operate(db, user):
+        raise NotFound(f"nothing at {request.url.path}")
+    return user
+
+
 @router.post("/admin/api/robot/stop")
-def robot_stop(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
-    """Experimenter STOP: the arm stops within one step; no trial moves it until resumed."""
+def robot_stop(
+    request: Request, db: DbSession, user: Experimenter = Depends(require_experimenter)
+) -> dict:
+    """STOP: the arm stops within one step; no trial moves it until resumed.
+
+    For an admin and the experimenters of a study on the arm; 404 for anyone else.
+    """
+    _robot_operator(request, db, user)
     settings = get_settings(request)
     if not settings.robot:
         raise Invalid("no robot arm is configured on this server (setting robot)")
-    return {"stopped": True, "at": robot.request_stop(settings)}
+    at = robot.request_stop(settings)
+    robot.log_operation(user, "STOP", at)
+    return {"stopped": True, "at": at}
 
 
 @router.post("/admin/api/robot/resume")
-def robot_resume(request: Request, user: Experimenter = Depends(require_experimenter)) -> dict:
-    """Release the STOP: the paused trial on the arm resumes from its checkpoint."""
+def robot_resume(
+    request: Request, db: DbSession, user: Experimenter = Depends(require_experimenter)
+) -> dict:
+    """Release the STOP: the paused trial on the arm resumes from its checkpoint.
+
+    For an admin and the experimenters of a study on the arm; 404 for anyone else.
+    """
+    _robot_operator(request, db, user)
     robot.clear_stop(get_settings(request))
+    robot.log_operation(user, "release", time.time())
     return {"stopped": False}
 
 

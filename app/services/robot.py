@@ -5,13 +5,28 @@ that holds the arm watches for it (``app.workers.run_trial.watch_robot_stop``) a
 the arm within one 200 ms step, its trial pauses, and the supervisor starts no trial on
 the arm while the latch is set (participants see "waiting for the robot"). Resume
 removes it; the paused trial then resumes from its checkpoint.
+
+Who may STOP and release the arm (:func:`may_operate`): an admin
+(``Experimenter.is_admin``) and the experimenters who can open a study of a real task
+(its owner and collaborators, ``app.services.access``). For anyone else the routes answer
+404, as for a route that does not exist. Each STOP and release is logged at INFO with the
+experimenter who did it (:func:`log_operation`).
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.models import Experimenter
+from app.services.access import visible_studies
+from sim.catalog import ALL_TASKS
+
+log = logging.getLogger("dualguide.robot")
 
 
 def stop_file(settings: Any) -> Path:
@@ -35,6 +50,23 @@ def clear_stop(settings: Any) -> None:
 
 def is_stopped(settings: Any) -> bool:
     return stop_file(settings).exists()
+
+
+def may_operate(db: Session, user: Experimenter) -> bool:
+    """Whether ``user`` may STOP and release the arm: an admin, or an experimenter of a
+    study on it (one arm per server: every study of a real task uses it)."""
+    if user.is_admin:
+        return True
+    return any(
+        (entry := ALL_TASKS.get(study.task)) is not None and entry.real
+        for study in visible_studies(db, user)
+    )
+
+
+def log_operation(user: Experimenter, action: str, at: float) -> None:
+    """Record who set or released the latch (the server log, at INFO)."""
+    role = "admin" if user.is_admin else "experimenter"
+    log.info("robot %s by %s %r (id %d) at %.3f", action, role, user.username, user.id, at)
 
 
 def pool_problem(settings: Any, task: str) -> str | None:

@@ -19,8 +19,14 @@ from app.services.errors import Conflict, Invalid, NotFound
 from learners import catalog
 
 
-def create_experimenter(db: Session, username: str, password: str) -> Experimenter:
-    """Add an experimenter (or reset the password of an existing one)."""
+def create_experimenter(
+    db: Session, username: str, password: str, admin: bool | None = None
+) -> Experimenter:
+    """Add an experimenter (or reset the password of an existing one).
+
+    admin: make them an admin (True) or not (False); None keeps an existing one's role
+    (a new one is not an admin).
+    """
     username = username.strip()
     if not username or len(password) < 8:
         raise Invalid("a username and a password of at least 8 characters are needed")
@@ -31,6 +37,8 @@ def create_experimenter(db: Session, username: str, password: str) -> Experiment
     else:
         user.password_hash = hash_password(password)
         revoke_all(db, user.id)  # a new password logs every old login out at once
+    if admin is not None:
+        user.is_admin = admin
     db.flush()
     return user
 

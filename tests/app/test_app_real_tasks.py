@@ -123,9 +123,14 @@ def test_robot_stop_latch_from_the_study_page(tmp_path):
         assert not robot.is_stopped(settings)
     finally:
         client.__exit__(None, None, None)
-    # a server without an arm has nothing to stop
+    # a server without an arm has nothing to stop (an admin is told so; others get 404)
     plain = _client(tmp_path / "plain")
     try:
+        assert plain.post("/admin/api/robot/stop").status_code == 404
+        with plain.app.state.sessions() as db:
+            create_experimenter(db, "exp", "password1", admin=True)
+            db.commit()
+        login(plain, "exp", "password1")
         assert plain.post("/admin/api/robot/stop").status_code == 422
     finally:
         plain.__exit__(None, None, None)
