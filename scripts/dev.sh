@@ -66,7 +66,8 @@ case "$mode" in
   armsim) exec .venv/bin/dualguide armsim "$@" ;;
   test)
     set +e
-    .venv/bin/python -m pytest "$@"
+    # the 25 slowest tests close the report, so a slow one is seen in CI
+    .venv/bin/python -m pytest --durations=25 "$@"
     rc=$?
     # pytest's exit 5 means no test ran: that is a failure here.
     [ $rc -eq 5 ] && echo "no tests ran" >&2 && exit 1

@@ -5,6 +5,7 @@ query = pending_query(http, token)  # the first pending query
 query = pending_query(http, token, after=query["id"])  # the next, a new one
 pid = wait_until(lambda: supervisor.pid)  # the first truthy value of a check
 wait_until(lambda: not pid_alive(pid))  # a process gone (a zombie counts as gone)
+supervisor_ticks(web.state.supervisor)  # 3 more supervisor rounds: it had its chances
 """
 
 from __future__ import annotations
@@ -47,3 +48,29 @@ def pid_alive(pid: int) -> bool:
         return False
     with open(f"/proc/{pid}/stat") as fh:
         return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def supervisor_ticks(supervisor, n: int = 3, timeout: float = 30.0) -> None:  # noqa: ANN001
+    """Return once ``n`` more ticks of the in-process ``supervisor`` have ended.
+
+    For a check that something did *not* happen: the supervisor has had at least ``n - 1``
+    whole rounds to do it. Counts the calls of its ``tick`` (wrapped on the instance, once).
+    """
+    import threading
+
+    counter = getattr(supervisor, "_test_ticks", None)
+    if counter is None:
+        counter = supervisor._test_ticks = {"n": 0, "cond": threading.Condition()}
+        inner = supervisor.tick
+
+        def counted() -> None:
+            inner()
+            with counter["cond"]:
+                counter["n"] += 1
+                counter["cond"].notify_all()
+
+        supervisor.tick = counted
+    with counter["cond"]:
+        target = counter["n"] + n
+        if not counter["cond"].wait_for(lambda: counter["n"] >= target, timeout):
+            raise AssertionError(f"the supervisor ran {counter['n']} ticks, not {target}")

@@ -14,7 +14,7 @@ from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_study
 from tests import pg
-from tests.polling import pending_query
+from tests.polling import pending_query, wait_until
 from tests.polling import pid_alive as _alive
 
 
@@ -114,8 +114,7 @@ def test_robot_of_an_away_participant_pauses_and_resumes_on_return(tmp_path, liv
                 break
             time.sleep(0.2)
         assert status == "paused"
-        time.sleep(0.5)
-        assert not _alive(pid)  # its slot is free
+        wait_until(lambda: not _alive(pid), timeout=10)  # its slot is free
         again = pending_query(http, token)  # back: the robot resumes on the same query
         assert again["id"] == waiting["id"]
         assert _answer(http, token, again, "T") == 200

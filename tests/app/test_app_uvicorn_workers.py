@@ -70,7 +70,11 @@ def test_two_uvicorn_workers_one_supervisor_and_a_kill_hands_over(tmp_path) -> N
         while not _supervisors(url):
             assert time.monotonic() < deadline, "nobody supervises"
             time.sleep(0.2)
-        time.sleep(2.0)  # both workers have tried for the lock by now
+        roles: set[str] = set()  # each worker says whether it got the lock: both have tried
+        while not {"ready", "standby"} <= roles:
+            assert time.monotonic() < deadline, f"workers' states seen: {roles}"
+            roles.add(httpx.get(f"{base}/healthz", timeout=2).json()["workers"])
+            time.sleep(0.05)
         supervisors = _supervisors(url)
         assert len(supervisors) == 1 and supervisors[0] in workers, (supervisors, workers)
 

@@ -12,6 +12,7 @@ import os
 import signal
 import sqlite3
 import time
+from datetime import UTC, datetime
 
 import httpx
 
@@ -64,11 +65,6 @@ def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
         assert row[0] == 1 and row[1] != pid and row[2] == "running"
         again = pending_query(http, token, timeout=180)
         assert again["id"] == third["id"] and again["seq"] == 2
-        time.sleep(1.0)  # give the new worker time to (wrongly) ask anything twice
-        con = sqlite3.connect(db_file)
-        assert [
-            r[0] for r in con.execute("select seq from query where trial_id = 1 order by seq")
-        ] == [0, 1, 2]
         http.post(f"/p/{token}/api/answer", json={"query_id": again["id"], "key": "U"})
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:  # the resumed learner trains on to the end
@@ -90,3 +86,20 @@ def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
         r[0] for r in sqlite3.connect(db_file).execute("select key from response order by query_id")
     ]
     assert keys[:3] == ["U", "T", "U"] and set(keys[3:]) <= {"Y"}
+    # nothing asked twice, and nothing new while the restarted worker waited on the third
+    con = sqlite3.connect(db_file)
+    seqs = [r[0] for r in con.execute("select seq from query where trial_id = 1 order by id")]
+    assert seqs == list(range(len(seqs))) and len(seqs) >= 3, seqs
+    (answered_third,) = con.execute(
+        "select answered_at from response where query_id = ?", (third["id"],)
+    ).fetchone()
+    later = [
+        r[0] for r in con.execute("select created_at from query where trial_id = 1 and seq > 2")
+    ]
+    assert all(_when(t) >= _when(answered_third) for t in later), (answered_third, later)
+
+
+def _when(stored: str) -> datetime:
+    """A stored time as an aware datetime (SQLite keeps it as text)."""
+    t = datetime.fromisoformat(stored)
+    return t if t.tzinfo else t.replace(tzinfo=UTC)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from tests.app.deferred_eval_learners import FINAL, GATE
 from tests.polling import pid_alive as _alive
-from tests.polling import wait_until
+from tests.polling import supervisor_ticks, wait_until
 
 FACTORY = str(Path(__file__).with_name("deferred_eval_learners.py"))
 
@@ -65,7 +65,7 @@ def test_the_trial_is_done_before_its_evaluation_and_gets_the_metrics_after(
 ) -> None:  # noqa: ANN001
     # one worker slot: the next trial can start only if the evaluating worker leaves it
     study = app_study(tmp_path, "deferred", 1, learner_factory=FACTORY, max_concurrent_learners=1)
-    with study as (client, (token,), _):
+    with study as (client, (token,), web):
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         trial_id, status, final_return, final_success, pid, pending = _first_trial_to_done(
             client, db, token
@@ -74,7 +74,7 @@ def test_the_trial_is_done_before_its_evaluation_and_gets_the_metrics_after(
         assert pending == 1
         # the next trial's worker runs while this one's worker evaluates
         wait_until(lambda: _row(db, token, 1)[1] == "running" and _row(db, token, 1)[4])
-        time.sleep(1.0)  # several supervisor ticks: the evaluating worker is left to run
+        supervisor_ticks(web.state.supervisor)  # its chances: the evaluating worker is left
         assert _alive(pid), "the supervisor stopped a worker during its final evaluation"
         assert _row(db, token, 0)[2] is None
         gate = tmp_path / "checkpoints" / str(trial_id) / GATE

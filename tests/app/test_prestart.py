@@ -14,7 +14,7 @@ import time
 
 from fastapi.testclient import TestClient
 
-from tests.polling import wait_until
+from tests.polling import supervisor_ticks, wait_until
 
 
 def _trial(db: sqlite3.Connection, token: str, position: int) -> tuple:
@@ -108,7 +108,7 @@ def test_prestart_early_auto_starts_the_next_trial_only_with_a_core_for_it(
     with app_study(tmp_path, "auto", 2, prestart_early="auto", max_concurrent_learners=4) as (
         client,
         (a, b),
-        _,
+        web,
     ):
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         assert client.post(f"/p/{a}/api/start").status_code == 200
@@ -122,7 +122,7 @@ def test_prestart_early_auto_starts_the_next_trial_only_with_a_core_for_it(
         assert client.post(f"/p/{b}/api/start").status_code == 200
         assert _pending(client, b)["seq"] == 0
         wait_until(lambda: _trial(db, b, 1)[1] in ("queued", "running"))
-        time.sleep(1.0)  # a few supervisor ticks: only the trial after the current one
+        supervisor_ticks(web.state.supervisor)  # its chances: only the trial after the current
         assert _trial(db, a, 2)[1] == "pending"
 
 
