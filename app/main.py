@@ -24,7 +24,7 @@ from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 import app.routes
 from app.core.config import Settings, load_settings, private_file
 from app.core.headers import SecurityHeadersMiddleware
-from app.core.limits import BodyLimitMiddleware, HashSlots, LoginLimiter
+from app.core.limits import BodyLimitMiddleware, HashSlots, HeadLimitMiddleware, LoginLimiter
 from app.core.server_log import log_to_stderr
 from app.core.timing import TimingMiddleware
 from app.db import ROOT, make_engine, make_sessionmaker, upgrade_to_head
@@ -82,6 +82,7 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
         web.add_middleware(ProxyHeadersMiddleware, trusted_hosts=settings.proxies)
     web.add_middleware(BodyLimitMiddleware, settings=settings)
     web.add_middleware(SecurityHeadersMiddleware, settings=settings)
+    web.add_middleware(HeadLimitMiddleware, settings=settings)
     web.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
     _add_error_handlers(web)
     install_storage_guard(web, settings.data_dir)

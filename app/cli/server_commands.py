@@ -54,6 +54,7 @@ def serve(
 
     import uvicorn
 
+    from app.core.http_protocols import HeadCapProtocol
     from app.db import session_scope
     from app.main import create_app
     from app.services.demo import ensure_demo
@@ -88,11 +89,12 @@ def serve(
                 for p in study.participants:
                     typer.echo(f"  {p.number + 1:>3}  {participant_link(base, p)}")
     # no Server banner; X-Forwarded-* only from DUALGUIDE_TRUSTED_PROXIES (the app's own
-    # middleware), never uvicorn's default trust of 127.0.0.1
+    # middleware), never uvicorn's default trust of 127.0.0.1; request heads capped as read
     uvicorn.run(
         web,
         host=host,
         port=port,
+        http=HeadCapProtocol,
         log_level="warning",
         server_header=False,
         proxy_headers=False,

@@ -96,6 +96,8 @@ class Settings(BaseSettings):
     data_dir: Path = Path("data")
     database_url: str = ""
     secret_key: str = ""
+    head_max_bytes / head_max_count: caps of a request's head (request line and headers:
+        their total bytes / the number of headers); over either, 431.
     max_concurrent_learners: int = Field(default=2, ge=1)
     learner_factory: str = ""
     clip_max_frames: int = Field(default=25, ge=1)
@@ -132,6 +134,8 @@ class Settings(BaseSettings):
             )
         return url
 
+    head_max_bytes: int = Field(default=16 * 1024, ge=4096)
+    head_max_count: int = Field(default=100, ge=16)
     @field_validator("prestart_early", mode="before")
     @classmethod
     def _early_flag(cls, value: object) -> object:

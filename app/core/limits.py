@@ -5,6 +5,12 @@
   ``Content-Length`` over the cap is answered 413 before a byte of the body is read; a
   body without one (chunked) is counted as it arrives and refused with 413 as soon as it
   passes the cap, so no more than the cap is ever held.
+- ``HeadLimitMiddleware``: a request's head (request line and headers) has caps, its
+  total bytes (``head_max_bytes``, 16 KiB) and its number of headers (``head_max_count``,
+  100); over either, 431. This is the exact check of a head the server parsed; that a
+  head over the byte cap is never read whole (a 64 MB header) is the server protocol's
+  job (``app/core/http_protocols.py``, which ``dualguide serve`` uses and uvicorn's
+  command line names with ``--http``).
 - ``LoginLimiter``: login attempts per client address and per username within a sliding
   window; over either, 429 with ``Retry-After`` (seconds until the oldest attempt of the
   window expires). An attempt counts from its start (so parallel guesses count too); a
@@ -124,6 +130,48 @@ async def _send_413(send: Send, cap: int) -> None:
         }
     )
     await send({"type": "http.response.body", "body": body})
+
+
+def head_too_large_body(max_bytes: int, max_count: int) -> bytes:
+    """The body (JSON) of a 431: what the caps are."""
+    return (
+        b'{"detail":"request head too large: at most '
+        + str(max_bytes).encode()
+        + b" bytes of request line and headers and "
+        + str(max_count).encode()
+        + b' headers are accepted"}'
+    )
+
+
+def head_size(scope: Scope) -> int:
+    """The bytes of a request's head as sent (request line, headers, their CRLFs)."""
+    line = len(scope.get("method", "")) + len(scope.get("raw_path") or b"") + 12
+    if scope.get("query_string"):
+        line += 1 + len(scope["query_string"])
+    return line + sum(len(name) + len(value) + 4 for name, value in scope["headers"]) + 2
+
+
+class HeadLimitMiddleware(HTTPMiddleware):
+    """ASGI middleware: 431 for a request with too many headers or too large a head."""
+
+    async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
+        max_bytes, max_count = self.settings.head_max_bytes, self.settings.head_max_count
+        if len(scope["headers"]) > max_count or head_size(scope) > max_bytes:
+            body = head_too_large_body(max_bytes, max_count)
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 431,
+                    "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", str(len(body)).encode()),
+                        (b"connection", b"close"),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": body})
+            return
+        await self.app(scope, receive, send)
 
 
 class LoginLimiter:

@@ -47,6 +47,7 @@ def test_two_uvicorn_workers_one_supervisor_and_a_kill_hands_over(tmp_path) -> N
     log_path = tmp_path / "uvicorn.log"
     cmd = [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory"]
     cmd += ["--workers", "2", "--host", "127.0.0.1", "--port", str(port)]
+    cmd += ["--http", "app.core.http_protocols:HeadCapProtocol"]
     with open(log_path, "ab") as log:
         master = subprocess.Popen(
             cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
