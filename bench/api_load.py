@@ -47,53 +47,6 @@ POLL_S = 0.5  # the participant page polls its state about this often
 # shows (static/participant.js, so a query prepared ahead is seen at once)
 FAST_S, FAST_READS = 0.1, 15
 
-#: What the latest row's code changed, and the figure the same bench gave before that change
-#: on the same machine the same night (``--no-write``, other helpers' jobs running alike).
-NOTES = [
-    "API load, how the p99 was found (issue 7, 2026-12-13 01:25-01:55 UTC): `--diagnose` logs "
-    "each request's time inside the app and the server's event-loop lags "
-    "(`DUALGUIDE_TIMING_LOG`, `app/core/timing.py`) next to the client's own loop lags, and "
-    "py-spy sampled both processes. On the previous code the slowest polls (400-960 ms) had "
-    "spent 0.3-0.6 ms in the app; 600-730 ms of each was the *client's* event loop running "
-    "late, and the rest the server's loop waiting for a core. The bench's shared httpx "
-    "`AsyncClient` cost 1.5 ms of CPU per request (9.6 s in a 60 s run, more than the "
-    "server's 7.2 s; py-spy: connection-pool bookkeeping, anyio wrappers, an import look-up "
-    "per call) and its loop fell behind in bursts, and the 50 starts of the first second queued on the write lock, each holding it for an ORM "
-    "flush, commit and state read (start p50 200-370 ms, p99 1.2-2.0 s in today's before runs). "
-    "The machine shares CPU by session (`sched_autogroup_enabled=1`): other helpers' nice-19 "
-    "training in their own sessions got ~50% of a core each while the bench ran, so niceness "
-    "orders only processes of the same session (the server and its workers).",
-    "What changed: (1) the page's state poll carries an `ETag` and answers `304` without a "
-    "body to `If-None-Match` while nothing changed (`static/participant.js` sends it; 85% of "
-    "the polls are 304s: 46 of 50 participants wait in the queue); (2) `start` is two "
-    "conditional UPDATEs and the state read in one transaction on a plain connection "
-    "(`poll.start`, same answers and errors as `flow.start`), holding the write lock ~1 ms; "
-    "(3) trial workers and their fork server run `DUALGUIDE_WORKER_NICE` (default 5) nicer "
-    "than the server (the fork server is started from a niced thread, each worker is set to "
-    "exactly that niceness), so training takes only what the web process leaves; (4) the "
-    "bench's participants use `bench/http11.py` (one keep-alive HTTP/1.1 connection each, as a "
-    "browser tab; 0.3 ms of client CPU per request, 1.8 s per run) so that the client's own lag is not "
-    "counted as the server's; `--client httpx --no-etag` runs the old client and polling. "
-    "uvicorn already ran uvloop + httptools (both installed; `--loop`/`--http` auto).",
-    "API load runs (same command, `--no-write`, alternating, load average from `uptime` at "
-    "the start-end of each run). **Before** (the previous commit, 851c745~1, same command): "
-    "p99 763.8 ms (load 6.1-8.1), 231.0 ms (7.0-5.0); 0 errors. **After**: p99 130.5 ms "
-    "(load 8.1-7.0; start p99 189 ms under that load), 24.2 ms (5.0-4.8), 23.3 ms (4.8-4.1), "
-    "15.4 ms (2.8-2.2, `--diagnose`: in the app a poll took p50 0.7 ms, p99 4.3 ms; CPU in "
-    "60 s: client 1.8 s, server 6.6 s, fork server + scripted workers 17.7 s); 0 errors in "
-    "every run; the recorded row's run: p99 27.9 ms at load 6.5-6.7 (start p99 142.5 ms). "
-    "After with the old client and polling (`--client httpx --no-etag`): p99 41.6 ms (load "
-    "4.1-2.9), 29.6 ms (2.5-5.1). The target is met except when the shared 2 cores are loaded ~8 "
-    "by other sessions, where the server and the client wait for a core.",
-    "Since the page reads its state every 0.1 s for up to 1.5 s after an answer (so a query "
-    "prepared ahead shows at once), the bench's participants do the same. Recorded run with "
-    "those catch-up reads (2026-12-13 02:28 UTC, load 3.3-3.6, a Placing sweep running in "
-    "another session whose autogroup was set to nice 19, `echo 19 > /proc/<pid>/autogroup`): "
-    "111 req/s (6738 requests, 78% of them 304s), p50 1.4 ms, p99 8.5 ms, 0 errors "
-    "(state p99 5.8 ms, start p99 14.5 ms, answer p99 14.6 ms). Read it beside the runs above: "
-    "what moved the tail most between runs was how busy the shared cores were.",
-]
-
 
 @dataclass
 class Load:
@@ -594,8 +547,8 @@ def _run(args: argparse.Namespace) -> int:
                 f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers, "
                 f"{load.events} events), p50 {p50:.1f} ms, **p99 {p99:.1f} ms**, "
                 f"**{errors} errors**; answer -> next query's event p50 "
-                f"{percentile(load.push_gaps, 0.5) * 1000:.0f} ms | 0 errors, p99 <= 100 ms "
-                f"| {'meets' if errors == 0 and p99 <= 100 else 'misses'} "
+                f"{percentile(load.push_gaps, 0.5) * 1000:.0f} ms | 0 errors, p99 <= 50 ms "
+                f"| {'meets' if errors == 0 and p99 <= 50 else 'misses'} "
                 f"| `nice -n 5 .venv/bin/python bench/api_load.py --push` | {machine()} |"
             ],
         )
@@ -611,7 +564,7 @@ def _run(args: argparse.Namespace) -> int:
             "api_state_inprocess_ms": {"p50": round(own50, 2), "p99": round(own99, 2)},
         }
     )
-    ok = errors == 0 and p99 <= 100
+    ok = errors == 0 and p99 <= 50
     write_rows(
         "api_load",
         [
@@ -620,11 +573,10 @@ def _run(args: argparse.Namespace) -> int:
             f"next, survey; scripted learners, {args.learners} workers) | req/s, latency, "
             f"errors | {rps:.0f} req/s ({n} requests, {load.answers} answers), p50 "
             f"{p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} errors**; one state poll in-process "
-            f"without load: p50 {own50:.1f} ms, p99 {own99:.1f} ms | 0 errors, p99 <= 100 ms "
+            f"without load: p50 {own50:.1f} ms, p99 {own99:.1f} ms | 0 errors, p99 <= 50 ms "
             f"| {'meets' if ok else 'misses'} | `nice -n 5 .venv/bin/python bench/api_load.py` "
             f"| {machine()} |"
         ],
-        notes=NOTES,
     )
     return 0
 
@@ -643,7 +595,7 @@ def _record_postgresql(args, rps, n, load, p50, p99, errors, own50, own99) -> in
             f"{args.learners} workers | req/s, latency, errors | {rps:.0f} req/s ({n} requests, "
             f"{load.answers} answers), p50 {p50:.1f} ms, **p99 {p99:.1f} ms**, **{errors} "
             f"errors**; one state poll in-process without load: p50 {own50:.1f} ms, p99 "
-            f"{own99:.1f} ms | 0 errors, p99 <= 50 ms (DESIGN) | {'meets' if ok else 'misses'} "
+            f"{own99:.1f} ms | 0 errors, p99 <= 50 ms | {'meets' if ok else 'misses'} "
             f"| `nice -n 5 .venv/bin/python bench/api_load.py --database postgresql` "
             f"| {machine()}, load average {os.getloadavg()[0]:.2f} |"
         ],

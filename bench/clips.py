@@ -138,8 +138,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['play_s']:.2f} s of play, 320x240, worker's kept renderer + H.264) | real-time "
             f"factor (play / (render + encode)) | **{r['real_time_factor']:.2f}x** (render "
             f"{r['render_s']:.2f} s, total {r['production_s']:.2f} s; bench/sim.py roll+render+"
-            f"encode {sim_results[task]['real_time_factor']:.2f}x) | >= 1x | "
-            f"{'meets' if r['real_time_factor'] >= 1 else 'misses'} | `nice -n 5 .venv/bin/python "
+            f"encode {sim_results[task]['real_time_factor']:.2f}x) | >= 2x | "
+            f"{'meets' if r['real_time_factor'] >= 2 else 'misses'} | `nice -n 5 .venv/bin/python "
             f"bench/clips.py` | {machine()} |"
         )
     write_rows("clips", rows)

@@ -31,7 +31,7 @@ real page waits.
 Budgets are bench-sized (stated in the row): evaluative trials of ``--steps`` steps stay
 below Reaching's ``learning_starts`` (500), so they measure stepping, rendering and
 encoding, not SAC's gradient steps; preference trials ask ``--queries`` queries from a
-pool of ``--pool`` trajectories (Table 5: 120). "Before" runs set
+pool of ``--pool`` trajectories (Table 5: 120). Baseline runs (``--label before``) set
 ``DUALGUIDE_RENDER_AHEAD=0`` (the plain renderer) and ``DUALGUIDE_LOOK_AHEAD=0`` (no
 preference look-ahead, :mod:`app.workers.look_ahead`); the answer poll of the worker is
 0.05 s (server default 0.1 s) in both. Each row's command is the one that ran.
@@ -324,8 +324,9 @@ def record(label: str, results: dict, pool: int) -> None:
             else f"{r['budget']} queries {r['algo']}, pool {r.get('pool', pool)}"
         )
         what = "render-ahead and look-ahead" if r["guidance"] == "preference" else "render-ahead"
+        what = {"before": f"{what} off", "after": f"{what} on"}.get(label, f"{label}, {what}")
         rows.append(
-            f"| Participant wait, {label} {what}: {r['guidance']}, "
+            f"| Participant wait, {what}: {r['guidance']}, "
             f"{r['participants']} participant(s) ({budget}, Reaching-Sim) | answer -> next "
             f"clip playable, minus motion | p50 {r['p50_s']:.3f} s, **p95 {r['p95_s']:.3f} s**, "
             f"max {r['max_s']:.3f} s ({r['answers']} answers; first query after "

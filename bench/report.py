@@ -4,7 +4,10 @@
 keeps a bench's table rows (under ``_rows`` in the same file) and re-renders the
 ``server`` section of BENCHMARKS.md from all stored rows, so each script can be rerun
 alone and the section stays whole. Only the text between ``<!-- section:server -->``
-and ``<!-- /section:server -->`` is ever rewritten.
+and ``<!-- /section:server -->`` is ever rewritten. Rows that start with ``| `` go into
+the section's one table; a key whose rows start otherwise (a title, its own table) is a
+block of its own after it. The notes under ``_notes`` say how to read the figures; they
+are wrapped at ``WIDTH`` columns (table lines are kept whole).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import json
 import os
 import platform
 import subprocess
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -25,21 +29,26 @@ BEGIN, END = "<!-- section:server -->", "<!-- /section:server -->"
 ORDER = [
     "participant_wait_before",
     "participant_wait_after",
-    "api_load_before",
-    "api_load_prev",
+    "participant_wait_profile",
     "api_load",
     "api_load_push",
+    "api_load_postgresql",
     "clips",
     "fuzz",
 ]
+WIDTH = 92
 
 HEADER = """## Study server
 
-Figures of `bench/` on a loopback server (`dualguide serve` in a subprocess, SQLite in a
-temporary data folder). Targets from DESIGN.md: a participant waits p95 <= 0.5 s beyond
-the robot's own motion for the next clip; 50 concurrent scripted participants get 0
-errors at p99 <= 100 ms; clips render + encode >= 1x real time; fuzzing finds no 5xx.
-The machine is shared: other work ran on the same 2 cores during these runs.
+Figures of `bench/` against a loopback server (`dualguide serve` in a subprocess, SQLite in
+a temporary data folder unless a row says otherwise), rendered by `bench/report.py` from
+`bench/results.json`; rerunning a bench replaces its rows. Targets (DESIGN.md, "Targets"):
+a key press to the next clip playing p95 <= 0.3 s in a real browser, Continue to the next
+trial's first clip <= 1 s, the first trial after the server starts <= 5 s; 50 concurrent
+scripted participants get 0 errors at p99 <= 50 ms, on SQLite and on PostgreSQL; clips
+render and encode >= 2x faster than they play; fuzzing finds no 5xx. The HTTP bench's own
+figure (answer to the next clip playable, minus the robot's motion it shows) has the
+target p95 <= 0.5 s. The machine is shared: other work may run on the same 2 cores.
 
 | What | Measure | Figure | Target | Result | Command | Machine |
 |---|---|---|---|---|---|---|"""
@@ -101,19 +110,43 @@ def write_rows(key: str, rows: list[str], notes: list[str] | None = None) -> Non
     render_section()
 
 
+def wrap(note: str, width: int = WIDTH) -> str:
+    """``note`` with its lines wrapped at ``width``; table lines and blank lines kept."""
+    out = []
+    for line in note.split("\n"):
+        if not line.strip() or line.lstrip().startswith("|"):
+            out.append(line)
+            continue
+        indent = "  " if line.startswith("- ") else ""
+        out.append(
+            textwrap.fill(
+                line,
+                width,
+                subsequent_indent=indent,
+                break_long_words=False,
+                break_on_hyphens=False,
+            )
+        )
+    return "\n".join(out)
+
+
 def render_section() -> None:
     """Rewrite the text between the server section's markers from the stored rows."""
     data = load_results()
     stored: dict[str, list[str]] = data.get("_rows", {})
     keys = [k for k in ORDER if k in stored] + sorted(k for k in stored if k not in ORDER)
+    table = [k for k in keys if stored[k] and stored[k][0].startswith("| ")]
+    blocks = [k for k in keys if stored[k] and k not in table]
     lines = [HEADER]
-    for key in keys:
+    for key in table:
         lines += stored[key]
+    for key in blocks:
+        lines += [wrap(row) for row in stored[key]]
     notes = data.get("_notes", {})
-    for key in keys:
+    for key in [*keys, *sorted(k for k in notes if k not in keys)]:
         for note in notes.get(key, []):
             lines.append("")
-            lines.append(note)
+            lines.append(wrap(note))
     body = "\n".join(lines)
     text = BENCHMARKS.read_text()
     start, end = text.index(BEGIN) + len(BEGIN), text.index(END)

@@ -10,7 +10,7 @@ For each task (``sim.TASK_NAMES``), in one run, on one machine:
   baseline;
 - clip production: roll ``--clip-steps`` decisions, render each, encode H.264 (PyAV);
   the real-time factor is clip play time / production time, at the task's own fps
-  (its decision rate: a real-time clip) and at 10 fps (the issue's target: >= 1x);
+  (its decision rate: a real-time clip) and at 10 fps (DESIGN.md's target: >= 2x);
 - clip from snapshots: the same clip rendered from stored ``snapshot()`` moments (the
   study server's path: the learner has already stepped), at 10 fps.
 
