@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import create_engine, event
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 from sqlalchemy.pool import StaticPool
 
-ROOT = Path(__file__).resolve().parent.parent
+if TYPE_CHECKING:
+    from alembic.config import Config
 
 
 def make_engine(url: str, **kwargs: Any) -> Engine:
@@ -80,6 +80,30 @@ def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
 
 
+def alembic_config(url: str) -> Config:
+    """Alembic's configuration for ``url``, made in code: the migrations are the installed
+    package's (``dualguide_data``), so no ``alembic.ini`` is read at run time (the file is
+    there for running ``alembic`` by hand)."""
+    from alembic.config import Config
+
+    import dualguide_data
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(dualguide_data.resource("migrations")))
+    cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    cfg.attributes["configure_logger"] = False
+    return cfg
+
+
+def migration_head() -> str:
+    """The newest migration's revision (the schema this code expects)."""
+    from alembic.script import ScriptDirectory
+
+    head = ScriptDirectory.from_config(alembic_config("sqlite://")).get_current_head()
+    assert head is not None
+    return head
+
+
 def upgrade_to_head(url: str) -> None:
     """Run ``alembic upgrade head`` on ``url`` (the only way the schema is created).
 
@@ -87,16 +111,11 @@ def upgrade_to_head(url: str) -> None:
     migrating): the first migrates, the others find the schema at head.
     """
     from alembic import command
-    from alembic.config import Config
 
     from app.workers.leadership import migration_lock
 
-    cfg = Config(str(ROOT / "alembic.ini"))
-    cfg.set_main_option("script_location", str(ROOT / "migrations"))
-    cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
-    cfg.attributes["configure_logger"] = False
     with migration_lock(url):
-        command.upgrade(cfg, "head")
+        command.upgrade(alembic_config(url), "head")
 
 
 @contextmanager

@@ -21,13 +21,14 @@ from fastapi import Depends, Request
 from fastapi.templating import Jinja2Templates
 from sqlalchemy.orm import Session
 
+import dualguide_data
 from app.core.config import Settings
 from app.core.csrf import session_token
 from app.core.sessions import request_secret, session_user
-from app.db import ROOT, session_scope
+from app.db import session_scope
 from app.models import Experimenter
 
-templates = Jinja2Templates(directory=str(ROOT / "templates"))
+templates = Jinja2Templates(directory=str(dualguide_data.resource("templates")))
 
 
 class NotLoggedIn(Exception):

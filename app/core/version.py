@@ -1,9 +1,10 @@
 """The code version a trial ran with: the package version and the git commit (provenance).
 
-Every exported row carries it (``code_version``), so a figure can be traced to the code
-that produced it. The commit is read once per process from the checkout the package runs
-from (``git rev-parse``); an installed copy without ``.git`` reports ``unknown``, and a
-checkout with uncommitted changes gets ``+dirty``.
+Every exported row carries it (``code_version``), and ``dualguide --version`` prints it, so
+a figure can be traced to the code that produced it. A built package (wheel) has the commit
+it was built from written into it (``app/_build_info.py``, by ``setup.py``); a checkout
+without a build (an editable install) reads it once per process with ``git rev-parse``.
+A checkout with uncommitted changes gets ``+dirty``; no commit known reads ``unknown``.
 """
 
 from __future__ import annotations
@@ -27,17 +28,30 @@ def package_version() -> str:
 
 @functools.cache
 def git_commit() -> str:
-    """The checkout's commit (12 hex digits, ``+dirty`` if changed), or ``unknown``."""
+    """The commit the package was built from, else the checkout's (12 hex digits,
+    ``+dirty`` if changed), or ``unknown``."""
+    try:
+        from app._build_info import COMMIT  # written into a wheel at build time
+    except ImportError:
+        return read_git_commit(ROOT)
+    return COMMIT
+
+
+def read_git_commit(root: Path) -> str:
+    """The commit of the checkout at ``root`` (``+dirty`` if changed), or ``unknown``
+    (also when ``root`` is not a checkout's top, e.g. inside another repository)."""
+    if not (root / ".git").exists():
+        return "unknown"
     try:
         head = subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"],
+            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
             capture_output=True,
             text=True,
             timeout=5,
             check=True,
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
             capture_output=True,
             text=True,
             timeout=5,

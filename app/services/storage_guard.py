@@ -220,11 +220,11 @@ def storage_error_app(problem: str) -> FastAPI:
     """An app that answers every request with the storage problem (an unusable folder at start)."""
     from fastapi.staticfiles import StaticFiles
 
-    from app.db import ROOT
+    import dualguide_data
 
     web = FastAPI(title="dualguide study server (data folder unusable)")
     web.state.storage_problem = problem
-    web.mount("/static", StaticFiles(directory=str(ROOT / "static")), name="static")
+    web.mount("/static", StaticFiles(directory=dualguide_data.resource("static")), name="static")
 
     @web.api_route("/{path:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"])
     async def _everything(request: Request, path: str) -> Response:

@@ -7,6 +7,7 @@ judge from (s, a) and need no clip, so the learner records no env snapshots for 
 from __future__ import annotations
 
 import os
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,8 @@ from learners.teacher import (
     TeacherError,
 )
 
-ORACLE_DIR = Path(__file__).parent / "oracles"
+# the shipped oracles: package data of learners.evaluative (in the wheel as in the checkout)
+ORACLE_DIR = Path(str(files("learners.evaluative") / "oracles"))
 ORACLE_RULES = ("sign-safe", "authors")
 
 

@@ -27,6 +27,7 @@ import importlib
 import io
 import json
 import lzma
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,8 @@ import numpy as np
 
 from learners.preference.trajectory import Trajectory, TrajectoryPool
 
-SHIPPED_DIR = Path(__file__).with_name("pools")
+# the shipped pools: package data of learners.preference (in the wheel as in the checkout)
+SHIPPED_DIR = Path(str(files("learners.preference") / "pools"))
 MANIFEST = "manifest.json"
 FORMAT = 1
 _ARRAYS = ("states", "actions", "abstract_states", "phi", "env_rewards")

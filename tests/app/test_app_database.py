@@ -38,14 +38,9 @@ def test_alembic_migrates_postgresql_and_the_models_round_trip(tmp_path: Path) -
         assert {"study", "condition", "participant", "trial", "query", "response"} <= names
         with engine.connect() as con:
             head = con.execute(text("select version_num from alembic_version")).scalar_one()
-        from alembic.config import Config
-        from alembic.script import ScriptDirectory
+        from app.db import migration_head
 
-        from app.db import ROOT
-
-        cfg = Config(str(ROOT / "alembic.ini"))
-        cfg.set_main_option("script_location", str(ROOT / "migrations"))
-        assert head == ScriptDirectory.from_config(cfg).get_current_head()
+        assert head == migration_head()
         sessions = make_sessionmaker(engine)
         with sessions() as db:
             study = create_study(db, StudySpec(name="pg", n_participants=6))
