@@ -9,6 +9,7 @@ Modules import heavy libraries (torch, robosuite) inside the command functions s
 
 from app.cli import (  # noqa: F401  (importing registers the commands)
     analysis_commands,
+    doctor_commands,
     real_commands,
     server_commands,
     sim_commands,
