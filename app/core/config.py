@@ -41,6 +41,9 @@ class Settings(BaseSettings):
     preference_pool_size: trajectories pooled for preference trials (0: Table 5's 120).
     idle_pause_s: a worker waiting this long on a participant whose page is closed is
         stopped (its slot freed); the trial resumes when the participant comes back.
+    recruit_hold_s: a slot the public study link handed out and its participant has not
+        started (pressed Start) this long is given back to the link, under a new link token
+        (``app.services.recruit.release_unstarted``).
     look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
         answer's branch only with a spare core), "both" (both answers always), "0" off.
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
@@ -108,6 +111,7 @@ class Settings(BaseSettings):
     eval_episodes: int = Field(default=2, ge=0)
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
+    recruit_hold_s: float = Field(default=1800.0, gt=0)
     worker_nice: int = Field(default=5, ge=0, le=19)
     executor: Literal["local", "ray"] = "local"
     ray_address: str = ""

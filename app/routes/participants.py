@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 from app import guidance
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
+from app.models import utcnow
 from app.services import flow, poll, protocol
 from app.status import Phase
 
@@ -44,6 +45,10 @@ class AnswerIn(BaseModel):
 def participant_page(token: str, request: Request, db: DbSession) -> HTMLResponse:
     """The page the participant is on now (the server decides which)."""
     participant = flow.participant_by_token(db, token)
+    if participant.opened_at is None:  # the public link never hands this slot out now
+        with _WRITES:
+            participant.opened_at = utcnow()
+            db.commit()
     if request.app.state.settings.prestart:  # its robot starts while they read this page
         with _WRITES:
             if flow.prestart(db, flow.upcoming_trial(participant)):

@@ -11,17 +11,34 @@ from app.services import recruit
 
 router = APIRouter(tags=["recruitment"])
 
+#: how long a browser keeps its recruitment cookie (longer than any online study runs)
+BROWSER_COOKIE_AGE_S = 180 * 24 * 3600
+
 
 @router.get("/s/{slug}")
 def public_study_link(slug: str, request: Request) -> RedirectResponse:
     """Send the visitor to their participant link (the next free slot, or theirs again).
 
     The recruiter's id comes in the query string under the study's name for it
-    (``?PROLIFIC_PID=...``); 409 once the study is full, 404 for an unknown study.
+    (``?PROLIFIC_PID=...``); 409 once the study is full, 404 for an unknown study, 403 for
+    a known id from another browser than the one that got its slot (the browser cookie
+    is set here, ``recruit.BROWSER_COOKIE``), unless the study trusts its ids.
     """
+    settings = request.app.state.settings
+    browser = recruit.browser_cookie(request.cookies.get(recruit.BROWSER_COOKIE))
     with WRITES, session_scope(request.app.state.sessions) as db:
         study = recruit.study_by_slug(db, slug)
         external_id = request.query_params.get(recruit.id_param(study))
-        participant = recruit.assign(db, study, external_id)
+        participant = recruit.assign(db, study, external_id, browser, settings.recruit_hold_s)
         token = participant.token
-    return RedirectResponse(f"/p/{token}", status_code=303)
+    response = RedirectResponse(f"/p/{token}", status_code=303)
+    response.set_cookie(
+        recruit.BROWSER_COOKIE,
+        browser,
+        max_age=BROWSER_COOKIE_AGE_S,
+        httponly=True,
+        samesite="lax",
+        secure=settings.secure_cookies,
+        path="/s/",
+    )
+    return response

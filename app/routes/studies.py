@@ -175,6 +175,7 @@ async def create_study_from_form(
             completion_code=values.get("completion_code", "").strip() or None,
             completion_url=values.get("completion_url", "").strip() or None,
             catch_rate=float(values.get("catch_rate") or 0),
+            trust_external_ids=values.get("trust_external_ids") == "on",
         )
         study = _create(db, spec, user, get_settings(request))
     except ValidationError as exc:

@@ -106,6 +106,9 @@ class StudySpec(BaseModel):
     recruit_cap: int | None = Field(default=None, ge=0, le=100_000)
     completion_code: str | None = Field(default=None, max_length=80)
     completion_url: str | None = Field(default=None, max_length=500, pattern=r"^https?://\S+$")
+    #: a returning recruiter id reaches its slot from any browser (default: only from the
+    #: browser that got it; ``app.services.recruit``)
+    trust_external_ids: bool = False
     #: share of each trial's queries that are known-answer catch queries (0: none)
     catch_rate: float = Field(default=0.0, ge=0.0, le=0.5)
 
@@ -209,6 +212,7 @@ def create_study(
         completion_code=spec.completion_code or None,
         completion_url=spec.completion_url or None,
         catch_rate=spec.catch_rate or None,
+        trust_external_ids=spec.trust_external_ids,
         owner_id=owner.id if owner is not None else None,
     )
     study.conditions = [
@@ -252,6 +256,7 @@ def study_document(study: Study) -> dict[str, Any]:
         "completion_code": study.completion_code,
         "completion_url": study.completion_url,
         "catch_rate": study.catch_rate or 0.0,
+        "trust_external_ids": bool(study.trust_external_ids),
     }
 
 
