@@ -11,21 +11,16 @@ from pathlib import Path
 
 import pytest
 from alembic import command
-from alembic.config import Config
 from sqlalchemy import create_engine, inspect, text
 
-from app.db import ROOT
+from app.db import alembic_config
 from tests import pg
 
 BEFORE, REVISION = "0004_evaluation", "0005_access"
 
 
 def _alembic(url: str, action: str, revision: str) -> None:
-    cfg = Config(str(ROOT / "alembic.ini"))
-    cfg.set_main_option("script_location", str(ROOT / "migrations"))
-    cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
-    cfg.attributes["configure_logger"] = False
-    getattr(command, action)(cfg, revision)
+    getattr(command, action)(alembic_config(url), revision)
 
 
 @pytest.mark.parametrize("database", ["sqlite", "postgresql"])
