@@ -11,9 +11,11 @@
   head over the byte cap is never read whole (a 64 MB header) is the server protocol's
   job (``app/core/http_protocols.py``, which ``dualguide serve`` uses and uvicorn's
   command line names with ``--http``).
-- ``LoginLimiter``: login attempts per client address and per username within a sliding
-  window; over either, 429 with ``Retry-After`` (seconds until the oldest attempt of the
-  window expires). An attempt counts from its start (so parallel guesses count too); a
+- ``LoginLimiter``: login attempts per client address and per (username, client address)
+  within a sliding window; over either, 429 with ``Retry-After`` (seconds until the oldest
+  attempt of the window expires). A username's count is kept per address, so guesses from
+  one address never lock its owner out from another; a lock only refuses logins, never a
+  session already open. An attempt counts from its start (so parallel guesses count too); a
   successful one is taken back, so the limits are on wrong logins.
 - ``HashSlots``: at most ``login_hash_concurrency`` argon2 checks at once (each takes about
   64 MiB); further logins wait for a slot rather than allocate in parallel.
@@ -175,12 +177,13 @@ class HeadLimitMiddleware(HTTPMiddleware):
 
 
 class LoginLimiter:
-    """Sliding-window counts of login attempts per client address and per username."""
+    """Sliding-window counts of login attempts per client address and per (username,
+    address)."""
 
     def __init__(self, per_address: int, per_username: int, window_s: float) -> None:
         self.limits = {"address": per_address, "username": per_username}
         self.window_s = window_s
-        self._seen: dict[tuple[str, str], deque[float]] = {}
+        self._seen: dict[tuple[str, ...], deque[float]] = {}
         self._lock = threading.Lock()
 
     @classmethod
@@ -197,17 +200,17 @@ class LoginLimiter:
         soon as its window allows, not later.
         """
         now = time.monotonic() if now is None else now
-        keys = [("address", address), ("username", username.strip().lower()[:200])]
+        keys = self._keys(address, username)
         with self._lock:
             wait = 0.0
-            for kind, value in keys:
-                times = self._window(kind, value, now)
-                if len(times) >= self.limits[kind]:
+            for key in keys:
+                times = self._window(key, now)
+                if len(times) >= self.limits[key[0]]:
                     wait = max(wait, times[0] + self.window_s - now)
             if wait > 0:
                 return wait
-            for kind, value in keys:
-                self._seen.setdefault((kind, value), deque()).append(now)
+            for key in keys:
+                self._seen.setdefault(key, deque()).append(now)
             if len(self._seen) > 100_000:  # many addresses: drop the windows that are empty
                 self._prune(now)
             return 0.0
@@ -215,15 +218,18 @@ class LoginLimiter:
     def succeeded(self, address: str, username: str) -> None:
         """A login succeeded: its attempt is not held against the address or the name
         (the limits count wrong logins; counting at the start keeps parallel guesses in)."""
-        keys = [("address", address), ("username", username.strip().lower()[:200])]
         with self._lock:
-            for key in keys:
+            for key in self._keys(address, username):
                 times = self._seen.get(key)
                 if times:
                     times.pop()
 
-    def _window(self, kind: str, value: str, now: float) -> deque[float]:
-        times = self._seen.get((kind, value), deque())
+    @staticmethod
+    def _keys(address: str, username: str) -> list[tuple[str, ...]]:
+        return [("address", address), ("username", username.strip().lower()[:200], address)]
+
+    def _window(self, key: tuple[str, ...], now: float) -> deque[float]:
+        times = self._seen.get(key, deque())
         while times and times[0] <= now - self.window_s:
             times.popleft()
         return times

@@ -1,4 +1,5 @@
-"""Login is rate-limited per client address and per username (429 + Retry-After), argon2
+"""Login is rate-limited per client address and per username from one address (429 +
+Retry-After; a lock refuses logins only, never a session already open), argon2
 runs a few at a time, and an unknown username costs what a wrong password costs
 (DESIGN.md "Security", "Login").
 
@@ -17,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
-from experimenter_login import add_experimenter, page_token, serve
+from experimenter_login import add_experimenter, login, page_token, serve
 
 
 @contextmanager
@@ -52,25 +53,42 @@ def test_the_21st_wrong_login_in_a_minute_gets_429(tmp_path, live_server) -> Non
         assert res.status_code == 429
 
 
-def test_per_username_limit_across_addresses_behind_a_trusted_proxy(tmp_path, live_server) -> None:
+def test_a_username_is_limited_per_address_and_a_lock_ends_no_session(
+    tmp_path, live_server
+) -> None:
     data = tmp_path / "data"
     add_experimenter(data, "exp", "password1")
     server = live_server(
-        data, trusted_proxies="127.0.0.1", login_max_per_username=5, login_window_s=2
+        data,
+        trusted_proxies="127.0.0.1",
+        login_max_per_username=5,
+        login_max_per_address=8,
+        login_window_s=30,
     )
+    owner = httpx.Client(base_url=server.url, timeout=60)
+    owner.headers["X-Forwarded-For"] = "198.51.100.1"  # the experimenter's own address
+    login(owner, "exp", "password1")
+    assert owner.get("/admin").status_code == 200
+    attacker = {"X-Forwarded-For": "203.0.113.9"}
     with _client(server.url) as (client, token):
-        for i in range(5):  # five addresses (as the proxy reports them), one username
-            res = _try(client, token, "exp", "nope", **{"X-Forwarded-For": f"198.51.100.{i}"})
-            assert res.status_code == 401
-        res = _try(client, token, "exp", "password1", **{"X-Forwarded-For": "198.51.100.77"})
-        assert res.status_code == 429 and int(res.headers["retry-after"]) <= 2
-        # another username from that address is not limited
-        assert (
-            _try(client, token, "other", "nope", **{"X-Forwarded-For": "198.51.100.77"}).status_code
-            == 401
-        )
-        time.sleep(2.2)  # the window has passed: the right password works again
-        assert _try(client, token, "exp", "password1").status_code == 303
+        codes = [_try(client, token, "exp", "nope", **attacker).status_code for _ in range(6)]
+        assert codes == [401] * 5 + [429]  # the username is locked from that address...
+        res = _try(client, token, "exp", "password1", **attacker)
+        assert res.status_code == 429 and int(res.headers["retry-after"]) <= 30
+        # ...and nowhere else: the experimenter's address logs in, another address too
+        mine = {"X-Forwarded-For": "198.51.100.1"}
+        assert _try(client, token, "exp", "password1", **mine).status_code == 303
+        other = {"X-Forwarded-For": "198.51.100.2"}
+        assert _try(client, token, "exp", "password1", **other).status_code == 303
+        # the attacker's address is locked for every username at its own limit (8: five
+        # counted above, refused attempts are not counted)
+        codes = [_try(client, token, f"u{i}", "nope", **attacker).status_code for i in range(4)]
+        assert codes == [401] * 3 + [429]
+        # the session opened before the lock goes on working
+        assert owner.get("/admin").status_code == 200
+        res = owner.post("/admin/api/studies", json={"name": "after the lock", "budget": 60})
+        assert res.status_code == 200, res.text
+    owner.close()
 
 
 def _median_seconds(client: httpx.Client, token: str, user: str, n: int = 5) -> float:
