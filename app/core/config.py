@@ -86,7 +86,9 @@ class Settings(BaseSettings):
         ``X-Forwarded-For`` / ``X-Forwarded-Proto`` are believed (none by default: the
         client address is the TCP peer's).
     login_max_per_address / login_max_per_username: login attempts allowed per client
-        address / per username within ``login_window_s``; more get 429 with Retry-After.
+        address / per username from one client address within ``login_window_s``; more
+        get 429 with Retry-After (a username is counted per address, so guesses from one
+        address never lock it out from another).
     login_hash_concurrency: argon2 checks running at once (each costs about 64 MiB).
     participant_body_max: byte cap of a participant's request body (413 over it).
     admin_body_max: byte cap of an experimenter's request body (study texts included).

@@ -2,8 +2,9 @@
 
 Login is guarded as DESIGN.md "Security" asks: a CSRF token bound to a pre-login cookie
 and an Origin check (``app.core.csrf``), attempts limited per client address and per
-username from one address (429 with Retry-After; ``app.core.limits.LoginLimiter``), argon2 checks run a few at a time, and an unknown
-username costs the same hash as a wrong password.
+username from one address (429 with Retry-After; ``app.core.limits.LoginLimiter``),
+argon2 checks run a few at a time, and an unknown username costs the same hash as a
+wrong password.
 """
 
 from __future__ import annotations
