@@ -89,6 +89,7 @@ class Settings(BaseSettings):
         address / per username from one client address within ``login_window_s``; more
         get 429 with Retry-After (a username is counted per address, so guesses from one
         address never lock it out from another).
+    login_window_s: the window, in seconds, in which those login attempts are counted.
     login_hash_concurrency: argon2 checks running at once (each costs about 64 MiB).
     participant_body_max: byte cap of a participant's request body (413 over it).
     admin_body_max: byte cap of an experimenter's request body (study texts included).
