@@ -110,6 +110,27 @@ def reaching_scene_graph(state: np.ndarray, layout: ReachingLayout = REACHING_LA
     )
 
 
+def steps_to_go(
+    xy: np.ndarray, layout: ReachingLayout = REACHING_LAYOUT, step_size: float = STEP_SIZE
+) -> int:
+    """The fewest decisions that bring the gripper from ``xy`` into the target area.
+
+    The model: under the OSC position controller the arm moves like a point whose
+    commanded position changes by up to ``step_size`` per axis per decision (the action is
+    a box, so x and y move independently) and whose measured position settles on it within
+    the decision (tracking error about 2 mm). The target area is convex and inside the
+    boundary P, so no optimal path meets P, and the fewest decisions are
+    ``ceil(max(dx, dy) / step_size)``, with dx, dy the distances from ``xy`` to the target
+    area along each axis (0 inside it). ``tests/sim/test_sim_reaching.py`` checks the model
+    against the env.
+    """
+    x, y = float(xy[0]), float(xy[1])
+    dx = max(layout.red_x - x, 0.0, x - layout.green_x)
+    dy = max(layout.blue_y - y, 0.0, y - layout.black_y)
+    # a hair below an exact multiple of the step counts as reached by that many steps
+    return int(np.ceil(max(dx, dy) / step_size - 1e-9))
+
+
 class ReachingTask(TabletopTask):
     """robosuite task of Reaching-Sim: the Panda, the table and its four coloured lines."""
 

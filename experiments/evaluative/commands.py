@@ -131,6 +131,19 @@ def simulate_command(
     earlier_rules: bool = typer.Option(
         False, help="This project's rules before the authors' (all four DREF/actor options)."
     ),
+    task_rules: str | None = typer.Option(
+        None,
+        help="Robot task rules: 'appendix' (default) or 'authors' (their start, horizon, "
+        "success and reward).",
+    ),
+    scene_graph: str | None = typer.Option(
+        None, help="Abstract state: 'appendix' (Tables 1-3) or 'authors' (Placing's 36 cells)."
+    ),
+    teacher: str = typer.Option(
+        "oracle",
+        help="Synthetic human: 'oracle' (the shipped SAC oracle of the task rules) or "
+        "'exact' (Reaching-Sim's optimal Q).",
+    ),
 ) -> None:
     """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots.
 
@@ -150,6 +163,12 @@ def simulate_command(
 
     if oracle_rule not in ORACLE_RULES:
         raise typer.BadParameter(f"--oracle-rule must be one of {', '.join(ORACLE_RULES)}")
+    from experiments.evaluative.simulate import TEACHERS
+
+    if teacher not in TEACHERS:
+        raise typer.BadParameter(f"--teacher must be one of {', '.join(TEACHERS)}")
+    if teacher == "exact" and task != "reaching-sim":
+        raise typer.BadParameter("--teacher exact exists for reaching-sim only")
     scale: float | None = None
     if reward_scale == "authors":
         scale = AUTHORS_REWARD_SCALE[task] if task in AUTHORS_REWARD_SCALE else None
@@ -192,6 +211,10 @@ def simulate_command(
             actor_objective,
             {"min-of-mix": "min-of-mix", "mix-of-mins": "mix-of-mins"},
         ),
+        task_rules=choice("task-rules", task_rules, {"appendix": "appendix", "authors": "authors"}),
+        scene_graph=choice(
+            "scene-graph", scene_graph, {"appendix": "appendix", "authors": "authors"}
+        ),
     )
     overrides = {**rules, **overrides}
     try:
@@ -213,6 +236,7 @@ def simulate_command(
         skip_prob=skip,
         checkpoint_every=checkpoint_every,
         oracle_rule=oracle_rule,
+        teacher=teacher,
     )
     typer.echo(f"summary: {summary}")
 
@@ -244,3 +268,61 @@ def evaluative_report_command(
             typer.echo(f"\n### {name}\n\n{fidelity_section(name, runs / name, steps)}")
         else:
             typer.echo(f"\n### {name}\n\n{table(summary)}")
+
+
+@cli.command("oracle-check")
+def oracle_check_command(
+    task: str = typer.Option(..., help="lunar-lander, reaching-sim or placing-sim."),
+    path: Path | None = typer.Option(
+        None, help="Oracle zip (default: the shipped one of the task rules)."
+    ),
+    task_rules: str = typer.Option("authors", help="Task rules of the oracle and the learner."),
+    oracle_rule: str = typer.Option("authors", help="The oracle's rule: 'authors' or 'sign-safe'."),
+    steps: int = typer.Option(4_000, help="The EF-100 % learner's steps (the last window's end)."),
+    early: str = typer.Option("1:1000", help="Early window of learner steps, FROM:TO."),
+    late: str = typer.Option("3001:4000", help="Late window of learner steps, FROM:TO."),
+    sample: int = typer.Option(150, help="Labels scored per window."),
+    rollout_cap: int = typer.Option(200, help="Most steps of one Monte-Carlo rollout."),
+    seed: int = typer.Option(0, help="Seed of the learner, the oracle's draws and the sample."),
+    write: bool = typer.Option(
+        True, help="Store the figures in the oracle's JSON manifest (shipped oracles only)."
+    ),
+) -> None:
+    """Label accuracy of a task's oracle against a Monte-Carlo ground truth on the states an
+    EF-100 % learner visits (accepted at >= 0.9 in both windows)."""
+    from experiments.evaluative.oracle_check import (
+        CheckSettings,
+        format_figures,
+        oracle_check,
+        write_manifest,
+    )
+    from learners.evaluative.teachers import ORACLE_RULES, oracle_path
+
+    if oracle_rule not in ORACLE_RULES:
+        raise typer.BadParameter(f"--oracle-rule must be one of {', '.join(ORACLE_RULES)}")
+    if task_rules not in ("appendix", "authors"):
+        raise typer.BadParameter("--task-rules must be 'appendix' or 'authors'")
+
+    def window(text: str, name: str) -> tuple[int, int]:
+        try:
+            lo, hi = (int(v) for v in text.split(":"))
+        except ValueError:
+            raise typer.BadParameter(f"--{name} must be FROM:TO, got {text!r}") from None
+        if not 1 <= lo <= hi <= steps:
+            raise typer.BadParameter(f"--{name} must lie within 1..{steps}, got {text!r}")
+        return lo, hi
+
+    settings = CheckSettings(
+        windows=(window(early, "early"), window(late, "late")),
+        steps=steps,
+        sample=sample,
+        rollout_cap=rollout_cap,
+        seed=seed,
+        oracle_rule=oracle_rule,
+        task_rules=task_rules,
+    )
+    figures = oracle_check(task, settings, oracle_file=path)
+    typer.echo(format_figures(figures))
+    rules = "appendix" if task == "lunar-lander" else task_rules
+    if write and path is None:
+        typer.echo(f"figures stored in {write_manifest(oracle_path(task, rules), figures)}")

@@ -46,6 +46,8 @@ class OracleConfig:
 
     total_steps: most env steps to train.
     eval_every / eval_episodes: evaluation of the deterministic policy (task reward).
+    eval_max_steps: an evaluation episode still running after this many steps counts as a
+        failure (None: the task's horizon); keeps evaluations cheap on a 1000-step horizon.
     target_return / target_success: stop once an evaluation reaches either (None for both:
         train the whole budget; the best evaluation is kept as ``best.zip``).
     reward_scale: factor on the task reward while training.
@@ -65,6 +67,7 @@ class OracleConfig:
     gradient_steps: int = 1
     eval_every: int = 20_000
     eval_episodes: int = 20
+    eval_max_steps: int | None = None
     target_return: float | None = None
     target_success: float | None = None
     reward_scale: float = 1.0
@@ -115,6 +118,7 @@ _AUTHORS_ORACLE = dict(
     gradient_steps=1,
     eval_every=5_000,
     eval_episodes=20,
+    eval_max_steps=200,
     shaped=False,
     task_rules="authors",
 )
@@ -171,7 +175,12 @@ class PotentialShaping(gym.Wrapper):
 
 
 def evaluate_oracle(
-    model: Any, task: str, episodes: int, seed: int = 100_000, rules: str = "appendix"
+    model: Any,
+    task: str,
+    episodes: int,
+    seed: int = 100_000,
+    rules: str = "appendix",
+    max_steps: int | None = None,
 ) -> dict[str, float]:
     """Mean return, its sd, success rate and mean steps of a success of the deterministic
     policy (task reward, on the given task rules)."""
@@ -185,7 +194,7 @@ def evaluate_oracle(
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
             steps += 1
-            done = terminated or truncated
+            done = terminated or truncated or (max_steps is not None and steps >= max_steps)
         returns.append(total)
         if info.get("is_success", False):
             successes += 1
@@ -292,7 +301,13 @@ def train_oracle(
     started = time.time()
 
     def judge() -> dict[str, float]:
-        return evaluate_oracle(model, task, config.eval_episodes, rules=config.task_rules)
+        return evaluate_oracle(
+            model,
+            task,
+            config.eval_episodes,
+            rules=config.task_rules,
+            max_steps=config.eval_max_steps,
+        )
 
     class _Eval(BaseCallback):
         def _on_step(self) -> bool:

@@ -61,6 +61,9 @@ SUMMARY_COLUMNS = [
     "preset",
     "overrides",
     "teacher",
+    "task_rules",
+    "scene_graph",
+    "reward_scale",
     "wall_s",
 ]
 LOG_COLUMNS = [
@@ -89,6 +92,8 @@ class RunSpec:
     checkpoint_every: env steps between checkpoints of an unfinished run.
     oracle_rule: the synthetic human's rule, ``sign-safe`` or ``authors`` (teachers.py).
     query_probability: ``ef-match``'s p (set by :func:`resolve_matched` from the DREF row).
+    teacher: ``oracle`` (the task's shipped SAC oracle for the run's task rules) or
+        ``exact`` (Reaching-Sim's optimal Q, ``learners.evaluative.exact``).
     """
 
     task: str
@@ -104,6 +109,7 @@ class RunSpec:
     checkpoint_every: int = 2_000
     oracle_rule: str = "sign-safe"
     query_probability: float | None = None
+    teacher: str = "oracle"
 
     @property
     def key(self) -> str:
@@ -136,13 +142,40 @@ class RunSpec:
         return self.task_dir / "checkpoints" / f"{self.key}.pt"
 
 
-def make_teacher(spec: RunSpec) -> Any:
-    """The task's shipped oracle, wrapped in a noisy teacher if asked."""
-    from learners.evaluative.teachers import EFOracle, NoisyTeacher
+TEACHERS = ("oracle", "exact")
 
-    if spec.algo == "sac":
+# Sweep conditions that are another algorithm with other settings: the authors' plain-SAC
+# Reaching baseline ran at reward 10 per success while their feedback learners ran at 100.
+CONDITION_ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "sac-10": ("sac", {"reward_scale": 10.0}),
+}
+
+
+def learner_algo(condition: str) -> str:
+    """The learner algorithm a sweep condition runs (itself unless it is an alias)."""
+    return CONDITION_ALIASES.get(condition, (condition, {}))[0]
+
+
+def make_teacher(spec: RunSpec) -> Any:
+    """The run's synthetic human (None for plain SAC), wrapped in a noisy teacher if asked.
+
+    ``oracle``: the shipped SAC oracle of the task and of the run's task rules
+    (``oracle_path``); ``exact``: Reaching-Sim's optimal Q.
+    """
+    from learners.evaluative.exact import ExactReachingTeacher
+    from learners.evaluative.teachers import EFOracle, NoisyTeacher, oracle_path
+
+    if learner_algo(spec.algo) == "sac":
         return None
-    oracle = EFOracle.for_task(spec.task, rule=spec.oracle_rule, seed=spec.seed)
+    if spec.teacher == "exact":
+        if spec.task != "reaching-sim":
+            raise ValueError("the exact teacher exists for reaching-sim only")
+        oracle: Any = ExactReachingTeacher(gamma=config_for(spec).gamma)
+    elif spec.teacher == "oracle":
+        rules = config_for(spec).task_rules
+        oracle = EFOracle.load(oracle_path(spec.task, rules), rule=spec.oracle_rule, seed=spec.seed)
+    else:
+        raise ValueError(f"unknown teacher {spec.teacher!r}; choose one of {', '.join(TEACHERS)}")
     if spec.mistake_prob or spec.skip_prob:
         return NoisyTeacher(oracle, spec.mistake_prob, spec.skip_prob, seed=spec.seed + 31)
     return oracle
@@ -163,6 +196,9 @@ def _truncate_log(path: Path, last_step: int) -> None:
 def config_for(spec: RunSpec) -> Any:
     """The learner configuration of a run: its preset, its overrides, ef-match's rate."""
     config = resolve_preset(spec.task, spec.preset).replace(**spec.overrides)
+    alias = CONDITION_ALIASES.get(spec.algo)
+    if alias is not None:
+        config = config.replace(**alias[1])
     if spec.algo == "ef-match":
         config = config.replace(query_probability=spec.query_probability)
     return config
@@ -197,7 +233,9 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         learner = load_learner(spec.checkpoint_path, teacher)
         _truncate_log(spec.log_path, learner.num_timesteps)
     else:
-        learner = build_learner(spec.task, spec.algo, teacher, config_for(spec), seed=spec.seed)
+        learner = build_learner(
+            spec.task, learner_algo(spec.algo), teacher, config_for(spec), seed=spec.seed
+        )
         spec.log_path.unlink(missing_ok=True)
     new_log = not spec.log_path.exists()
     with open(spec.log_path, "a", newline="") as log_file:
@@ -223,18 +261,23 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
     row = {
         **{k: stats[k] for k in SUMMARY_COLUMNS if k in stats},
         **log_totals(spec.finished_log_path),
+        "algo": spec.algo,
         "query_probability": learner.env.strategy.probability
         if isinstance(learner.env.strategy, ProbabilisticQuery)
         else None,
-        "oracle_rule": "none" if spec.algo == "sac" else spec.oracle_rule,
+        "oracle_rule": "none" if teacher is None else spec.oracle_rule,
         "success_rate": success_rate,
         "eval_mean_return": mean_return,
         "eval_episodes": spec.eval_episodes,
         "preset": spec.preset or spec.task,
         "overrides": json.dumps(spec.overrides, sort_keys=True),
         "teacher": "none"
-        if spec.algo == "sac"
-        else f"oracle(rule={spec.oracle_rule}, mistake={spec.mistake_prob}, skip={spec.skip_prob})",
+        if teacher is None
+        else f"{spec.teacher}(rule={spec.oracle_rule}, mistake={spec.mistake_prob}, "
+        f"skip={spec.skip_prob})",
+        "task_rules": learner.config.task_rules,
+        "scene_graph": learner.config.scene_graph,
+        "reward_scale": learner.config.reward_scale,
         "wall_s": round(time.time() - started, 1),
         "config": learner.config.to_dict(),
     }
@@ -260,7 +303,14 @@ def plan(
     check_task(task)
     # Seed-major: a sweep cut short still has every condition for its first seeds.
     specs = [
-        RunSpec(task, check_algo(a), s, steps, str(out_dir), **spec_fields)
+        RunSpec(
+            task,
+            a if a in CONDITION_ALIASES else check_algo(a),
+            s,
+            steps,
+            str(out_dir),
+            **spec_fields,
+        )
         for s in seeds
         for a in algos
     ]

@@ -1,0 +1,159 @@
+"""The authors' task rules on the real robosuite envs: Reaching's start and horizon, Placing's
+success on release above the hoop's footprint, its 36-cell scene graph, the reward scale."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learners.evaluative.config import AUTHORS_REWARD_SCALE
+from learners.evaluative.feedback_env import FeedbackEnv
+from learners.evaluative.strategies import make_strategy
+from learners.evaluative.tasks import make_env, scene_graph_fn
+from sim.base import TaskError
+from sim.placing import PLACING_LAYOUT, placing_authors_scene_graph
+from sim.reaching import AUTHORS_START_NOISE, AUTHORS_START_STEPS, REACHING_LAYOUT, steps_to_go
+
+
+@pytest.fixture(scope="module")
+def reaching():
+    env = make_env("reaching-sim", rules="authors")
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def placing():
+    env = make_env("placing-sim", rules="authors", scene_graph="authors")
+    yield env
+    env.close()
+
+
+def test_reaching_authors_start_is_a_random_walk_around_home(reaching):
+    assert reaching.max_episode_steps == 1000
+    home = reaching.home_xy
+    assert home[0] == pytest.approx(-0.103, abs=0.003) and home[1] == pytest.approx(0.0, abs=1e-3)
+    starts = np.array([reaching.reset(seed=s)[0] for s in range(40)])
+    # a sum of 100 uniform steps of half-width 2.5 mm: sd 2.5 mm * sqrt(100 / 3) = 1.44 cm
+    sd = AUTHORS_START_NOISE * np.sqrt(AUTHORS_START_STEPS / 3)
+    assert sd == pytest.approx(0.0144, abs=1e-4)
+    assert np.all(np.abs(starts - home) < 5 * sd + 0.003)  # + the arm's settling error
+    assert np.std(starts, axis=0) == pytest.approx([sd, sd], rel=0.35)
+    assert not any(REACHING_LAYOUT.in_target(s) for s in starts)
+    again = reaching.reset(seed=7)[0]
+    assert again == pytest.approx(starts[7], abs=1e-6)  # seeded
+
+
+def test_reaching_authors_episode_runs_to_1000_and_ends_on_success(reaching):
+    reaching.reset(seed=0)
+    for _ in range(999):
+        _, r, terminated, truncated, _ = reaching.step([-1.0, 0.0])  # away, then held at P
+        assert not terminated and not truncated and r == 0.0
+    _, _, terminated, truncated, _ = reaching.step([-1.0, 0.0])
+    assert truncated and not terminated
+    reaching.reset(seed=0)
+    reaching.place([-0.06, 0.0])
+    _, r, terminated, _, info = reaching.step([1.0, 0.0])
+    assert r == 1.0 and terminated and info["is_success"]
+
+
+def test_placing_authors_release_above_the_footprint_succeeds(placing):
+    assert placing.max_episode_steps == 1000
+    placing.reset(seed=0)
+    hx, hy, _ = PLACING_LAYOUT.hoop_centre
+    r_out = PLACING_LAYOUT.outer_radius
+    # near the footprint's corner, inside it: no ring to pass (the appendix rule needs one)
+    placing.place([hx + r_out - 0.01, hy - r_out + 0.01, 1.10])
+    _, r, terminated, _, info = placing.step([0, 0, 0, -1.0])
+    assert r == 1.0 and terminated and info["is_success"] and info["released"]
+
+
+def test_placing_authors_release_beside_the_footprint_pays_zero(placing):
+    placing.reset(seed=0)
+    hx, hy, _ = PLACING_LAYOUT.hoop_centre
+    placing.place([hx - PLACING_LAYOUT.outer_radius - 0.06, hy, 1.10])
+    _, r, terminated, _, info = placing.step([0, 0, 0, -1.0])
+    assert r == 0.0 and terminated and not info["is_success"]
+
+
+def test_placing_appendix_release_beside_pays_minus_one():
+    env = make_env("placing-sim")
+    env.reset(seed=0)
+    hx, hy, _ = PLACING_LAYOUT.hoop_centre
+    env.place([hx - PLACING_LAYOUT.outer_radius - 0.06, hy, 1.10])
+    _, r, terminated, _, _ = env.step([0, 0, 0, -1.0])
+    assert r == -1.0 and terminated and env.max_episode_steps == 50
+    env.close()
+
+
+def test_placing_authors_scene_graph_cells():
+    b1, b2, b3, b4 = PLACING_LAYOUT.beams()
+    top = PLACING_LAYOUT.hoop_top
+    closed, opened = np.array([0, 0, 0, 1.0]), np.array([0, 0, 0, -1.0])
+    g = placing_authors_scene_graph(np.array([b1 - 0.01, b4 + 0.01, top + 0.01, 1]), closed)
+    assert g.tolist() == [True, False, False, False, False, True, True, True]
+    g = placing_authors_scene_graph(np.array([(b1 + b2) / 2, b3 - 0.01, top - 0.01, 1]), opened)
+    assert g.tolist() == [False, True, False, True, False, False, False, False]
+    g = placing_authors_scene_graph(np.array([b2 + 0.01, (b3 + b4) / 2, top + 0.1, 1]), closed)
+    assert g.tolist() == [False, False, True, False, True, False, True, True]
+    cells = {
+        tuple(placing_authors_scene_graph(np.array([x, y, z, 1]), np.array([0, 0, 0, c])))
+        for x in (b1 - 0.01, 0.05, b2 + 0.01)
+        for y in (b3 - 0.01, 0.0, b4 + 0.01)
+        for z in (top - 0.01, top + 0.01)
+        for c in (-1.0, 1.0)
+    }
+    assert len(cells) == 36
+
+
+def test_placing_authors_scene_graph_names(placing):
+    assert len(placing.scene_graph_names) == 8
+    assert placing.scene_graph().shape == (8,)
+
+
+def test_unknown_rules_are_refused():
+    with pytest.raises(TaskError, match="unknown task rules"):
+        make_env("reaching-sim", rules="paper")
+    with pytest.raises(ValueError, match="lunar-lander"):
+        make_env("lunar-lander", rules="authors")
+
+
+def test_authors_scale_pays_100_per_success(reaching):
+    assert AUTHORS_REWARD_SCALE["reaching-sim"] == 100.0
+    assert AUTHORS_REWARD_SCALE["placing-sim"] == 100.0
+    env = FeedbackEnv(
+        reaching,
+        task="reaching-sim",
+        teacher=None,
+        strategy=make_strategy("sac", None, 0),
+        scene_graph=scene_graph_fn(reaching),
+        reward_scale=AUTHORS_REWARD_SCALE["reaching-sim"],
+    )
+    env.reset(seed=1)
+    reaching.place([-0.06, 0.0])
+    env.last_obs = reaching.state()
+    _, r, terminated, _, _ = env.step(np.array([1.0, 0.0]))
+    assert terminated and r == 100.0
+    assert env.counts.cumulative_reward == 1.0  # logs stay in task units
+
+
+@pytest.mark.parametrize(
+    "start", [(-0.14, 0.0), (-0.11, -0.24), (0.12, 0.28), (-0.19, 0.2), (0.0, -0.29)]
+)
+def test_steps_to_go_model_matches_the_env(reaching, start):
+    """The point-mass model's fewest decisions equal what the env takes with the greedy
+    controller (move each axis by up to one step toward the target area)."""
+    reaching.reset(seed=0)
+    s = reaching.place(list(start))
+    expected = steps_to_go(s)
+    lay = REACHING_LAYOUT
+    n = 0
+    while n < 40:
+        n += 1
+        goal = np.clip(
+            s, [lay.red_x + 0.004, lay.blue_y + 0.004], [lay.green_x - 0.004, lay.black_y - 0.004]
+        )
+        s, _, terminated, _, _ = reaching.step(np.clip((goal - s) / 0.025, -1, 1))
+        if terminated:
+            break
+    assert n == expected
