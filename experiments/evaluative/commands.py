@@ -282,10 +282,13 @@ def oracle_check_command(
     early: str = typer.Option("1:1000", help="Early window of learner steps, FROM:TO."),
     late: str = typer.Option("3001:4000", help="Late window of learner steps, FROM:TO."),
     sample: int = typer.Option(150, help="Labels scored per window."),
-    rollout_cap: int = typer.Option(200, help="Most steps of one Monte-Carlo rollout."),
     seed: int = typer.Option(0, help="Seed of the learner, the oracle's draws and the sample."),
     write: bool = typer.Option(
         True, help="Store the figures in the oracle's JSON manifest (shipped oracles only)."
+    ),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures here."),
+    rollout_cap: int | None = typer.Option(
+        None, help="Most steps of one Monte-Carlo rollout (default 1000 Lunar-Lander, 200 arm)."
     ),
 ) -> None:
     """Label accuracy of a task's oracle against a Monte-Carlo ground truth on the states an
@@ -316,13 +319,17 @@ def oracle_check_command(
         windows=(window(early, "early"), window(late, "late")),
         steps=steps,
         sample=sample,
-        rollout_cap=rollout_cap,
+        rollout_cap=rollout_cap or (1000 if task == "lunar-lander" else 200),
         seed=seed,
         oracle_rule=oracle_rule,
         task_rules=task_rules,
     )
     figures = oracle_check(task, settings, oracle_file=path)
     typer.echo(format_figures(figures))
+    if json_out is not None:
+        import json
+
+        json_out.write_text(json.dumps(figures, indent=2) + "\n")
     rules = "appendix" if task == "lunar-lander" else task_rules
     if write and path is None:
         typer.echo(f"figures stored in {write_manifest(oracle_path(task, rules), figures)}")
