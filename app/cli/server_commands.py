@@ -188,23 +188,41 @@ def bot(
 @cli.command()
 def export(
     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
-    what: str = typer.Option(..., help="survey | responses | trials"),
-    out: Path = typer.Option(..., help="CSV file to write."),
+    what: str = typer.Option(..., help="survey | responses | trials (CSV) | dataset"),
+    out: Path = typer.Option(
+        ..., help="CSV file to write; for --what dataset, the folder to write into."
+    ),
     study: str = typer.Option(None, help="Study id or name (default: all studies)."),
+    format: str = typer.Option(  # noqa: A002 (the option's name)
+        "minari",
+        help="--what dataset: minari (a Minari dataset per study, in the datasets folder "
+        "--out) | parquet (OUT/study-<id>/transitions.parquet and answers.parquet).",
+    ),
 ) -> None:
-    """Write one of the CSV exports."""
+    """Write one of the CSV exports, or a study's steps and answers as a dataset."""
     from app.services.errors import StudyError
     from app.services.exports import EXPORTS, export_csv
     from app.services.studies import find_study
 
-    if what not in EXPORTS:
-        raise typer.BadParameter(f"choose one of {', '.join(EXPORTS)}", param_hint="--what")
-    _, sessions = _sessions(data_dir)
+    if what not in (*EXPORTS, "dataset"):
+        raise typer.BadParameter(
+            f"choose one of {', '.join(EXPORTS)}, dataset", param_hint="--what"
+        )
+    settings, sessions = _sessions(data_dir)
     with sessions() as db:
         try:
             study_id = find_study(db, study).id if study else None
         except StudyError as exc:
             raise typer.BadParameter(exc.message, param_hint="--study") from None
+        if what == "dataset":
+            from app.services.datasets import export_dataset
+
+            try:
+                lines = export_dataset(db, format, out, settings, study_id)
+            except StudyError as exc:
+                raise typer.BadParameter(exc.message) from None
+            typer.echo("\n".join(lines) or "no studies yet")
+            return
         text = export_csv(db, what, study_id)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 from app.analysis.measures import Measure
 from app.services import protocol
 from app.workers.spec import CatchQuery, CatchSource, TrialLearner, TrialSpec
+from app.workers.transitions import RecordedEpisodes
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -141,6 +143,22 @@ class GuidanceType:
     def catch_query(self, source: CatchSource, rng: Any) -> CatchQuery:
         """A known-answer query of this type (``app.workers.catch``) from ``source``."""
         raise NotImplementedError
+
+    # -- dataset export (``app.services.datasets``) --------------------------------------
+    def recorded_episodes(self, checkpoint_dir: Path) -> RecordedEpisodes | None:
+        """The episodes a trial's learner took in its task, as its worker recorded them in
+        its checkpoint folder (None: this type's trials record none)."""
+        return None
+
+    def shown_episodes(self, task: str, settings: Any) -> RecordedEpisodes | None:
+        """Episodes every trial of a study of ``task`` showed from (a preference pool), by
+        the server's ``settings`` (None: none)."""
+        return None
+
+    def answer_columns(self, query_info: Mapping[str, Any] | None) -> dict[str, Any]:
+        """What an answer's export row adds from its query's stored ``info`` (e.g. the
+        compared trajectories' ids)."""
+        return {}
 
 
 def config_overrides(spec: TrialSpec) -> dict[str, Any]:

@@ -11,12 +11,14 @@ every answered query (once the queried step's transition is stored).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from app.analysis.measures import EVALUATIVE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
+from app.workers.transitions import FOLDER, RecordedEpisodes, TransitionLog, recorded_episodes
 from app.workers.trial_files import as_float, resume
 from learners import catalog
 from learners.teacher import Teacher
@@ -68,6 +70,11 @@ class Evaluative(GuidanceType):
         """An EF / DREF / SAC learner for ``spec.budget`` steps."""
         return EvaluativeTrial(spec, teacher)
 
+    def recorded_episodes(self, checkpoint_dir: Path) -> RecordedEpisodes | None:
+        """The learner's episodes, step by step with the answers (:class:`EvaluativeTrial`
+        logs them)."""
+        return recorded_episodes(checkpoint_dir)
+
     def catch_query(self, source: CatchSource, rng: Any) -> CatchQuery:
         """The task's scripted controller reaching the goal (expects U, +1) or driving
         away from it (expects T, -1), each half of the time."""
@@ -87,7 +94,11 @@ def learner_algo(spec: TrialSpec) -> str:
 
 
 class EvaluativeTrial:
-    """An EF / DREF learner trained for ``budget`` environment steps, checkpointed per answer."""
+    """An EF / DREF learner trained for ``budget`` environment steps, checkpointed per answer.
+
+    Every step goes to the trial's :class:`~app.workers.transitions.TransitionLog` (in its
+    checkpoint folder), flushed right before each checkpoint.
+    """
 
     def __init__(self, spec: TrialSpec, teacher: Teacher) -> None:
         from learners.evaluative import PRESETS, build_learner, load_learner
@@ -108,6 +119,11 @@ class EvaluativeTrial:
             )
             algo = learner_algo(spec)
             self.learner = build_learner(spec.task, algo, teacher, config, spec.seed)
+        env = self.learner.env
+        self.transitions = TransitionLog(
+            spec.checkpoint_dir / FOLDER, env.observation_space, env.action_space
+        )
+        env.on_transition = self.transitions.append
 
     def run(self, progress: Progress) -> TrialResult:
         """Train to the budget; the final policy's evaluation is handed back to run later.
@@ -120,10 +136,12 @@ class EvaluativeTrial:
 
         def on_step(info: dict[str, Any]) -> None:
             if info.get("queried"):
+                self.transitions.flush()
                 self.learner.save(self.checkpoint)
             progress(info)
 
         self.learner.learn(self.spec.budget, progress=on_step)
+        self.transitions.merge()
         self.learner.save(self.checkpoint)
         return TrialResult(
             extra={"stats": self.learner.stats()},

@@ -22,6 +22,7 @@ from app.analysis.measures import PREFERENCE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
+from app.workers.transitions import DatasetEpisode, RecordedEpisodes
 from app.workers.trial_files import resume, write_json
 from learners import catalog
 from learners.teacher import Teacher
@@ -92,10 +93,103 @@ class Preference(GuidanceType):
             expected=0 if first_better else 1,
             info={
                 "catch": "clear pair",
+                "a": _fragment(a.meta),
+                "b": _fragment(b.meta),
                 "features_a": np.asarray(a.features, dtype=float).tolist(),
                 "features_b": np.asarray(b.features, dtype=float).tolist(),
             },
         )
+
+    def shown_episodes(self, task: str, settings: Any) -> RecordedEpisodes:
+        """The pool the study's trials compared fragments of, one episode per trajectory
+        (episode i is the pool's trajectory i, the id a preference answer names).
+
+        A pooled trajectory holds T rows (s_t, a_t, r_t), and one that terminated has its
+        final state as a last row with a zero action (``collect_episode``): its episode
+        is rows 0..T-1 as observations and the T - 1 steps between them (the last row's
+        action is dropped: what follows it was not recorded), terminated when the
+        trajectory ended before the pool's horizon, truncated otherwise. ``infos``:
+        ``abstract_state`` of each row's state; ``step`` the row index (the fragments'
+        start / end count rows).
+        """
+        pool = study_pool(task, settings)
+        horizon = pool.meta.get("horizon")
+        observation_space, action_space = _spaces(task)
+        episodes = []
+        for i, t in enumerate(pool.trajectories):
+            n = len(t) - 1
+            ended = horizon is not None and len(t) != int(horizon)
+            episodes.append(
+                DatasetEpisode(
+                    observations=np.asarray(t.states, dtype=observation_space.dtype),
+                    actions=np.asarray(t.actions[:n], dtype=action_space.dtype),
+                    rewards=np.asarray(t.env_rewards[:n], dtype=np.float64),
+                    terminations=np.arange(n) == n - 1 if ended else np.zeros(n, bool),
+                    truncations=np.zeros(n, bool) if ended else np.arange(n) == n - 1,
+                    infos={
+                        "step": np.arange(len(t), dtype=np.int64),
+                        "abstract_state": np.asarray(t.abstract_states, dtype=bool),
+                    },
+                    metadata={
+                        "trajectory": i,
+                        "policy": t.policy,
+                        "success": bool(t.success),
+                    },
+                )
+            )
+        return RecordedEpisodes(episodes, observation_space, action_space)
+
+    def answer_columns(self, query_info: Mapping[str, Any] | None) -> dict[str, Any]:
+        """The compared fragments: trajectory id (the dataset's episode), start and end row,
+        of the first (``a_``) and the second clip (``b_``)."""
+        info = query_info or {}
+        columns: dict[str, Any] = {}
+        for side in ("a", "b"):
+            meta = _fragment(info.get(side) or {})
+            for name in ("trajectory", "start", "end"):
+                columns[f"{side}_{name}"] = meta.get(name, -1)
+        return columns
+
+
+def _fragment(meta: Mapping[str, Any] | None) -> dict[str, int]:
+    """A segment's place in the pool (trajectory, start, end), from its ``meta``."""
+    meta = meta or {}
+    return {k: int(meta[k]) for k in ("trajectory", "start", "end") if k in meta}
+
+
+def pool_changes(pool_size: int, cache_dir: Any) -> dict[str, Any]:
+    """The preset changes that pick a trial's pool: the server's pool size and cache."""
+    changes: dict[str, Any] = {}
+    if pool_size:
+        changes["pool_size"] = pool_size
+    if cache_dir is not None:
+        changes["cache_dir"] = str(cache_dir)
+    return changes
+
+
+def study_pool(task: str, settings: Any) -> Any:
+    """The trajectory pool the server's preference trials of ``task`` use."""
+    from learners.preference import preset
+    from learners.preference.pool import config_pool
+    from learners.preference.robot_pool import load_robot_pool
+    from sim.catalog import REAL_TASK_NAMES
+
+    config = preset(task).with_(**pool_changes(settings.preference_pool_size, settings.cache))
+    if task in REAL_TASK_NAMES:
+        return load_robot_pool(task, cache_dir=config.resolved_cache_dir())
+    return config_pool(task, config, progress=False)
+
+
+def _spaces(task: str) -> tuple[Any, Any]:
+    """The observation and action spaces of ``task`` (of its simulated twin: no arm)."""
+    import sim
+    from sim.catalog import twin
+
+    env = sim.make(twin(task))
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
 
 
 class PreferenceTrial:
@@ -117,11 +211,11 @@ class PreferenceTrial:
             lambda learner: len(learner.answers),
         )
         if self.learner is None:
-            changes: dict[str, Any] = {"queries": spec.budget, **config_overrides(spec)}
-            if spec.pool_size:
-                changes["pool_size"] = spec.pool_size
-            if spec.pool_cache_dir is not None:
-                changes["cache_dir"] = str(spec.pool_cache_dir)
+            changes: dict[str, Any] = {
+                "queries": spec.budget,
+                **config_overrides(spec),
+                **pool_changes(spec.pool_size, spec.pool_cache_dir),
+            }
             config = preset(spec.task).with_(**changes)
             self.learner = PreferenceLearner(spec.task, spec.algo, teacher, config, spec.seed)
 

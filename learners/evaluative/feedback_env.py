@@ -72,6 +72,12 @@ class FeedbackEnv(gym.Wrapper):
         scene_graph(s_t, a_t) (False, this project's earlier rule).
     reward_scale: the reward returned to the learner is the task's times this; counts and
         logs stay in task units.
+
+    ``on_transition`` (None, or set by the owner) is called after every step with keyword
+    arguments: step, episode, episode_step (1 for the first step after a reset),
+    observation, action, reward (task units), next_observation, terminated, truncated,
+    queried, answer (0 where not asked) and abstract_state (the study server keeps them
+    for its dataset export).
     """
 
     def __init__(
@@ -103,6 +109,8 @@ class FeedbackEnv(gym.Wrapper):
         self.last_done = False
         self.last_success = False
         self.last_miss = False
+        self.last_abstract_state: np.ndarray | None = None
+        self.on_transition: Callable[..., None] | None = None
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode (the clip restarts with it)."""
@@ -133,6 +141,21 @@ class FeedbackEnv(gym.Wrapper):
         self.last_success = self.last_done and is_success(self.task, info, c.episode_return)
         self.last_miss = is_miss(self.task, info, bool(terminated))
         c.train_misses += int(self.last_miss)
+        if self.on_transition is not None:
+            self.on_transition(
+                step=c.steps,
+                episode=c.episodes,
+                episode_step=c.episode_steps,
+                observation=state,
+                action=action,
+                reward=float(reward),
+                next_observation=obs,
+                terminated=bool(terminated),
+                truncated=bool(truncated),
+                queried=self.last_queried,
+                answer=self.last_label,
+                abstract_state=self.last_abstract_state,
+            )
         if self.last_done:
             c.episodes += 1
             c.last_episode_return = c.episode_return
@@ -144,6 +167,7 @@ class FeedbackEnv(gym.Wrapper):
         self, state: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]
     ) -> int:
         abstract_state = self.scene_graph(next_obs if self.abstract_state_after else state, action)
+        self.last_abstract_state = abstract_state
         self.last_queried = self.strategy.should_query(abstract_state)
         if not self.last_queried:
             return NO_FEEDBACK
