@@ -10,7 +10,8 @@
   100); over either, 431. This is the exact check of a head the server parsed; that a
   head over the byte cap is never read whole (a 64 MB header) is the server protocol's
   job (``app/core/http_protocols.py``, which ``dualguide serve`` uses and uvicorn's
-  command line names with ``--http``).
+  command line names with ``--http``). A NUL in the address (path or query string) is
+  refused there too (400): no route takes one, and PostgreSQL cannot compare text with it.
 - ``LoginLimiter``: login attempts per client address and per (username, client address)
   within a sliding window; over either, 429 with ``Retry-After`` (seconds until the oldest
   attempt of the window expires). A username's count is kept per address, so guesses from
@@ -120,18 +121,7 @@ async def _send_413(send: Send, cap: int) -> None:
         b'{"detail":"request body too large: at most ' + str(cap).encode() + b" bytes are "
         b'accepted here"}'
     )
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 413,
-            "headers": [
-                (b"content-type", b"application/json"),
-                (b"content-length", str(len(body)).encode()),
-                (b"connection", b"close"),
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": body})
+    await _send_json(send, 413, body)
 
 
 def head_too_large_body(max_bytes: int, max_count: int) -> bytes:
@@ -154,26 +144,33 @@ def head_size(scope: Scope) -> int:
 
 
 class HeadLimitMiddleware(HTTPMiddleware):
-    """ASGI middleware: 431 for a request with too many headers or too large a head."""
+    """ASGI middleware: 431 for a request with too many headers or too large a head, 400
+    for a NUL in its address."""
 
     async def http(self, scope: Scope, receive: Receive, send: Send) -> None:
         max_bytes, max_count = self.settings.head_max_bytes, self.settings.head_max_count
         if len(scope["headers"]) > max_count or head_size(scope) > max_bytes:
-            body = head_too_large_body(max_bytes, max_count)
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 431,
-                    "headers": [
-                        (b"content-type", b"application/json"),
-                        (b"content-length", str(len(body)).encode()),
-                        (b"connection", b"close"),
-                    ],
-                }
-            )
-            await send({"type": "http.response.body", "body": body})
-            return
-        await self.app(scope, receive, send)
+            await _send_json(send, 431, head_too_large_body(max_bytes, max_count))
+        elif "\x00" in scope["path"] or b"%00" in scope.get("query_string", b""):
+            body = b'{"detail":"invalid address: it holds a NUL character (%00)"}'
+            await _send_json(send, 400, body)
+        else:
+            await self.app(scope, receive, send)
+
+
+async def _send_json(send: Send, status: int, body: bytes) -> None:
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
 
 
 class LoginLimiter:

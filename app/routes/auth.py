@@ -9,6 +9,8 @@ wrong password.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from anyio import to_thread
 from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
@@ -22,6 +24,7 @@ from app.core.sessions import (
     request_secret,
     set_session_cookie,
 )
+from app.core.text import Text
 from app.deps import DbSession, templates
 from app.services.studies import authenticate
 
@@ -60,9 +63,9 @@ def login_page(request: Request, next: str = "/admin") -> Response:
 async def login(
     request: Request,
     db: DbSession,
-    username: str = Form(..., max_length=200),
-    password: str = Form(..., max_length=1000),
-    next: str = Form("/admin", max_length=2000),
+    username: Annotated[Text, Form(max_length=200)],
+    password: Annotated[str, Form(max_length=1000)],
+    next: Annotated[Text, Form(max_length=2000)] = "/admin",
 ) -> Response:
     """Check the password; on success a new login row and its cookie.
 

@@ -15,6 +15,7 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.core.text import Text
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.models import utcnow
@@ -38,7 +39,7 @@ class AnswerIn(BaseModel):
     """A key pressed for a query: one of its guidance type's keys (``app.guidance``)."""
 
     query_id: int
-    key: str = Field(max_length=8)
+    key: Text = Field(max_length=8)
 
 
 @router.get("/p/{token}", response_class=HTMLResponse)

@@ -8,7 +8,7 @@ Every experimenter sees only their own studies and those they were added to
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -16,6 +16,7 @@ from pydantic import ValidationError
 
 from app import guidance
 from app.core.csrf import csrf_protect
+from app.core.text import Text
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter
 from app.services import flow, protocol, recruit, robot
@@ -297,7 +298,7 @@ def withdraw(
 def add_collaborator_form(
     study_id: int,
     db: DbSession,
-    username: str = Form(..., max_length=80),
+    username: Annotated[Text, Form(max_length=80)],
     user: Experimenter = Depends(require_experimenter),
 ) -> RedirectResponse:
     """The owner lets another experimenter open this study (the dashboard's form)."""

@@ -15,6 +15,7 @@ from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.core.text import Text
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
 from app.services import page_state
 from app.services.errors import Conflict, Invalid, NotFound
@@ -229,7 +230,7 @@ class Rating(BaseModel):
     """One 1-5 survey rating for one trial (trial numbers start at 1)."""
 
     trial: int
-    question: str
+    question: Text
     value: int = Field(ge=1, le=5)
 
 
@@ -237,7 +238,7 @@ class SurveySubmission(BaseModel):
     """The whole post-completion survey: every question for every trial, and a comment."""
 
     ratings: list[Rating]
-    comment: str = Field(default="", max_length=5000)
+    comment: Text = Field(default="", max_length=5000)
 
 
 def submit_survey(db: Session, participant: Participant, survey: SurveySubmission) -> None:

@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 from app import guidance
 from app.core.security import dummy_hash, hash_password, new_token, verify_password
 from app.core.sessions import revoke_all
+from app.core.text import Text, check_text
 from app.models import Condition, Experimenter, Participant, Study, Trial
 from app.services.counterbalance import order_for
 from app.services.errors import Conflict, Invalid, NotFound
@@ -28,6 +29,10 @@ def create_experimenter(
     (a new one is not an admin).
     """
     username = username.strip()
+    try:
+        check_text(username)
+    except ValueError as exc:
+        raise Invalid(f"username: {exc}") from None
     if not username or len(password) < 8:
         raise Invalid("a username and a password of at least 8 characters are needed")
     user = db.scalar(select(Experimenter).where(Experimenter.username == username))
@@ -74,9 +79,9 @@ class ConditionSpec(BaseModel):
     DREF; what is not given gets the Table 4 / 5 value of the study's task.
     """
 
-    label: str = Field(min_length=1, max_length=40)
+    label: Text = Field(min_length=1, max_length=40)
     _strip_label = field_validator("label", mode="before")(_stripped)
-    algo: str = Field(max_length=40)
+    algo: Text = Field(max_length=40)
     budget: int = Field(ge=1, le=1_000_000)
     params: dict[str, Any] = Field(default_factory=dict, max_length=16)
 
@@ -88,14 +93,14 @@ class StudySpec(BaseModel):
     experimenters give (the form, the API, study files) is a :class:`StudyRequest`.
     """
 
-    name: str = Field(min_length=1, max_length=200)
-    task: str = Field(default="reaching-sim", max_length=40)
-    guidance: str = Field(default=catalog.EVALUATIVE, max_length=20)
+    name: Text = Field(min_length=1, max_length=200)
+    task: Text = Field(default="reaching-sim", max_length=40)
+    guidance: Text = Field(default=catalog.EVALUATIVE, max_length=20)
     conditions: list[ConditionSpec] | None = Field(
         default=None, min_length=1, max_length=MAX_CONDITIONS
     )
     budget: int | None = Field(default=None, ge=1, le=1_000_000)
-    instructions: str | None = Field(default=None, max_length=INSTRUCTIONS_MAX)
+    instructions: Text | None = Field(default=None, max_length=INSTRUCTIONS_MAX)
     n_participants: int = Field(default=6, ge=0, le=500)
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     #: online recruitment (``app.services.recruit``): the public link ``/s/<slug>``
@@ -104,8 +109,8 @@ class StudySpec(BaseModel):
     slug: str | None = Field(default=None, pattern=r"^[a-z0-9][a-z0-9-]{0,79}$")
     external_id_param: str = Field(default="PROLIFIC_PID", pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")
     recruit_cap: int | None = Field(default=None, ge=0, le=100_000)
-    completion_code: str | None = Field(default=None, max_length=80)
-    completion_url: str | None = Field(default=None, max_length=500, pattern=r"^https?://\S+$")
+    completion_code: Text | None = Field(default=None, max_length=80)
+    completion_url: Text | None = Field(default=None, max_length=500, pattern=r"^https?://\S+$")
     #: a returning recruiter id reaches its slot from any browser (default: only from the
     #: browser that got it; ``app.services.recruit``)
     trust_external_ids: bool = False
