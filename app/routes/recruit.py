@@ -8,6 +8,7 @@ from fastapi.responses import RedirectResponse
 from app.db import session_scope
 from app.routes.participants import WRITES
 from app.services import recruit
+from app.services.errors import Invalid
 
 router = APIRouter(tags=["recruitment"])
 
@@ -15,12 +16,21 @@ router = APIRouter(tags=["recruitment"])
 BROWSER_COOKIE_AGE_S = 180 * 24 * 3600
 
 
+def _one_param(request: Request, name: str) -> str | None:
+    """The query parameter ``name`` (None if absent); Invalid if the link repeats it."""
+    values = request.query_params.getlist(name)
+    if len(values) > 1:
+        raise Invalid(f"the link gives {name} {len(values)} times; it may be given only once")
+    return values[0] if values else None
+
+
 @router.get("/s/{slug}")
 def public_study_link(slug: str, request: Request) -> RedirectResponse:
     """Send the visitor to their participant link (the next free slot, or theirs again).
 
     The recruiter's id comes in the query string under the study's name for it
-    (``?PROLIFIC_PID=...``); 409 once the study is full, 404 for an unknown study, 403 for
+    (``?PROLIFIC_PID=...``, once: 422 for an id given twice or not an id); 409 once the
+    study is full, 404 for an unknown study, 403 for
     a known id from another browser than the one that got its slot (the browser cookie
     is set here, ``recruit.BROWSER_COOKIE``), unless the study trusts its ids.
     """
@@ -28,7 +38,7 @@ def public_study_link(slug: str, request: Request) -> RedirectResponse:
     browser = recruit.browser_cookie(request.cookies.get(recruit.BROWSER_COOKIE))
     with WRITES, session_scope(request.app.state.sessions) as db:
         study = recruit.study_by_slug(db, slug)
-        external_id = request.query_params.get(recruit.id_param(study))
+        external_id = _one_param(request, recruit.id_param(study))
         participant = recruit.assign(db, study, external_id, browser, settings.recruit_hold_s)
         token = participant.token
     response = RedirectResponse(f"/p/{token}", status_code=303)

@@ -2,7 +2,9 @@
 
 A spreadsheet runs a cell that starts with ``=``, ``+``, ``-``, ``@``, a tab or a carriage
 return as a formula (``=HYPERLINK(...)`` in a participant's comment would be a live link in
-the experimenter's sheet). Such a text cell gets a leading apostrophe, which spreadsheets
+the experimenter's sheet), and so does one whose first characters after leading whitespace
+are ``=``, ``+``, ``-`` or ``@`` (``"  =1+1"``: spreadsheets skip the spaces). Such a text
+cell gets a leading apostrophe, which spreadsheets
 show as text and hide. Numbers are left alone (a -1 answer stays a number); only text
 values are changed, so a text that merely looks like a number ("-1" typed in a comment)
 is neutralised as well. Every CSV the server or the command line writes goes through here.
@@ -17,11 +19,15 @@ if TYPE_CHECKING:
 
 #: The first characters that make a spreadsheet read a cell as a formula.
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+#: Those that still do after leading whitespace.
+FORMULA_SIGNS = ("=", "+", "-", "@")
 
 
 def neutralise(value: Any) -> Any:
     """``value`` with a leading ``'`` if it is text a spreadsheet would run as a formula."""
-    if isinstance(value, str) and value.startswith(FORMULA_STARTS):
+    if isinstance(value, str) and (
+        value.startswith(FORMULA_STARTS) or value.lstrip().startswith(FORMULA_SIGNS)
+    ):
         return "'" + value
     return value
 
