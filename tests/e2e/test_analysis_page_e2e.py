@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from tests.docs_screenshots import docs_screenshot
+
 APPENDIX_STYLE = re.compile(
     r"There is (a|no) significant difference (between|among) three algorithms "
     r"\(F\((2, 10|\d\.\d\d, \d+\.\d\d)\) = \d+\.\d\d, p (= |< )\.\d{3}"
@@ -74,6 +76,7 @@ def test_analysis_page_on_a_bot_study(live_server, run_cli, browser, tmp_path: P
         assert "Every condition appears equally often at every trial position." in (
             page.locator("#order-check").inner_text()
         )
+        docs_screenshot(page, "analysis", full_page=True)
         with page.expect_download() as info:
             page.click("#statistics-csv")
         path = tmp_path / "statistics.csv"

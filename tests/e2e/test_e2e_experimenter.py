@@ -16,6 +16,7 @@ import httpx
 from playwright.sync_api import expect
 
 from app.bot import choose_key  # noqa: F401  (the bot module the CLI uses is importable)
+from tests.docs_screenshots import docs_screenshot
 
 
 def _wait_query(http: httpx.Client, token: str, last: int | None) -> dict:
@@ -74,6 +75,7 @@ def test_experimenter_creates_study_watches_progress_and_exports(
     for i in range(3):
         page.fill(f"#budget_{i}", "3")
     page.fill("#instructions", page.input_value("#instructions") + "\n\nPilot run: take your time.")
+    docs_screenshot(page, "study-form", full_page=True)
     page.click("#create")
     expect(page.locator("h1")).to_have_text("Reaching pilot")
     links = page.locator("#progress code.link").all_inner_texts()
@@ -90,6 +92,7 @@ def test_experimenter_creates_study_watches_progress_and_exports(
         row = page.locator(f"#progress tr:has(code:text('{token}'))")
         expect(row.locator(".waiting .badge.person")).to_be_visible(timeout=15_000)
         expect(row.locator(".phase")).to_contain_text("trial")
+        docs_screenshot(page, "dashboard", full_page=True)
         # withdraw the second participant from the dashboard
         page.locator("#progress tr").nth(2).locator(".withdraw").click()
         expect(page.locator("#progress tr").nth(2).locator(".phase")).to_contain_text("withdrawn")

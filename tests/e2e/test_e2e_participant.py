@@ -21,6 +21,7 @@ from app.core.config import Settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.services.studies import StudySpec, create_experimenter, create_study
 from tests import pg
+from tests.docs_screenshots import docs_screenshot
 
 PASSWORD = "e2e-password"
 
@@ -63,9 +64,12 @@ def _clip_plays(page: Page, selector: str) -> None:
 
 
 def _answer_trials(
-    page: Page, keys: list[str], n_trials: int, check_clip: str | None
+    page: Page, keys: list[str], n_trials: int, check_clip: str | None, shot: str = ""
 ) -> list[tuple[int, str]]:
-    """Press keys (cycling through ``keys``) for every query of every trial; returns (query, key)."""
+    """Press keys (cycling through ``keys``) for every query of every trial; returns (query, key).
+
+    ``shot``: the name of the docs' screenshot of the first query, its clip playing.
+    """
     pressed: list[tuple[int, str]] = []
     for trial in range(1, n_trials + 1):
         expect(page.locator("#trial-number")).to_have_text(str(trial), timeout=60_000)
@@ -84,6 +88,8 @@ def _answer_trials(
             query = page.locator("#stage").get_attribute("data-query")
             if check_clip and not pressed:
                 _clip_plays(page, check_clip)
+                if shot:
+                    docs_screenshot(page, shot)
             key = keys[len(pressed) % len(keys)]
             page.keyboard.press(key)
             pressed.append((int(query), key.upper()))
@@ -152,7 +158,9 @@ def test_participant_completes_evaluative_study_with_keys(tmp_path, live_server,
     page.goto(f"{server.url}/p/{token}")
     expect(page.locator("#instructions")).to_contain_text("pressing the U key")
     page.click("#start")
-    pressed = _answer_trials(page, ["u", "t", "y"], 3, check_clip="#clip-a")
+    pressed = _answer_trials(
+        page, ["u", "t", "y"], 3, check_clip="#clip-a", shot="trial-evaluative-1280x720"
+    )
     given = _fill_survey(page, 3)
     page.reload()
     expect(page.locator("#thanks")).to_be_visible()  # the server keeps the participant there
@@ -178,7 +186,9 @@ def test_participant_completes_preference_study_with_keys(tmp_path, live_server,
     page.goto(f"{server.url}/p/{token}")
     expect(page.locator("#instructions")).to_contain_text("press the 1 key")
     page.click("#start")
-    pressed = _answer_trials(page, ["1", "2"], 3, check_clip="#clip-b")
+    pressed = _answer_trials(
+        page, ["1", "2"], 3, check_clip="#clip-b", shot="trial-preference-1280x720"
+    )
     expect(page.locator("#reward-recap .recap")).to_have_count(3)  # shown for question 2
     given = _fill_survey(page, 3)
     _check_exports(server, pressed, given, "preference")
