@@ -33,9 +33,10 @@ query row exists only for the query asked). Look-ahead keeps nothing that a cras
 lose: its files are scratch (the folder is emptied when a worker starts) and committed
 answers and checkpoints are written exactly as without it.
 
-The server setting ``look_ahead`` (``DUALGUIDE_LOOK_AHEAD``) "0" turns it off (the "before"
-figures of ``bench/participant_wait.py``); "both" prepares both answers even without a
-spare core (measured in BENCHMARKS.md's server notes).
+The server setting ``look_ahead`` (``DUALGUIDE_LOOK_AHEAD``) "0" turns it off (the baseline
+rows of ``bench/participant_wait.py``, "look-ahead off"); "both" prepares both answers even
+without a spare core (with four participants on 2 cores it waited no less than the
+default).
 """
 
 from __future__ import annotations
