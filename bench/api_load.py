@@ -12,10 +12,10 @@ test-only scripted learners (``tests/app/scripted_learners.py``: they ask throug
 web teacher from real worker processes, without training a network, so the load is the
 server's, not SAC's). 50 participants each run the page's loop in an asyncio task of
 one client: poll ``/p/<token>/api/state`` every 0.5 s as the page does (after an answer,
-every 0.1 s up to 15 times until the next query shows, as the page does since its
-catch-up reads), fetch each query's clip, answer it, go to the next trial and fill in the survey at the
-end. It stops by itself after ``--seconds``. Figures: requests/s, latency p50/p99 of every
-request, and errors (transport errors, timeouts and any 5xx; 4xx answers the protocol
+every 0.1 s up to 15 times until the next query shows, as the page does), fetch each
+query's clip, answer it, go to the next trial and fill in the survey at the end. It stops
+by itself after ``--seconds``. Figures: requests/s, latency p50/p99 of every request, and
+errors (transport errors, timeouts and any 5xx; 4xx answers the protocol
 expects — 409 when a query closed before the answer — are counted apart).
 """
 

@@ -244,7 +244,7 @@ def _summaries(clean: pd.DataFrame, conditions: list[str]) -> list[ConditionSumm
 
 def _omnibus(clean: pd.DataFrame, k: int, n: int) -> AnovaResult:
     # Mauchly's test (and pingouin's correction=True, which runs it) divides by zero with
-    # fewer participants than conditions (n = 2, k = 3 was a 500): run it only where it is
+    # fewer participants than conditions (n = 2, k = 3 raises): run it only where it is
     # defined, and take the Greenhouse-Geisser epsilon on its own otherwise.
     tested = k > 2 and n >= k
     kwargs = dict(data=clean, dv="dv", within="within", subject="subject", detailed=True)
