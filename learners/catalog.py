@@ -202,6 +202,10 @@ class Param:
             number = float(value)
         except ValueError:
             raise ParamError(f"{self.name} must be a number, got {value!r}") from None
+        except OverflowError:  # an integer beyond any float (hundreds of digits)
+            raise ParamError(
+                f"{self.name} is out of range [{self.low:g}, {self.high:g}] ({self.doc})"
+            ) from None
         if not math.isfinite(number):
             raise ParamError(f"{self.name} must be a finite number, got {value!r}")
         if self.kind is int and number != int(number):
@@ -288,10 +292,17 @@ def resolve_params(
         offer = f"; it has {', '.join(names)}" if names else "; it has none"
         raise ParamError(f"{algo} has no parameter {', '.join(unknown)}{offer}")
     given = given or {}
-    return {
+    values = {
         p.name: p.check(given[p.name]) if p.name in given else p.default(task_name, algo)
         for p in known
     }
+    named_rate = ef_percent(algo)
+    if P.name in given and named_rate is not None and values[P.name] != named_rate:
+        raise ParamError(
+            f"{algo} asks at {named_rate:g} % by its name, but p = {values[P.name]:g}: give "
+            f"the algorithm ef-{values[P.name]:g} or leave p out"
+        )
+    return values
 
 
 __all__ = [

@@ -74,10 +74,18 @@ def test_preference_condition_params_reach_the_learner(tmp_path: Path) -> None:
 
 
 def test_ef_condition_p_selects_the_learners_rate(tmp_path: Path) -> None:
-    spec = _spec(tmp_path, catalog.EVALUATIVE, "reaching-sim", "ef-50", 5, {"p": 30, "lambda": 4})
+    spec = _spec(tmp_path, catalog.EVALUATIVE, "reaching-sim", "ef-30", 5, {"p": 30, "lambda": 4})
     (tmp_path / "ckpt").mkdir()
     trial = guidance.get(spec.guidance).build_trial(spec, teacher=None)
     learner = trial.learner
     assert learner.algo == "ef-30" and learner.env.strategy.probability == pytest.approx(0.3)
     assert learner.config.lambda_h == pytest.approx(4.0)
     assert learner.config.rank_threshold == catalog.DREF_K["reaching-sim"]
+
+
+def test_ef_condition_whose_p_contradicts_its_name_is_refused() -> None:
+    with pytest.raises(catalog.ParamError, match="ef-50 asks at 50 % by its name, but p = 25"):
+        catalog.resolve_params(catalog.EVALUATIVE, "reaching-sim", "ef-50", {"p": 25})
+    assert (
+        catalog.resolve_params(catalog.EVALUATIVE, "reaching-sim", "ef-50", {"p": "50"})["p"] == 50
+    )

@@ -153,6 +153,10 @@ def _conditions(n: int, **params: object) -> list[dict]:
             [{"label": f"e{i}", "algo": "ef-50", "budget": 5, "params": {"p": 0}} for i in (1, 2)],
             "p = 0 is out of range (0, 100]",
         ),
+        (
+            [{"label": f"e{i}", "algo": "ef-50", "budget": 5, "params": {"p": 25}} for i in (1, 2)],
+            "ef-50 asks at 50 % by its name, but p = 25",
+        ),
     ],
 )
 def test_api_rejects_bad_parameters_and_condition_counts(admin, conditions, message) -> None:
@@ -167,7 +171,7 @@ def test_api_rejects_bad_parameters_and_condition_counts(admin, conditions, mess
 def test_api_stores_typed_params_with_defaults_and_six_conditions(admin) -> None:
     conditions = [
         {"label": "EF-1.6%", "algo": "ef-1.6", "budget": 5},
-        {"label": "EF at 30", "algo": "ef-50", "budget": 5, "params": {"p": "30", "lambda": 4}},
+        {"label": "EF at 30", "algo": "ef-30", "budget": 5, "params": {"p": "30", "lambda": 4}},
         {"label": "DREF", "algo": "dref", "budget": 5, "params": {"k": "3"}},
         {"label": "SAC", "algo": "sac", "budget": 5},
         {"label": "EF-100%", "algo": "ef-100", "budget": 5},
@@ -194,7 +198,7 @@ def test_form_creates_four_conditions_with_params_and_rejects_bad_ones(admin) ->
     }
     rows = [
         ("A", "ef-50", ""),
-        ("B", "ef-25", "p=20"),
+        ("B", "ef-20", "p=20"),
         ("C", "dref", "k=3, c=0.5"),
         ("D", "sac", ""),
     ]
