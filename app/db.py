@@ -112,7 +112,7 @@ def upgrade_to_head(url: str) -> None:
     """
     from alembic import command
 
-    from app.workers.leadership import migration_lock
+    from app.core.leadership import migration_lock
 
     with migration_lock(url):
         command.upgrade(alembic_config(url), "head")

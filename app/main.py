@@ -30,7 +30,7 @@ from app.core.server_log import log_to_stderr
 from app.core.timing import TimingMiddleware
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
-from app.services.errors import StudyError
+from app.core.errors import StudyError
 from app.services.storage_guard import install_storage_guard, probe_storage, storage_error_app
 from app.workers.supervisor import Supervisor
 

@@ -52,7 +52,7 @@ def main() -> None:
     marks = [("imports (fork server preload)", time.perf_counter() - began)]
     from app import guidance
     from app.workers import learners
-    from app.workers.spec import TrialSpec
+    from app.contracts.spec import TrialSpec
 
     kind = guidance.get(args.guidance)
     spec = TrialSpec(

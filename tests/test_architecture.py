@@ -5,6 +5,9 @@
   inside functions;
 - no import circle between modules of ours, counting imports inside functions and
   ``importlib.import_module("...")`` calls;
+- inside ``app`` the units (its sub-packages and top-level modules) import one way, in
+  the order ``APP_ORDER`` names: no two of them import each other (``app.contracts`` at
+  the bottom holds what the guidance types, services, workers and analysis share);
 - the guidance types' names appear as string literals only in their modules
   (``app/guidance/``), the catalog (``learners/catalog.py``), template partial names
   and migrations: the server asks the type object instead of comparing names.
@@ -122,6 +125,45 @@ def test_no_import_circle() -> None:
         if v not in index:
             visit(v)
     assert circles == []
+
+
+#: app's units, lowest first: a unit imports only units before it (and itself)
+APP_ORDER = (
+    "_build_info",
+    "status",
+    "models",
+    "core",
+    "db",
+    "contracts",
+    "deps",
+    "guidance",
+    "services",
+    "analysis",
+    "workers",
+    "routes",
+    "bot",
+    "main",
+    "cli",
+)
+
+
+def _app_unit(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if parts[0] == "app" and len(parts) > 1 else None
+
+
+def test_app_units_import_one_way() -> None:
+    known_units = {u for m in _modules() if (u := _app_unit(m))}
+    assert known_units <= set(APP_ORDER), f"units not in APP_ORDER: {known_units - set(APP_ORDER)}"
+    rank = {u: i for i, u in enumerate(APP_ORDER)}
+    upward = sorted(
+        f"{module} imports {target}"
+        for module, targets in _graph().items()
+        if (a := _app_unit(module))
+        for target in targets
+        if (b := _app_unit(target)) and a != b and rank[b] > rank[a]
+    )
+    assert upward == []
 
 
 def _allowed_place(path: Path) -> bool:

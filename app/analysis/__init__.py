@@ -14,7 +14,7 @@ from typing import Any
 
 # Names are loaded on first use (PEP 562): the statistics stack (pandas, pingouin,
 # statsmodels) takes seconds to import, and the server's light modules (the guidance
-# types read ``app.analysis.measures``) must not pay it at start-up.
+# types read ``app.contracts.measures``) must not pay it at start-up.
 _WHERE = {
     "AnalysisInputError": "complete_cases",
     "Exclusion": "complete_cases",

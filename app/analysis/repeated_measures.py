@@ -21,7 +21,7 @@ import pandas as pd
 import pingouin as pg
 
 from app.analysis.complete_cases import AnalysisInputError, Duplicates, Exclusion, complete_cases
-from app.analysis.measures import Measure
+from app.contracts.measures import Measure
 
 Correction = Literal["holm", "bonferroni", "none"]
 MARGINAL = 0.10

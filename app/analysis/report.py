@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from app.analysis.complete_cases import Duplicates
-from app.analysis.measures import Measure
+from app.contracts.measures import Measure
 from app.analysis.order_check import OrderCheck, order_check
 from app.analysis.repeated_measures import Correction, MeasureAnalysis, analyse_measure
 from app.analysis.sentences import bullet, describe

@@ -27,7 +27,7 @@ import pandas as pd
 from sqlalchemy.orm import Session
 
 from app.analysis.complete_cases import AnalysisInputError
-from app.analysis.measures import Measure, measure_for
+from app.contracts.measures import Measure, measure_for
 from app.analysis.repeated_measures import Correction
 from app.analysis.report import Report, analyse
 
@@ -188,7 +188,7 @@ def analyse_study_dir(
     """``dualguide analyze --data-dir D --study S``: open the server's database and analyse S."""
     from app.core.config import Settings
     from app.db import make_engine, make_sessionmaker
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.studies import find_study
 
     if not Path(data_dir).is_dir():

@@ -40,7 +40,7 @@ def analyze(
 
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.console import print_report
-    from app.analysis.measures import measure_for
+    from app.contracts.measures import measure_for
     from app.analysis.report import analyse
     from app.services.csv_safe import safe_frame
 

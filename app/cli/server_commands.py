@@ -113,7 +113,7 @@ def links(
     from sqlalchemy import select
 
     from app.models import Study
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.recruit import public_link
     from app.services.studies import find_study, participant_link
 
@@ -200,7 +200,7 @@ def export(
     ),
 ) -> None:
     """Write one of the CSV exports, or a study's steps and answers as a dataset."""
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.exports import EXPORTS, export_csv
     from app.services.studies import find_study
 
@@ -257,7 +257,7 @@ def admin_create(
     import sys
 
     from app.db import session_scope
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.studies import create_experimenter
 
     if password_stdin and password is not None:

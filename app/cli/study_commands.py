@@ -36,7 +36,7 @@ def study_create(
     from pydantic import ValidationError
 
     from app.db import session_scope
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.studies import StudyRequest, create_study, participant_link
 
     try:
@@ -85,7 +85,7 @@ def study_show(
     data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
 ) -> None:
     """Print a stored study as JSON in the schema ``study create`` reads."""
-    from app.services.errors import StudyError
+    from app.core.errors import StudyError
     from app.services.studies import find_study, study_document
 
     _, sessions = _sessions(data_dir)

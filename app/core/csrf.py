@@ -30,7 +30,7 @@ from fastapi import Request, Response
 
 from app.core.config import Settings
 from app.core.sessions import SESSION_COOKIE
-from app.services.errors import Forbidden
+from app.core.errors import Forbidden
 
 #: The pre-login cookie the login form's token is bound to.
 LOGIN_COOKIE = "dualguide_login"

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from app.guidance import evaluative, preference
 from app.guidance.base import ConditionPreset, GuidanceType, Key
-from app.services.errors import Invalid
+from app.core.errors import Invalid
 
 TYPES: dict[str, GuidanceType] = {g.name: g for g in (evaluative.GUIDANCE, preference.GUIDANCE)}
 

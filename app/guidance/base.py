@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from app.analysis.measures import Measure
-from app.services import protocol
-from app.workers.spec import CatchQuery, CatchSource, TrialLearner, TrialSpec
-from app.workers.transitions import RecordedEpisodes
+from app.contracts.measures import Measure
+from app.contracts import protocol
+from app.contracts.spec import CatchQuery, CatchSource, TrialLearner, TrialSpec
+from app.contracts.transitions import RecordedEpisodes
 from learners import catalog
 from learners.teacher import Teacher
 

@@ -14,12 +14,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from app.analysis.measures import EVALUATIVE_MEASURES
+from app.contracts.measures import EVALUATIVE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
-from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
-from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
-from app.workers.transitions import FOLDER, RecordedEpisodes, TransitionLog, recorded_episodes
-from app.workers.trial_files import as_float, resume
+from app.contracts.protocol import TASK_DESCRIPTIONS, SurveyQuestion
+from app.contracts.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
+from app.contracts.transitions import FOLDER, RecordedEpisodes, TransitionLog, recorded_episodes
+from app.contracts.trial_files import as_float, resume
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -96,7 +96,7 @@ def learner_algo(spec: TrialSpec) -> str:
 class EvaluativeTrial:
     """An EF / DREF learner trained for ``budget`` environment steps, checkpointed per answer.
 
-    Every step goes to the trial's :class:`~app.workers.transitions.TransitionLog` (in its
+    Every step goes to the trial's :class:`~app.contracts.transitions.TransitionLog` (in its
     checkpoint folder), flushed right before each checkpoint.
     """
 

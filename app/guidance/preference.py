@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from app.analysis.measures import PREFERENCE_MEASURES
+from app.contracts.measures import PREFERENCE_MEASURES
 from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
-from app.services.protocol import TASK_DESCRIPTIONS, SurveyQuestion
-from app.workers.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
-from app.workers.transitions import DatasetEpisode, RecordedEpisodes
-from app.workers.trial_files import resume, write_json
+from app.contracts.protocol import TASK_DESCRIPTIONS, SurveyQuestion
+from app.contracts.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
+from app.contracts.transitions import DatasetEpisode, RecordedEpisodes
+from app.contracts.trial_files import resume, write_json
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -195,8 +195,8 @@ def _spaces(task: str) -> tuple[Any, Any]:
 class PreferenceTrial:
     """A DRPL / random_fragment / DRPL-SS learner asking ``budget`` queries.
 
-    Offers look-ahead (:class:`app.workers.spec.OffersLookAhead`) and its pool's moments
-    for drawing ahead (:class:`app.workers.spec.OffersMoments`).
+    Offers look-ahead (:class:`app.contracts.spec.OffersLookAhead`) and its pool's moments
+    for drawing ahead (:class:`app.contracts.spec.OffersMoments`).
     """
 
     def __init__(self, spec: TrialSpec, teacher: Teacher) -> None:

@@ -13,7 +13,7 @@ from app.core.config import Settings
 from app.deps import DbSession, get_settings
 from app.models import Query, StoredClip
 from app.services import flow
-from app.services.errors import NotFound
+from app.core.errors import NotFound
 
 router = APIRouter(tags=["clips"])
 

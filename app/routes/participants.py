@@ -19,7 +19,8 @@ from app.core.text import Text
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.models import utcnow
-from app.services import flow, poll, protocol
+from app.contracts import protocol
+from app.services import flow, poll
 from app.status import Phase
 
 router = APIRouter(tags=["participant"])

@@ -8,7 +8,7 @@ from fastapi.responses import RedirectResponse
 from app.db import session_scope
 from app.routes.participants import WRITES
 from app.services import recruit
-from app.services.errors import Invalid
+from app.core.errors import Invalid
 
 router = APIRouter(tags=["recruitment"])
 

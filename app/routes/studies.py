@@ -19,7 +19,8 @@ from app.core.csrf import csrf_protect
 from app.core.text import Text
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter
-from app.services import flow, protocol, recruit, robot
+from app.contracts import protocol
+from app.services import flow, recruit, robot
 from app.services.access import (
     add_collaborator,
     collaborators,
@@ -27,7 +28,7 @@ from app.services.access import (
     study_for,
     visible_studies,
 )
-from app.services.errors import Invalid, NotFound, StudyError
+from app.core.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
 from app.services.studies import (
     MAX_CONDITIONS,

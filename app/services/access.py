@@ -11,7 +11,7 @@ from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
 from app.models import Experimenter, Participant, Study, StudyCollaborator
-from app.services.errors import Conflict, Forbidden, NotFound
+from app.core.errors import Conflict, Forbidden, NotFound
 
 
 def _visible(user: Experimenter):  # noqa: ANN202 (an SQL expression)

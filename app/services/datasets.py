@@ -4,7 +4,7 @@ offline reward learning, as a Minari dataset or as Parquet files.
 What a study holds depends on its guidance type (``app.guidance``):
 
 - evaluative: the steps every trial's learner took (its worker logs them,
-  :mod:`app.workers.transitions`), one episode per learner episode, with each step's
+  :mod:`app.contracts.transitions`), one episode per learner episode, with each step's
   ``queried`` flag, ``answer`` (+1 / -1 / 0), ``abstract_state`` and ``query_id`` (the
   responses export's id; -1 where nobody was asked). A labelled step is one with
   ``queried`` set: a study has as many as its responses export has answers to learner
@@ -48,9 +48,9 @@ from app import guidance
 from app.core.version import code_version
 from app.models import Participant, Study, as_utc
 from app.services.catch import catch_score
-from app.services.errors import Invalid
+from app.core.errors import Invalid
 from app.services.studies import study_document, trial_seed
-from app.workers.transitions import DatasetEpisode
+from app.contracts.transitions import DatasetEpisode
 
 FORMATS = ("minari", "parquet")
 

@@ -36,7 +36,7 @@ from app import guidance
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
 from app.services.catch import catch_score
 from app.services.csv_safe import safe_row
-from app.services.errors import Invalid
+from app.core.errors import Invalid
 from app.services.studies import condition_params, trial_seed
 
 EXPORTS = ("survey", "responses", "trials")

@@ -18,7 +18,7 @@ from app import guidance
 from app.core.text import Text
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
 from app.services import page_state
-from app.services.errors import Conflict, Invalid, NotFound
+from app.core.errors import Conflict, Invalid, NotFound
 from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 

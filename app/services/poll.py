@@ -32,7 +32,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Participant, Query, Response, Study, Trial, utcnow
 from app.services import page_state
-from app.services.errors import Conflict, NotFound
+from app.core.errors import Conflict, NotFound
 from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 

@@ -39,7 +39,7 @@ from sqlalchemy.orm import Session
 
 from app.core.security import new_token
 from app.models import Participant, Study, utcnow
-from app.services.errors import Conflict, Forbidden, Invalid, NotFound
+from app.core.errors import Conflict, Forbidden, Invalid, NotFound
 from app.services.studies import add_participants
 from app.status import Phase
 

@@ -16,7 +16,7 @@ from app.core.sessions import revoke_all
 from app.core.text import Text, check_text
 from app.models import Condition, Experimenter, Participant, Study, Trial
 from app.services.counterbalance import order_for
-from app.services.errors import Conflict, Invalid, NotFound
+from app.core.errors import Conflict, Invalid, NotFound
 from learners import catalog
 
 

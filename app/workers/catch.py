@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from app.workers.spec import CatchQuery, CatchSource
+from app.contracts.spec import CatchQuery, CatchSource
 
 _DUE, _MAKE = 0xCA7C, 0xC1A5
 

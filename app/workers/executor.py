@@ -27,17 +27,17 @@ cluster's database is PostgreSQL (SQLite is one machine's file).
 
 from __future__ import annotations
 
-import io
 import logging
 import os
 import socket
-import tarfile
 import tempfile
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
+
+from app.contracts.trial_files import pack_folder, unpack_folder
 
 log = logging.getLogger("dualguide.executor")
 
@@ -113,23 +113,6 @@ class AnswerInbox:
         """Return when an answer for ``query_id`` is there or ``timeout`` has passed."""
         with self._changed:
             self._changed.wait_for(lambda: int(query_id) in self._answers, timeout=timeout)
-
-
-def pack_folder(folder: Path) -> bytes:
-    """The files of ``folder`` as a gzipped tar (names relative to it)."""
-    buffer = io.BytesIO()
-    with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
-        for path in sorted(folder.rglob("*")):
-            if path.is_file() and not path.name.endswith(".tmp"):
-                tar.add(path, arcname=str(path.relative_to(folder)))
-    return buffer.getvalue()
-
-
-def unpack_folder(data: bytes, folder: Path) -> None:
-    """Write the files of a ``pack_folder`` archive into ``folder``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
-        tar.extractall(folder, filter="data")
 
 
 class RemoteTrial:

@@ -1,6 +1,6 @@
 """Finding a learner factory by name: the real one (:mod:`app.workers.learners`) or a test's.
 
-Kept apart from the contracts (:mod:`app.workers.spec`), which the factories import:
+Kept apart from the contracts (:mod:`app.contracts.spec`), which the factories import:
 naming the real factory there made the contracts and the factory import each other.
 """
 

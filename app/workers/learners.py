@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from app import guidance
-from app.workers.spec import TrialLearner, TrialSpec
+from app.contracts.spec import TrialLearner, TrialSpec
 from learners.teacher import Teacher
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -105,7 +105,7 @@ def renderer(spec: TrialSpec) -> SimClipRenderer | RealClipRenderer:
 
 
 class SimCatchSource:
-    """Catch material from a trial's task (:class:`app.workers.spec.CatchSource`).
+    """Catch material from a trial's task (:class:`app.contracts.spec.CatchSource`).
 
     Evaluative: a rollout of the task's scripted controller (the preference pool's goal
     seeker, ``learners.preference.goals.GoalSeeker``, without waypoints) toward its goal,

@@ -51,7 +51,7 @@ import numpy as np
 
 from app.workers.clips import write_clip
 from app.workers.render_ahead import SpareCoreGate
-from app.workers.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
+from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being computed
@@ -60,7 +60,7 @@ BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being com
 class LookAhead(SpareCoreGate):
     """Prepares the next preference query for both possible answers in the teacher's idle time.
 
-    learner: a :class:`app.workers.spec.LookAheadLearner` (a
+    learner: a :class:`app.contracts.spec.LookAheadLearner` (a
         :class:`learners.preference.PreferenceLearner`).
     renderer: the worker's clip renderer, or a callable returning it (the web teacher's
         lazily built one).
@@ -214,7 +214,7 @@ def look_ahead_for(
     """The worker's look-ahead for a trial learner that offers it; None if off or not offered.
 
     ``mode`` is the server setting ``look_ahead``: "0" off; "both": both answers without a
-    spare core. The trial learner offers it through :class:`app.workers.spec.OffersLookAhead`.
+    spare core. The trial learner offers it through :class:`app.contracts.spec.OffersLookAhead`.
     """
     if mode == "0" or not isinstance(trial_learner, OffersLookAhead):
         return None

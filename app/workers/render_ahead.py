@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from app.status import Phase, TrialStatus
-from app.workers.spec import ClipRenderer, OffersMoments
+from app.contracts.spec import ClipRenderer, OffersMoments
 
 log = logging.getLogger("dualguide.worker")
 

@@ -359,14 +359,14 @@ def watch_robot_stop(path: Any, period: float = 0.05) -> threading.Event:
 
 
 def trial_spec(trial: Any, settings: Any) -> Any:
-    """The :class:`~app.workers.spec.TrialSpec` of a stored trial (a ``Trial`` row).
+    """The :class:`~app.contracts.spec.TrialSpec` of a stored trial (a ``Trial`` row).
 
     The condition's stored parameters travel typed (checked again against the catalog,
     so a row from before parameters existed gets the Table 4 / 5 defaults).
     """
     from app import guidance
     from app.services.studies import learner_seed
-    from app.workers.spec import TrialSpec
+    from app.contracts.spec import TrialSpec
 
     cond, participant = trial.condition, trial.participant
     study = participant.study

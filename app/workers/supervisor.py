@@ -16,7 +16,7 @@ real-task trials stay queued (their participants see "waiting for the robot") an
 lease passes on when the worker ends (finished, paused, crashed or stopped).
 
 Several web processes may share one database: only the one holding the supervision lock
-(``app.workers.leadership``: a PostgreSQL advisory lock, or a file lock beside SQLite)
+(``app.core.leadership``: a PostgreSQL advisory lock, or a file lock beside SQLite)
 supervises; the others stand by, try the lock every tick, and the first to get it takes
 over as above (within a tick of the holder's death). A standby still serves participants:
 the presence it sees is written to ``trial.seen_at`` once a second, so the supervising
@@ -52,7 +52,7 @@ from app.services.flow import is_current
 from app.status import Phase, TrialStatus
 from app.workers import fork_server
 from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
-from app.workers.leadership import supervision_lock
+from app.core.leadership import supervision_lock
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")

@@ -44,7 +44,7 @@ from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
 from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
 from app.workers.clips import write_clip
-from app.workers.spec import ClipRenderer
+from app.contracts.spec import ClipRenderer
 from learners import catalog
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from app.workers.spec import TrialResult
+from app.contracts.spec import TrialResult
 from tests.app import scripted_learners
 from tests.app.scripted_learners import ScriptedEvaluative, renderer  # noqa: F401
 

@@ -13,7 +13,7 @@ import json
 from typing import Any
 
 from app.workers import learners as real
-from app.workers.spec import Progress, TrialResult, TrialSpec
+from app.contracts.spec import Progress, TrialResult, TrialSpec
 from learners.teacher import Teacher
 
 renderer = real.renderer

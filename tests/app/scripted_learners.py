@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from app.workers.spec import TrialResult, TrialSpec
+from app.contracts.spec import TrialResult, TrialSpec
 from learners.teacher import EvaluativeQuery, Segment, Teacher
 
 QUERY_EVERY = 5

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from app.analysis.complete_cases import Exclusion
-from app.analysis.measures import (
+from app.contracts.measures import (
     EXPERIENCE,
     INTELLIGENCE,
     NO_FEEDBACK_COUNT,

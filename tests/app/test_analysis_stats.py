@@ -7,7 +7,7 @@ import pingouin as pg
 import pytest
 
 from app.analysis.complete_cases import AnalysisInputError
-from app.analysis.measures import TRAINING_TIME, measure_for
+from app.contracts.measures import TRAINING_TIME, measure_for
 from app.analysis.order_check import order_check
 from app.analysis.repeated_measures import analyse_measure
 from app.analysis.report import analyse

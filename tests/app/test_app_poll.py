@@ -17,7 +17,7 @@ from app.core.config import load_settings
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Participant, Query, Response, Trial, utcnow
 from app.services import flow, poll
-from app.services.errors import NotFound
+from app.core.errors import NotFound
 from app.services.studies import StudySpec, create_study
 
 

@@ -175,7 +175,7 @@ def test_a_restarted_log_keeps_the_last_recording_of_each_step(tmp_path) -> None
     restart; the later recording counts, and nothing flushed is lost."""
     from gymnasium.spaces import Box
 
-    from app.workers.transitions import TransitionLog, episodes_of_steps, read_steps
+    from app.contracts.transitions import TransitionLog, episodes_of_steps, read_steps
 
     space = Box(-1.0, 1.0, (2,))
 

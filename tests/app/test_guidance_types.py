@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from app import guidance
-from app.workers.spec import TrialSpec
+from app.contracts.spec import TrialSpec
 from learners import catalog
 
 ROOT = Path(__file__).resolve().parents[2]

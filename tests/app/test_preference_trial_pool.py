@@ -3,7 +3,7 @@
 import numpy as np
 
 from app.workers.learners import build
-from app.workers.spec import TrialSpec
+from app.contracts.spec import TrialSpec
 from learners.preference import PreferenceOracle
 from learners.preference import pool as pool_module
 from learners.preference.features import TRUE_THETA

@@ -1,9 +1,12 @@
-"""Checkpoint files of trial learners: atomic writes, setting an unloadable one aside."""
+"""Checkpoint files of trial learners: atomic writes, setting an unloadable one aside, and a
+trial folder packed as one archive (how a trial's files travel through the database)."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import tarfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -50,3 +53,20 @@ def resume(path: Path, load: Callable[[], T], teacher: Any, asked: Callable[[T],
 def as_float(value: Any) -> float | None:
     """``value`` as a float (None stays None)."""
     return None if value is None else float(value)
+
+
+def pack_folder(folder: Path) -> bytes:
+    """The files of ``folder`` as a gzipped tar (names relative to it)."""
+    buffer = io.BytesIO()
+    with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file() and not path.name.endswith(".tmp"):
+                tar.add(path, arcname=str(path.relative_to(folder)))
+    return buffer.getvalue()
+
+
+def unpack_folder(data: bytes, folder: Path) -> None:
+    """Write the files of a ``pack_folder`` archive into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tar:
+        tar.extractall(folder, filter="data")
