@@ -123,6 +123,9 @@ def _run_bot(
                 _json(http.post(f"{api}/start"))
             elif phase == "trial":
                 query = state["query"]
+                if query is None and state["trial"]["status"] == "idle":
+                    _json(http.post(f"{api}/resume"))  # (a query left unanswered too long)
+                    continue
                 if query is None:
                     time.sleep(POLL_S)
                     continue

@@ -25,13 +25,16 @@ class TrialStatus(StrEnum):
     """Where a trial is (``Trial.status``).
 
     PENDING not reached; QUEUED waiting for a worker slot; RUNNING; PAUSED its participant
-    went away (resumes on their return); DONE; FAILED; CANCELLED (withdrawn).
+    went away (resumes on their return); IDLE its query went unanswered too long, the page
+    perhaps open (resumes on the participant's key, ``flow.resume``); DONE; FAILED;
+    CANCELLED (withdrawn).
     """
 
     PENDING = "pending"
     QUEUED = "queued"
     RUNNING = "running"
     PAUSED = "paused"
+    IDLE = "idle"
     DONE = "done"
     FAILED = "failed"
     CANCELLED = "cancelled"

@@ -122,7 +122,10 @@
     queue: "Waiting for a free robot, it will start shortly…",
     arm: "Waiting for the robot: another participant is using it, your trial starts when it is free…",
     nobody: "Trial finished.",
+    idle: "Paused: the robot waited a long time for your answer. Press any key to go on: you will see the same question again.",
   };
+  const resumeBtn = document.getElementById("resume");
+  let idle = false;  // the trial went idle (its query unanswered too long): a key resumes it
 
   function render(state) {
     if (state.phase !== "trial") { location.reload(); return; }
@@ -134,6 +137,8 @@
       `${t.queries_answered} of ${t.queries_asked} questions answered`;
     statusEl.dataset.waiting = t.waiting_on;
     statusText.textContent = TEXT[t.waiting_on] || "";
+    idle = t.waiting_on === "idle";
+    if (resumeBtn) resumeBtn.hidden = !idle;
     const q = state.query;
     pending = q;
     stage.dataset.query = q ? String(q.id) : "";
@@ -204,12 +209,24 @@
     }
   }
 
+  let resuming = false;
+  async function resume() {
+    if (!idle || resuming) return;
+    resuming = true;
+    try {
+      render(await post("resume"));
+    } catch (e) { /* the next state shows the truth */ }
+    resuming = false;
+  }
+
   document.addEventListener("keydown", (ev) => {
     if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey) return;
+    if (idle) { ev.preventDefault(); resume(); return; }
     const key = ev.key.toUpperCase();
     if (keys.includes(key)) { ev.preventDefault(); send(key); }
   });
   buttons.forEach((b) => b.addEventListener("click", () => send(b.dataset.key)));
+  if (resumeBtn) resumeBtn.addEventListener("click", resume);
   listen();
   poll();
 })();

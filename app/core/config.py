@@ -44,6 +44,12 @@ class Settings(BaseSettings):
     recruit_hold_s: a slot the public study link handed out and its participant has not
         started (pressed Start) this long is given back to the link, under a new link token
         (``app.services.recruit.release_unstarted``).
+    query_idle_s: a query its participant leaves unanswered this long, the page open or
+        not, stops the trial's worker (its slot freed; the trial "idle"); the page says so
+        and the participant's key resumes it on the same query, from its checkpoint.
+    worker_stall_s: a worker that shows no progress this long while it does not wait on an
+        answer (no step, no query, no answer taken) is killed and its trial restarted from
+        its checkpoint (as after a crash; a done trial's final evaluation is not watched).
     look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
         answer's branch only with a spare core), "both" (both answers always), "0" off.
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
@@ -115,6 +121,8 @@ class Settings(BaseSettings):
     preference_pool_size: int = Field(default=0, ge=0)
     idle_pause_s: float = Field(default=900.0, gt=0)
     recruit_hold_s: float = Field(default=1800.0, gt=0)
+    query_idle_s: float = Field(default=90.0, gt=0)
+    worker_stall_s: float = Field(default=300.0, gt=0)
     worker_nice: int = Field(default=5, ge=0, le=19)
     executor: Literal["local", "ray"] = "local"
     ray_address: str = ""

@@ -153,7 +153,7 @@ def _apply_writes(engine: Engine, writes: poll.Writes) -> None:
         poll.apply_writes(conn, writes)
 
 
-# The page's four actions: ``async`` routes that run their whole session in one thread-pool
+# The page's actions: ``async`` routes that run their whole session in one thread-pool
 # call (``_in_session``) instead of a sync route's three hops (session dependency in, the
 # route, the dependency's commit) plus the response check; committed before the answer is
 # sent, as ``DbSession`` routes are, with the same answers and errors.
@@ -210,6 +210,22 @@ async def answer(token: str, body: AnswerIn, request: Request) -> dict[str, Any]
             trial = response.query.trial
             supervisor.deliver(trial.id, trial.worker_token, body.query_id, response.answer)
         return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+
+    return await _in_session(request, work)
+
+
+@router.post("/p/{token}/api/resume")
+async def resume(token: str, request: Request) -> dict[str, Any]:
+    """Go on with a trial that went idle (its query unanswered too long): the same query
+    is shown again and the robot resumes from its checkpoint (``flow.resume``)."""
+
+    def work(db: Session) -> dict[str, Any]:
+        participant = flow.participant_by_token(db, token)
+        with _WRITES:
+            flow.resume(db, participant)
+            db.commit()
+        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
+            return poll.state_after_change(db, token)
 
     return await _in_session(request, work)
 

@@ -193,6 +193,17 @@ def start(db: Session, participant: Participant) -> None:
     db.flush()
 
 
+def resume(db: Session, participant: Participant) -> None:
+    """The participant's key on an idle trial (a query left unanswered for
+    ``query_idle_s`` stopped its worker): the trial is queued again, its page shows the
+    same stored query, and its worker, started from the checkpoint, waits on it for the
+    answer. Nothing happens on a trial that is not idle."""
+    trial = current_trial(participant)
+    if trial is not None and trial.status == TrialStatus.IDLE:
+        trial.status = TrialStatus.QUEUED
+        db.flush()
+
+
 def advance(db: Session, participant: Participant) -> None:
     """After a finished trial: on to the next trial, or to the survey after the last."""
     if view_of(participant) != Phase.TRIAL_DONE:
@@ -217,8 +228,11 @@ def answer(db: Session, participant: Participant, query_id: int, key: str) -> Re
     if query.response is not None:
         raise Conflict(f"query {query_id} has already been answered")
     trial = current_trial(participant)
-    if trial is None or query.trial_id != trial.id or trial.status not in OPEN:
+    answerable = (*OPEN, TrialStatus.IDLE)  # (idle: pressed as it went idle, it resumes)
+    if trial is None or query.trial_id != trial.id or trial.status not in answerable:
         raise Conflict(f"query {query_id} is not open any more")
+    if trial.status == TrialStatus.IDLE:
+        trial.status = TrialStatus.QUEUED
     key = key.upper()
     response = Response(query=query, answer=keys[key], key=key, answered_at=utcnow())
     db.add(response)

@@ -77,7 +77,9 @@ def clip_url(token: str, query_id: int, which: str = "a") -> str:
 
 
 def waiting_on(status: str, has_query: bool, task: str = "", guidance_name: str = "") -> str:
-    """Who the trial waits for: the person, a free worker (queue), nobody, or the robot.
+    """Who the trial waits for: the person, a free worker (queue), nobody, or the robot;
+    "idle": the person's key, after a query they left unanswered too long (its worker
+    stopped; ``flow.resume``).
 
     A queued evaluative trial of a real task waits for the robot arm ("arm": another
     participant's trial holds it, one trial per robot); a preference trial of one does not
@@ -85,6 +87,8 @@ def waiting_on(status: str, has_query: bool, task: str = "", guidance_name: str 
     """
     if has_query:
         return "person"
+    if status == TrialStatus.IDLE:  # its query went unanswered too long: the person's key
+        return "idle"
     if status == TrialStatus.QUEUED:
         entry = ALL_TASKS.get(task)
         acts = guidance.get(guidance_name).acts_in_task if guidance_name else True

@@ -38,6 +38,8 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
                 waiting = "queue"
             elif trial.status == TrialStatus.PAUSED:
                 waiting = "away"
+            elif trial.status == TrialStatus.IDLE:
+                waiting = "idle"
             elif trial.status == TrialStatus.RUNNING and answered < asked:
                 waiting = "person"
             elif trial.status == TrialStatus.RUNNING:

@@ -46,13 +46,13 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from app import guidance
 from app.core.config import Settings
+from app.core.leadership import supervision_lock
 from app.models import Participant, Query, Response, Trial, as_utc, utcnow
 from app.services import robot
 from app.services.flow import is_current
 from app.status import Phase, TrialStatus
 from app.workers import fork_server
 from app.workers.executor import ProcessHandle, WorkerHandle, make_executor
-from app.core.leadership import supervision_lock
 from app.workers.run_trial import process_entry
 
 log = logging.getLogger("dualguide.supervisor")
@@ -63,6 +63,9 @@ class _Worker:
     process: WorkerHandle  # a local process or a Ray actor (app.workers.executor)
     token: str
     started: float = field(default_factory=time.monotonic)
+    #: the unanswered query its participant is on, and since when (monotonic) this
+    #: supervisor has seen it waiting (``Supervisor._unanswered``)
+    waiting: tuple[int, float] | None = None
 
 
 class Supervisor:
@@ -90,6 +93,8 @@ class Supervisor:
         self._preparing: Any = None  # the background prepare_clips process
         self._prepare_checked = -1e9
         self._rerunning: set[int] = set()  # final evaluations run again (_start_evaluations)
+        self._arm_said: dict[int, str] = {}  # the last decision logged per trial on the arm
+        self._holder_said: tuple[int | None, str] | None = None
 
     def start(self) -> None:
         """Take the supervision lock if free (taking over left-over trials); start the thread."""
@@ -303,33 +308,111 @@ class Supervisor:
 
     def _reap(self, db: Session) -> None:
         for trial_id, worker in list(self.workers.items()):
+            # the exit code before the row: a worker commits its trial's end before it
+            # exits, so a row read after an exit was seen is final (a row read first may
+            # predate a "done" committed just before the exit: the trial would be run
+            # again as if it had crashed)
+            code = worker.process.exitcode
             trial = db.get(Trial, trial_id, populate_existing=True)
             owned = trial is not None and trial.worker_token == worker.token
-            code = worker.process.exitcode
             if code is None:
                 # a done trial's worker may still run its final evaluation (run_trial)
                 if not owned or trial.status not in (TrialStatus.RUNNING, TrialStatus.DONE):
                     self._kill(worker)
                     del self.workers[trial_id]
-                elif trial.status == TrialStatus.RUNNING and self._idle(db, trial, worker):
+                elif trial.status != TrialStatus.RUNNING:
+                    pass
+                elif self._idle(db, trial, worker):
                     # the participant left: free the slot; their next visit resumes the trial
+                    self._pause(trial, worker, TrialStatus.PAUSED, "its participant is away")
+                elif self._unanswered(db, trial, worker):
+                    # the page may be open: the participant's key resumes it (flow.resume)
+                    self._pause(
+                        trial,
+                        worker,
+                        TrialStatus.IDLE,
+                        f"query {worker.waiting[0]} unanswered for "
+                        f"{self.settings.query_idle_s:g} s",
+                    )
+                elif self._stalled(db, trial, worker):
                     self._kill(worker)
                     del self.workers[trial_id]
-                    trial.status = TrialStatus.PAUSED
-                    trial.worker_token = None
-                    log.info("trial %s paused: its participant is away", trial_id)
+                    self._restart(
+                        trial, f"worker made no progress for {self.settings.worker_stall_s:g} s"
+                    )
                 continue
             worker.process.close()
             del self.workers[trial_id]
             if owned and trial.status == TrialStatus.RUNNING:
-                trial.restarts += 1
-                trial.worker_token = None
-                if trial.restarts > self.settings.worker_max_restarts:
-                    trial.status = TrialStatus.FAILED
-                    log.error("trial %s failed after %s restarts", trial_id, trial.restarts - 1)
-                else:
-                    trial.status = TrialStatus.QUEUED
-                    log.warning("trial %s worker exited (%s); restarting", trial_id, code)
+                self._restart(trial, f"worker exited ({code})")
+
+    def _restart(self, trial: Trial, why: str) -> None:
+        """Queue a trial whose worker is gone again (it resumes from its checkpoint), or
+        mark it failed after ``worker_max_restarts``."""
+        trial.restarts += 1
+        trial.worker_token = None
+        if trial.restarts > self.settings.worker_max_restarts:
+            trial.status = TrialStatus.FAILED
+            log.error("trial %s failed after %s restarts (%s)", trial.id, trial.restarts - 1, why)
+        else:
+            trial.status = TrialStatus.QUEUED
+            log.warning("trial %s: %s; restarting from its checkpoint", trial.id, why)
+
+    def _pause(self, trial: Trial, worker: _Worker, status: str, why: str) -> None:
+        """Stop a worker that waits on its participant and leave its trial ``status``."""
+        self._kill(worker)
+        del self.workers[trial.id]
+        trial.status = status
+        trial.worker_token = None
+        log.info("trial %s (participant %s) paused: %s", trial.id, trial.participant_id, why)
+
+    def _unanswered(self, db: Session, trial: Trial, worker: _Worker) -> bool:
+        """Whether the participant on the trial has left its query unanswered for
+        ``query_idle_s`` (counted from when this worker was first seen waiting on it with
+        its participant on the trial: a trial started ahead waits for them without it)."""
+        query_id = db.scalar(
+            select(Query.id)
+            .outerjoin(Response)
+            .where(Query.trial_id == trial.id, Response.id.is_(None))
+            .order_by(Query.seq)
+            .limit(1)
+        )
+        if query_id is None or not is_current(trial):
+            worker.waiting = None
+            return False
+        now = time.monotonic()
+        if worker.waiting is None or worker.waiting[0] != query_id:
+            worker.waiting = (query_id, now)
+        return now - worker.waiting[1] >= self.settings.query_idle_s
+
+    def _stalled(self, db: Session, trial: Trial, worker: _Worker) -> bool:
+        """Whether a worker that does not wait on an answer has shown no progress for
+        ``worker_stall_s`` since its start: no step or query (``trial.heartbeat_at``, which
+        its start sets too), no answer it was given. Its start counts from its first write
+        (``worker_node``, cleared when it is spawned): how long a new process takes to get
+        there depends on the machine's load, not on the worker."""
+        limit = self.settings.worker_stall_s
+        if worker.waiting is not None or trial.worker_node is None:
+            return False
+        cutoff = utcnow() - timedelta(seconds=limit)
+        if (as_utc(trial.heartbeat_at) or cutoff) > cutoff:
+            return False
+        if (
+            db.scalar(
+                select(Query.id)
+                .outerjoin(Response)
+                .where(Query.trial_id == trial.id, Response.id.is_(None))
+                .limit(1)
+            )
+            is not None
+        ):
+            return False  # a query waits for its participant (stored since the look above)
+        answered = as_utc(
+            db.scalar(
+                select(func.max(Response.answered_at)).join(Query).where(Query.trial_id == trial.id)
+            )
+        )
+        return answered is None or answered <= cutoff
 
     def _start_evaluations(self, db: Session) -> None:
         """Run again the final evaluation of a done trial whose worker died before storing
@@ -363,24 +446,54 @@ class Supervisor:
     def robot_holder(self, db: Session) -> int | None:
         """The participant who holds the robot arm now (None: the arm is free).
 
-        A participant holds it while one of their real-task trials has a worker, and
-        between their trials (the "trial done" screen, for up to ``idle_pause_s`` after
-        the trial finished), so a participant's trials run on the arm one after another
-        instead of interleaving with the next participant's.
+        A participant holds it while one of their real-task trials has a worker, and from
+        the end of such a trial (for up to ``idle_pause_s``) until their next trial has
+        run: on the "trial done" screen and once they pressed Continue, while that trial
+        waits for its worker. So a participant's trials run on the arm one after another
+        instead of interleaving with the next participant's. The rule reads no
+        participant's position, only trial rows, so a tick whose reads straddle a
+        Continue (the queue read before it, this after it) gets the same holder.
+        Logged at INFO whenever it changes.
         """
+        holder, why = self._arm_holder(db)
+        if (holder, why) != self._holder_said:
+            self._holder_said = (holder, why)
+            log.info("robot arm: %s", why)
+        return holder
+
+    def _arm_holder(self, db: Session) -> tuple[int | None, str]:
+        """(the holder, why) for :meth:`robot_holder`."""
         for trial_id in self.workers:
             trial = db.get(Trial, trial_id)
             if trial is not None and is_robot_trial(trial):
-                return trial.participant_id
+                return trial.participant_id, (
+                    f"held by participant {trial.participant_id}: trial {trial_id}'s worker runs"
+                )
         cutoff = utcnow() - timedelta(seconds=self.settings.idle_pause_s)
-        for trial in db.scalars(select(Trial).where(Trial.status == TrialStatus.DONE)):
-            if not is_robot_trial(trial) or (as_utc(trial.finished_at) or cutoff) < cutoff:
+        done = select(Trial).where(Trial.status == TrialStatus.DONE)
+        for trial in db.scalars(done.order_by(Trial.finished_at.desc(), Trial.id.desc())):
+            if (as_utc(trial.finished_at) or cutoff) <= cutoff or not is_robot_trial(trial):
                 continue
             person = trial.participant
-            between = person.current_position == trial.position < len(person.trials) - 1
-            if person.phase == Phase.TRIAL and between:
-                return person.id
-        return None
+            if person.phase != Phase.TRIAL or trial.position + 1 >= len(person.trials):
+                continue
+            following = person.trials[trial.position + 1]
+            # still to run: not reached yet, started ahead, or reached and waiting for its
+            # worker (a trial paused as idle has given the arm up)
+            if following.status in (TrialStatus.PENDING, TrialStatus.QUEUED, TrialStatus.PAUSED):
+                return person.id, (
+                    f"held by participant {person.id} between trials: trial {trial.id} done, "
+                    f"trial {following.id} ({following.status}) next"
+                )
+        return None, "free"
+
+    def _say_arm(self, trial: Trial, decision: str) -> None:
+        """Log a decision about a queued trial on the arm at INFO when it changed."""
+        if self._arm_said.get(trial.id) != decision:
+            self._arm_said[trial.id] = decision
+            log.info(
+                "robot arm: trial %s (participant %s) %s", trial.id, trial.participant_id, decision
+            )
 
     def _start_queued(self, db: Session) -> None:
         free = self.executor.capacity(len(self.workers)) - len(self.workers)
@@ -414,21 +527,33 @@ class Supervisor:
             .order_by(ahead, Trial.started_at.is_(None), Trial.id)
         ).all()
         # the arm is held by a participant, or held still by the experimenter's STOP
-        holder = self.robot_holder(db)
+        holder = self.robot_holder(db) if any(is_robot_trial(t) for t in queued) else None
         stopped = robot.is_stopped(self.settings)
         # an arm runs one trial at a time, whoever's: not a second one beside a running one
-        started_on_arm = any(
-            (t := db.get(Trial, trial_id)) is not None and is_robot_trial(t)
-            for trial_id in self.workers
+        on_arm = next(
+            (
+                trial_id
+                for trial_id in self.workers
+                if (t := db.get(Trial, trial_id)) is not None and is_robot_trial(t)
+            ),
+            None,
         )
         for trial in queued:
             if free <= 0:
                 break
             if is_robot_trial(trial):
-                mine = holder is None or holder == trial.participant_id
-                if stopped or started_on_arm or not mine:
-                    continue  # one trial per robot: this one waits for the lease
-                started_on_arm = True
+                # one trial per robot: the others wait for the lease
+                if stopped:
+                    self._say_arm(trial, "waits: the experimenter's STOP holds the arm")
+                    continue
+                if on_arm is not None:
+                    self._say_arm(trial, f"waits: trial {on_arm} is on the arm")
+                    continue
+                if holder is not None and holder != trial.participant_id:
+                    self._say_arm(trial, f"waits: participant {holder} holds the arm")
+                    continue
+                on_arm = trial.id
+                self._say_arm(trial, "starts on the arm")
             free -= 1
             token = secrets.token_hex(16)
             trial.status = TrialStatus.RUNNING
@@ -436,6 +561,7 @@ class Supervisor:
             trial.worker_node = None  # the worker says where it runs when it starts
             db.commit()
             self.workers[trial.id] = self._spawn(trial.id, token)
+        self._arm_said = {k: v for k, v in self._arm_said.items() if k in {t.id for t in queued}}
 
     def _preempt(self, db: Session, wanted: int) -> int:
         """Stop up to ``wanted`` workers of trials started ahead of their participants

@@ -14,10 +14,10 @@ import pytest
 from sqlalchemy import select
 
 from app.core.config import load_settings
+from app.core.errors import NotFound
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Participant, Query, Response, Trial, utcnow
 from app.services import flow, poll
-from app.core.errors import NotFound
 from app.services.studies import StudySpec, create_study
 
 
@@ -57,6 +57,8 @@ def _setup(db, participant: Participant, guidance: str, case: str) -> None:  # n
         trial.queries[1].shown_at = utcnow()
     elif case == "paused":
         trial.status = "paused"
+    elif case == "idle":  # its query went unanswered too long: a key resumes it, no poll
+        trial.status = "idle"
     elif case == "all_answered":
         for q in trial.queries[1:]:
             db.add(Response(query_id=q.id, answer=-1, key="T", answered_at=utcnow()))
@@ -82,6 +84,7 @@ CASES = [
     "pending",
     "shown",
     "paused",
+    "idle",
     "all_answered",
     "done",
     "failed",
@@ -139,6 +142,11 @@ def test_fast_poll_matches_orm_state_and_writes(tmp_path: Path, guidance: str) -
             assert paused.trials[0].status == "queued"
             pending = db.scalar(select(Query).join(Trial).where(Trial.id == paused.trials[0].id))
             assert pending is not None
+            idle = db.scalar(select(Participant).where(Participant.token == tokens["idle"]))
+            assert idle.trials[0].status == "idle"  # polled, not resumed
+        with engine.connect() as conn:
+            state, _, _ = poll.read_state(conn, tokens["idle"])
+        assert state["query"] is None and state["trial"]["waiting_on"] == "idle"
         with engine.connect() as conn, pytest.raises(NotFound, match="unknown participant"):
             poll.read_state(conn, "no-such-token")
     finally:
