@@ -3,18 +3,18 @@
 An evaluative trial's worker records every step its learner takes (``FeedbackEnv``'s
 ``on_transition``): the observation before and after, the action, the task's reward,
 terminated / truncated, whether the participant was asked and what they answered, and the
-step's abstract state. :class:`TransitionLog` keeps them in memory (a few microseconds a
-step) and writes what it holds as one chunk file (``chunk-<n>.npz``) when it is flushed,
-which the trial does right before each checkpoint: a killed worker loses only steps its
-restart takes again from that checkpoint. A restarted worker's chunks come after the
-earlier ones, and where two chunks hold the same step the later one counts (the replayed
-step, or every step of a trial replayed from its seed). At the end of the trial the chunks
-are merged into one ``transitions.npz``.
+step's abstract state. :class:`TransitionLog` keeps them in memory (a tuple a step) and
+appends what it holds to one file of fixed-size records (``steps.bin``, its record layout
+in ``layout.npy``) when it is flushed, which the trial does right before each checkpoint:
+a killed worker loses only steps its restart takes again from that checkpoint. A
+restarted worker cuts a record the kill left half-written and appends after the rest;
+where a step is recorded twice the later record counts (the replayed step, or every step
+of a trial replayed from its seed).
 
 :class:`DatasetEpisode` is one episode as the dataset export (``app.services.datasets``)
 writes it, in Minari's layout: ``observations`` has one row more than ``actions`` (the
-reset's), and so has each array of ``infos`` (row 0 belongs to the reset, row t + 1 to
-step t).
+reset's), and so has each array of ``infos`` (row i belongs to observation i: row 0 to
+the reset, row t + 1 to what step t returned).
 """
 
 from __future__ import annotations
@@ -28,9 +28,10 @@ import numpy as np
 
 #: the folder of a trial's log, inside its checkpoint folder
 FOLDER = "transitions"
-MERGED = "transitions.npz"
+RECORDS = "steps.bin"
+LAYOUT = "layout.npy"
 SPACES = "spaces.npz"
-#: the per-step arrays of a log (the observations and actions keep the env's dtype)
+#: the fields of a record, in order (the observations and actions keep the env's dtype)
 FIELDS = (
     "step",
     "episode",
@@ -45,29 +46,44 @@ FIELDS = (
     "answer",
     "abstract_state",
 )
+_SCALARS = {
+    "step": np.int64,
+    "episode": np.int64,
+    "episode_step": np.int64,
+    "reward": np.float64,
+    "terminated": np.bool_,
+    "truncated": np.bool_,
+    "queried": np.bool_,
+    "answer": np.int8,
+}
 
 
 class TransitionLog:
-    """The steps of one trial, appended as they are taken and flushed in chunks.
+    """The steps of one trial, appended as they are taken and flushed to its file.
 
-    folder: where the chunks go (created); observation_space, action_space: the env's
-    spaces (Boxes), written once beside the chunks so an export needs no env.
+    folder: where the log goes (created); observation_space, action_space: the env's
+    spaces (Boxes), written once beside it so an export needs no env.
     """
 
     def __init__(self, folder: Path, observation_space: Any, action_space: Any) -> None:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self._rows: list[tuple[Any, ...]] = []
-        self._next = len(list(self.folder.glob("chunk-*.npz")))
+        self._layout = read_layout(self.folder)
+        if self._layout is not None:
+            _cut_partial(self.folder / RECORDS, self._layout.itemsize)
         spaces = self.folder / SPACES
         if not spaces.exists():
-            _save(
-                spaces,
-                observation_low=np.asarray(observation_space.low),
-                observation_high=np.asarray(observation_space.high),
-                action_low=np.asarray(action_space.low),
-                action_high=np.asarray(action_space.high),
-            )
+            tmp = spaces.with_name(spaces.name + ".tmp")
+            with open(tmp, "wb") as fh:
+                np.savez(
+                    fh,
+                    observation_low=np.asarray(observation_space.low),
+                    observation_high=np.asarray(observation_space.high),
+                    action_low=np.asarray(action_space.low),
+                    action_high=np.asarray(action_space.high),
+                )
+            os.replace(tmp, spaces)
 
     def append(
         self,
@@ -103,69 +119,61 @@ class TransitionLog:
         )
 
     def flush(self) -> None:
-        """Write the steps kept since the last flush as the next chunk (atomically)."""
+        """Append the steps kept since the last flush to the log file."""
         if not self._rows:
             return
-        columns = list(zip(*self._rows, strict=True))
-        _save(self.folder / f"chunk-{self._next:06d}.npz", **_arrays(columns))
-        self._next += 1
+        if self._layout is None:
+            self._layout = _layout_of(self._rows[0])
+            tmp = self.folder / (LAYOUT + ".tmp")
+            with open(tmp, "wb") as fh:
+                np.save(fh, np.zeros(0, self._layout))
+            os.replace(tmp, self.folder / LAYOUT)
+        records = np.array(self._rows, dtype=self._layout)
+        with open(self.folder / RECORDS, "ab") as fh:
+            fh.write(records.tobytes())
         self._rows = []
 
-    def merge(self) -> None:
-        """Flush, then replace the chunks by one file of every step (the trial is over)."""
-        self.flush()
-        chunks = sorted(self.folder.glob("chunk-*.npz"))
-        if not chunks:
-            return
-        _save(self.folder / MERGED, **read_steps(self.folder))
-        for chunk in chunks:
-            chunk.unlink()
 
-
-def _arrays(columns: list[tuple[Any, ...]]) -> dict[str, np.ndarray]:
-    out = {}
-    for name, values in zip(FIELDS, columns, strict=True):
-        if name in ("observation", "action", "next_observation", "abstract_state"):
-            out[name] = np.stack(values)
-        elif name in ("terminated", "truncated", "queried"):
-            out[name] = np.asarray(values, dtype=bool)
-        elif name == "reward":
-            out[name] = np.asarray(values, dtype=np.float64)
-        elif name == "answer":
-            out[name] = np.asarray(values, dtype=np.int8)
+def _layout_of(row: tuple[Any, ...]) -> np.dtype:
+    """The record layout of a trial's steps, from its first step."""
+    parts = []
+    for name, value in zip(FIELDS, row, strict=True):
+        if name in _SCALARS:
+            parts.append((name, _SCALARS[name]))
         else:
-            out[name] = np.asarray(values, dtype=np.int64)
-    return out
+            parts.append((name, value.dtype, value.shape))
+    return np.dtype(parts)
 
 
-def _save(path: Path, **arrays: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-    os.replace(tmp, path)
+def read_layout(folder: Path) -> np.dtype | None:
+    """The record layout of the log in ``folder`` (None before its first flush)."""
+    path = Path(folder) / LAYOUT
+    return np.load(path).dtype if path.exists() else None
+
+
+def _cut_partial(path: Path, itemsize: int) -> None:
+    """Drop a record a killed writer left half-written at the end of the log."""
+    if path.exists() and path.stat().st_size % itemsize:
+        os.truncate(path, path.stat().st_size // itemsize * itemsize)
 
 
 def read_steps(folder: Path) -> dict[str, np.ndarray]:
     """Every recorded step of a trial's log, in step order, one row per step.
 
-    The merged file first, then the chunks in the order they were written; a step recorded
-    again (after a restart) keeps its last recording. Empty arrays when nothing was logged.
+    A step recorded again (after a restart) keeps its last record; a half-written record
+    at the end is left out. Empty when nothing was logged.
     """
     folder = Path(folder)
-    parts = [folder / MERGED] if (folder / MERGED).exists() else []
-    parts += sorted(folder.glob("chunk-*.npz"))
-    loaded = []
-    for path in parts:
-        with np.load(path) as data:
-            loaded.append({name: data[name] for name in FIELDS})
-    if not loaded:
+    layout = read_layout(folder)
+    if layout is None or not (folder / RECORDS).exists():
         return {}
-    merged = {name: np.concatenate([part[name] for part in loaded]) for name in FIELDS}
-    steps = merged["step"]
-    # the last recording of each step: np.unique on the reversed steps finds it first
+    count = (folder / RECORDS).stat().st_size // layout.itemsize
+    records = np.fromfile(folder / RECORDS, dtype=layout, count=count)
+    steps = records["step"]
+    # the last record of each step: np.unique on the reversed steps finds it first
     _, last_reversed = np.unique(steps[::-1], return_index=True)
     keep = len(steps) - 1 - last_reversed  # (in step order, as np.unique sorts)
-    return {name: values[keep] for name, values in merged.items()}
+    return {name: records[name][keep] for name in FIELDS}
 
 
 def read_spaces(folder: Path) -> tuple[Any, Any] | None:

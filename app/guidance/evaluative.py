@@ -141,7 +141,7 @@ class EvaluativeTrial:
             progress(info)
 
         self.learner.learn(self.spec.budget, progress=on_step)
-        self.transitions.merge()
+        self.transitions.flush()
         self.learner.save(self.checkpoint)
         return TrialResult(
             extra={"stats": self.learner.stats()},

@@ -45,12 +45,12 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app import guidance
-from app.core.version import code_version
-from app.models import Participant, Study, as_utc
-from app.services.catch import catch_score
+from app.contracts.transitions import FOLDER, LAYOUT, DatasetEpisode
 from app.core.errors import Invalid
+from app.core.version import code_version
+from app.models import Participant, StoredCheckpoint, Study, as_utc
+from app.services.catch import catch_score
 from app.services.studies import study_document, trial_seed
-from app.contracts.transitions import DatasetEpisode
 
 FORMATS = ("minari", "parquet")
 
@@ -90,26 +90,19 @@ def study_dataset(db: Session, study: Study, settings: Any) -> StudyDataset:
         episodes += shown.episodes
         spaces = (shown.observation_space, shown.action_space)
     answers: list[dict[str, Any]] = []
-    for participant in _participants(db, study):
-        accuracy = catch_score(participant.trials).accuracy
-        for trial in participant.trials:
-            about = _trial_facts(participant, trial, accuracy)
-            recorded = kind.recorded_episodes(settings.checkpoints_dir / str(trial.id))
-            where: dict[int, tuple[int, int]] = {}  # learner step -> (episode id, index)
-            if recorded is not None:
-                spaces = spaces or (recorded.observation_space, recorded.action_space)
-                query_ids = {q.step: q.id for q in trial.queries if not q.catch}
-                for episode in recorded.episodes:
-                    steps = episode.infos["step"]
-                    episode.infos["query_id"] = np.array(
-                        [query_ids.get(int(s), -1) if i else -1 for i, s in enumerate(steps)],
-                        dtype=np.int64,
-                    )
-                    episode.metadata = {**about, **episode.metadata}
-                    for t, s in enumerate(steps[1:].tolist()):
-                        where[int(s)] = (len(episodes), t)
-                    episodes.append(episode)
-            answers += _answer_rows(kind, trial, about, where)
+    with tempfile.TemporaryDirectory(prefix="dualguide-export-") as scratch:
+        for participant in _participants(db, study):
+            accuracy = catch_score(participant.trials).accuracy
+            for trial in participant.trials:
+                about = _trial_facts(participant, trial, accuracy)
+                folder = _checkpoint_folder(db, settings, trial.id, Path(scratch))
+                recorded = kind.recorded_episodes(folder) if folder is not None else None
+                where: dict[int, tuple[int, int]] = {}
+                if recorded is not None:
+                    spaces = spaces or (recorded.observation_space, recorded.action_space)
+                    where = _join(recorded.episodes, trial, about, first_id=len(episodes))
+                    episodes += recorded.episodes
+                answers += _answer_rows(kind, trial, about, where)
     if spaces is None:
         raise Invalid(f"study {study.id} has no recorded steps to export yet")
     metadata = {
@@ -120,6 +113,38 @@ def study_dataset(db: Session, study: Study, settings: Any) -> StudyDataset:
         "catch_queries": [a for a in answers if a["catch"]],
     }
     return StudyDataset(study.id, dataset_id(study), *spaces, episodes, answers, metadata)
+
+
+def _join(
+    episodes: list[DatasetEpisode], trial: Any, about: dict[str, Any], first_id: int
+) -> dict[int, tuple[int, int]]:
+    """Name a trial's episodes (``about``) and give each step its query's id (infos
+    ``query_id``, -1 where none); where each learner step is: (episode id, index)."""
+    query_ids = {q.step: q.id for q in trial.queries if not q.catch}
+    where = {}
+    for n, episode in enumerate(episodes):
+        steps = episode.infos["step"].tolist()
+        ids = [-1] + [query_ids.get(s, -1) for s in steps[1:]]  # (row 0: the reset)
+        episode.infos["query_id"] = np.array(ids, dtype=np.int64)
+        episode.metadata = {**about, **episode.metadata}
+        where.update({s: (first_id + n, t) for t, s in enumerate(steps[1:])})
+    return where
+
+
+def _checkpoint_folder(db: Session, settings: Any, trial_id: int, scratch: Path) -> Path | None:
+    """A trial's checkpoint folder with its step log: this machine's, or (a trial that ran
+    on another node, ``app.workers.executor``) the copy its worker stored in the database,
+    unpacked into ``scratch``. None: neither has a log."""
+    local = settings.checkpoints_dir / str(trial_id)
+    if (local / FOLDER / LAYOUT).exists():
+        return local
+    stored = db.get(StoredCheckpoint, trial_id)
+    if stored is None:
+        return None
+    from app.contracts.trial_files import unpack_folder
+
+    unpack_folder(stored.data, scratch / str(trial_id))
+    return scratch / str(trial_id)
 
 
 def _participants(db: Session, study: Study) -> list[Participant]:
@@ -310,8 +335,8 @@ def export_dataset(
             lines.append(f"study {study.id}: nothing recorded yet")
             continue
         counts = (
-            f"{len(data.episodes)} episodes, {sum(len(e) for e in data.episodes)} steps, "
-            f"{len(data.answers)} answers"
+            f"{len(data.episodes)} episodes, {sum(len(e) for e in data.episodes)} steps "
+            f"({data.labelled_steps} labelled), {len(data.answers)} answers"
         )
         if fmt == "minari":
             write_minari(data, out)

@@ -188,6 +188,8 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
             mode=settings.look_ahead,
         )
         result = learner.run(progress)
+        if remote is not None:  # the final folder too (its step log ends after the last query)
+            remote.checkpoint_saver(sessions, trial_id, spec.checkpoint_dir)(-1)
     except LeaseLost:
         return 0
     except Exception:

@@ -83,12 +83,11 @@ def test_demo_study_exports_as_minari_and_parquet(tmp_path, live_server, run_cli
     assert {a["query_id"] for a in answers} == set(answered)
     assert all(a["episode_id"] >= 0 and not a["catch"] for a in answers)
 
-    # the worker's log of a trial: one merged file once the trial is done
+    # the worker's log of each trial: one file of records beside its layout and spaces
     logs = sorted((data / "checkpoints").glob("*/transitions"))
     assert len(logs) == 3
-    assert all(
-        sorted(p.name for p in log.iterdir()) == ["spaces.npz", "transitions.npz"] for log in logs
-    )
+    names = ["layout.npy", "spaces.npz", "steps.bin"]
+    assert all(sorted(p.name for p in log.iterdir()) == names for log in logs)
 
 
 def _export(data: Path, what: str, out: Path) -> tuple[str, ...]:
@@ -172,10 +171,10 @@ def test_preference_study_exports_its_pool_and_both_trajectories(
 
 def test_a_restarted_log_keeps_the_last_recording_of_each_step(tmp_path) -> None:
     """Steps a killed worker flushed after its last checkpoint are recorded again by its
-    restart; the later recording counts, and nothing flushed is lost."""
+    restart; the later record counts, a half-written one is cut, nothing flushed is lost."""
     from gymnasium.spaces import Box
 
-    from app.contracts.transitions import TransitionLog, episodes_of_steps, read_steps
+    from app.contracts.transitions import RECORDS, TransitionLog, episodes_of_steps, read_steps
 
     space = Box(-1.0, 1.0, (2,))
 
@@ -202,10 +201,13 @@ def test_a_restarted_log_keeps_the_last_recording_of_each_step(tmp_path) -> None
     take(first, range(6, 9), 0.1)
     first.flush()  # then killed before its checkpoint at step 8: resumed from step 5
     take(first, range(9, 10), 0.1)  # never flushed: lost, and taken again
+    with open(tmp_path / RECORDS, "ab") as fh:
+        fh.write(b"half a record")  # killed while writing
+    assert read_steps(tmp_path)["step"].tolist() == list(range(1, 9))
     again = TransitionLog(tmp_path, space, space)
     take(again, range(6, 12), 0.2)
-    again.merge()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["spaces.npz", "transitions.npz"]
+    again.flush()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["layout.npy", "spaces.npz", "steps.bin"]
     steps = read_steps(tmp_path)
     assert steps["step"].tolist() == list(range(1, 12))
     assert steps["action"][:, 0].tolist() == pytest.approx([0.1] * 5 + [0.2] * 6)
@@ -213,3 +215,52 @@ def test_a_restarted_log_keeps_the_last_recording_of_each_step(tmp_path) -> None
     assert len(episode) == 11 and episode.truncations[-1] and not episode.terminations.any()
     assert episode.observations[:, 0].tolist() == list(range(0, 12))
     assert int(episode.infos["queried"].sum()) == 5
+
+
+def test_a_trial_run_on_another_node_exports_from_its_stored_checkpoint(tmp_path) -> None:
+    """A trial whose worker ran on another machine (Ray) left its step log only in the
+    database's copy of its checkpoint folder: the export reads it from there."""
+    from gymnasium.spaces import Box
+
+    from app.contracts.transitions import FOLDER, TransitionLog
+    from app.contracts.trial_files import pack_folder
+    from app.core.config import Settings
+    from app.db import make_engine, make_sessionmaker, upgrade_to_head
+    from app.models import StoredCheckpoint
+    from app.services.datasets import study_dataset
+    from app.services.studies import StudySpec, create_study
+    from tests import pg
+
+    settings = Settings(data_dir=tmp_path / "data", database_url=pg.url_for(tmp_path / "data"))
+    settings = settings.resolved()
+    upgrade_to_head(settings.database_url)
+    sessions = make_sessionmaker(make_engine(settings.database_url))
+    remote = tmp_path / "node-b"  # the other node's checkpoint folder of trial 1
+    log = TransitionLog(remote / FOLDER, Box(-1.0, 1.0, (2,)), Box(-1.0, 1.0, (2,)))
+    for s in range(1, 8):
+        log.append(
+            step=s,
+            episode=0 if s < 5 else 1,
+            episode_step=s if s < 5 else s - 4,
+            observation=np.zeros(2),
+            action=np.ones(2),
+            reward=1.0,
+            next_observation=np.zeros(2),
+            terminated=s == 4,
+            truncated=False,
+            queried=False,
+            answer=0,
+            abstract_state=np.zeros(3),
+        )
+    log.flush()
+    with sessions() as db:
+        spec = StudySpec(name="s", task="reaching-sim", budget=7, n_participants=1)
+        study = create_study(db, spec)
+        trial = study.participants[0].trials[0]
+        db.add(StoredCheckpoint(trial_id=trial.id, data=pack_folder(remote)))
+        db.commit()
+        data = study_dataset(db, study, settings)
+    assert [len(e) for e in data.episodes] == [4, 3]
+    assert data.episodes[0].terminations[-1] and data.episodes[1].truncations[-1]
+    assert {e.metadata["trial_id"] for e in data.episodes} == {trial.id}
+    assert not (settings.checkpoints_dir / str(trial.id)).exists()
