@@ -56,6 +56,23 @@ AUTHORS_DREF_EARLY = {
     "lunar-lander": "about 80 % by 5k steps",
 }
 AUTHORS_DREF_MEAN = {"reaching-sim": 0.0156, "placing-sim": 0.084, "lunar-lander": 0.063}
+# Their cumulative successes, rebuilt from their logs (DESIGN.md "What the authors' learners
+# were really given"), and Reaching DREF's cumulative ask rate.
+AUTHORS_SUCCESSES: dict[str, dict[int, dict[str, int]]] = {
+    "reaching-sim": {10000: {"ef-100": 273, "dref": 160}},
+    "placing-sim": {
+        5000: {"dref": 17, "ef-100": 5, "sac": 1},
+        10000: {"dref": 56, "ef-100": 33, "sac": 1},
+    },
+}
+AUTHORS_DREF_CUMULATIVE_RATE = {
+    "reaching-sim": "cumulative ask rate 1.0 at 0.7k steps, 0.44 at 1.6k, 0.37 at 5k, 0.25 at 10k",
+}
+
+
+def authors_successes(task: str, algo: str, step: int) -> int | None:
+    """The authors' mean cumulative successes of a condition at a step count, if rebuilt."""
+    return AUTHORS_SUCCESSES.get(task, {}).get(step, {}).get(algo)
 
 
 def authors_reward(task: str, algo: str, step: int) -> float | None:
@@ -136,8 +153,9 @@ def matched_table(task: str, curves: list[RunCurve], steps: tuple[int, ...]) -> 
     """Markdown: ours (mean ± sd [95 % CI]) beside the authors' at each step count."""
     lines = [
         "| condition | step | seeds | cumulative reward: mean ± sd [95 % CI] | successes: "
-        "mean ± sd [95 % CI] | labels used (mean) | authors: cumulative reward |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "mean ± sd [95 % CI] | labels used (mean) | authors: cumulative reward "
+        "| authors: successes |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for algo in _algos(curves):
         for step in steps:
@@ -148,11 +166,13 @@ def matched_table(task: str, curves: list[RunCurve], steps: tuple[int, ...]) -> 
             r, rs, rlo, rhi = mean_sd_ci(list(reward))
             s, ss, slo, shi = mean_sd_ci(list(successes))
             theirs = authors_reward(task, algo, step)
+            their_successes = authors_successes(task, algo, step)
             lines.append(
                 f"| {label(algo)} | {step:,} | {len(points)} "
                 f"| {r:.1f} ± {rs:.1f} [{rlo:.1f}, {rhi:.1f}] "
                 f"| {s:.1f} ± {ss:.1f} [{slo:.1f}, {shi:.1f}] | {np.mean(queries):.0f} "
-                f"| {'' if theirs is None else f'{theirs:g}'} |"
+                f"| {'' if theirs is None else f'{theirs:g}'} "
+                f"| {'' if their_successes is None else their_successes} |"
             )
     return "\n".join(lines)
 
@@ -243,7 +263,12 @@ def fidelity_section(task: str, task_dir: Path, steps: int = 10_000) -> str:
     parts.append("")
     parts.append(
         f"Authors' DREF: {AUTHORS_DREF_EARLY[task]}; {100 * AUTHORS_DREF_MEAN[task]:.2f} % "
-        "over the paper's full budget."
+        "over the paper's full budget"
+        + (
+            f"; {AUTHORS_DREF_CUMULATIVE_RATE[task]}."
+            if task in AUTHORS_DREF_CUMULATIVE_RATE
+            else "."
+        )
     )
     parts.append("")
     for b in ("ef-match", "ef-100"):

@@ -96,12 +96,13 @@ def score(
     progress: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Accuracy of ``records``' labels against the Monte-Carlo truth (module doc, step 2)."""
-    truth, said, capped = [], [], 0
+    truth, said, capped, gaps = [], [], 0, []
     for r in records:
         q_a, cut_a = mc_return(env, r.snapshot, r.action, policy, gamma, cap)
         q_star, cut_star = mc_return(env, r.snapshot, r.a_star, policy, gamma, cap)
         capped += int(cut_a) + int(cut_star)
         truth.append(rule_label(q_a, q_star, r.step, rule))
+        gaps.append(abs(q_a - q_star) / max(abs(q_star), 1e-9))
         said.append(int(r.label))
         if progress is not None:
             progress()
@@ -116,6 +117,10 @@ def score(
         "p_good_oracle": float(np.mean(s == GOOD)) if n else None,
         "p_good_truth": float(np.mean(t == GOOD)) if n else None,
         "rollouts_capped": capped,
+        # how far apart the two true returns are, relative to |Q(s, a*)|: Eq. 1's margin is
+        # 1 - alpha ~ 0.1 %, so labels with gaps near it are hard for any critic
+        "median_relative_gap": float(np.median(gaps)) if gaps else None,
+        "share_gap_below_1pct": float(np.mean(np.asarray(gaps) < 0.01)) if gaps else None,
     }
 
 
@@ -300,6 +305,12 @@ def format_figures(figures: dict[str, Any]) -> str:
             f"{'n/a' if bad is None else f'{bad:.3f}'} over {w['truth_bad']}; "
             f"P(+1) oracle {w['p_good_oracle']:.3f} / truth {w['p_good_truth']:.3f}; "
             f"rollouts capped {w['rollouts_capped']}"
+            + (
+                f"; median |Q(a) - Q(a*)| / |Q(a*)| {w['median_relative_gap']:.4f}, "
+                f"{100 * w['share_gap_below_1pct']:.0f} % below 1 %"
+                if w["median_relative_gap"] is not None
+                else ""
+            )
         )
     own = figures.get("own_policy")
     if own:
