@@ -87,9 +87,14 @@ def load_results() -> dict[str, Any]:
 
 
 def update_results(values: dict[str, Any]) -> dict[str, Any]:
-    """Merge ``values`` into bench/results.json (objects are merged one level deep)."""
+    """Merge ``values`` into bench/results.json (objects are merged one level deep); every
+    figure object written carries ``host_speed`` (``bench.host_speed``, timed once per run)."""
+    from bench.host_speed import once
+
     data = load_results()
     for key, value in values.items():
+        if isinstance(value, dict) and not key.startswith("_"):
+            value = {**value, "host_speed": once()}
         if isinstance(value, dict) and isinstance(data.get(key), dict) and not key.startswith("_"):
             data[key] = {**data[key], **value}
         else:
