@@ -61,18 +61,24 @@ class Experimenter(Base):
 
 
 class Study(Base):
-    """A human study: one task, one guidance type, the conditions every participant trains."""
+    """A human study: one task, one guidance type, the conditions every participant trains.
+
+    Names are unique per owner (two experimenters may both have a "pilot"); slugs, being
+    public links, are unique across the server.
+    """
 
     __tablename__ = "study"
+    __table_args__ = (UniqueConstraint("owner_id", "name", name="uq_study_owner_name"),)
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(200), unique=True)
+    name: Mapped[str] = mapped_column(String(200))
     task: Mapped[str] = mapped_column(String(40))
     guidance: Mapped[str] = mapped_column(String(20))  # a name of app.guidance.TYPES
     instructions: Mapped[str] = mapped_column(Text)
     seed: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    # the experimenter who created it; None (studies made before owners existed, or from
-    # the command line without an owner): every experimenter sees it
+    # the experimenter who created it (``study create --file``: the first admin, or the
+    # one named); None (studies made before owners existed, or by tools): every
+    # experimenter sees it
     owner_id: Mapped[int | None] = mapped_column(ForeignKey("experimenter.id"))
     #: the public study link ``/s/<slug>`` (online recruitment, ``app.services.recruit``)
     slug: Mapped[str | None] = mapped_column(String(80), unique=True)

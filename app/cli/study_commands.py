@@ -29,7 +29,9 @@ def study_create(
         None, help="Address the server is reached at (default: DUALGUIDE_PUBLIC_URL)."
     ),
     owner: str = typer.Option(
-        None, help="Username of the experimenter it belongs to (default: every experimenter)."
+        None,
+        help="Username of the experimenter it belongs to (default: the first admin; "
+        "refused if there is none).",
     ),
 ) -> None:
     """Create a study from a JSON file; prints its id and the participant links."""
@@ -48,6 +50,8 @@ def study_create(
             f"{'.'.join(map(str, e['loc'])) or 'study'}: {e['msg']}" for e in exc.errors()
         )
         raise typer.BadParameter(problems, param_hint="--file") from None
+    except ValueError as exc:  # an integer of thousands of digits (Python's own limit)
+        raise typer.BadParameter(f"{file}: {exc}", param_hint="--file") from None
     settings, sessions = _sessions(data_dir, must_exist=False)
     base_url = base_url or settings.link_base()
     try:
@@ -55,7 +59,7 @@ def study_create(
             study = create_study(
                 db,
                 spec,
-                owner=_experimenter(db, owner) if owner else None,
+                owner=_experimenter(db, owner) if owner else _first_admin(db),
                 robot_configured=bool(settings.robot),  # real tasks need DUALGUIDE_ROBOT
                 robot_pool=lambda task: pool_problem(settings, task),
             )
@@ -65,6 +69,10 @@ def study_create(
             ]
     except StudyError as exc:
         raise typer.BadParameter(exc.message, param_hint="--file") from None
+    except OverflowError:  # as the API answers it (a number beyond what the database stores)
+        raise typer.BadParameter(
+            "invalid request: a number in the request is out of range", param_hint="--file"
+        ) from None
     typer.echo("\n".join(lines))  # once committed
 
 
@@ -76,6 +84,22 @@ def _experimenter(db, username: str):  # noqa: ANN001, ANN202 (Session -> Experi
     user = db.scalar(select(Experimenter).where(Experimenter.username == username))
     if user is None:
         raise typer.BadParameter(f"no experimenter {username!r}", param_hint="--owner")
+    return user
+
+
+def _first_admin(db):  # noqa: ANN001, ANN202 (Session -> Experimenter)
+    from sqlalchemy import select
+
+    from app.models import Experimenter
+
+    query = select(Experimenter).where(Experimenter.is_admin).order_by(Experimenter.id)
+    user = db.scalars(query.limit(1)).first()
+    if user is None:
+        raise typer.BadParameter(
+            "no admin to own the study: give --owner USERNAME, or make an admin first "
+            "(dualguide admin create --admin --username NAME)",
+            param_hint="--owner",
+        )
     return user
 
 

@@ -6,7 +6,7 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-from pydantic import BaseModel, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -79,6 +79,8 @@ class ConditionSpec(BaseModel):
     DREF; what is not given gets the Table 4 / 5 value of the study's task.
     """
 
+    model_config = ConfigDict(extra="forbid")  # a misspelt key is an error, not a default
+
     label: Text = Field(min_length=1, max_length=40)
     _strip_label = field_validator("label", mode="before")(_stripped)
     algo: Text = Field(max_length=40)
@@ -91,9 +93,12 @@ class StudySpec(BaseModel):
 
     One condition is accepted here, for tools that time one learner (``bench/``); what
     experimenters give (the form, the API, study files) is a :class:`StudyRequest`.
+    An unknown key is refused (a misspelt ``n_participant`` would otherwise be a default).
     """
 
     name: Text = Field(min_length=1, max_length=200)
+    model_config = ConfigDict(extra="forbid")
+
     task: Text = Field(default="reaching-sim", max_length=40)
     guidance: Text = Field(default=catalog.EVALUATIVE, max_length=20)
     conditions: list[ConditionSpec] | None = Field(
@@ -165,6 +170,8 @@ class StudyRequest(StudySpec):
         default=None, min_length=MIN_CONDITIONS, max_length=MAX_CONDITIONS
     )
 
+    #: the code version a ``study.json`` export was written by (provenance, not stored)
+    code_version: Text | None = Field(default=None, max_length=100)
 
 def create_study(
     db: Session,
@@ -176,7 +183,8 @@ def create_study(
     """Store a study with its conditions and ``spec.n_participants`` participants.
 
     ``owner``: the experimenter it belongs to (others see it only as collaborators); None
-    for a study every experimenter sees (made on the command line). A real task
+    for a study every experimenter sees (tools and tests; ``study create`` gives the first
+    admin). Its name must differ from the owner's other studies' (Conflict). A real task
     (Reaching-Real, Placing-Real) is refused unless ``robot_configured`` (the server's
     ``robot`` setting names the arm's calibration file); a preference study of one also
     needs the pool collected on that arm: ``robot_pool(task)`` says why it cannot run
@@ -201,8 +209,11 @@ def create_study(
             "of the task's scripted controller, which on a real task would move the arm "
             "between the learner's own steps; set the catch rate to 0"
         )
-    if db.scalar(select(Study).where(Study.name == spec.name)) is not None:
-        raise Conflict(f"a study named {spec.name!r} exists already; pick another name")
+    # names are unique per owner, so a refusal never tells another experimenter's names
+    owner_id = owner.id if owner is not None else None
+    mine = Study.owner_id == owner_id if owner_id is not None else Study.owner_id.is_(None)
+    if db.scalar(select(Study.id).where(Study.name == spec.name, mine)) is not None:
+        raise Conflict(f"you have a study named {spec.name!r} already; pick another name")
     if spec.slug and db.scalar(select(Study).where(Study.slug == spec.slug)) is not None:
         raise Conflict(f"another study has the public link /s/{spec.slug}; pick another")
     study = Study(
@@ -218,7 +229,7 @@ def create_study(
         completion_url=spec.completion_url or None,
         catch_rate=spec.catch_rate or None,
         trust_external_ids=spec.trust_external_ids,
-        owner_id=owner.id if owner is not None else None,
+        owner_id=owner_id,
     )
     study.conditions = [
         Condition(index=i, label=c.label, algo=c.algo, budget=c.budget, params=dict(c.params))
@@ -292,12 +303,16 @@ def get_study(db: Session, study_id: int) -> Study:
 
 
 def find_study(db: Session, key: str) -> Study:
-    """A study by id or by name (command-line use)."""
+    """A study by id or by name (command-line use; a name two owners share: Conflict)."""
     study = db.get(Study, int(key)) if key.isdigit() else None
-    study = study or db.scalar(select(Study).where(Study.name == key))
-    if study is None:
+    if study is not None:
+        return study
+    named = db.scalars(select(Study).where(Study.name == key).order_by(Study.id).limit(2)).all()
+    if not named:
         raise NotFound(f"no study with id or name {key!r}")
-    return study
+    if len(named) > 1:
+        raise Conflict(f"several studies are named {key!r} (their owners differ); give its id")
+    return named[0]
 
 
 def slugify(name: str) -> str:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 from datetime import timedelta
 
-from experimenter_login import login
+from experimenter_login import add_experimenter, login
 
 from app.models import Participant, utcnow
 
@@ -102,7 +102,10 @@ def test_study_file_sets_trusted_ids(tmp_path, run_cli) -> None:  # noqa: ANN001
     path.write_text(
         json.dumps({"name": "from file", "n_participants": 1, "trust_external_ids": True})
     )
-    made = run_cli("study", "create", "--file", str(path), "--data-dir", str(data))
+    add_experimenter(data, "lab", "password1")
+    made = run_cli(
+        "study", "create", "--file", str(path), "--data-dir", str(data), "--owner", "lab"
+    )  # fmt: skip
     assert made.returncode == 0, made.stderr
     shown = run_cli("study", "show", "--study", "from file", "--data-dir", str(data))
     assert shown.returncode == 0, shown.stderr

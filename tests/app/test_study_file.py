@@ -15,7 +15,7 @@ from itertools import pairwise
 from pathlib import Path
 
 import pytest
-from experimenter_login import login
+from experimenter_login import add_experimenter, login
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
@@ -54,7 +54,10 @@ def test_study_file_four_conditions_williams_orders_and_dref_params(
 ) -> None:
     data, file = tmp_path / "data", tmp_path / "study.json"
     file.write_text(json.dumps(STUDY))
-    made = run_cli("study", "create", "--data-dir", str(data), "--file", str(file))
+    add_experimenter(data, "lab", "password1")
+    made = run_cli(
+        "study", "create", "--data-dir", str(data), "--file", str(file), "--owner", "lab"
+    )  # fmt: skip
     assert made.returncode == 0, made.stderr
     assert made.stdout.startswith("study 1 'four conditions': 4 participants")
     links = [w for w in made.stdout.split() if "/p/" in w]
