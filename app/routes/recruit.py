@@ -30,9 +30,9 @@ def public_study_link(slug: str, request: Request) -> RedirectResponse:
 
     The recruiter's id comes in the query string under the study's name for it
     (``?PROLIFIC_PID=...``, once: 422 for an id given twice or not an id); 409 once the
-    study is full, 404 for an unknown study, 403 for
-    a known id from another browser than the one that got its slot (the browser cookie
-    is set here, ``recruit.BROWSER_COOKIE``), unless the study trusts its ids.
+    study is full, 404 for an unknown study, 403 for a known id from another browser than
+    the one that got its slot (the browser cookie is set here, ``recruit.BROWSER_COOKIE``),
+    unless the study trusts its ids.
     """
     settings = request.app.state.settings
     browser = recruit.browser_cookie(request.cookies.get(recruit.BROWSER_COOKIE))
