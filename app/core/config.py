@@ -132,7 +132,7 @@ class Settings(BaseSettings):
     session_max_age_s: float = Field(default=12 * 3600.0, gt=0)
     trusted_proxies: str = ""
     login_max_per_address: int = Field(default=20, ge=1)
-    login_max_per_username: int = Field(default=10, ge=1)
+    login_max_per_username: int = Field(default=20, ge=1)
     login_window_s: float = Field(default=60.0, gt=0)
     login_hash_concurrency: int = Field(default=2, ge=1)
     participant_body_max: int = Field(default=24 * 1024, ge=1024)
