@@ -321,3 +321,32 @@ def format_figures(figures: dict[str, Any]) -> str:
     verdict = "accepted" if figures["accepted"] else "NOT accepted"
     lines.append(f"  {verdict} (accuracy >= {ACCEPT_ACCURACY} in every window)")
     return "\n".join(lines)
+
+
+def markdown_table(checks: list[dict[str, Any]]) -> str:
+    """oracle-check figures of several oracles as one Markdown table (RESULTS.md)."""
+    lines = [
+        "| oracle | window (learner steps) | labels scored | accuracy | P(+1 \\| truth −1) "
+        "| P(+1): oracle / truth | median relative gap | own policy | accepted |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for figures in checks:
+        own = figures.get("own_policy")
+        own_text = (
+            f"{own['successes']}/{own['episodes']} reach, {own['mean_steps']:.2f} steps "
+            f"(optimum {own['mean_optimal_steps']:.2f})"
+            if own and own["mean_steps"] is not None
+            else ""
+        )
+        for w in figures["windows"]:
+            bad = w["p_good_given_truth_bad"]
+            gap = w.get("median_relative_gap")
+            lines.append(
+                f"| {figures['task']}: {figures['oracle']} | {w['from_step']:,}–{w['to_step']:,} "
+                f"| {w['n']} of {w['labelled']} | {w['accuracy']:.3f} "
+                f"| {'n/a' if bad is None else f'{bad:.3f}'} ({w['truth_bad']} truth −1) "
+                f"| {w['p_good_oracle']:.2f} / {w['p_good_truth']:.2f} "
+                f"| {'' if gap is None else f'{gap:.4f}'} | {own_text} "
+                f"| {'yes' if figures['accepted'] else 'no'} |"
+            )
+    return "\n".join(lines)
