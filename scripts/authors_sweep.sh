@@ -11,12 +11,14 @@
 # is gymnasium's task with its shipped oracle. The synthetic human is the authors' rule (raw
 # Eq. 1, sampled a*). Nets, learning rate, k, c and lambda: Table 4 (Lunar-Lander [64, 64]);
 # the authors' training settings (tau 0.01, learning_starts 0, 1 gradient step, batch 512).
-# Runs niced (19) with WORKERS processes (default 1).
+# Runs niced (NICE, default 19) with WORKERS processes (default 1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 DG="${DG:-.venv/bin/dualguide}"
 WORKERS="${WORKERS:-1}"
+NICE="${NICE:-19}"
+SEEDS="${SEEDS:-5}"  # a smaller count first gives every condition its first seeds early
 OUT=results/evaluative/authors-rules
 declare -A PAPER_RATE=([reaching-sim]=ef-1.6 [placing-sim]=ef-8.4 [lunar-lander]=ef-6.2)
 declare -A EXTRA=([reaching-sim]=",sac-10" [placing-sim]="" [lunar-lander]="")
@@ -30,13 +32,13 @@ tasks=("$@")
 for task in "${tasks[@]}"; do
   if [ "$task" = exact ]; then
     # the positive control: Reaching's exact optimal Q as the synthetic human
-    nice -n 19 "$DG" simulate --task reaching-sim --algo dref,ef-100 --seeds 5 --steps 10000 \
+    nice -n "$NICE" "$DG" simulate --task reaching-sim --algo dref,ef-100 --seeds "$SEEDS" --steps 10000 \
       --preset reaching-sim-10k --out "$OUT-exact" --workers "$WORKERS" --eval-episodes 10 \
       --oracle-rule authors --teacher exact ${RULES[reaching-sim]}
     continue
   fi
-  nice -n 19 "$DG" simulate --task "$task" \
+  nice -n "$NICE" "$DG" simulate --task "$task" \
     --algo "dref,ef-100,ef-50,ef-25,ef-match,${PAPER_RATE[$task]},sac${EXTRA[$task]}" \
-    --seeds 5 --steps 10000 --preset "$task-10k" --out "$OUT" \
+    --seeds "$SEEDS" --steps 10000 --preset "$task-10k" --out "$OUT" \
     --workers "$WORKERS" --eval-episodes 10 --oracle-rule authors ${RULES[$task]}
 done
