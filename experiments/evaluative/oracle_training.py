@@ -286,6 +286,12 @@ def train_oracle(
     env = shaped_env()
     record: dict[str, Any] = {"best": None, "history": []}
     buffer = out / "last_buffer.pkl"
+    packed = buffer.with_name(buffer.name + ".gz")  # a committed training state (gzipped)
+    if packed.exists() and not buffer.exists():
+        import gzip
+
+        with gzip.open(packed, "rb") as src, open(buffer, "wb") as dst:
+            shutil.copyfileobj(src, dst)
     if resume is None and (out / "last.zip").exists() and buffer.exists():
         resume = out / "last.zip"  # an interrupted run continues where it last saved
     if resume is not None:
