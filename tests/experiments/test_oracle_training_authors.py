@@ -1,0 +1,49 @@
+"""Oracle training the authors' way on the real Reaching-Sim: sparse reward, their task rules,
+and a run that stops resumes from its last evaluation with its replay buffer."""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import json
+import shutil
+
+from experiments.evaluative.oracle_training import AUTHORS_ORACLE_PRESETS, train_oracle
+
+
+def tiny(total_steps: int):
+    return dataclasses.replace(
+        AUTHORS_ORACLE_PRESETS["reaching-sim"],
+        total_steps=total_steps,
+        net_arch=(8,),
+        batch_size=16,
+        eval_every=20,
+        eval_episodes=1,
+        eval_max_steps=5,
+    )
+
+
+def test_authors_preset_is_their_recipe():
+    c = AUTHORS_ORACLE_PRESETS["reaching-sim"]
+    assert (c.total_steps, c.learning_rate, c.batch_size, c.tau) == (150_000, 7.5e-4, 512, 0.01)
+    assert (c.learning_starts, c.gradient_steps, c.reward_scale) == (0, 1, 10.0)
+    assert not c.shaped and c.task_rules == "authors" and c.target_success is None
+    assert AUTHORS_ORACLE_PRESETS["placing-sim"].reward_scale == 100.0
+
+
+def test_a_stopped_run_resumes_with_its_buffer(tmp_path):
+    out = tmp_path / "reaching-sim-authors"
+    first = train_oracle("reaching-sim", out, tiny(40), seed=0)
+    assert first["trained_steps"] == 40
+    assert (out / "last.zip").exists() and (out / "last_buffer.pkl").exists()
+    # the committed form of a training state: the buffer gzipped
+    with (
+        open(out / "last_buffer.pkl", "rb") as src,
+        gzip.open(out / "last_buffer.pkl.gz", "wb") as dst,
+    ):
+        shutil.copyfileobj(src, dst)
+    (out / "last_buffer.pkl").unlink()
+    second = train_oracle("reaching-sim", out, tiny(60), seed=0)
+    assert second["trained_steps"] == 60
+    steps = [json.loads(line)["step"] for line in (out / "log.jsonl").read_text().splitlines()]
+    assert steps == [20, 40, 60]
