@@ -61,6 +61,7 @@ def print_report(report: Report, console: Console | None = None) -> None:
     console = console or Console()
     if report.title:
         console.rule(report.title)
+    print_left_out(report, console)
     for result in report.analyses:
         _print_one(console, result, f"{result.measure.label} by {result.factor}")
     for check in report.order_checks:
@@ -68,6 +69,31 @@ def print_report(report: Report, console: Console | None = None) -> None:
     console.rule("Sentences")
     for result in report.analyses:
         console.print(f"\u2022 {bullet(result)}", highlight=False, soft_wrap=True)
+
+
+def print_left_out(report: Report, console: Console) -> None:
+    """Who is left out of which measures and why (a study's report), and the evaluations
+    still running."""
+    if report.pending_evaluations:
+        n = report.pending_evaluations
+        console.print(
+            f"{n} final evaluation{'s' * (n > 1)} still running: final_return / "
+            "final_success come when they end (dualguide analyze --wait waits for them)",
+            style="yellow",
+            highlight=False,
+            soft_wrap=True,
+        )
+    if not report.left_out:
+        return
+    console.print("Left out", style="bold")
+    for o in report.left_out:
+        console.print(
+            f"  participant {o.subject}: {o.why} ({o.detail}); out of {', '.join(o.measures)}",
+            style="yellow",
+            highlight=False,
+            soft_wrap=True,
+        )
+    console.print()
 
 
 def _print_one(console: Console, result: MeasureAnalysis, title: str) -> None:

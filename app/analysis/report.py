@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from app.analysis.complete_cases import Duplicates
-from app.contracts.measures import Measure
 from app.analysis.order_check import OrderCheck, order_check
 from app.analysis.repeated_measures import Correction, MeasureAnalysis, analyse_measure
 from app.analysis.sentences import bullet, describe
+from app.contracts.measures import Measure
 
 STAT_COLUMNS = [
     "analysis", "measure", "label", "kind", "factor", "condition", "subject", "a", "b", "n",
@@ -27,13 +27,36 @@ STAT_COLUMNS = [
 ]  # fmt: skip
 
 
+@dataclass(frozen=True)
+class LeftOut:
+    """A participant left out of one or more measures, and why, in one of three kinds.
+
+    why: "below catch accuracy" (out of every measure), "evaluation pending" (out of the
+    final policy's metrics only, until the evaluation of a done trial ends) or
+    "incomplete" (a trial or rating missing); detail: the particulars; measures: the keys
+    of the measures the participant is out of.
+    """
+
+    subject: str
+    why: str
+    detail: str
+    measures: tuple[str, ...]
+
+
 @dataclass
 class Report:
-    """The analysis of one data set: one MeasureAnalysis per measure, optional order checks."""
+    """The analysis of one data set: one MeasureAnalysis per measure, optional order checks.
+
+    left_out / pending_evaluations: a study's participants left out (``LeftOut``) and how
+    many final evaluations of its done trials were still running (set by
+    ``app.analysis.study_data.analyse_study``).
+    """
 
     analyses: list[MeasureAnalysis]
     order_checks: list[OrderCheck] = field(default_factory=list)
     title: str = ""
+    left_out: list[LeftOut] = field(default_factory=list)
+    pending_evaluations: int = 0
 
     def sentences(self) -> list[str]:
         """One appendix-style bullet per measure."""

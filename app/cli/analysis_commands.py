@@ -34,14 +34,21 @@ def analyze(
     data_dir: Path | None = typer.Option(None, help="The server's data folder (with --study)."),
     study: str | None = typer.Option(None, help="A study id or name in --data-dir."),
     out: Path | None = typer.Option(None, help="Write the statistics CSV here."),
+    wait: bool = typer.Option(
+        False,
+        "--wait",
+        help="With --study: first wait for the final evaluations of done trials still "
+        "running (their final_return / final_success), at most --wait-timeout.",
+    ),
+    wait_timeout: float = typer.Option(600.0, min=0, help="Seconds --wait waits at most."),
 ) -> None:
     """Analyse a long-format CSV (--csv) or a study of the server (--data-dir, --study)."""
     import pandas as pd
 
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.console import print_report
-    from app.contracts.measures import measure_for
     from app.analysis.report import analyse
+    from app.contracts.measures import measure_for
     from app.services.csv_safe import safe_frame
 
     if (csv is None) == (data_dir is None):
@@ -70,8 +77,23 @@ def analyze(
             if study is None:
                 raise typer.BadParameter("--data-dir needs --study")
             report = analyse_study_dir(
-                data_dir, study, extra=dv, correction=correction, alpha=alpha
+                data_dir,
+                study,
+                extra=dv,
+                correction=correction,
+                alpha=alpha,
+                wait_s=wait_timeout if wait else 0.0,
+                say=lambda n: typer.echo(
+                    f"waiting for {n} final evaluation{'s' * (n > 1)} still running...", err=True
+                ),
             )
+            left = report.pending_evaluations
+            if wait and left:
+                typer.echo(
+                    f"warning: {left} final evaluation{'s' * (left > 1)} still running "
+                    f"after {wait_timeout:g} s; analysed without them",
+                    err=True,
+                )
     except (AnalysisInputError, FileNotFoundError, pd.errors.ParserError) as error:
         typer.echo(f"error: {error}", err=True)
         raise typer.Exit(2) from error

@@ -5,6 +5,8 @@ GET /admin/studies/{id}/analysis/statistics.csv  every statistic as one tidy CSV
 Both take ``?correction=holm|bonferroni|none`` (the post-hoc p correction, default Holm),
 ``?extra=COLUMN`` (repeatable) for further numeric trial metrics (final_return, ...) and
 ``?min_catch=0.8`` (leave out participants whose catch-query accuracy is below it).
+The page lists the participants left out and why; while final evaluations of the study's
+done trials still run, it says how many and reloads itself every ``REFRESH_S`` seconds.
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ if TYPE_CHECKING:  # pingouin/pandas load on the first analysis request, not at 
     from app.analysis.study_data import StudyData
 
 router = APIRouter(tags=["analysis"])
+
+#: how often the analysis page reloads itself while final evaluations still run
+REFRESH_S = 10
 
 CorrectionParam = Literal["holm", "bonferroni", "none"]
 ExtraParam = Annotated[list[str], Query(description="further numeric columns to analyse")]
@@ -77,6 +82,9 @@ def analysis_page(
         "metrics": TRIAL_METRICS,
         "min_catch": min_catch,
         "catch_excluded": data.catch_excluded,
+        "left_out": report.left_out,
+        "pending_evaluations": report.pending_evaluations,
+        "refresh_s": REFRESH_S,
         "query": urlencode(
             [
                 ("correction", correction),

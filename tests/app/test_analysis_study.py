@@ -203,3 +203,136 @@ def test_a_final_evaluation_still_running_is_given_as_the_reason(tmp_path: Path)
     assert set(reasons) == {"3", "7"}
     assert "final evaluation of trial 2 still running" in reasons["3"]
     assert "still running" not in data.context["1"]
+
+
+def _left_out_study(url: str) -> int:
+    """The study of ``_fill_study`` with final returns; participant 3's trial 2 still being
+    evaluated, participant 5 answering both catch queries wrong, participant 7 incomplete."""
+    from app.models import Participant, Trial
+
+    study_id = _fill_study(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        for trial in db.query(Trial).all():
+            if trial.status == "done":
+                trial.final_return = 1.0 + trial.position + trial.participant.number % 3
+        pending = db.query(Trial).join(Participant).filter(Participant.number == 2).all()[1]
+        pending.final_return, pending.evaluation_pending = None, True
+        sloppy = db.query(Trial).join(Participant).filter(Participant.number == 4).first()
+        for seq in (8, 9):
+            q = Query(trial=sloppy, seq=seq, kind="evaluative", catch=True, expected_answer=1)
+            db.add(q)
+            db.add(Response(query=q, answer=-1, key="T"))
+        db.commit()
+    return study_id
+
+
+def _evaluation_ends(url: str) -> None:
+    """Participant 3's final evaluation stores its metrics (as ``evaluate_after_done``)."""
+    from app.models import Trial
+
+    with make_sessionmaker(make_engine(url))() as db:
+        trial = db.query(Trial).filter(Trial.evaluation_pending.is_(True)).one()
+        trial.final_return, trial.evaluation_pending = 2.5, False
+        db.commit()
+
+
+def test_the_report_says_who_is_left_out_and_why(tmp_path: Path) -> None:
+    url = pg.url_for(tmp_path)
+    upgrade_to_head(url)
+    study_id = _left_out_study(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        data = load_study(db, study_id, min_catch=0.8)
+    report = analyse_study(data, extra=["final_return"])
+    left = {o.subject: o for o in report.left_out}
+    assert [o.subject for o in report.left_out] == ["3", "5", "7"]
+    assert left["3"].why == "evaluation pending" and left["3"].measures == ("final_return",)
+    assert left["3"].detail == "the final evaluation of trial 2 still running"
+    assert left["5"].why == "below catch accuracy" and "catch accuracy 0% below 80%" in (
+        left["5"].detail
+    )
+    assert left["5"].measures == ("T", "NFC", "E", "I", "C", "final_return")
+    assert left["7"].why == "incomplete" and left["7"].detail == "phase trial, 1 of 3 trials done"
+    assert report.pending_evaluations == 1
+    # out of the final policy's metrics only: without them participant 3 is in everything
+    plain = analyse_study(data)
+    assert [o.subject for o in plain.left_out] == ["5", "7"] and plain.pending_evaluations == 1
+    _evaluation_ends(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        after = analyse_study(load_study(db, study_id, min_catch=0.8), extra=["final_return"])
+    assert [o.subject for o in after.left_out] == ["5", "7"] and after.pending_evaluations == 0
+
+
+def test_the_analysis_page_lists_the_left_out_and_reloads_while_evaluations_run(
+    tmp_path: Path,
+) -> None:
+    from fastapi.testclient import TestClient
+
+    from app.core.config import Settings
+    from app.main import create_app
+    from app.services.studies import create_experimenter
+
+    web = create_app(
+        Settings(data_dir=tmp_path, database_url=pg.url_for(tmp_path)), start_workers=False
+    )
+    url = web.state.settings.database_url
+    study_id = _left_out_study(url)
+    with make_sessionmaker(make_engine(url))() as db:
+        create_experimenter(db, "ana", "password123")
+        db.commit()
+    with TestClient(web) as client:
+        assert login(client, "ana", "password123", next="/admin").status_code == 200
+        page = f"/admin/studies/{study_id}/analysis?extra=final_return&min_catch=0.8"
+        html = client.get(page).text
+        assert 'id="evaluations-pending">1 final evaluation is still running' in html
+        assert '<meta http-equiv="refresh" content="10">' in html
+        assert '<tr data-why="evaluation pending"><td>3</td>' in html
+        assert '<tr data-why="below catch accuracy"><td>5</td>' in html
+        assert (
+            '<tr data-why="incomplete"><td>7</td><td>incomplete</td>'
+            "<td>phase trial, 1 of 3 trials done</td>" in html
+        )
+        _evaluation_ends(url)
+        html = client.get(page).text
+        assert "evaluations-pending" not in html and 'http-equiv="refresh"' not in html
+        assert 'data-why="evaluation pending"' not in html and "<td>3</td>" not in html
+
+
+def test_cli_waits_for_the_final_evaluations(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    url = pg.url_for(tmp_path)
+    upgrade_to_head(url)
+    _left_out_study(url)
+    args = ["analyze", "--data-dir", str(tmp_path), "--study", "analysed", "--dv", "final_return"]
+    env = {**os.environ, "COLUMNS": "200", "DUALGUIDE_DATABASE_URL": url}
+    given_up = CliRunner().invoke(cli, [*args, "--wait", "--wait-timeout", "0.2"], env=env)
+    assert given_up.exit_code == 0, given_up.output
+    assert "waiting for 1 final evaluation still running" in given_up.output
+    assert "1 final evaluation still running after 0.2 s; analysed without them" in (
+        given_up.output
+    )
+    assert "participant 3: evaluation pending (the final evaluation of trial 2 still" in (
+        given_up.output
+    )
+    # waiting: the analysis starts once the evaluation has ended, and leaves nobody out for it
+    cli_cmd = [sys.executable, "-c", "from app.cli import main; main()"]
+    root = Path(__file__).resolve().parents[2]
+    with subprocess.Popen(
+        [*cli_cmd, *args, "--wait", "--wait-timeout", "120"],
+        cwd=root,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    ) as proc:
+        line = proc.stderr.readline()
+        assert "waiting for 1 final evaluation still running" in line, line
+        _evaluation_ends(url)
+        out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "participant 3:" not in out and "still running" not in out + err
+    assert "participant 7: incomplete (phase trial, 1 of 3 trials done)" in out
+    plain = CliRunner().invoke(cli, args, env=env)
+    assert "still running" not in plain.output
