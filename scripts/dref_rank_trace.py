@@ -1,7 +1,7 @@
 """Replay a sweep's DREF run and trace its query rule per step (why it stops asking).
 
 Builds the same run as ``dualguide simulate --task T --algo dref --seeds ... --preset T-10k
---oracle-rule authors --reward-scale authors`` (same seed, so the same queries: the trace's
+--oracle-rule authors --reward-scale 2.5`` on Reaching, 25 on Placing (same seed, so the same queries: the trace's
 query count is checked against the committed per-step log), and writes per step the
 current abstract state's slot (order of first visit), its n(g), aRPE(g), UCB(g) and rank
 among the told states, whether DREF asked, plus the final table (n, aRPE, UCB per state).

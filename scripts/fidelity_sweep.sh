@@ -4,16 +4,16 @@
 # gzipped per-step logs), so a rerun on any machine starts only the unfinished ones.
 #   bash scripts/fidelity_sweep.sh [TASK ...]      (default: all three tasks)
 # Runs niced (19) with WORKERS processes (default 1). The synthetic human is the authors' rule
-# (raw Eq. 1, sampled a*), as in the runs RESULTS.md compares with. Reward scale: the authors'
-# (Reaching 2.5, Placing 25; Lunar-Lander's is gymnasium's own, 1, the default), chosen on the
-# pilot of RESULTS.md ("Reward scale, measured before choosing", seeds 100-101).
+# (raw Eq. 1, sampled a*), as in the runs RESULTS.md compares with. Reward per success: 2.5 on
+# Reaching and 25 on Placing (the units of the authors' plotting files, not the 100 their
+# learners were paid: scripts/authors_sweep.sh runs that); Lunar-Lander's is gymnasium's own.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export MUJOCO_GL="${MUJOCO_GL:-egl}" PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
 DG="${DG:-.venv/bin/dualguide}"
 WORKERS="${WORKERS:-1}"
 declare -A PAPER_RATE=([reaching-sim]=ef-1.6 [placing-sim]=ef-8.4 [lunar-lander]=ef-6.2)
-declare -A SCALE=([reaching-sim]="--reward-scale authors" [placing-sim]="--reward-scale authors" [lunar-lander]="")
+declare -A SCALE=([reaching-sim]="--reward-scale 2.5" [placing-sim]="--reward-scale 25" [lunar-lander]="")
 tasks=("$@")
 [ ${#tasks[@]} -eq 0 ] && tasks=(lunar-lander reaching-sim placing-sim)
 for task in "${tasks[@]}"; do

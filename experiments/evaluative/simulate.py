@@ -204,11 +204,16 @@ def config_for(spec: RunSpec) -> Any:
     return config
 
 
-def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Path) -> RunSpec:
-    """A run of the 10k fidelity sweep (``scripts/fidelity_sweep.sh``): the task's 10k preset,
-    the authors' oracle rule and their reward scale (what replays of its runs rebuild)."""
-    from learners.evaluative.config import AUTHORS_REWARD_SCALE
+# The reward per success of the 10k sweep on the appendix rules (results/evaluative/<task>/,
+# scripts/fidelity_sweep.sh): 2.5 on Reaching and 25 on Placing, the units of the authors'
+# plotting files, not the 100 their learners were paid (AUTHORS_REWARD_SCALE).
+APPENDIX_SWEEP_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 2.5, "placing-sim": 25.0}
 
+
+def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Path) -> RunSpec:
+    """A run of the 10k sweep on the appendix rules (``scripts/fidelity_sweep.sh``): the
+    task's 10k preset, the authors' oracle rule and that sweep's reward per success
+    (``APPENDIX_SWEEP_REWARD_SCALE``), what replays of its runs rebuild."""
     return RunSpec(
         task=task,
         algo=algo,
@@ -217,7 +222,7 @@ def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Pa
         out_dir=str(out_dir),
         preset=f"{task}-10k",
         oracle_rule="authors",
-        overrides={"reward_scale": AUTHORS_REWARD_SCALE[task]},
+        overrides={"reward_scale": APPENDIX_SWEEP_REWARD_SCALE[task]},
     )
 
 

@@ -207,11 +207,10 @@ PLACING_SIM_CPU = PLACING_SIM.replace(
     total_steps=3_000, batch_size=128, gradient_steps=1, buffer_size=100_000, learning_starts=200
 )
 
-# The 10k-step fidelity sweep (RESULTS.md): the authors' training settings where their code
-# pins them (tau 0.01, learning_starts 0, gradient_steps 1, batch 512), Table 4's learning
-# rate, lambda, k, c and nets, except Lunar-Lander's nets ([400, 300] -> [64, 64], for CPU
-# time). Reward scale 1 (the task's own): see RESULTS.md for the measured effect of the
-# authors' scale and why it is not the main sweep's.
+# The 10k-step sweeps (RESULTS.md): the authors' training settings where their code pins
+# them (tau 0.01, learning_starts 0, gradient_steps 1, batch 512), Table 4's learning rate,
+# lambda, k, c and nets, except Lunar-Lander's nets ([400, 300] -> [64, 64], for CPU time).
+# The reward scale is set by each sweep (scripts/fidelity_sweep.sh, scripts/authors_sweep.sh).
 _AUTHORS_TRAINING = {
     "tau": 0.01,
     "learning_starts": 0,

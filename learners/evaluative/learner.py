@@ -90,7 +90,7 @@ class EvaluativeLearner:
             self.vec_env,
             ent_coef=cfg.ent_coef,
             replay_buffer_class=FeedbackReplayBuffer,
-            lambda_h=0.0 if algo == "sac" else cfg.lambda_h,
+            lambda_h=cfg.lambda_h if self.env.strategy.may_query else 0.0,
             actor_objective=cfg.actor_objective,
             human_net_arch=list(cfg.human_net_arch) if cfg.human_net_arch else None,
             **sac_kwargs(cfg, seed),

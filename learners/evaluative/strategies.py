@@ -8,6 +8,7 @@ UCB rank is within the rank threshold k (Algorithm 1). Each strategy is seeded a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -18,11 +19,12 @@ from learners.evaluative.config import ConfigError, EvaluativeConfig, check_algo
 class QueryStrategy(Protocol):
     """Decides at each environment step whether to ask the teacher.
 
-    A strategy that never asks may say so with ``may_query = False`` (``FeedbackEnv`` then
-    hands its teacher no moments to draw ahead).
+    ``may_query`` is False for a strategy that never asks (``FeedbackEnv`` then hands its
+    teacher no moments to draw ahead, and the learner's actor ignores its human critic).
     """
 
     name: str
+    may_query: bool
 
     def should_query(self, abstract_state: np.ndarray) -> bool:
         """True to ask the teacher about the step taken in ``abstract_state``."""
@@ -64,6 +66,8 @@ class NeverQuery:
 
 class ProbabilisticQuery:
     """EF-p%: asks at every step with probability p, independently of the state."""
+
+    may_query = True
 
     def __init__(self, probability: float, seed: int = 0, name: str | None = None) -> None:
         if not 0.0 <= probability <= 1.0:
@@ -110,6 +114,7 @@ class DrefQuery:
     """
 
     name = "dref"
+    may_query = True
 
     def __init__(
         self,
@@ -191,6 +196,42 @@ class DrefQuery:
         self.arpe = np.asarray(state["arpe"], dtype=np.float64)
 
 
+StrategyFactory = Callable[[str, EvaluativeConfig, int], QueryStrategy]
+
+
+def _never(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
+    return NeverQuery()
+
+
+def _dref(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
+    return DrefQuery(
+        config.rank_threshold,
+        config.ucb_c,
+        count_no_feedback=config.dref_count_no_feedback,
+        rank_over_feedback=config.dref_rank_over_feedback,
+    )
+
+
+def _matched(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
+    if config.query_probability is None:
+        raise ConfigError(
+            "ef-match needs query_probability (the DREF run's measured query fraction); "
+            "run it through `dualguide simulate`, which reads it from the DREF run"
+        )
+    # An own stream, distinct from the env's and SB3's, so asking does not shift them.
+    return ProbabilisticQuery(config.query_probability, seed=seed + 7919, name=algo)
+
+
+def _ef_rate(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
+    return ProbabilisticQuery(ef_probability(algo), seed=seed + 7919, name=algo)
+
+
+#: The evaluative algorithms by name, each with the factory of its query strategy; every
+#: ``ef-<p>`` (0 < p <= 100) is EF at that rate (``EF_FAMILY``).
+STRATEGIES: dict[str, StrategyFactory] = {"sac": _never, "dref": _dref, "ef-match": _matched}
+EF_FAMILY: StrategyFactory = _ef_rate
+
+
 def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
     """The query strategy of an algorithm name (``sac``, ``ef-<p>``, ``ef-match``, ``dref``).
 
@@ -198,26 +239,7 @@ def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrate
     finished DREF run of the same task, seed and budget).
     """
     check_algo(algo)
-    if algo == "sac":
-        return NeverQuery()
-    if algo == "dref":
-        return DrefQuery(
-            config.rank_threshold,
-            config.ucb_c,
-            count_no_feedback=config.dref_count_no_feedback,
-            rank_over_feedback=config.dref_rank_over_feedback,
-        )
-    if algo == "ef-match":
-        if config.query_probability is None:
-            raise ConfigError(
-                "ef-match needs query_probability (the DREF run's measured query fraction); "
-                "run it through `dualguide simulate`, which reads it from the DREF run"
-            )
-        probability = config.query_probability
-    else:
-        probability = ef_probability(algo)
-    # An own stream, distinct from the env's and SB3's, so asking does not shift them.
-    return ProbabilisticQuery(probability, seed=seed + 7919, name=algo)
+    return STRATEGIES.get(algo, EF_FAMILY)(algo, config, seed)
 
 
 def ucb_scores(arpe: np.ndarray, counts: np.ndarray, ucb_c: float) -> np.ndarray:
@@ -231,6 +253,7 @@ __all__ = [
     "NeverQuery",
     "ProbabilisticQuery",
     "QueryStrategy",
+    "STRATEGIES",
     "make_strategy",
     "ucb_scores",
 ]
