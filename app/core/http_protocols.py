@@ -11,7 +11,7 @@ bounds what a head may cost before that (its cap plus one socket read, at most 2
   its own: a 64 MB header is read whole, 14 s and +60 MB measured). The bytes fed while a
   head is open are counted after each read; a head that began within a read is counted
   from the next one, so a pipelined request's head after another's body is never blamed
-  for that body.
+  for that body; its 431 follows the answers to the requests before it.
 - ``H11HeadCap``: uvicorn's h11 protocol with h11's incomplete-event limit set to the cap;
   h11 flags a head still incomplete past it (``error_status_hint`` 431), which uvicorn
   answers 400; here it is 431.
@@ -140,6 +140,7 @@ else:
             self._in_head = False
             self._head_began = False  # during the current read
             self._head_bytes = 0  # of the open head, in the reads before the current one
+            self._refusal_due = False  # a 431 waits for the responses to earlier requests
 
         def data_received(self, data: bytes) -> None:
             if self.refused:
@@ -160,5 +161,19 @@ else:
         def on_headers_complete(self) -> None:
             self._in_head = False
             super().on_headers_complete()
+
+        def _refuse_head(self) -> None:
+            if self.pipeline or (self.cycle is not None and not self.cycle.response_complete):
+                self.refused = True  # what follows is dropped; the answers before go first
+                self._refusal_due = True
+                return
+            super()._refuse_head()
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            idle = not self.pipeline and (self.cycle is None or self.cycle.response_complete)
+            if self._refusal_due and idle and not self.transport.is_closing():
+                self._refusal_due = False
+                super()._refuse_head()
 
     HeadCapProtocol = HttpToolsHeadCap
