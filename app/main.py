@@ -24,13 +24,13 @@ from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 import app.routes
 import dualguide_data
 from app.core.config import Settings, load_settings, private_file
+from app.core.errors import StudyError
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.limits import BodyLimitMiddleware, HashSlots, HeadLimitMiddleware, LoginLimiter
 from app.core.server_log import log_to_stderr
 from app.core.timing import TimingMiddleware
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import NotLoggedIn, templates
-from app.core.errors import StudyError
 from app.services.storage_guard import install_storage_guard, probe_storage, storage_error_app
 from app.workers.supervisor import Supervisor
 
@@ -82,8 +82,8 @@ def create_app(settings: Settings | None = None, start_workers: bool = True) -> 
     if settings.proxies:  # X-Forwarded-For/-Proto believed from these peers only
         web.add_middleware(ProxyHeadersMiddleware, trusted_hosts=settings.proxies)
     web.add_middleware(BodyLimitMiddleware, settings=settings)
-    web.add_middleware(SecurityHeadersMiddleware, settings=settings)
     web.add_middleware(HeadLimitMiddleware, settings=settings)
+    web.add_middleware(SecurityHeadersMiddleware, settings=settings)
     web.mount("/static", StaticFiles(directory=dualguide_data.resource("static")), name="static")
     _add_error_handlers(web)
     install_storage_guard(web, settings.data_dir)

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import pandas as pd
 
 from app.analysis.complete_cases import AnalysisInputError, complete_cases
-from app.contracts.measures import Measure
 from app.analysis.pformat import ordinal
 from app.analysis.repeated_measures import Correction, MeasureAnalysis, analyse_measure
+from app.contracts.measures import Measure
 
 
 @dataclass

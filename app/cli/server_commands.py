@@ -112,8 +112,8 @@ def links(
     """Print each study's public link (online recruitment) and its participant links."""
     from sqlalchemy import select
 
-    from app.models import Study
     from app.core.errors import StudyError
+    from app.models import Study
     from app.services.recruit import public_link
     from app.services.studies import find_study, participant_link
 
@@ -256,8 +256,8 @@ def admin_create(
     """
     import sys
 
-    from app.db import session_scope
     from app.core.errors import StudyError
+    from app.db import session_scope
     from app.services.studies import create_experimenter
 
     if password_stdin and password is not None:

@@ -37,8 +37,8 @@ def study_create(
     """Create a study from a JSON file; prints its id and the participant links."""
     from pydantic import ValidationError
 
-    from app.db import session_scope
     from app.core.errors import StudyError
+    from app.db import session_scope
     from app.services.studies import StudyRequest, create_study, participant_link
 
     try:

@@ -99,6 +99,8 @@ class Settings(BaseSettings):
     login_hash_concurrency: argon2 checks running at once (each costs about 64 MiB).
     participant_body_max: byte cap of a participant's request body (413 over it).
     admin_body_max: byte cap of an experimenter's request body (study texts included).
+    head_max_bytes / head_max_count: caps of a request's head (request line and headers:
+        their total bytes / the number of headers); over either, 431.
     frame_ancestors: CSP ``frame-ancestors`` sources allowed to frame participant pages
         (e.g. ``https://survey.example``); empty: no framing anywhere.
     """
@@ -108,8 +110,6 @@ class Settings(BaseSettings):
     data_dir: Path = Path("data")
     database_url: str = ""
     secret_key: str = ""
-    head_max_bytes / head_max_count: caps of a request's head (request line and headers:
-        their total bytes / the number of headers); over either, 431.
     max_concurrent_learners: int = Field(default=2, ge=1)
     learner_factory: str = ""
     clip_max_frames: int = Field(default=25, ge=1)
@@ -137,6 +137,8 @@ class Settings(BaseSettings):
     login_hash_concurrency: int = Field(default=2, ge=1)
     participant_body_max: int = Field(default=24 * 1024, ge=1024)
     admin_body_max: int = Field(default=256 * 1024, ge=4096)
+    head_max_bytes: int = Field(default=16 * 1024, ge=4096)
+    head_max_count: int = Field(default=100, ge=16)
     frame_ancestors: str = ""
 
     @field_validator("public_url")
@@ -149,8 +151,6 @@ class Settings(BaseSettings):
             )
         return url
 
-    head_max_bytes: int = Field(default=16 * 1024, ge=4096)
-    head_max_count: int = Field(default=100, ge=16)
     @field_validator("prestart_early", mode="before")
     @classmethod
     def _early_flag(cls, value: object) -> object:

@@ -29,8 +29,8 @@ from urllib.parse import urlsplit
 from fastapi import Request, Response
 
 from app.core.config import Settings
-from app.core.sessions import SESSION_COOKIE
 from app.core.errors import Forbidden
+from app.core.sessions import SESSION_COOKIE
 
 #: The pre-login cookie the login form's token is bound to.
 LOGIN_COOKIE = "dualguide_login"

@@ -7,9 +7,9 @@ package and a template partial; nothing else in the server names a type.
 
 from __future__ import annotations
 
+from app.core.errors import Invalid
 from app.guidance import evaluative, preference
 from app.guidance.base import ConditionPreset, GuidanceType, Key
-from app.core.errors import Invalid
 
 TYPES: dict[str, GuidanceType] = {g.name: g for g in (evaluative.GUIDANCE, preference.GUIDANCE)}
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from app.contracts.measures import Measure
 from app.contracts import protocol
+from app.contracts.measures import Measure
 from app.contracts.spec import CatchQuery, CatchSource, TrialLearner, TrialSpec
 from app.contracts.transitions import RecordedEpisodes
 from learners import catalog

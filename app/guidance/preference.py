@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 
 from app.contracts.measures import PREFERENCE_MEASURES
-from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.contracts.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.contracts.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
 from app.contracts.transitions import DatasetEpisode, RecordedEpisodes
 from app.contracts.trial_files import resume, write_json
+from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from learners import catalog
 from learners.teacher import Teacher
 

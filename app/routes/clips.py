@@ -10,10 +10,10 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import FileResponse, Response
 
 from app.core.config import Settings
+from app.core.errors import NotFound
 from app.deps import DbSession, get_settings
 from app.models import Query, StoredClip
 from app.services import flow
-from app.core.errors import NotFound
 
 router = APIRouter(tags=["clips"])
 

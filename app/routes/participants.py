@@ -15,11 +15,11 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.contracts import protocol
 from app.core.text import Text
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.models import utcnow
-from app.contracts import protocol
 from app.services import flow, poll
 from app.status import Phase
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from fastapi.responses import RedirectResponse
 
+from app.core.errors import Invalid
 from app.db import session_scope
 from app.routes.participants import WRITES
 from app.services import recruit
-from app.core.errors import Invalid
 
 router = APIRouter(tags=["recruitment"])
 

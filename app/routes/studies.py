@@ -15,11 +15,12 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import ValidationError
 
 from app import guidance
+from app.contracts import protocol
 from app.core.csrf import csrf_protect
+from app.core.errors import Invalid, NotFound, StudyError
 from app.core.text import Text
 from app.deps import DbSession, get_settings, require_experimenter, templates
 from app.models import Experimenter
-from app.contracts import protocol
 from app.services import flow, recruit, robot
 from app.services.access import (
     add_collaborator,
@@ -28,7 +29,6 @@ from app.services.access import (
     study_for,
     visible_studies,
 )
-from app.core.errors import Invalid, NotFound, StudyError
 from app.services.progress import study_progress
 from app.services.studies import (
     MAX_CONDITIONS,

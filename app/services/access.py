@@ -10,8 +10,8 @@ from __future__ import annotations
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from app.models import Experimenter, Participant, Study, StudyCollaborator
 from app.core.errors import Conflict, Forbidden, NotFound
+from app.models import Experimenter, Participant, Study, StudyCollaborator
 
 
 def _visible(user: Experimenter):  # noqa: ANN202 (an SQL expression)

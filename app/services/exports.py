@@ -33,10 +33,10 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.core.errors import Invalid
 from app.models import Participant, Study, SurveyAnswer, Trial, as_utc
 from app.services.catch import catch_score
 from app.services.csv_safe import safe_row
-from app.core.errors import Invalid
 from app.services.studies import condition_params, trial_seed
 
 EXPORTS = ("survey", "responses", "trials")

@@ -15,10 +15,10 @@ from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.core.errors import Conflict, Invalid, NotFound
 from app.core.text import Text
 from app.models import Participant, Query, Response, SurveyAnswer, Trial, utcnow
 from app.services import page_state
-from app.core.errors import Conflict, Invalid, NotFound
 from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 

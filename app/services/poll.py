@@ -30,9 +30,9 @@ from sqlalchemy import and_, bindparam, func, or_, select, update
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
+from app.core.errors import Conflict, NotFound
 from app.models import Participant, Query, Response, Study, Trial, utcnow
 from app.services import page_state
-from app.core.errors import Conflict, NotFound
 from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 

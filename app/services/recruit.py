@@ -37,9 +37,9 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.core.errors import Conflict, Forbidden, Invalid, NotFound
 from app.core.security import new_token
 from app.models import Participant, Study, utcnow
-from app.core.errors import Conflict, Forbidden, Invalid, NotFound
 from app.services.studies import add_participants
 from app.status import Phase
 

@@ -11,12 +11,12 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app import guidance
+from app.core.errors import Conflict, Invalid, NotFound
 from app.core.security import dummy_hash, hash_password, new_token, verify_password
 from app.core.sessions import revoke_all
 from app.core.text import Text, check_text
 from app.models import Condition, Experimenter, Participant, Study, Trial
 from app.services.counterbalance import order_for
-from app.core.errors import Conflict, Invalid, NotFound
 from learners import catalog
 
 
@@ -96,9 +96,9 @@ class StudySpec(BaseModel):
     An unknown key is refused (a misspelt ``n_participant`` would otherwise be a default).
     """
 
-    name: Text = Field(min_length=1, max_length=200)
     model_config = ConfigDict(extra="forbid")
 
+    name: Text = Field(min_length=1, max_length=200)
     task: Text = Field(default="reaching-sim", max_length=40)
     guidance: Text = Field(default=catalog.EVALUATIVE, max_length=20)
     conditions: list[ConditionSpec] | None = Field(
@@ -169,9 +169,9 @@ class StudyRequest(StudySpec):
     conditions: list[ConditionSpec] | None = Field(
         default=None, min_length=MIN_CONDITIONS, max_length=MAX_CONDITIONS
     )
-
     #: the code version a ``study.json`` export was written by (provenance, not stored)
     code_version: Text | None = Field(default=None, max_length=100)
+
 
 def create_study(
     db: Session,

@@ -49,9 +49,9 @@ from typing import Any
 
 import numpy as np
 
+from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
 from app.workers.clips import write_clip
 from app.workers.render_ahead import SpareCoreGate
-from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being computed

@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from app.status import Phase, TrialStatus
 from app.contracts.spec import ClipRenderer, OffersMoments
+from app.status import Phase, TrialStatus
 
 log = logging.getLogger("dualguide.worker")
 

@@ -367,8 +367,8 @@ def trial_spec(trial: Any, settings: Any) -> Any:
     so a row from before parameters existed gets the Table 4 / 5 defaults).
     """
     from app import guidance
-    from app.services.studies import learner_seed
     from app.contracts.spec import TrialSpec
+    from app.services.studies import learner_seed
 
     cond, participant = trial.condition, trial.participant
     study = participant.study
