@@ -159,7 +159,10 @@ class CatchQuery:
 
     expected: the answer a person who watches gives (the teacher's convention: +1 / -1
     for evaluative, 0 / 1 for preference); info: stored with the query (for a scripted
-    participant, the features the page shows).
+    participant, the features the page shows). abstract_state: what the page shows of a
+    query of its kind (evaluative: the scene-graph vector g of the clip's last step, as a
+    learner's query carries; preference: None, as theirs), so that nothing the page
+    receives tells a catch query from the learner's own.
     """
 
     clips: list[list[Any]]
@@ -169,14 +172,27 @@ class CatchQuery:
     abstract_state: list[int] | None = None
 
 
+@dataclass(frozen=True)
+class CatchClip:
+    """A scripted clip for an evaluative catch query.
+
+    snapshots: the clip's moments, oldest first; abstract_state: the scene-graph vector g
+    of its last step (g = scene_graph(s_{t+1}, a_t), the rule of the learners' queries).
+    """
+
+    snapshots: list[Any]
+    abstract_state: np.ndarray
+
+
 class CatchSource(Protocol):
     """Material for catch queries from a trial's task (its scripted controller, its pool)."""
 
-    def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
-        """Snapshots of the task's scripted controller reaching its goal (success) or
-        driving away from it (an obvious failure)."""
+    def scripted_clip(self, success: bool, rng: np.random.Generator) -> CatchClip:
+        """The task's scripted controller reaching its goal (success) or driving away from
+        it (an obvious failure), with the abstract state where the clip ends."""
         ...
 
     def clear_pair(self, rng: np.random.Generator) -> tuple[Segment, Segment]:
-        """Two segments, the first clearly better than the second under the true reward."""
+        """Two segments, the first clearly better than the second under the true reward,
+        each of the kind the trial's learner compares (its fragments' lengths)."""
         ...

@@ -14,12 +14,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from app.contracts.measures import EVALUATIVE_MEASURES
-from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from app.contracts.protocol import TASK_DESCRIPTIONS, SurveyQuestion
 from app.contracts.spec import CatchQuery, CatchSource, Progress, TrialResult, TrialSpec
 from app.contracts.transitions import FOLDER, RecordedEpisodes, TransitionLog, recorded_episodes
 from app.contracts.trial_files import as_float, resume
+from app.guidance.base import ConditionPreset, GuidanceType, Key, config_overrides
 from learners import catalog
 from learners.teacher import Teacher
 
@@ -79,10 +81,12 @@ class Evaluative(GuidanceType):
         """The task's scripted controller reaching the goal (expects U, +1) or driving
         away from it (expects T, -1), each half of the time."""
         success = bool(rng.random() < 0.5)
+        clip = source.scripted_clip(success, rng)
         return CatchQuery(
-            clips=[source.scripted_clip(success, rng)],
+            clips=[clip.snapshots],
             expected=1 if success else -1,
             info={"catch": "success" if success else "failure"},
+            abstract_state=[int(bool(v)) for v in np.asarray(clip.abstract_state).ravel()],
         )
 
 

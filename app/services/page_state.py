@@ -99,6 +99,16 @@ def waiting_on(status: str, has_query: bool, task: str = "", guidance_name: str 
     return "robot"
 
 
+def latest_clip(rows: StateRows) -> str | None:
+    """The robot's latest motion; while a query waits, that query's own (first) clip.
+
+    (The page shows it only while no query waits; a catch query is never the robot's
+    latest motion, so pointing elsewhere then would tell it from the learner's queries.)
+    """
+    latest = rows.pending.id if rows.pending is not None else rows.latest
+    return clip_url(rows.token, latest) if latest else None
+
+
 def build(rows: StateRows) -> dict[str, Any]:
     """What the participant's page shows now."""
     kind = guidance.get(rows.guidance)
@@ -123,7 +133,7 @@ def build(rows: StateRows) -> dict[str, Any]:
         "queries_asked": rows.asked,
         "queries_answered": rows.answered,
         "waiting_on": waiting_on(trial.status, rows.pending is not None, rows.task, rows.guidance),
-        "latest_clip": clip_url(rows.token, rows.latest) if rows.latest else None,
+        "latest_clip": latest_clip(rows),
         "error": "the robot could not finish this trial"
         if trial.status == TrialStatus.FAILED
         else None,

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from app import guidance
-from app.contracts.spec import TrialLearner, TrialSpec
+from app.contracts.spec import CatchClip, TrialLearner, TrialSpec
 from learners.teacher import Teacher
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -110,21 +110,27 @@ class SimCatchSource:
     Evaluative: a rollout of the task's scripted controller (the preference pool's goal
     seeker, ``learners.preference.goals.GoalSeeker``, without waypoints) toward its goal,
     or with its actions reversed (away from the goal; Placing: the gripper opens, the ball
-    drops), from a seeded reset. Preference: of up to 30 pool trajectories drawn at random,
-    the best and the worst under the task's true reward weights (``true_theta``).
+    drops), from a seeded reset; the clip's abstract state is the task's scene graph at its
+    last step, as a learner's query carries. Preference: of up to 60 of the fragments the
+    trial's learner compares (``query_fragments``: DRPL's windows, DRPL-SS's segments...),
+    drawn at random, the best and the worst under the task's true reward weights
+    (``true_theta``), so a catch clip is as long as the learner's own.
     """
 
     def __init__(self, spec: TrialSpec, trial_learner: Any) -> None:
         self.spec = spec
         self.trial_learner = trial_learner
         self._env: Any = None
+        self._fragments: Any = None
 
     #: a rollout shorter than this (a start next to the goal) is drawn again, up to 5 times
     MIN_STEPS = 10
     MAX_STEPS = 400
+    #: fragments drawn for a preference catch pair (its best and worst are shown)
+    PAIR_DRAW = 60
 
-    def scripted_clip(self, success: bool, rng: np.random.Generator) -> list[Any]:
-        """Snapshots of one scripted rollout (the clip keeps its last steps).
+    def scripted_clip(self, success: bool, rng: np.random.Generator) -> CatchClip:
+        """One scripted rollout (the clip keeps its last steps) and its last abstract state.
 
         Failure reverses the controller's motion but keeps its gripper command (Placing:
         the ball is carried away from the hoop rather than dropped at once, which would
@@ -140,14 +146,14 @@ class SimCatchSource:
             )
         if self._env is None:
             self._env = sim.make(self.spec.task)
-        snapshots: list[Any] = []
+        clip = CatchClip([], np.zeros(0, dtype=bool))
         for _ in range(5):
-            snapshots = self._rollout(success, rng)
-            if len(snapshots) >= self.MIN_STEPS:
+            clip = self._rollout(success, rng)
+            if len(clip.snapshots) >= self.MIN_STEPS:
                 break
-        return snapshots
+        return clip
 
-    def _rollout(self, success: bool, rng: np.random.Generator) -> list[Any]:
+    def _rollout(self, success: bool, rng: np.random.Generator) -> CatchClip:
         from learners.preference.features import sim_twin
         from learners.preference.goals import GoalSeeker
 
@@ -167,20 +173,31 @@ class SimCatchSource:
             if terminated or truncated:
                 break
         snapshots.append(env.snapshot())
-        return snapshots
+        # g = scene_graph(s_{t+1}, a_t) of the last step, as FeedbackEnv computes a query's
+        return CatchClip(snapshots, np.asarray(env.scene_graph(obs, action), dtype=bool))
 
     def clear_pair(self, rng: np.random.Generator) -> tuple[Any, Any]:
-        """(the better, the worse) full trajectory of a random draw from the pool."""
+        """(the better, the worse) of a random draw of the learner's query fragments."""
         from learners.preference import true_theta
+        from learners.preference.query_strategies import query_fragments
 
-        pool = self.trial_learner.learner.pool
+        learner = self.trial_learner.learner
+        pool = learner.pool
+        if self._fragments is None:
+            self._fragments = query_fragments(learner.method, pool, learner.config)
         theta = np.asarray(true_theta(self.spec.task), dtype=float)
-        full = pool.full_trajectories()
-        picks = rng.choice(len(pool), size=min(30, len(pool)), replace=False)
-        rewards = full.features[picks] @ theta
+        for fragments in (self._fragments, pool.full_trajectories()):
+            picks = rng.choice(
+                len(fragments), size=min(self.PAIR_DRAW, len(fragments)), replace=False
+            )
+            rewards = fragments.features[picks] @ theta
+            if rewards.max() > rewards.min():  # (else the whole trajectories: they differ)
+                break
         best, worst = int(picks[np.argmax(rewards)]), int(picks[np.argmin(rewards)])
-        segment = lambda i: pool.segment(i, 0, len(pool.trajectories[i]), catch=True)  # noqa: E731
-        return segment(best), segment(worst)
+        return (
+            pool.segment(*fragments.key(best), catch=True),
+            pool.segment(*fragments.key(worst), catch=True),
+        )
 
 
 def catch_source(spec: TrialSpec, trial_learner: Any) -> SimCatchSource:

@@ -39,12 +39,12 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.contracts.spec import ClipRenderer
 from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
 from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
 from app.workers.clips import write_clip
-from app.contracts.spec import ClipRenderer
 from learners import catalog
 from learners.teacher import EvaluativeQuery, Segment, TeacherError
 
@@ -254,7 +254,7 @@ class WebTeacher:
         if self.catch is not None:
             seq += self.catch.before(n)
             if self.catch.due(n):
-                self._ask_catch(n, seq, kind)
+                self._ask_catch(n, seq, kind, step, stops_at_step)
                 seq += 1
         with self.sessions() as db:
             self.check_lease(db)
@@ -268,8 +268,12 @@ class WebTeacher:
             self.on_ask(seq)
         return self._wait(query_id)
 
-    def _ask_catch(self, n: int, seq: int, kind: str) -> None:
-        """Ask the catch query before the learner's query ``n``; its answer stays here."""
+    def _ask_catch(self, n: int, seq: int, kind: str, step: int, stops_at_step: bool) -> None:
+        """Ask the catch query before the learner's query ``n``; its answer stays here.
+
+        Stored at the step the robot stopped at for query ``n``; the progress the page
+        shows moves on as for a query of the learner's own (``_store``).
+        """
         with self.sessions() as db:
             self.check_lease(db)
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
@@ -281,11 +285,11 @@ class WebTeacher:
                     db,
                     seq,
                     kind,
-                    made.step,
+                    step,
                     made.abstract_state,
                     _jsonable(made.info),
                     made.clips,
-                    stops_at_step=False,
+                    stops_at_step=stops_at_step,
                     expected=made.expected,
                     files=files,
                 )
@@ -347,8 +351,11 @@ class WebTeacher:
         if trial is not None and expected is None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
-            if stops_at_step:  # the robot stopped at this step: progress shows where
-                trial.steps_done = max(trial.steps_done, step)
+        if trial is not None and stops_at_step:  # the robot stopped here: progress shows where
+            # (a catch query: halfway from the progress shown to the learner's query after
+            # it, so the two do not show the same step, which no two learner queries do)
+            shown = step if expected is None else (trial.steps_done + step) // 2
+            trial.steps_done = max(trial.steps_done, shown)
         try:
             db.commit()
         except IntegrityError:  # stored by an earlier run of this worker already

@@ -188,11 +188,26 @@ def make_strategy(method: str, pool: TrajectoryPool, config: PreferenceConfig) -
     if method == "full_trajectory":
         return FullTrajectory(pool)
     if method == "drpl":
-        stride = max(1, config.fragment_length // 2)
-        return DRPL(pool, pool.windows(config.fragment_length, stride), config)
+        return DRPL(pool, query_fragments(method, pool, config), config)
     if method == "drpl-ss":
-        segs = pool.scene_graph_segments(config.segment_min_length, config.segment_max_length)
-        return DRPLSS(pool, segs, config)
+        return DRPLSS(pool, query_fragments(method, pool, config), config)
+    raise ValueError(
+        f"unknown method {method!r}; choose drpl, drpl-ss, random_fragment or full_trajectory"
+    )
+
+
+def query_fragments(method: str, pool: TrajectoryPool, config: PreferenceConfig) -> FragmentSet:
+    """The fragments the queries of ``method`` compare: DRPL's windows (stride half the
+    fragment length), DRPL-SS's scene-graph segments, every window of random_fragment's
+    length, or the whole trajectories."""
+    if method == "drpl":
+        return pool.windows(config.fragment_length, max(1, config.fragment_length // 2))
+    if method == "drpl-ss":
+        return pool.scene_graph_segments(config.segment_min_length, config.segment_max_length)
+    if method == "random_fragment":
+        return pool.windows(config.fragment_length)
+    if method == "full_trajectory":
+        return pool.full_trajectories()
     raise ValueError(
         f"unknown method {method!r}; choose drpl, drpl-ss, random_fragment or full_trajectory"
     )

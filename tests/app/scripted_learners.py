@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from app.contracts.spec import TrialResult, TrialSpec
+from app.contracts.spec import CatchClip, TrialResult, TrialSpec
 from learners.teacher import EvaluativeQuery, Segment, Teacher
 
 QUERY_EVERY = 5
@@ -106,8 +106,10 @@ class DotCatch:
     """Catch material of the scripted trials: a dot moving right (success) or left, and a
     pair of segments whose feature sums differ clearly under the first feature."""
 
-    def scripted_clip(self, success: bool, rng) -> list:  # noqa: ANN001
-        return list(range(0, 10)) if success else list(range(19, 9, -1))
+    def scripted_clip(self, success: bool, rng) -> CatchClip:  # noqa: ANN001
+        snapshots = list(range(0, 10)) if success else list(range(19, 9, -1))
+        # the abstract state where the dot ends, of the scripted queries' three predicates
+        return CatchClip(snapshots, np.array([snapshots[-1] % 2, success, 1], dtype=bool))
 
     def clear_pair(self, rng) -> tuple[Segment, Segment]:  # noqa: ANN001
         good = Segment(np.zeros((2, 3)), np.zeros((2, 2)), np.array([5.0, 0, 0]), snapshots=[1, 2])
