@@ -9,7 +9,6 @@ responses CSV export: one labelled step per answer, each pointing at its query.
 from __future__ import annotations
 
 import csv
-import json
 import os
 from pathlib import Path
 
@@ -90,6 +89,24 @@ def test_demo_study_exports_as_minari_and_parquet(tmp_path, live_server, run_cli
     assert all(sorted(p.name for p in log.iterdir()) == names for log in logs)
 
 
+def _make_study(data: Path, kind: str, budget: int, catch_rate: float) -> str:
+    """A one-participant Reaching-Sim study in the data folder's database; its token."""
+    from app.core.config import Settings
+    from app.db import make_engine, make_sessionmaker, upgrade_to_head
+    from app.services.studies import StudySpec, create_study
+    from tests import pg
+
+    settings = Settings(data_dir=data, database_url=pg.url_for(data)).resolved()
+    upgrade_to_head(settings.database_url)
+    with make_sessionmaker(make_engine(settings.database_url))() as db:
+        spec = StudySpec(
+            name=kind, guidance=kind, budget=budget, n_participants=1, catch_rate=catch_rate
+        )
+        study = create_study(db, spec)
+        db.commit()
+        return study.participants[0].token
+
+
 def _export(data: Path, what: str, out: Path) -> tuple[str, ...]:
     return ("export", "--data-dir", str(data), "--what", what, "--out", str(out))
 
@@ -114,22 +131,8 @@ def test_preference_study_exports_its_pool_and_both_trajectories(
     """A preference study's dataset: its pool's trajectories as episodes, every answer
     (catch queries included) naming both compared trajectories."""
     data = tmp_path / "data"
-    study_file = tmp_path / "study.json"
-    study_file.write_text(
-        json.dumps(
-            {
-                "name": "pref",
-                "task": "reaching-sim",
-                "guidance": "preference",
-                "budget": 3,
-                "n_participants": 1,
-                "catch_rate": 0.5,
-            }
-        )
-    )
+    token = _make_study(data, "preference", budget=3, catch_rate=0.5)
     env = {"DUALGUIDE_CACHE": str(tmp_path / "cache"), "DUALGUIDE_PREFERENCE_POOL_SIZE": "4"}
-    made = run_cli("study", "create", "--file", str(study_file), "--data-dir", str(data))
-    assert made.returncode == 0, made.stderr
     server = live_server(
         data,
         learner_factory=None,
@@ -137,7 +140,6 @@ def test_preference_study_exports_its_pool_and_both_trajectories(
         max_concurrent_learners=1,
         cache=tmp_path / "cache",
     )
-    token = made.stdout.rsplit("/p/", 1)[1].strip()  # (its link names the default address)
     done = run_cli("bot", "--url", server.url, "--link", token, "--timeout", "400", timeout=450)
     assert done.returncode == 0, done.stdout + done.stderr
     server.stop()
