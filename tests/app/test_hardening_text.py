@@ -16,9 +16,9 @@ from experimenter_login import login
 from fastapi.testclient import TestClient
 
 from app.core.config import Settings
+from app.core.errors import Invalid
 from app.core.text import check_text
 from app.main import create_app
-from app.core.errors import Invalid
 from app.services.studies import create_experimenter
 from tests import pg
 
