@@ -32,6 +32,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 USERNAME, PASSWORD = "fuzzer", "fuzz-password-1"
+ARM = "arm.json"  # the seeded robot arm's calibration, in the data folder
 
 
 @dataclass
@@ -43,6 +44,7 @@ class Seeded:
     query_ids: list[int]
     study_ids: list[int]
     participant_ids: list[int]
+    slugs: list[str] = field(default_factory=list)  # the public study links /s/<slug>
     cookie: dict[str, str] = field(default_factory=dict)
     csrf: str = ""  # the login's CSRF token, sent with the cookie (X-CSRF-Token)
 
@@ -55,11 +57,17 @@ class FuzzReport:
     statuses: Counter = field(default_factory=Counter)
     server_errors: list[str] = field(default_factory=list)
     per_operation: dict[str, int] = field(default_factory=dict)
+    operation_statuses: dict[str, Counter] = field(default_factory=dict)
     seconds: float = 0.0
 
 
 def seed(data_dir: Path) -> Seeded:
-    """A data folder with an experimenter, two studies, started participants and query clips."""
+    """A data folder with an experimenter, two studies, started participants and query clips.
+
+    Also the robot arm's calibration (``arm.json``, which ``make_app`` configures) and a
+    study of a real task owned by the experimenter, so that the arm's STOP and release
+    answer the fuzzer's login, and every study's public link (``slugs``).
+    """
     import numpy as np
 
     from app.core.config import load_settings
@@ -68,14 +76,24 @@ def seed(data_dir: Path) -> Seeded:
     from app.services import flow
     from app.services.studies import StudySpec, create_experimenter, create_study
     from app.workers.clips import write_clip
+    from sim.real import Calibration
 
     settings = load_settings(data_dir=data_dir)
+    Calibration(hostname="127.0.0.1").save(settings.data_dir / ARM)
     upgrade_to_head(settings.database_url)
     engine = make_engine(settings.database_url)
     frames = [np.full((48, 64, 3), 40 * i, dtype=np.uint8) for i in range(3)]
-    tokens, query_ids, study_ids, participant_ids = [], [], [], []
+    tokens, query_ids, study_ids, participant_ids, slugs = [], [], [], [], []
     with session_scope(make_sessionmaker(engine)) as db:
-        create_experimenter(db, USERNAME, PASSWORD)
+        user = create_experimenter(db, USERNAME, PASSWORD)
+        arm = create_study(
+            db,
+            StudySpec(name="fuzz arm", task="reaching-real", n_participants=1),
+            owner=user,
+            robot_configured=True,
+        )
+        study_ids.append(arm.id)
+        slugs.append(arm.slug)
         for guidance, budget in (("evaluative", 10), ("preference", 2)):
             study = create_study(
                 db,
@@ -84,6 +102,7 @@ def seed(data_dir: Path) -> Seeded:
                 ),
             )
             study_ids.append(study.id)
+            slugs.append(study.slug)
             for number, participant in enumerate(study.participants):
                 tokens.append(participant.token)
                 participant_ids.append(participant.id)
@@ -113,7 +132,7 @@ def seed(data_dir: Path) -> Seeded:
                     db.flush()
                     query_ids.append(query.id)
     engine.dispose()
-    return Seeded(data_dir, tokens, query_ids, study_ids, participant_ids)
+    return Seeded(data_dir, tokens, query_ids, study_ids, participant_ids, slugs)
 
 
 def make_app(data_dir: Path):  # noqa: ANN201 (FastAPI)
@@ -121,7 +140,9 @@ def make_app(data_dir: Path):  # noqa: ANN201 (FastAPI)
     from app.core.config import Settings
     from app.main import create_app
 
-    return create_app(Settings(data_dir=data_dir), start_workers=False)
+    arm = Path(data_dir) / ARM
+    robot = str(arm) if arm.exists() else ""
+    return create_app(Settings(data_dir=data_dir, robot=robot), start_workers=False)
 
 
 _CSRF_FIELD = re.compile(r'name="csrf_token" value="([^"]+)"')
@@ -149,8 +170,15 @@ def login_cookie(app: Any) -> tuple[dict[str, str], str]:
         return cookie, token
 
 
-def fuzz(app: Any, seeded: Seeded, cases_per_operation: int, seed_value: int = 0) -> FuzzReport:
-    """Run ``cases_per_operation`` generated cases against every operation of the schema."""
+def fuzz(
+    app: Any,
+    seeded: Seeded,
+    cases_per_operation: int,
+    seed_value: int = 0,
+    only: set[str] | None = None,
+) -> FuzzReport:
+    """Run ``cases_per_operation`` generated cases against every operation of the schema
+    (``only``: just these, named ``"GET /s/{slug}"``)."""
     import schemathesis
     from hypothesis import strategies as st
 
@@ -167,11 +195,14 @@ def fuzz(app: Any, seeded: Seeded, cases_per_operation: int, seed_value: int = 0
         "participant_id": st.sampled_from(seeded.participant_ids),
         "which": st.sampled_from(["a", "b"]),
         "what": st.sampled_from(["survey", "responses", "trials"]),
+        "slug": st.sampled_from(seeded.slugs or ["none"]),
     }
     swaps = st.fixed_dictionaries({k: st.one_of(st.none(), v) for k, v in real.items()})
     for result in schema.get_all_operations():
         operation = result.ok()
         label = f"{operation.method.upper()} {operation.path}"
+        if only is not None and label not in only:
+            continue
         done = _fuzz_operation(operation, label, swaps, seeded, report, cases_per_operation)
         report.per_operation[label] = done
         report.cases += done
@@ -187,6 +218,8 @@ def _fuzz_operation(
     from hypothesis import strategies as st
 
     done = [0]
+    # the public link reads the recruiter's id under the study's own name (not in the schema)
+    recruiter_id = st.one_of(st.none(), st.sampled_from(["alice", "bob"]), st.text(max_size=40))
 
     @settings(
         max_examples=n,
@@ -196,12 +229,19 @@ def _fuzz_operation(
         phases=[Phase.explicit, Phase.generate],
         suppress_health_check=list(HealthCheck),
     )
-    @given(case=operation.as_strategy(), swap=swaps, logged_in=st.booleans())
-    def one(case: Any, swap: dict[str, Any], logged_in: bool) -> None:
+    @given(
+        case=operation.as_strategy(),
+        swap=swaps,
+        logged_in=st.booleans(),
+        external_id=recruiter_id,
+    )
+    def one(case: Any, swap: dict[str, Any], logged_in: bool, external_id: str | None) -> None:
         params = case.path_parameters or {}
         for name, value in swap.items():
             if value is not None and name in params:
                 params[name] = value
+        if label == "GET /s/{slug}" and external_id is not None:
+            case.query = {**(case.query or {}), "PROLIFIC_PID": external_id}
         # a logout would revoke the seeded login for every later case: it goes without it
         logged_in = logged_in and label != "POST /admin/logout"
         cookies = seeded.cookie if logged_in else None
@@ -213,6 +253,7 @@ def _fuzz_operation(
             report.server_errors.append(f"{label}: raised {exc!r}\n{_curl(case)}")
             return
         report.statuses[response.status_code] += 1
+        report.operation_statuses.setdefault(label, Counter())[response.status_code] += 1
         if response.status_code >= 500:
             report.server_errors.append(
                 f"{label}: {response.status_code} {response.text[:300]}\n{_curl(case)}"

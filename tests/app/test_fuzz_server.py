@@ -2,8 +2,8 @@
 
 Schemathesis (4.x) generates cases for every operation of the app's OpenAPI schema and
 calls the real app in-process (ASGI) on a real SQLite file seeded with studies,
-participants, queries and clip files (``bench/fuzz.py``, which also runs the >= 1,000-case
-benchmark). Path traversal attempts are sent as raw HTTP request lines to a real uvicorn
+participants, queries and clip files, a configured robot arm with a study on it and the
+studies' public links (``bench/fuzz.py``, which also runs the >= 1,000-case benchmark). Path traversal attempts are sent as raw HTTP request lines to a real uvicorn
 server on loopback, so no client library normalises the ``..`` away first.
 """
 
@@ -49,6 +49,24 @@ def test_fuzz_schema_no_server_errors(seeded) -> None:  # noqa: ANN001
     assert report.statuses[200] > 0 and sum(
         n for code, n in report.statuses.items() if 400 <= code < 500
     ), report.statuses
+    assert set(NEW_ROUTES) <= set(report.per_operation), report.per_operation
+
+
+#: the robot arm's STOP and release, the public study link: fuzzed again with more cases
+NEW_ROUTES = ("POST /admin/api/robot/stop", "POST /admin/api/robot/resume", "GET /s/{slug}")
+
+
+def test_fuzz_robot_and_recruitment_routes(seeded) -> None:  # noqa: ANN001
+    """More cases for these, reaching past their refusals: the seeded login owns a study
+    on the configured arm; cases draw real slugs and recruiter ids."""
+    fuzz = _bench("fuzz")
+    app = fuzz.make_app(seeded.data_dir)
+    report = fuzz.fuzz(app, seeded, 4 * CASES_PER_OPERATION, only=set(NEW_ROUTES))
+    assert not report.server_errors, "\n".join(report.server_errors)
+    assert set(report.per_operation) == set(NEW_ROUTES), report.per_operation
+    for label in NEW_ROUTES:
+        seen = report.operation_statuses[label]
+        assert any(code < 400 for code in seen) and any(code >= 400 for code in seen), (label, seen)
 
 
 class _Uvicorn:
