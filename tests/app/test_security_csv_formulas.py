@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import csv
 import io
-import sqlite3
 
 from experimenter_login import logged_in, serve
 
 from app.bot import run_bot
 from app.services.csv_safe import FORMULA_STARTS
+from tests import pg
 
 HYPERLINK = '=HYPERLINK("http://evil.example/?leak="&A1,"click")'
 LABELS = ["=A", "+B", "@C"]
@@ -74,7 +74,7 @@ def test_exports_neutralise_formulas(tmp_path, live_server, run_cli) -> None:
         run_bot(server.url, links[1], teacher="random", timeout_s=120, seed=3, comment=HYPERLINK)
 
         # the comments are stored exactly as given
-        con = sqlite3.connect(data / "dualguide.db")
+        con = pg.connect(data)
         stored = [
             r[0]
             for r in con.execute(

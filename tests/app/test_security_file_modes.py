@@ -2,7 +2,8 @@
 usual umask ``dualguide.db`` would be world-readable).
 
 Against ``dualguide serve`` on loopback, started on a fresh folder and on one made
-world-readable before.
+world-readable before. On PostgreSQL (``--db postgresql``) the folder holds no database
+file: the folder and the secret are checked.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import os
 import stat
 
 from experimenter_login import add_experimenter, logged_in
+
+from tests import pg
 
 
 def _mode(path) -> int:  # noqa: ANN001
@@ -23,7 +26,8 @@ def test_database_and_data_folder_are_private(tmp_path, live_server) -> None:
         data = tmp_path / "data"
         server = live_server(data)
         assert _mode(data) == 0o700
-        for name in ("dualguide.db", "secret_key"):
+        sqlite = pg.mode() == "sqlite"
+        for name in ("dualguide.db", "secret_key") if sqlite else ("secret_key",):
             assert _mode(data / name) == 0o600, name
         add_experimenter(data, "exp", "password1")
         with logged_in(server.url, "exp", "password1") as admin:  # writes: the WAL exists
@@ -40,6 +44,7 @@ def test_database_and_data_folder_are_private(tmp_path, live_server) -> None:
         os.chmod(shared, 0o755)
         os.chmod(shared / "dualguide.db", 0o644)
         live_server(shared)
-        assert _mode(shared) == 0o700 and _mode(shared / "dualguide.db") == 0o600
+        assert _mode(shared) == 0o700
+        assert _mode(shared / "dualguide.db") == (0o600 if sqlite else 0o644)  # (not its database)
     finally:
         os.umask(old)

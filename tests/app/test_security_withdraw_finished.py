@@ -6,11 +6,10 @@ Against ``dualguide serve`` on loopback, with one scripted participant (``run_bo
 
 from __future__ import annotations
 
-import sqlite3
-
 from experimenter_login import logged_in, serve
 
 from app.bot import run_bot
+from tests import pg
 
 
 def test_finished_participant_cannot_be_withdrawn(tmp_path, live_server) -> None:
@@ -28,7 +27,7 @@ def test_finished_participant_cannot_be_withdrawn(tmp_path, live_server) -> None
         res = admin.post(f"/admin/api/participants/{done['id']}/withdraw")
         assert res.status_code == 409 and "finished" in res.json()["detail"]
         assert admin.post(f"/admin/api/participants/{waiting['id']}/withdraw").status_code == 200
-    con = sqlite3.connect(data / "dualguide.db")
+    con = pg.connect(data)
     phases = [r[0] for r in con.execute("select phase from participant order by number")]
     statuses = {
         r[0]
