@@ -76,7 +76,7 @@ def test_analysis_page_on_a_bot_study(live_server, run_cli, browser, tmp_path: P
         assert "Every condition appears equally often at every trial position." in (
             page.locator("#order-check").inner_text()
         )
-        docs_screenshot(page, "analysis", full_page=True)
+        docs_screenshot(page, "analysis")
         with page.expect_download() as info:
             page.click("#statistics-csv")
         path = tmp_path / "statistics.csv"
