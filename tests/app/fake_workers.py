@@ -61,3 +61,48 @@ def fake_workers(supervisor: Any) -> list[int]:
 
     supervisor._spawn = spawn
     return spawned
+
+
+def two_participant_study(tmp_path: Any, task: str | None = None, **settings: Any) -> tuple:
+    """A supervisor with :func:`fake_workers` over a new two-participant study of two DREF
+    trials each, on a real SQLite file under ``tmp_path``; ``task`` (a real one) configures
+    the arm. Returns (supervisor, sessions, [[trial ids of participant 1], [of 2]], spawned);
+    release ``supervisor.lock`` when done."""
+    from pathlib import Path
+
+    from app.core.config import Settings
+    from app.db import make_engine, make_sessionmaker, upgrade_to_head
+    from app.services.studies import ConditionSpec, StudySpec, create_study
+    from app.workers.supervisor import Supervisor
+
+    resolved = Settings(
+        data_dir=tmp_path / "data",
+        learner_factory=str(Path(__file__).with_name("scripted_learners.py")),
+        prepare_clips=False,
+        clip_cache=False,
+        **settings,
+    ).resolved()
+    upgrade_to_head(resolved.database_url)
+    sessions = make_sessionmaker(make_engine(resolved.database_url))
+    spec = StudySpec(
+        name=task or "study",
+        **({"task": task} if task else {}),
+        conditions=[ConditionSpec(label=n, algo="dref", budget=8) for n in ("A", "B")],
+        n_participants=2,
+    )
+    with sessions() as db:
+        made = create_study(db, spec, robot_configured=task is not None)
+        db.commit()
+        ids = [[t.id for t in p.trials] for p in made.participants]
+    supervisor = Supervisor(resolved, sessions)
+    return supervisor, sessions, ids, fake_workers(supervisor)
+
+
+def start(sessions: Any, trial_id: int) -> None:
+    """The participant of ``trial_id`` presses Start (their first trial is queued)."""
+    from app.models import Trial
+    from app.services import flow
+
+    with sessions() as db:
+        flow.start(db, db.get(Trial, trial_id).participant)
+        db.commit()

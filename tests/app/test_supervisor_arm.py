@@ -19,55 +19,23 @@ Each decision about the arm is logged at INFO with the trial and the participant
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 import pytest
 
-from app.core.config import Settings
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Participant, Trial, utcnow
 from app.services import flow
-from app.services.studies import ConditionSpec, StudySpec, create_study
 from app.status import Phase, TrialStatus
-from app.workers.supervisor import Supervisor
-from tests.app.fake_workers import fake_workers
-
-SCRIPTED = str(Path(__file__).with_name("scripted_learners.py"))
+from tests.app.fake_workers import start, two_participant_study
 
 
 @pytest.fixture
 def arm(tmp_path):  # noqa: ANN201
     """(supervisor, sessions, [[trial ids of participant 1], [of participant 2]], spawned)."""
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        learner_factory=SCRIPTED,
-        prepare_clips=False,
-        clip_cache=False,
-        max_concurrent_learners=4,
-    ).resolved()
-    upgrade_to_head(settings.database_url)
-    sessions = make_sessionmaker(make_engine(settings.database_url))
-    spec = StudySpec(
-        name="arm",
-        task="reaching-real",
-        conditions=[ConditionSpec(label=n, algo="dref", budget=8) for n in ("A", "B")],
-        n_participants=2,
+    supervisor, sessions, ids, spawned = two_participant_study(
+        tmp_path, task="reaching-real", max_concurrent_learners=4
     )
-    with sessions() as db:
-        study = create_study(db, spec, robot_configured=True)
-        db.commit()
-        ids = [[t.id for t in p.trials] for p in study.participants]
-    supervisor = Supervisor(settings, sessions)
-    spawned = fake_workers(supervisor)
     yield supervisor, sessions, ids, spawned
     supervisor.lock.release()
-
-
-def _start(sessions, trial_id: int) -> None:  # noqa: ANN001
-    """The participant of ``trial_id`` presses Start (their first trial is queued)."""
-    with sessions() as db:
-        flow.start(db, db.get(Trial, trial_id).participant)
-        db.commit()
 
 
 def _finish(sessions, trial_id: int) -> None:  # noqa: ANN001
@@ -95,9 +63,9 @@ def _status(sessions, trial_id: int) -> tuple[str, int]:  # noqa: ANN001
 def _first_trial_on_the_arm(supervisor, sessions, ids, spawned) -> None:  # noqa: ANN001
     """Participant 1's first trial runs on the arm; participant 2's first one waits."""
     (p1a, _), (p2a, _) = ids
-    _start(sessions, p1a)
+    start(sessions, p1a)
     supervisor.tick()
-    _start(sessions, p2a)
+    start(sessions, p2a)
     supervisor.tick()
     assert spawned == [p1a]
     assert _status(sessions, p2a)[0] == TrialStatus.QUEUED
@@ -163,9 +131,9 @@ def test_next_trial_started_ahead_keeps_the_arm_from_earlier_ids(arm, pressed) -
     supervisor, sessions, ids, spawned = arm
     # participant 2 (later ids) goes first; participant 1 (earlier ids) waits for the arm
     (p1a, _), (p2a, p2b) = ids
-    _start(sessions, p2a)
+    start(sessions, p2a)
     supervisor.tick()
-    _start(sessions, p1a)
+    start(sessions, p1a)
     supervisor.tick()
     assert spawned == [p2a]
     _finish(sessions, p2a)

@@ -18,58 +18,30 @@ from __future__ import annotations
 
 import time
 from datetime import timedelta
-from pathlib import Path
 
 import pytest
 from sqlalchemy import select
 
-from app.core.config import Settings
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Query, Response, Trial, utcnow
 from app.services import flow
-from app.services.studies import ConditionSpec, StudySpec, create_study
 from app.status import TrialStatus
-from app.workers.supervisor import Supervisor
-from tests.app.fake_workers import fake_workers
+from tests.app.fake_workers import start, two_participant_study
 
-SCRIPTED = str(Path(__file__).with_name("scripted_learners.py"))
 LONG_AGO = timedelta(seconds=600)
 
 
 @pytest.fixture
 def study(tmp_path):  # noqa: ANN201
     """(supervisor, sessions, [[trial ids of participant 1], [of participant 2]], spawned)."""
-    settings = Settings(
-        data_dir=tmp_path / "data",
-        learner_factory=SCRIPTED,
-        prepare_clips=False,
-        clip_cache=False,
+    supervisor, sessions, ids, spawned = two_participant_study(
+        tmp_path,
         prestart_early="0",
         max_concurrent_learners=1,
         worker_stall_s=30,
         query_idle_s=90,
-    ).resolved()
-    upgrade_to_head(settings.database_url)
-    sessions = make_sessionmaker(make_engine(settings.database_url))
-    spec = StudySpec(
-        name="watch",
-        conditions=[ConditionSpec(label=n, algo="dref", budget=8) for n in ("A", "B")],
-        n_participants=2,
     )
-    with sessions() as db:
-        made = create_study(db, spec)
-        db.commit()
-        ids = [[t.id for t in p.trials] for p in made.participants]
-    supervisor = Supervisor(settings, sessions)
-    spawned = fake_workers(supervisor)
     yield supervisor, sessions, ids, spawned
     supervisor.lock.release()
-
-
-def _start(sessions, trial_id: int) -> None:  # noqa: ANN001
-    with sessions() as db:
-        flow.start(db, db.get(Trial, trial_id).participant)
-        db.commit()
 
 
 def _ask(sessions, trial_id: int, seq: int, when=None) -> int:  # noqa: ANN001
@@ -97,7 +69,7 @@ def _row(sessions, trial_id: int) -> tuple[str, int]:  # noqa: ANN001
 
 def test_a_worker_without_progress_is_restarted(study) -> None:
     supervisor, sessions, ((first, _), _), spawned = study
-    _start(sessions, first)
+    start(sessions, first)
     supervisor.tick()
     assert spawned == [first]
     query = _ask(sessions, first, 0, when=utcnow() - LONG_AGO)
@@ -119,7 +91,7 @@ def test_a_worker_without_progress_is_restarted(study) -> None:
 
 def test_a_stalled_worker_fails_after_its_restarts(study) -> None:
     supervisor, sessions, ((first, _), _), spawned = study
-    _start(sessions, first)
+    start(sessions, first)
     supervisor.tick()
     for restarts in range(1, supervisor.settings.worker_max_restarts + 2):
         with sessions() as db:
@@ -137,7 +109,7 @@ def test_a_stalled_worker_fails_after_its_restarts(study) -> None:
 
 def test_a_recent_heartbeat_or_a_worker_not_started_is_not_a_stall(study) -> None:
     supervisor, sessions, ((first, _), _), spawned = study
-    _start(sessions, first)
+    start(sessions, first)
     supervisor.tick()
     with sessions() as db:  # a fresh heartbeat
         db.get(Trial, first).heartbeat_at = utcnow() - timedelta(seconds=25)
@@ -154,10 +126,10 @@ def test_a_recent_heartbeat_or_a_worker_not_started_is_not_a_stall(study) -> Non
 
 def test_an_unanswered_query_frees_the_slot(study) -> None:
     supervisor, sessions, ((first, _), (other, _)), spawned = study
-    _start(sessions, first)
+    start(sessions, first)
     supervisor.tick()
     query = _ask(sessions, first, 0)
-    _start(sessions, other)
+    start(sessions, other)
     supervisor.tick()  # the person has the query now; the other trial waits for the slot
     assert spawned == [first] and _row(sessions, other)[0] == TrialStatus.QUEUED
     waiting = supervisor.workers[first].waiting
@@ -192,7 +164,7 @@ def test_a_trial_started_ahead_waits_at_its_first_query(study) -> None:
 
 def test_a_key_pressed_as_the_trial_went_idle_still_answers(study) -> None:
     supervisor, sessions, ((first, _), _), spawned = study
-    _start(sessions, first)
+    start(sessions, first)
     supervisor.tick()
     query = _ask(sessions, first, 0)
     supervisor.tick()
