@@ -75,3 +75,22 @@ def serve(live_server, tmp_path: Path, **settings: object):  # noqa: ANN001, ANN
     data = tmp_path / "data"
     add_experimenter(data, "exp", "password1")
     return live_server(data, **settings), data
+
+
+def app_with_experimenters(data_dir: Path, users: dict[str, str]):  # noqa: ANN201
+    """An app on a fresh data folder (the session's database: SQLite or PostgreSQL) with
+    these experimenters (username -> password), workers off: for TestClient modules."""
+    from app.core.config import Settings
+    from app.main import create_app
+    from app.services.studies import create_experimenter
+    from tests import pg
+
+    data_dir.mkdir(parents=True)
+    web = create_app(
+        Settings(data_dir=data_dir, database_url=pg.url_for(data_dir)), start_workers=False
+    )
+    with web.state.sessions() as db:
+        for username, password in users.items():
+            create_experimenter(db, username, password)
+        db.commit()
+    return web

@@ -13,27 +13,18 @@ import io
 from collections.abc import Iterator
 
 import pytest
-from experimenter_login import login
+from experimenter_login import app_with_experimenters, login
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
-from app.core.config import Settings
-from app.main import create_app
 from app.models import Participant, SurveyAnswer
 from app.services.csv_safe import neutralise
-from app.services.studies import create_experimenter
-from tests import pg
 
 
 @pytest.fixture(scope="module")
 def client(tmp_path_factory) -> Iterator[TestClient]:
     """One app for the module, logged in as an experimenter (tests make distinct studies)."""
-    data = tmp_path_factory.mktemp("exports") / "data"
-    data.mkdir()
-    web = create_app(Settings(data_dir=data, database_url=pg.url_for(data)), start_workers=False)
-    with web.state.sessions() as db:
-        create_experimenter(db, "exp", "password1")
-        db.commit()
+    web = app_with_experimenters(tmp_path_factory.mktemp("exports") / "data", {"exp": "password1"})
     with TestClient(web) as http:
         login(http, "exp", "password1")
         yield http

@@ -19,15 +19,13 @@ from collections.abc import Iterator
 
 import pytest
 from alembic import command
-from experimenter_login import login
+from experimenter_login import app_with_experimenters, login
 from fastapi.testclient import TestClient
 from sqlalchemy import select, text
 from sqlalchemy.exc import IntegrityError
 
-from app.core.config import Settings
 from app.core.errors import Conflict
 from app.db import alembic_config, make_engine, make_sessionmaker, upgrade_to_head
-from app.main import create_app
 from app.models import Experimenter, Study
 from app.services.studies import StudySpec, create_experimenter, create_study, find_study
 from tests import pg
@@ -99,13 +97,9 @@ def test_study_file_errors_owner_and_first_admin(tmp_path, run_cli) -> None:
 @pytest.fixture(scope="module")
 def clients(tmp_path_factory) -> Iterator[tuple[TestClient, TestClient]]:
     """One app for the module; ann and ben logged in (tests make distinct studies)."""
-    data = tmp_path_factory.mktemp("studyfile") / "data"
-    data.mkdir()
-    web = create_app(Settings(data_dir=data, database_url=pg.url_for(data)), start_workers=False)
-    with web.state.sessions() as db:
-        create_experimenter(db, "ann", "password1")
-        create_experimenter(db, "ben", "password2")
-        db.commit()
+    web = app_with_experimenters(
+        tmp_path_factory.mktemp("studyfile") / "data", {"ann": "password1", "ben": "password2"}
+    )
     with TestClient(web) as ann, TestClient(web) as ben:
         login(ann, "ann", "password1")
         login(ben, "ben", "password2")

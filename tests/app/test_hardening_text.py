@@ -12,15 +12,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-from experimenter_login import login
+from experimenter_login import app_with_experimenters, login
 from fastapi.testclient import TestClient
 
-from app.core.config import Settings
 from app.core.errors import Invalid
 from app.core.text import check_text
-from app.main import create_app
 from app.services.studies import create_experimenter
-from tests import pg
 
 BAD = {"NUL": "\x00", "escape": "\x1b[31m", "DEL": "\x7f", "RTL override": "\u202e"}
 
@@ -28,13 +25,9 @@ BAD = {"NUL": "\x00", "escape": "\x1b[31m", "DEL": "\x7f", "RTL override": "\u20
 @pytest.fixture(scope="module")
 def client(tmp_path_factory) -> Iterator[TestClient]:
     """One app for the module, logged in as an experimenter (tests make distinct studies)."""
-    data = tmp_path_factory.mktemp("text") / "data"
-    data.mkdir()
-    web = create_app(Settings(data_dir=data, database_url=pg.url_for(data)), start_workers=False)
-    with web.state.sessions() as db:
-        create_experimenter(db, "exp", "password1")
-        create_experimenter(db, "other", "password1")
-        db.commit()
+    web = app_with_experimenters(
+        tmp_path_factory.mktemp("text") / "data", {"exp": "password1", "other": "password1"}
+    )
     with TestClient(web) as http:
         login(http, "exp", "password1")
         yield http
