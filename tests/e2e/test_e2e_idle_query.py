@@ -54,7 +54,7 @@ def _trial(db_file: Path, token: str) -> tuple[int, str, int | None]:
 
 def _shown(page: Page) -> str:
     """The id of the query on the page ("" while none is)."""
-    return page.evaluate("() => document.getElementById('stage').dataset.query")
+    return page.evaluate("() => document.getElementById('stage')?.dataset.query")
 
 
 def test_an_open_page_left_unanswered_frees_its_slot_and_resumes(
@@ -67,9 +67,9 @@ def test_an_open_page_left_unanswered_frees_its_slot_and_resumes(
     page = browser.new_page()
     page.goto(f"{server.url}/p/{first}")
     page.click("#start")
-    page.wait_for_function("() => document.getElementById('stage').dataset.query", timeout=90_000)
+    page.wait_for_function("() => document.getElementById('stage')?.dataset.query", timeout=90_000)
     query = _shown(page)
-    clip = page.evaluate("() => document.getElementById('clip-a').dataset.src")
+    clip = page.evaluate("() => document.getElementById('clip-a')?.dataset.src")
     trial, _, pid = _trial(db_file, first)
     assert pid is not None
     with httpx.Client(base_url=server.url, timeout=10) as http:
@@ -94,9 +94,9 @@ def test_an_open_page_left_unanswered_frees_its_slot_and_resumes(
     # a key resumes participant 1's trial on the same query and clip, from a new worker
     page.keyboard.press("Space")
     page.wait_for_function(
-        f"() => document.getElementById('stage').dataset.query === '{query}'", timeout=90_000
+        f"() => document.getElementById('stage')?.dataset.query === '{query}'", timeout=90_000
     )
-    assert page.evaluate("() => document.getElementById('clip-a').dataset.src") == clip
+    assert page.evaluate("() => document.getElementById('clip-a')?.dataset.src") == clip
 
     def answered() -> bool:
         """Press U for the query shown (a key on an idle page resumes it first)."""
@@ -116,7 +116,7 @@ def test_an_open_page_left_unanswered_frees_its_slot_and_resumes(
     wait_until(answered, timeout=90)
     # the learner took that answer: its next query follows; nothing was asked twice
     page.wait_for_function(
-        f"() => {{ const q = document.getElementById('stage').dataset.query;"
+        f"() => {{ const q = document.getElementById('stage')?.dataset.query;"
         f" return q && q !== '{query}'; }}",
         timeout=90_000,
     )

@@ -68,7 +68,7 @@ def test_trial_fits_the_screen_on_desktop_and_phone(tmp_path, live_server, brows
             page.locator(".answer").first.tap()
             page.wait_for_function(
                 "(q) => document.getElementById('trial-done') || "
-                "document.getElementById('stage').dataset.query !== q",
+                "document.getElementById('stage')?.dataset.query !== q",
                 arg=query,
                 timeout=60_000,
             )

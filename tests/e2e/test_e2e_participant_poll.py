@@ -58,7 +58,7 @@ def test_page_polls_with_etag_and_keeps_showing_the_query(tmp_path, live_server,
 
     page.keyboard.press("Y")
     page.wait_for_function(
-        "(q) => document.getElementById('stage').dataset.query !== q"
+        "(q) => document.getElementById('stage')?.dataset.query !== q"
         " || document.getElementById('trial-done')",
         arg=query,
         timeout=60_000,
