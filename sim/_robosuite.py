@@ -320,3 +320,58 @@ class RobotTaskEnv(TaskEnv):
         self.goal = snapshot.goal.copy()
         self.elapsed_steps = snapshot.elapsed_steps
         self.last_action = snapshot.last_action.copy()
+
+    # -- exact copies (look-ahead branches) ---------------------------------------------
+    def exact_state(self) -> dict[str, Any]:
+        """What the next steps depend on beyond :meth:`snapshot`, for another env of the task.
+
+        A restored snapshot replays the same picture, but not bit for bit the same motion:
+        MuJoCo's solver warm start and robosuite's controllers (the null-space posture
+        target, the goal orientation) are not in it. This holds MuJoCo's whole integration
+        state (``mj_getState``) and the plain values (arrays, numbers, flags) of this env,
+        its robosuite task, robot, controllers and grippers. :meth:`load_exact_state`, after
+        :meth:`restore` of the snapshot taken with it, makes another env of the same task
+        step exactly as this one would (``tests/sim/test_sim_exact_state.py``).
+        """
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mujoco.mj_stateSize(self._model, spec))
+        mujoco.mj_getState(self._model, self._data, physics, spec)
+        return {"physics": physics, "values": [_plain_values(o) for o in self._stateful()]}
+
+    def load_exact_state(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`exact_state` (call it after restoring the snapshot)."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        mujoco.mj_setState(self._model, self._data, state["physics"], spec)
+        mujoco.mj_forward(self._model, self._data)
+        for obj, values in zip(self._stateful(), state["values"], strict=True):
+            for name, value in values.items():
+                setattr(obj, name, value.copy() if isinstance(value, np.ndarray) else value)
+
+    def _stateful(self) -> list[Any]:
+        robot = self.task.robots[0]
+        controller = robot.composite_controller
+        return [
+            self,
+            self.task,
+            robot,
+            controller,
+            *controller.part_controllers.values(),
+            *robot.gripper.values(),
+        ]
+
+
+# attributes that describe how an env draws, not where it is: never copied between envs
+_NOT_STATE = frozenset({"_meshes_cell", "_np_random_seeded"})
+
+
+def _plain_values(obj: Any) -> dict[str, Any]:
+    """Copies of an object's array, number, flag and None attributes."""
+    out: dict[str, Any] = {}
+    for name, value in vars(obj).items():
+        if name in _NOT_STATE:
+            continue
+        if isinstance(value, np.ndarray):
+            out[name] = value.copy()
+        elif value is None or isinstance(value, bool | int | float | np.generic):
+            out[name] = value
+    return out

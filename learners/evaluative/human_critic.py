@@ -93,6 +93,8 @@ class HumanCriticSAC(SAC):
         ``mix-of-mins`` (this project's earlier rule): w_Q min_i Q_i + w_H min_i H_i.
         w_Q = 1 / (1 + lambda_h), w_H = lambda_h / (1 + lambda_h).
     step_hook: called after every environment step, once the transition is stored.
+    rollout_hook: called before every environment step, once the previous step's gradient
+        steps are done (the learner keeps its state there for look-ahead branches).
     All other parameters are SB3 SAC's (MlpPolicy on a flat Box observation, no gSDE).
 
     H is a twin network (two heads, as SAC's critic) regressed with MSE on the labels in the
@@ -127,6 +129,7 @@ class HumanCriticSAC(SAC):
         self.lambda_h = float(lambda_h)
         self.human_net_arch = human_net_arch
         self.step_hook: Callable[[], None] | None = None
+        self.rollout_hook: Callable[[], None] | None = None
         self.separate_human_critic: EnsembleCritic | None = None
         kwargs.setdefault("replay_buffer_class", FeedbackReplayBuffer)
         super().__init__(*args, **kwargs)
@@ -202,6 +205,11 @@ class HumanCriticSAC(SAC):
             act_t = th.as_tensor(np.asarray(action, dtype=np.float32).reshape(1, -1))
             _, values = self.q_and_h(obs_t.to(self.device), act_t.to(self.device))
         return float(values.min())
+
+    def collect_rollouts(self, *args: Any, **kwargs: Any) -> Any:
+        if self.rollout_hook is not None:
+            self.rollout_hook()
+        return super().collect_rollouts(*args, **kwargs)
 
     def _on_step(self) -> None:
         super()._on_step()

@@ -10,6 +10,7 @@ action as the one that wrote it.
 
 from __future__ import annotations
 
+import copy
 import os
 import random
 from collections.abc import Callable
@@ -228,9 +229,20 @@ class EvaluativeLearner:
         """Write a checkpoint (atomically: a crash mid-write keeps the previous one)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        state = self._state(in_step=self._in_step_hook)
+        tmp = path.with_name(path.name + ".tmp")
+        th.save(state, tmp)
+        os.replace(tmp, path)
+        return path
+
+    def _state(self, in_step: bool, buffer: bool = True) -> dict[str, Any]:
+        """Everything a checkpoint holds; ``in_step``: taken from inside a step's hook.
+
+        The nets' tensors are the live ones (``th.save`` writes them at once); a state kept
+        in memory is :meth:`capture`'s copy. ``buffer=False`` leaves the replay buffer out.
+        """
         m = self.model
-        in_step = self._in_step_hook
-        state = {
+        return {
             "format": CHECKPOINT_FORMAT,
             "task": self.task,
             "algo": self.algo,
@@ -260,7 +272,7 @@ class EvaluativeLearner:
             },
             # Saved from inside a step: SB3 still owes that step's gradient update.
             "pending_train": in_step and m.num_timesteps > m.learning_starts,
-            "buffer": m.replay_buffer.state_dict(),
+            "buffer": m.replay_buffer.state_dict() if buffer else None,
             "wrapper": self.env.state_dict(),
             "env": _env_state(self.env.env),
             "rng": {
@@ -268,10 +280,31 @@ class EvaluativeLearner:
                 "action_space": m.action_space.np_random.bit_generator.state,
             },
         }
-        tmp = path.with_name(path.name + ".tmp")
-        th.save(state, tmp)
-        os.replace(tmp, path)
-        return path
+
+    # -- look-ahead branches ---------------------------------------------------------------
+    def keep_step_starts(self, on: bool = True) -> None:
+        """Keep (``on``) a copy of the learner's state before every env step: :attr:`step_start`.
+
+        Taken once the previous step's gradient steps are done and before the action is
+        drawn, so the state a query was asked from (the replay buffer aside, which a step
+        changes only after its query) is what :meth:`restore_step` needs to run that step
+        again on another learner of the same task, algorithm and settings.
+        """
+        self.step_start: dict[str, Any] | None = None
+        self.model.rollout_hook = self._keep_step_start if on else None
+
+    def _keep_step_start(self) -> None:
+        self.step_start = copy.deepcopy(self._state(in_step=False, buffer=False))
+
+    def restore_step(self, start: dict[str, Any], buffer_of: EvaluativeLearner) -> None:
+        """Become ``buffer_of`` as it was at ``start`` (its :attr:`step_start`), with its buffer.
+
+        Called while ``buffer_of`` waits on the query of the step that followed ``start``:
+        its replay buffer is then still the one that step will add to.
+        """
+        state = copy.deepcopy(start)  # (loading may keep references: each branch its own)
+        state["buffer"] = buffer_of.model.replay_buffer.state_dict()  # (a copy)
+        self._load_state(state)
 
     def _load_state(self, state: dict[str, Any]) -> None:
         m, nets = self.model, state["nets"]
@@ -329,6 +362,8 @@ def _env_state(env: Any) -> dict[str, Any]:
     base = env.unwrapped
     return {
         "snapshot": base.snapshot() if supports_snapshots(env) else None,
+        # (robosuite tasks) what makes a restored env step bit for bit as this one
+        "exact": base.exact_state() if hasattr(base, "exact_state") else None,
         "generators": {
             name: value.bit_generator.state
             for name, value in vars(base).items()
@@ -357,6 +392,8 @@ def _restore_env(env: Any, state: dict[str, Any]) -> bool:
     if state["snapshot"] is None or not supports_snapshots(env):
         return False
     base.restore(state["snapshot"])
+    if state.get("exact") is not None and hasattr(base, "load_exact_state"):
+        base.load_exact_state(state["exact"])
     return True
 
 
