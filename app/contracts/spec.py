@@ -145,6 +145,16 @@ class OffersLookAhead(Protocol):
 
 
 @runtime_checkable
+class OffersBranches(Protocol):
+    """A trial learner whose next steps can be run ahead for each answer (evaluative)."""
+
+    def look_ahead_branches(self, moments: Callable[[Any], None] | None) -> Any:
+        """Its :class:`learners.evaluative.branching.Branches` (its run then adopts them), or
+        None where it cannot branch; ``moments``: called with each moment a branch records."""
+        ...
+
+
+@runtime_checkable
 class OffersMoments(Protocol):
     """A trial learner with recorded moments a renderer may draw ahead of being asked."""
 

@@ -50,8 +50,10 @@ class Settings(BaseSettings):
     worker_stall_s: a worker that shows no progress this long while it does not wait on an
         answer (no step, no query, no answer taken) is killed and its trial restarted from
         its checkpoint (as after a crash; a done trial's final evaluation is not watched).
-    look_ahead: preference look-ahead (``app.workers.look_ahead``): "1" on (the other
-        answer's branch only with a spare core), "both" (both answers always), "0" off.
+    look_ahead: the next query prepared for each answer while the person watches
+        (preference: ``app.workers.look_ahead``; evaluative: ``app.workers.branch_ahead``):
+        "1" on (the less likely answers' branches only with a spare core), "both" (every
+        answer always), "0" off.
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
     clip_cache: keep encoded preference clips by content in ``<cache>/clips`` for every
         trial on the machine (``app.workers.clip_cache``; ``DUALGUIDE_CLIP_CACHE=0``: off).

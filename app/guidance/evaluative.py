@@ -108,6 +108,8 @@ class EvaluativeTrial:
         from learners.evaluative import PRESETS, build_learner, load_learner
 
         self.spec = spec
+        self.teacher = teacher
+        self.branches: Any = None  # look-ahead branches, once the worker asks for them
         self.checkpoint = spec.checkpoint_dir / "evaluative.pt"
         self.learner = resume(
             self.checkpoint,
@@ -144,13 +146,56 @@ class EvaluativeTrial:
                 self.learner.save(self.checkpoint)
             progress(info)
 
-        self.learner.learn(self.spec.budget, progress=on_step)
+        if self.branches is None:
+            self.learner.learn(self.spec.budget, progress=on_step)
+        else:
+            from learners.evaluative.branching import learn_with_branches
+
+            self.learner = learn_with_branches(
+                self.learner,
+                self.branches,
+                self.teacher.evaluate,
+                on_step,
+                on_adopt=self._adopt,
+            )
         self.transitions.flush()
         self.learner.save(self.checkpoint)
         return TrialResult(
             extra={"stats": self.learner.stats()},
             evaluate=self.evaluate if self.spec.eval_episodes > 0 else None,
         )
+
+    def look_ahead_branches(self, moments: Any = None) -> Any:
+        """Branches for the answers of each query (:mod:`learners.evaluative.branching`).
+
+        Only where a branch can step exactly as the learner would: a simulated task whose
+        env copies its exact state (not a real arm: a branch would drive it; not Lunar-Lander:
+        Box2D's contact state cannot be copied). Spare learners are built like this one.
+        """
+        from learners.evaluative import build_learner
+        from learners.evaluative.branching import Branches, Relay
+        from sim.catalog import task as catalog_task
+
+        base = self.learner.env.unwrapped
+        if catalog_task(self.spec.task).real or not hasattr(base, "exact_state"):
+            return None
+        learner = self.learner
+        if self.branches is None:
+            self.branches = Branches(
+                lambda: build_learner(
+                    learner.task, learner.algo, Relay(moments), learner.config, learner.seed
+                ),
+                self.spec.budget,
+                moments=moments,
+            )
+        return self.branches
+
+    def _adopt(self, branch: Any) -> None:
+        """A branch becomes the learner: its steps go to the step log, and its next ones."""
+        for row in branch.transitions:
+            self.transitions.append(**row)
+        branch.learner.env.on_transition = self.transitions.append
+        self.learner = branch.learner
 
     def evaluate(self) -> tuple[float | None, float | None]:
         """(mean return, success rate) of the final policy over ``eval_episodes`` episodes."""

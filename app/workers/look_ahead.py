@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersLookAhead
+from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersBranches, OffersLookAhead
 from app.workers.clips import write_clip
 from app.workers.render_ahead import SpareCoreGate
 
@@ -213,10 +213,27 @@ def look_ahead_for(
 ) -> LookAhead | None:
     """The worker's look-ahead for a trial learner that offers it; None if off or not offered.
 
-    ``mode`` is the server setting ``look_ahead``: "0" off; "both": both answers without a
-    spare core. The trial learner offers it through :class:`app.contracts.spec.OffersLookAhead`.
+    ``mode`` is the server setting ``look_ahead``: "0" off; "both": every answer without a
+    spare core. A preference trial learner offers it through
+    :class:`app.contracts.spec.OffersLookAhead`, an evaluative one through
+    :class:`~app.contracts.spec.OffersBranches` (:mod:`app.workers.branch_ahead`).
     """
-    if mode == "0" or not isinstance(trial_learner, OffersLookAhead):
+    if mode == "0":
+        return None
+    if isinstance(trial_learner, OffersBranches):  # evaluative: app.workers.branch_ahead
+        from app.workers.branch_ahead import BranchAhead
+
+        branches = trial_learner.look_ahead_branches(getattr(teacher, "moment_recorded", None))
+        if branches is None:
+            return None
+        return BranchAhead(
+            branches,
+            lambda: teacher.renderer,
+            folder,
+            max_frames=getattr(teacher, "max_frames", 25),
+            spare=None if mode == "both" else spare,
+        )
+    if not isinstance(trial_learner, OffersLookAhead):
         return None
     learner = trial_learner.look_ahead_learner()
     if not isinstance(learner, LookAheadLearner):

@@ -233,7 +233,7 @@ def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:
     assert look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare)._has_spare_core() is False
     both = look_ahead_for(Trial(), Teacher(), tmp_path / "a", spare, mode="both")
     assert both._has_spare_core() is True
-    assert look_ahead_for(object(), Teacher(), tmp_path / "b") is None  # evaluative: none
+    assert look_ahead_for(object(), Teacher(), tmp_path / "b") is None  # offers neither
     assert look_ahead_for(Trial(), Teacher(), tmp_path / "c", mode="0") is None
     # the setting reaches the worker through Settings (DUALGUIDE_LOOK_AHEAD)
     assert Settings(data_dir=tmp_path, look_ahead="both").look_ahead == "both"

@@ -1,0 +1,191 @@
+"""Look-ahead for evaluative queries: the learner's next steps and clip, for each answer, while the person watches.
+
+After an evaluative answer the learner takes its next steps up to its next query (each
+with its gradient steps: 8 of batch 512 in a human-study trial, about 70 ms a step
+here) and the web teacher draws and encodes that query's clip; the participant waits
+for all of it. While the web teacher waits for the answer to query t,
+:class:`BranchAhead` does that work ahead, in pieces between the teacher's answer
+checks, on the trial's :class:`learners.evaluative.branching.Branches`:
+
+1. for each answer, most given first (U, T, Y on ties), a spare learner runs the asked
+   step again with that answer and goes on to its next query, one step per piece. With
+   a core to spare (render-ahead's rule: at most half the cores run learners) all three
+   answers; otherwise only the most given one, since the others' work would be another
+   participant's wait. Spare learners are built when first needed (one per wait, once
+   the query has been shown for ``build_after_s``: building one takes about as long as
+   a trial's learner);
+2. the clip of each ready branch's next query, drawn (two frames per piece, through the
+   worker's renderer and so its frame cache: the branches' moments were handed to it as
+   they were recorded) and encoded into ``<clips>/<trial>/ahead/``.
+
+When the answer comes, the trial's run adopts that answer's branch
+(:func:`learners.evaluative.branching.learn_with_branches`): its next query is asked at
+once, and the web teacher moves its ready clip into place (:meth:`take`). A branch still
+computing is adopted as it is and goes on from there; without a branch the learner
+takes the answer as before. Nothing of a branch not taken reaches the database or a
+checkpoint; the clip files are scratch (the folder is emptied when a worker starts).
+
+The server setting ``look_ahead`` "0" turns it off; "both" runs every answer's branch
+even without a spare core.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.contracts.spec import ClipRenderer
+from app.workers.clips import write_clip
+from app.workers.render_ahead import SpareCoreGate
+
+log = logging.getLogger("dualguide.worker")
+
+FRAMES_PER_PIECE = 2
+
+
+class BranchAhead(SpareCoreGate):
+    """The web teacher's look-ahead for an evaluative trial (see the module doc).
+
+    branches: the trial learner's :class:`~learners.evaluative.branching.Branches`.
+    renderer: the worker's clip renderer, or a callable returning it.
+    folder: scratch folder for ready clips (emptied now).
+    max_frames: a clip shows the last ``max_frames`` moments (as the web teacher).
+    spare: whether the server has a core to spare; None: always.
+    build_after_s: a spare learner is built only once the query has waited this long.
+    """
+
+    def __init__(
+        self,
+        branches: Any,
+        renderer: ClipRenderer | Callable[[], ClipRenderer],
+        folder: Path,
+        max_frames: int = 25,
+        spare: Callable[[], bool] | None = None,
+        build_after_s: float = 0.3,
+    ) -> None:
+        self.branches = branches
+        self._renderer = renderer
+        self.folder = Path(folder)
+        shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.max_frames = max_frames
+        self.build_after_s = build_after_s
+        self._init_spare(spare)
+        self._step: int | None = None
+        self._since = 0.0
+        self._built_this_wait = False
+        self._order: list[int] = []
+        self._drawing: Iterator[None] | None = None
+        self._ready: dict[tuple[int, ...], tuple[Path, list[Any]]] = {}
+        self._made = 0
+        self.broken = False
+        self.clips = 0  # clips encoded ahead (for the benchmark and tests)
+        self.taken = 0  # ready clips used for a query
+
+    @property
+    def renderer(self) -> ClipRenderer:
+        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
+            self._renderer = self._renderer()
+        return self._renderer
+
+    def key(self, snapshots: list[Any]) -> tuple[int, ...]:
+        """What identifies a clip: the moments it shows (the branch's snapshot objects)."""
+        return tuple(id(s) for s in list(snapshots)[-self.max_frames :])
+
+    # -- the web teacher's side ------------------------------------------------------------
+    def work(self, seconds: float) -> float:
+        """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
+        deadline = time.monotonic() + seconds
+        step = self.branches.pending_step
+        if step is None or self.broken:
+            return seconds
+        if step != self._step:  # a new query is being asked: plan for its answers
+            self._step, self._since = step, time.monotonic()
+            self._built_this_wait, self._drawing = False, None
+            self._order = self.branches.order()
+        try:
+            while time.monotonic() < deadline and self._piece():
+                pass
+        except Exception:  # noqa: BLE001 (look-ahead is an optimisation: the learner goes on)
+            log.exception("evaluative look-ahead failed; the trial goes on without it")
+            self.broken = True
+            self.branches.drop()
+        return max(0.0, deadline - time.monotonic())
+
+    def finish(self, answer: int) -> None:
+        """The answer came (the trial's run adopts its branch; nothing to finish here)."""
+
+    def take(self, snapshots: list[Any]) -> Path | None:
+        """The ready clip file of these moments (the caller moves it), or None."""
+        path, _ = self._ready.pop(self.key(snapshots), (None, None))
+        if path is not None and path.exists():
+            self.taken += 1
+            return path
+        return None
+
+    def discard(self) -> None:
+        """Drop every ready clip (the branches not chosen)."""
+        for path, _ in self._ready.values():
+            path.unlink(missing_ok=True)
+        self._ready.clear()
+        self._drawing = None
+
+    # -- the work, in pieces ---------------------------------------------------------------
+    def _piece(self) -> bool:
+        """One piece of work; False when there is nothing left to do for this query."""
+        branches = self.branches
+        answers = self._order if self._has_spare_core() else self._order[:1]
+        for answer in answers:
+            if answer not in branches.branches:
+                if branches.start(answer):
+                    return True
+                waited = time.monotonic() - self._since
+                if (
+                    branches.spare_needed()
+                    and not self._built_this_wait
+                    and waited >= self.build_after_s
+                ):
+                    self._built_this_wait = True
+                    branches.make_spare()
+                    return True
+                continue
+            if branches.step(answer):
+                return True
+        if self._drawing is None:
+            if not self._to_draw():
+                return False
+            self._drawing = self._draw_ready()
+        try:
+            next(self._drawing)
+        except StopIteration:
+            self._drawing = None
+        return True
+
+    def _to_draw(self) -> list[list[Any]]:
+        """The moments of each ready branch's next query whose clip is not drawn yet."""
+        out = []
+        for _, query in self.branches.ready_queries():
+            moments = list(query.recent_snapshots)[-self.max_frames :]
+            if self.key(moments) not in self._ready:
+                out.append(moments)
+        return out
+
+    def _draw_ready(self) -> Iterator[None]:
+        for moments in self._to_draw():
+            key = self.key(moments)
+            frames: list[np.ndarray] = []
+            for i in range(0, len(moments), FRAMES_PER_PIECE):
+                frames += self.renderer.frames(moments[i : i + FRAMES_PER_PIECE])
+                yield
+            self._made += 1
+            path = self.folder / f"{self._step:07d}-{self._made}.mp4"
+            write_clip(frames, path, self.renderer.fps)
+            self._ready[key] = (path, moments)  # (kept alive: their ids stay theirs)
+            self.clips += 1
+            yield
