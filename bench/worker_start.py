@@ -51,8 +51,8 @@ def main() -> None:
 
     marks = [("imports (fork server preload)", time.perf_counter() - began)]
     from app import guidance
-    from app.workers import learners
     from app.contracts.spec import TrialSpec
+    from app.workers import learners
 
     kind = guidance.get(args.guidance)
     spec = TrialSpec(

@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from app.workers import learners as real
 from app.contracts.spec import Progress, TrialResult, TrialSpec
+from app.workers import learners as real
 from learners.teacher import Teacher
 
 renderer = real.renderer

@@ -8,14 +8,6 @@ import pandas as pd
 import pytest
 
 from app.analysis.complete_cases import Exclusion
-from app.contracts.measures import (
-    EXPERIENCE,
-    INTELLIGENCE,
-    NO_FEEDBACK_COUNT,
-    REWARD_MATCH,
-    TRAINING_TIME,
-    measure_for,
-)
 from app.analysis.pformat import format_df, format_f, format_p, ordinal
 from app.analysis.repeated_measures import (
     AnovaResult,
@@ -25,6 +17,14 @@ from app.analysis.repeated_measures import (
     analyse_measure,
 )
 from app.analysis.sentences import bullet, describe
+from app.contracts.measures import (
+    EXPERIENCE,
+    INTELLIGENCE,
+    NO_FEEDBACK_COUNT,
+    REWARD_MATCH,
+    TRAINING_TIME,
+    measure_for,
+)
 
 EF = ["EF-25%", "EF-50%", "DREF"]
 

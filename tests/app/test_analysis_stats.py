@@ -7,10 +7,10 @@ import pingouin as pg
 import pytest
 
 from app.analysis.complete_cases import AnalysisInputError
-from app.contracts.measures import TRAINING_TIME, measure_for
 from app.analysis.order_check import order_check
 from app.analysis.repeated_measures import analyse_measure
 from app.analysis.report import analyse
+from app.contracts.measures import TRAINING_TIME, measure_for
 
 # Field, A. (2009). Discovering Statistics Using SPSS (3rd ed.), ch. 13, the "Bushtucker
 # trial": time to retch (s) of 8 celebrities after eating each of 4 animals. Published:

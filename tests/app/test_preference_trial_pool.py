@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from app.workers.learners import build
 from app.contracts.spec import TrialSpec
+from app.workers.learners import build
 from learners.preference import PreferenceOracle
 from learners.preference import pool as pool_module
 from learners.preference.features import TRUE_THETA
