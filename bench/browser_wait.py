@@ -43,7 +43,8 @@ server does in the background for its preference studies, once per machine:
 Settings: each guidance type with 1 and with 4 concurrent participants (each its own
 browser context, each a trial worker), three trials each (the study's conditions).
 Figures go to ``bench/results.json`` (``browser_wait_p95_s``, ``next_trial_first_clip_p95_s``,
-``cold_first_trial_s``) and to a table in BENCHMARKS.md.
+``cold_first_trial_s``, ``server_cpu_per_answer_s``: the server's CPU seconds per answer
+with one participant, per guidance type) and to a table in BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -375,6 +376,11 @@ def main() -> None:
             name += f" ({len(runs)} runs pooled)"
         rows.append(row(name, waits, load))
         results["browser_wait_cpu"][f"{guidance}-{n}"] = cpu_shares(waits)
+        if n == 1:  # the server's CPU seconds per answer, one participant (its own cost)
+            per_answer = results["browser_wait_cpu"][f"{guidance}-{n}"].get(
+                "server_cpu_s_per_answer"
+            )
+            results.setdefault("server_cpu_per_answer_s", {})[guidance] = per_answer
         print(rows[-1], flush=True)
         print(
             f"  Continue -> first clip (s): {[round(x, 2) for x in waits.next_trial]}; "

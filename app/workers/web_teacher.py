@@ -18,11 +18,12 @@ known-answer catch query, stored and answered like any other (``Query.catch``) b
 returned to the learner; the learner's query ``n`` then has ``seq = n + catches before
 it``, the same after a restart. Every clip's SHA-256 is stored with its query.
 
-While it waits, a preference trial's look-ahead (``look_ahead``, see
-:mod:`app.workers.look_ahead`) prepares the next query's clips for both answers; a
-clip it has ready is moved into place instead of drawn, and the rest is dropped. It works
-in pieces of a few milliseconds between the answer checks; an answer whose branch it is
-computing then has that branch finished (the rest of it) before it is returned.
+While it waits, the trial's look-ahead (``look_ahead``) prepares the next query for
+each answer: a preference trial's (:mod:`app.workers.look_ahead`) learns both answers and
+draws the next pair's clips; an evaluative trial's (:mod:`app.workers.branch_ahead`) runs
+the learner's next steps for each answer and draws the next clip. A clip it has ready is
+moved into place instead of drawn, and the rest is dropped. It works in pieces (a few
+milliseconds, or one learner step) between the answer checks.
 """
 
 from __future__ import annotations
