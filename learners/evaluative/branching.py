@@ -10,9 +10,9 @@ How a learner is paused and copied, in one thread:
 
 - every learner's :meth:`~EvaluativeLearner.learn` runs in its own greenlet
   (:class:`LearnerRun`). Its teacher is a :class:`Relay`, which hands each query to the
-  greenlet that drives it and waits there for the answer; a branch's progress hook
-  hands control back after every step, so branches advance one step per piece between
-  the web teacher's answer checks. One thread keeps the GL context of the clip renderer
+  greenlet that drives it and waits there for the answer; a branch hands control back
+  after every step and every gradient step, so branches advance in pieces of a few
+  milliseconds between the web teacher's answer checks. One thread keeps the GL context of the clip renderer
   where it was made, and no lock is shared with anything;
 - the learner keeps its state before every step (``keep_step_starts``). A branch for
   query t is a spare learner loaded from that state and the live learner's replay
@@ -75,9 +75,10 @@ class LearnerRun:
     """``learner.learn(target)`` in a greenlet of its own, with its own random generators.
 
     :meth:`switch` runs it until it hands control back: ``(QUERY, query)`` (it waits for
-    the answer, given to the next :meth:`switch`), ``(PIECE, None)`` (a branch's step is
-    done) or ``(DONE, None)`` (``learn`` returned). ``progress(record)`` is called after
-    every step, inside the run; ``pieces``: hand control back after every step.
+    the answer, given to the next :meth:`switch`), ``(PIECE, None)`` (a branch's step or
+    gradient step is done) or ``(DONE, None)`` (``learn`` returned). ``progress(record)``
+    is called after every step, inside the run; ``pieces``: hand control back after every
+    step and every gradient step.
     """
 
     def __init__(
@@ -95,6 +96,7 @@ class LearnerRun:
         self.done = False
         self._greenlet = greenlet.greenlet(self._main)
         self._target = int(target)
+        learner.model.gradient_hook = self._on_gradient_step
 
     def _main(self, *_: Any) -> tuple[str, None]:
         self.learner.learn(self._target, progress=self._on_step)
@@ -104,6 +106,10 @@ class LearnerRun:
         if self.progress is not None:
             self.progress(record)
         if self.pieces:
+            greenlet.getcurrent().parent.switch((PIECE, None))
+
+    def _on_gradient_step(self) -> None:
+        if self.pieces:  # a branch's piece: one gradient step (8 make a step with training)
             greenlet.getcurrent().parent.switch((PIECE, None))
 
     def switch(self, value: Any = None) -> tuple[str, Any]:

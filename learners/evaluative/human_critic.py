@@ -95,6 +95,8 @@ class HumanCriticSAC(SAC):
     step_hook: called after every environment step, once the transition is stored.
     rollout_hook: called before every environment step, once the previous step's gradient
         steps are done (the learner keeps its state there for look-ahead branches).
+    gradient_hook: called after every gradient step of the human-critic update (a
+        look-ahead branch hands control back there, so its pieces are one update long).
     All other parameters are SB3 SAC's (MlpPolicy on a flat Box observation, no gSDE).
 
     H is a twin network (two heads, as SAC's critic) regressed with MSE on the labels in the
@@ -130,6 +132,7 @@ class HumanCriticSAC(SAC):
         self.human_net_arch = human_net_arch
         self.step_hook: Callable[[], None] | None = None
         self.rollout_hook: Callable[[], None] | None = None
+        self.gradient_hook: Callable[[], None] | None = None
         self.separate_human_critic: EnsembleCritic | None = None
         kwargs.setdefault("replay_buffer_class", FeedbackReplayBuffer)
         super().__init__(*args, **kwargs)
@@ -284,6 +287,8 @@ class HumanCriticSAC(SAC):
                 with th.no_grad():
                     th._foreach_lerp_(self._target_params, self._q_params, self.tau)
             losses.append((ent_coef, actor_loss, critic_loss, human_loss, ent_coef_loss))
+            if self.gradient_hook is not None:
+                self.gradient_hook()
 
         self._n_updates += gradient_steps
         self._record_losses(losses)
