@@ -130,12 +130,15 @@ async def participant(  # noqa: ANN001
     waits: Waits,
     read_s: float = 0.0,
     look_s: float = 0.0,
+    look_through: float | None = None,
 ) -> None:
     """One person: instructions -> every trial, pressing keys as soon as clips play.
 
     read_s: seconds spent on the instructions and on each trial's result page before
     clicking (0: at once, the hardest case; a person reads for longer).
     look_s: seconds watching each query's clip(s) before pressing its key (0: at once).
+    look_through: if set, the key comes this many seconds after the clip(s) have played
+        through once (their longest ``duration``), instead of after ``look_s``.
     """
     context = await browser.new_context(viewport={"width": 1280, "height": 720})
     page = await context.new_page()
@@ -174,7 +177,13 @@ async def participant(  # noqa: ANN001
             waits.answers.append((seen["at"] - pressed_at) / 1000)
             last = seen["query"]
         first_of_trial = False
-        if look_s:
+        if look_through is not None:
+            longest = await page.evaluate(
+                "() => Math.max(0, ...[...document.querySelectorAll('#stage video')]"
+                ".map(v => v.duration || 0))"
+            )
+            await asyncio.sleep(longest + look_through)
+        elif look_s:
             await asyncio.sleep(look_s)
         await page.keyboard.press(keys[pressed % len(keys)])
         pressed, pressed_in_trial = pressed + 1, True
