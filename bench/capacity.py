@@ -164,7 +164,7 @@ def main() -> None:
     header = [
         "| guidance | Chromium answers | key -> next clip p50 (s) | p95 (s) | max (s) "
         "| scripted answers | answer -> next clips received p50 / p95 (s) | errors | load "
-        "| CPU while they ran |",
+        "| CPU while they ran (per answer: all four participants' answers) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows, results = [], {"capacity_p95_s": {}}
@@ -176,7 +176,7 @@ def main() -> None:
         rows.append(
             f"| {guidance} | {len(a)} | {statistics.median(a):.3f} | {p95(a):.3f} | "
             f"{max(a):.3f} | {len(others)} | {scripted_cell} | {len(load.errors)} | "
-            f"{average:.1f} | {cpu_cell(waits)} |"
+            f"{average:.1f} | {cpu_cell(Waits(answers=a + others, cpu=waits.cpu))} |"
         )
         print(rows[-1], flush=True)
         if load.errors:
