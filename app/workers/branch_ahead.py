@@ -7,6 +7,10 @@ for all of it. While the web teacher waits for the answer to query t,
 :class:`BranchAhead` does that work ahead, in pieces between the teacher's answer
 checks, on the trial's :class:`learners.evaluative.branching.Branches`:
 
+Only once the learner trains (past its ``learning_starts``, 500 steps in a human-study
+trial): before that it acts at random and makes no gradient step, so an answer changes
+nothing of what follows, and the wait is a few milliseconds of env steps anyway.
+
 1. for each answer, most given first (U, T, Y on ties), a spare learner runs the asked
    step again with that answer and goes on to its next query, one step per piece. With
    a core to spare (render-ahead's rule: at most half the cores run learners) all three
@@ -103,7 +107,7 @@ class BranchAhead(SpareCoreGate):
         """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
         deadline = time.monotonic() + seconds
         step = self.branches.pending_step
-        if step is None or self.broken:
+        if step is None or self.broken or not self.branches.answers_matter:
             return seconds
         if step != self._step:  # a new query is being asked: plan for its answers
             self._step, self._since = step, time.monotonic()

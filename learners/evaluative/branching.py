@@ -210,6 +210,17 @@ class Branches:
         self._start = live.learner.step_start
 
     @property
+    def answers_matter(self) -> bool:
+        """Whether the pending query's answer changes what the learner does next.
+
+        Not before SB3's ``learning_starts``: until then the learner acts at random and
+        makes no gradient step, so every answer's next steps are the same (and cheap).
+        """
+        if self._query is None or self._live is None:
+            return False
+        return int(self._query.step) > int(self._live.learner.model.learning_starts)
+
+    @property
     def pending_step(self) -> int | None:
         """The step of the query the branches are for (None: none)."""
         return None if self._query is None else int(self._query.step)

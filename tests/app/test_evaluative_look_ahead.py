@@ -4,11 +4,13 @@ A real ``dualguide serve`` on loopback runs the real EF-50 % learner (Reaching-S
 training from its first step: ``bench/training_factory.py``) in its worker process with
 the real clip renderer, every answer's branch prepared (``DUALGUIDE_LOOK_AHEAD=both``). A
 participant thread answers U, T and Y in turn through the participant API, each once the
-worker has drawn the next query's clip for all three answers. Checked: every later
-query's clip was on disk before the answer that led to it was sent (made ahead, then
-moved into place); the queries (steps and what the env reported at each) are those the
-plain learner asks for the same seed and answers; the branches not chosen leave no file
-and no query row behind, and the trial's step log has every step once.
+worker has drawn the next query's clip for all three answers. Once, with those clips
+ready, the worker is SIGKILLed: the restarted worker (from its checkpoint) asks the same
+query again and prepares again. Checked: every later query's clip was on disk before the
+answer that led to it was sent (made ahead, then moved into place); the queries (steps
+and what the env reported at each) are those the plain learner asks for the same seed
+and answers, the kill included; the branches not chosen leave no file and no query row
+behind, and the trial's step log has every step, in order, with the answers given.
 """
 
 from __future__ import annotations
@@ -20,25 +22,25 @@ import time
 from pathlib import Path
 
 import httpx
-import numpy as np
 
 from app.core.config import Settings
-from tests.app.test_preference_look_ahead import _ahead_files, _loopback
+from tests.app.test_preference_look_ahead import _ahead_files, _kill_worker, _loopback
 
-TASK, ALGO, BUDGET = "reaching-sim", "ef-50", 16
+TASK, ALGO, BUDGET, KILL_AT = "reaching-sim", "ef-50", 16, 3
 KEYS = {"u": 1, "t": -1, "y": 0}
 
 
-def _wait_until_drawn(folder: Path, timeout: float = 60.0) -> int:
-    """Until the look-ahead folder holds the three answers' clips (or fewer, stable 5 s:
-    the trial's last steps have no next query)."""
+def _wait_until_drawn(folder: Path, after: float = 0.0, timeout: float = 90.0) -> int:
+    """Until the look-ahead folder holds the three answers' clips made after ``after``, or
+    at least one and no more for 3 s (a spare learner is built once per wait, so the
+    first queries have fewer branches; the trial's last steps have no next query)."""
     deadline = time.monotonic() + timeout
     last, since = -1, time.monotonic()
     while time.monotonic() < deadline:
-        n = len(_ahead_files(folder))
+        n = len(_ahead_files(folder, after))
         if n != last:
             last, since = n, time.monotonic()
-        if n >= 3 or time.monotonic() - since > 5.0:
+        if n >= 3 or (n >= 1 and time.monotonic() - since > 3.0):
             return n
         time.sleep(0.05)
     return last
@@ -58,6 +60,7 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     sent: dict[int, float] = {}
     drawn: dict[int, int] = {}
     errors: list[str] = []
+    killed: list[tuple[int, int]] = []
 
     def participant() -> None:
         api = f"/p/{token}/api"
@@ -77,6 +80,9 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
                     seen = q["id"]
                     folder = next((data / "clips").glob("*/ahead"))
                     drawn[q["seq"]] = _wait_until_drawn(folder)
+                    if q["seq"] == KILL_AT and not killed:
+                        killed.append(_kill_worker(data / "dualguide.db"))
+                        drawn[q["seq"]] = _wait_until_drawn(folder, after=time.time() - 0.5)
                     sent[q["seq"]] = time.time()
                     key = keys[q["seq"] % len(keys)]
                     http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
@@ -106,12 +112,17 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     finally:
         con.close()
     assert status == "done"
-    assert len(rows) >= 4 and n_queries == len(rows)
+    assert len(killed) == 1 and killed[0][0] != killed[0][1], killed  # a new worker took over
+    assert len(rows) > KILL_AT + 1 and n_queries == len(rows)
     assert [r[0] for r in rows] == list(range(len(rows)))
     clips = data / "clips"
-    # every later query's clip existed before the answer leading to it was sent
+    # every query but the last had a branch drawn ahead; where all three answers' were,
+    # the next query's clip existed before the answer leading to it was sent
     assert all(drawn[seq] >= 1 for seq in range(len(rows) - 1)), drawn
-    for seq, _, _, path, _, _ in rows[1:]:
+    ahead = [seq for seq in range(1, len(rows)) if drawn[seq - 1] >= 3]
+    assert len(ahead) >= len(rows) // 2, drawn
+    for seq in ahead:
+        path = rows[seq][3]
         assert (clips / path).stat().st_mtime < sent[seq - 1], (seq, path)
     trial_dir = clips / str(rows[0][5])
     assert _ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
@@ -141,12 +152,13 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     plain.learn(BUDGET)
     assert [(r[1], json.loads(r[2])) for r in rows] == replay.asked
 
-    # the step log: every step once, in order, the answers given at the queried ones
-    from app.contracts.transitions import FOLDER, RECORDS, read_layout
+    # the step log: every step (a step run again after the kill keeps its last record),
+    # in order, the answers given at the queried ones
+    from app.contracts.transitions import FOLDER, read_steps
 
     log = Settings(data_dir=data).resolved().checkpoints_dir / str(trial_id) / FOLDER
-    records = np.fromfile(log / RECORDS, dtype=read_layout(log))
+    records = read_steps(log)
     assert records["step"].tolist() == list(range(1, BUDGET + 1))
-    queried = records[records["queried"].astype(bool)]
-    assert queried["step"].tolist() == [r[1] for r in rows]
-    assert queried["answer"].tolist() == [r[4] for r in rows]
+    queried = records["queried"].astype(bool)
+    assert records["step"][queried].tolist() == [r[1] for r in rows]
+    assert records["answer"][queried].tolist() == [r[4] for r in rows]
