@@ -16,11 +16,12 @@ from pydantic import ValidationError
 
 from app import guidance
 from app.contracts import protocol
+from app.core.config import Settings
 from app.core.csrf import csrf_protect
 from app.core.errors import Invalid, NotFound, StudyError
 from app.core.text import Text
 from app.deps import DbSession, get_settings, require_experimenter, templates
-from app.models import Experimenter
+from app.models import Experimenter, Study
 from app.services import flow, recruit, robot
 from app.services.access import (
     add_collaborator,
@@ -230,8 +231,19 @@ def dashboard(
         "robot_task": catalog.task(study.task).real,
         "robot_stopped": robot.is_stopped(get_settings(request)),
         "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
+        "clips_ready": clips_ready(study, get_settings(request)),
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)
+
+
+def clips_ready(study: Study, settings: Settings) -> dict[str, Any] | None:
+    """How many of the study's candidate clips this machine has drawn (preference studies
+    on a simulated task; ``app.workers.prepare_clips``), or None where that does not apply."""
+    from app.workers.prepare_clips import iter_tasks, read_status
+
+    if not iter_tasks([study]) or not (settings.prepare_clips and settings.clip_cache):
+        return None
+    return read_status(study.task, settings.cache) or {"done": 0, "total": 0, "percent": 0}
 
 
 @router.get("/admin/api/studies/{study_id}/progress")

@@ -13,7 +13,8 @@ clips are cached as they are asked.
 
 The server runs this in the background (niceness 19) at start for the tasks of its
 preference studies (``Settings.prepare_clips``), once per machine: a clip already cached is
-not drawn again. Clips are drawn for the task's preset pool and fragment settings (Table 5,
+not drawn again. How far it got is kept beside the cache (``ready-<task>.json``, every 20
+clips and at the end: :func:`read_status`), and a preference study's dashboard shows it. Clips are drawn for the task's preset pool and fragment settings (Table 5,
 the shipped pools) and the server's ``clip_max_frames``; a condition that overrides them
 gets its clips drawn when asked, as before.
 """
@@ -89,6 +90,7 @@ def prepare(
     for method in methods:
         clips += list(candidate_moments(task, method, max_frames, cache_dir, config))
     counts = {"drawn": 0, "cached": 0, "clips": len(clips)}
+    status = status_path(task, cache_dir)
     with tempfile.TemporaryDirectory(prefix="dg-clips-") as tmp:
         for n, moments in enumerate(clips):
             if cache.has(moments):
@@ -100,7 +102,44 @@ def prepare(
                 counts["drawn"] += 1
             if progress is not None:
                 progress(n + 1, len(clips))
+            if n % 20 == 0:
+                _write_status(status, n + 1, len(clips))
+    _write_status(status, len(clips), len(clips))
     return counts
+
+
+def status_path(task: str, cache_dir: Path | None) -> Path:
+    """Where ``prepare`` keeps how far it got for ``task`` (beside the clip cache)."""
+    from app.workers.clip_cache import clip_folder
+
+    return clip_folder(cache_dir) / f"ready-{task}.json"
+
+
+def _write_status(path: Path, done: int, total: int) -> None:
+    import json
+    import time
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps({"done": done, "total": total, "at": time.time()}))
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache: the dashboard then says nothing is known
+        pass
+
+
+def read_status(task: str, cache_dir: Path | None) -> dict[str, Any] | None:
+    """``{"done", "total", "percent", "at"}``: the candidate clips of ``task`` in the
+    machine's cache, as the last ``prepare`` left them; None if it never ran here."""
+    import json
+
+    try:
+        data = json.loads(status_path(task, cache_dir).read_text())
+        done, total = int(data["done"]), int(data["total"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    percent = 100 if total <= 0 else min(100, int(100 * done / total))
+    return {"done": done, "total": total, "percent": percent, "at": float(data.get("at", 0))}
 
 
 def prepare_in_background(tasks: list[str], settings: Any) -> Any:

@@ -11,7 +11,7 @@ import pytest
 
 from app.workers.clip_cache import clip_cache_for
 from app.workers.learners import SimClipRenderer, clip_cache_salt
-from app.workers.prepare_clips import prepare
+from app.workers.prepare_clips import prepare, read_status
 from learners.preference import TRUE_THETA, PreferenceLearner, PreferenceOracle, preset
 from learners.preference.pool import config_pool
 
@@ -35,6 +35,8 @@ def test_every_candidate_is_drawn_once(setup):
     assert counts["clips"] > 0 and counts["drawn"] + counts["cached"] == counts["clips"]
     again = prepare(TASK, max_frames=MAX_FRAMES, cache_dir=cache, config=config)
     assert again == {"drawn": 0, "cached": counts["clips"], "clips": counts["clips"]}
+    status = read_status(TASK, cache)  # what the study's dashboard shows
+    assert (status["done"], status["total"], status["percent"]) == (counts["clips"],) * 2 + (100,)
 
 
 @pytest.mark.parametrize("method", ["drpl", "drpl-ss", "full_trajectory"])

@@ -6,8 +6,8 @@ scripted teacher of mixed answers (U, T, Y). The same learner, seed and answers 
 through :func:`learn_with_branches`: at every query, branches for all three answers run
 on spare learners up to their next query, and the branch of the answer given becomes
 the learner. Checked: the queries (step, state and action, bit for bit), the networks at
-the end, the counts and the step log are the plain learner's, and every answer was
-taken by a branch (none by the live learner).
+the end, the counts and the step log are the plain learner's, and every answer once the
+learner trains was taken by a branch (none by the live learner).
 """
 
 from __future__ import annotations
@@ -77,7 +77,10 @@ def test_branches_ask_what_the_plain_learner_asks(algo: str) -> None:
 
     assert len(teacher.asked) >= 10
     assert teacher.asked == plain_teacher.asked
-    assert branches.adopted == len(teacher.asked)  # every answer's next steps ran ahead
+    # every answer once the learner trains had its next steps run ahead (before, every
+    # answer's next steps are the same random ones: no branch is made)
+    training = [q for q in teacher.asked if q[0] > _config().learning_starts]
+    assert len(training) >= 8 and branches.adopted == len(training)
     assert end.num_timesteps == BUDGET
     for mine, theirs in zip(
         end.model.policy.parameters(), plain.model.policy.parameters(), strict=True
