@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -181,33 +183,53 @@ class DRPLSS(DRPL):
     name = "drpl-ss"
 
 
+@dataclass(frozen=True)
+class Method:
+    """A query method: the fragments its queries compare, and its strategy over them."""
+
+    fragments: Callable[[TrajectoryPool, PreferenceConfig], FragmentSet]
+    # (pool, its fragments when asked for, config): only DRPL's list them all
+    strategy: Callable[[TrajectoryPool, Callable[[], FragmentSet], PreferenceConfig], QueryStrategy]
+
+
+#: every query method by name; a new one is one entry here (and one in ``learners.catalog``)
+METHODS: dict[str, Method] = {
+    # DRPL's windows, half a fragment apart
+    "drpl": Method(
+        lambda pool, c: pool.windows(c.fragment_length, max(1, c.fragment_length // 2)),
+        lambda pool, fragments, c: DRPL(pool, fragments(), c),
+    ),
+    # DRPL-SS's scene-graph segments
+    "drpl-ss": Method(
+        lambda pool, c: pool.scene_graph_segments(c.segment_min_length, c.segment_max_length),
+        lambda pool, fragments, c: DRPLSS(pool, fragments(), c),
+    ),
+    # every window of the fragment length, two drawn at random per query
+    "random_fragment": Method(
+        lambda pool, c: pool.windows(c.fragment_length),
+        lambda pool, fragments, c: RandomFragment(pool, c.fragment_length),
+    ),
+    # the whole trajectories
+    "full_trajectory": Method(
+        lambda pool, c: pool.full_trajectories(),
+        lambda pool, fragments, c: FullTrajectory(pool),
+    ),
+}
+
+
+def _method(name: str) -> Method:
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; choose {', '.join(METHODS)}") from None
+
+
 def make_strategy(method: str, pool: TrajectoryPool, config: PreferenceConfig) -> QueryStrategy:
-    """The query strategy named ``method`` (drpl, drpl-ss, random_fragment, full_trajectory)."""
-    if method == "random_fragment":
-        return RandomFragment(pool, config.fragment_length)
-    if method == "full_trajectory":
-        return FullTrajectory(pool)
-    if method == "drpl":
-        return DRPL(pool, query_fragments(method, pool, config), config)
-    if method == "drpl-ss":
-        return DRPLSS(pool, query_fragments(method, pool, config), config)
-    raise ValueError(
-        f"unknown method {method!r}; choose drpl, drpl-ss, random_fragment or full_trajectory"
-    )
+    """The query strategy named ``method`` (a key of :data:`METHODS`)."""
+    m = _method(method)
+    return m.strategy(pool, lambda: m.fragments(pool, config), config)
 
 
 def query_fragments(method: str, pool: TrajectoryPool, config: PreferenceConfig) -> FragmentSet:
-    """The fragments the queries of ``method`` compare: DRPL's windows (stride half the
-    fragment length), DRPL-SS's scene-graph segments, every window of random_fragment's
-    length, or the whole trajectories."""
-    if method == "drpl":
-        return pool.windows(config.fragment_length, max(1, config.fragment_length // 2))
-    if method == "drpl-ss":
-        return pool.scene_graph_segments(config.segment_min_length, config.segment_max_length)
-    if method == "random_fragment":
-        return pool.windows(config.fragment_length)
-    if method == "full_trajectory":
-        return pool.full_trajectories()
-    raise ValueError(
-        f"unknown method {method!r}; choose drpl, drpl-ss, random_fragment or full_trajectory"
-    )
+    """The fragments the queries of ``method`` compare (:data:`METHODS`)."""
+    return _method(method).fragments(pool, config)
