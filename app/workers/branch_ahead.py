@@ -15,9 +15,11 @@ nothing of what follows, and the wait is a few milliseconds of env steps anyway.
    step again with that answer and goes on to its next query, one step per piece. With
    a core to spare (render-ahead's rule: at most half the cores run learners) all three
    answers; otherwise only the most given one, since the others' work would be another
-   participant's wait. Spare learners are built when first needed (one per wait, once
-   the query has been shown for ``build_after_s``: building one takes about as long as
-   a trial's learner);
+   participant's wait. Spare learners are built during the trial's first query (its
+   clip is the longest, and a trial started ahead waits there while its person reads the
+   last trial's result), or, for a trial resumed after a crash, when first needed (one
+   per wait, once the query has been shown for ``build_after_s``): building one takes
+   about as long as a trial's learner;
 2. the clip of each ready branch's next query, drawn (two frames per piece, through the
    worker's renderer and so its frame cache: the branches' moments were handed to it as
    they were recorded) and encoded into ``<clips>/<trial>/ahead/``.
@@ -107,7 +109,7 @@ class BranchAhead(SpareCoreGate):
         """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
         deadline = time.monotonic() + seconds
         step = self.branches.pending_step
-        if step is None or self.broken or not self.branches.answers_matter:
+        if step is None or self.broken or not self.branches.will_train:
             return seconds
         if step != self._step:  # a new query is being asked: plan for its answers
             self._step, self._since = step, time.monotonic()
@@ -145,6 +147,14 @@ class BranchAhead(SpareCoreGate):
         """One piece of work; False when there is nothing left to do for this query."""
         branches = self.branches
         answers = self._order if self._has_spare_core() else self._order[:1]
+        if branches.first_query and branches.built < len(answers):
+            # the trial's first query: its clip is the longest (every step since the start)
+            # and a trial started ahead waits here while its person reads the last result,
+            # so the spare learners are built now rather than during later waits
+            branches.make_spare()
+            return True
+        if not branches.answers_matter:
+            return False
         for answer in answers:
             if answer not in branches.branches:
                 if branches.start(answer):

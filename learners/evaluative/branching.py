@@ -221,6 +221,23 @@ class Branches:
         return int(self._query.step) > int(self._live.learner.model.learning_starts)
 
     @property
+    def will_train(self) -> bool:
+        """Whether the learner trains before its target (else no answer ever matters)."""
+        if self._live is None:
+            return False
+        return self.target > int(self._live.learner.model.learning_starts)
+
+    @property
+    def first_query(self) -> bool:
+        """Whether the pending query is the learner's first (no answer taken yet)."""
+        return self._live is not None and self._live.learner.env.counts.queries == 0
+
+    @property
+    def built(self) -> int:
+        """Spare learners built so far."""
+        return self._made
+
+    @property
     def pending_step(self) -> int | None:
         """The step of the query the branches are for (None: none)."""
         return None if self._query is None else int(self._query.step)
