@@ -170,7 +170,9 @@ class EvaluativeTrial:
 
         Only where a branch can step exactly as the learner would: a simulated task whose
         env copies its exact state (not a real arm: a branch would drive it; not Lunar-Lander:
-        Box2D's contact state cannot be copied). Spare learners are built like this one.
+        Box2D's contact state cannot be copied), and a trial that trains before its budget
+        is spent (before ``learning_starts`` an answer changes nothing that follows). Spare
+        learners are built like this one.
         """
         from learners.evaluative import build_learner
         from learners.evaluative.branching import Branches, Relay
@@ -179,6 +181,8 @@ class EvaluativeTrial:
         base = self.learner.env.unwrapped
         if catalog_task(self.spec.task).real or not hasattr(base, "exact_state"):
             return None
+        if self.spec.budget <= self.learner.model.learning_starts:
+            return None  # it never trains: every answer's next steps are the same
         learner = self.learner
         if self.branches is None:
             self.branches = Branches(
