@@ -48,14 +48,14 @@ import numpy as np
 
 from app.contracts.spec import ClipRenderer
 from app.workers.clips import write_clip
-from app.workers.render_ahead import SpareCoreGate
+from app.workers.render_ahead import ClipsAhead
 
 log = logging.getLogger("dualguide.worker")
 
 FRAMES_PER_PIECE = 2
 
 
-class BranchAhead(SpareCoreGate):
+class BranchAhead(ClipsAhead):
     """The web teacher's look-ahead for an evaluative trial (see the module doc).
 
     branches: the trial learner's :class:`~learners.evaluative.branching.Branches`.
@@ -93,16 +93,6 @@ class BranchAhead(SpareCoreGate):
         self.broken = False
         self.clips = 0  # clips encoded ahead (for the benchmark and tests)
         self.taken = 0  # ready clips used for a query
-
-    @property
-    def renderer(self) -> ClipRenderer:
-        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
-            self._renderer = self._renderer()
-        return self._renderer
-
-    def key(self, snapshots: list[Any]) -> tuple[int, ...]:
-        """What identifies a clip: the moments it shows (the branch's snapshot objects)."""
-        return tuple(id(s) for s in list(snapshots)[-self.max_frames :])
 
     # -- the web teacher's side ------------------------------------------------------------
     def work(self, seconds: float) -> float:

@@ -51,13 +51,13 @@ import numpy as np
 
 from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersBranches, OffersLookAhead
 from app.workers.clips import write_clip
-from app.workers.render_ahead import SpareCoreGate
+from app.workers.render_ahead import ClipsAhead
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being computed
 
 
-class LookAhead(SpareCoreGate):
+class LookAhead(ClipsAhead):
     """Prepares the next preference query for both possible answers in the teacher's idle time.
 
     learner: a :class:`app.contracts.spec.LookAheadLearner` (a
@@ -97,16 +97,6 @@ class LookAhead(SpareCoreGate):
         self.branches = 0  # branches computed (for the benchmark and tests)
         self.clips = 0  # clips encoded ahead
         self.taken = 0  # ready clips used for a query
-
-    @property
-    def renderer(self) -> ClipRenderer:
-        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
-            self._renderer = self._renderer()
-        return self._renderer
-
-    def key(self, snapshots: list[Any]) -> tuple[int, ...]:
-        """What identifies a clip: the moments it shows (the pool's snapshot objects)."""
-        return tuple(id(s) for s in list(snapshots)[-self.max_frames :])
 
     # -- the web teacher's side ------------------------------------------------------------
     def work(self, seconds: float) -> float:

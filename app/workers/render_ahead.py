@@ -75,6 +75,23 @@ class SpareCoreGate:
         return self._spare_ok
 
 
+class ClipsAhead(SpareCoreGate):
+    """What both look-aheads share: the renderer (built on first use) and a clip's key."""
+
+    _renderer: Any
+    max_frames: int
+
+    @property
+    def renderer(self) -> ClipRenderer:
+        if callable(self._renderer) and not hasattr(self._renderer, "frames"):
+            self._renderer = self._renderer()
+        return self._renderer
+
+    def key(self, snapshots: list[Any]) -> tuple[int, ...]:
+        """What identifies a clip: the moments it shows (the snapshot objects themselves)."""
+        return tuple(id(s) for s in list(snapshots)[-self.max_frames :])
+
+
 class RenderAhead(SpareCoreGate):
     """A :class:`ClipRenderer` with a frame cache and rendering in the participant's idle time."""
 
