@@ -41,12 +41,18 @@ from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena  # noqa: E402
 from robosuite.models.tasks import ManipulationTask  # noqa: E402
 
-from sim.base import TaskEnv, TaskError  # noqa: E402
+from sim.base import DEFAULT_RENDER_SIZE, TaskEnv, TaskError, check_rules  # noqa: E402
 from sim.mujoco_frames import FreeCamera, MujocoFrames, simplify_visual_meshes  # noqa: E402
 
 TABLE_TOP_Z = 0.8
 """World height of the table surface (robosuite's TableArena with offset (0, 0, 0.8))."""
 CONTROL_FREQ = 5
+STEP_SIZE = 0.025
+"""Metres per decision for a unit action of the arm tasks (12.5 cm/s at 5 Hz)."""
+APPENDIX_HORIZON = 50
+"""Decisions per episode under the appendix rules (10 s at 5 Hz)."""
+AUTHORS_HORIZON = 1000
+"""Decisions per episode under the authors' rules (their robosuite fork's horizon)."""
 
 
 @dataclass(frozen=True)
@@ -159,15 +165,40 @@ class RobotSnapshot:
 
 
 class RobotTaskEnv(TaskEnv):
-    """Base of the robosuite-backed gym envs: goal tracking, teleporting, rendering, moments."""
+    """Base of the robosuite-backed gym envs: goal tracking, teleporting, rendering, moments.
+
+    Parameters (the same for every arm task):
+        max_episode_steps: horizon in decisions (None: 50 = 10 s at 5 Hz under the
+            appendix rules, ``AUTHORS_HORIZON`` under the authors')
+        render_size: (width, height) of ``render()`` frames
+        step_size: metres per decision for a unit action
+        physics: how the arm is simulated (``FAST_PHYSICS`` by default)
+        rules: ``appendix`` or ``authors`` (what each changes: the task module's doc)
+        scene_graph: ``appendix`` or ``authors`` (the task module's doc)
+
+    A subclass names its robosuite task (``task_class``) and sets up its spaces after
+    ``super().__init__``.
+    """
 
     decision_hz = CONTROL_FREQ
     camera: FreeCamera
     renders_beside_python = True
+    task_class: type[TabletopTask]
 
     def __init__(
-        self, task: TabletopTask, max_episode_steps: int, render_size: tuple[int, int]
+        self,
+        max_episode_steps: int | None = None,
+        render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
+        step_size: float = STEP_SIZE,
+        physics: RobotPhysics = FAST_PHYSICS,
+        rules: str = "appendix",
+        scene_graph: str = "appendix",
     ) -> None:
+        self.rules, self.scene_graph_kind = check_rules(rules, scene_graph)
+        if max_episode_steps is None:
+            max_episode_steps = AUTHORS_HORIZON if rules == "authors" else APPENDIX_HORIZON
+        self.step_size = float(step_size)
+        task = self.task_class(physics)
         super().__init__(max_episode_steps, render_size)
         self.task = task
         self.task.reset()

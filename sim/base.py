@@ -100,6 +100,14 @@ class TaskEnv(gym.Env, abc.ABC):
     def place(self, position: np.ndarray | list[float]) -> np.ndarray:
         """Put the robot at ``position`` (task coordinates); returns the new observation."""
 
+    def _next_decision(self, action: Any) -> np.ndarray:
+        """``action`` checked (:func:`check_action`) and counted as the episode's next
+        decision (``last_action``, ``elapsed_steps``)."""
+        a = check_action(self.action_space, action)
+        self.last_action = a
+        self.elapsed_steps += 1
+        return a
+
     def _truncated(self, terminated: bool) -> bool:
         """The horizon: truncated (never terminated) once ``max_episode_steps`` are taken."""
         return (not terminated) and self.elapsed_steps >= self.max_episode_steps

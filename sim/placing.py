@@ -73,14 +73,12 @@ from robosuite.models.arenas import TableArena
 
 from sim import catalog
 from sim._robosuite import (
-    FAST_PHYSICS,
     TABLE_TOP_Z,
     FreeCamera,
-    RobotPhysics,
     RobotTaskEnv,
     TabletopTask,
 )
-from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action, check_rules
+from sim.base import TaskError
 
 PLACING_SCENE_GRAPH_NAMES: list[str] = list(catalog.PLACING_SIM.scene_graph_names)
 PLACING_AUTHORS_SCENE_GRAPH_NAMES: list[str] = [
@@ -93,8 +91,6 @@ PLACING_AUTHORS_SCENE_GRAPH_NAMES: list[str] = [
     "above(gripper, hoopTop)",
     "closed(gripperCommand)",
 ]
-AUTHORS_HORIZON = 1000
-STEP_SIZE = 0.025
 _OBSTACLE_BITS = "3"  # table, floor, hoop: collide with the arm (bit 1) and the ball (bit 2)
 # Physical geoms we add are drawn from group 2: robosuite hides group 0 (its collision
 # geoms) and strips the mass of group-1 geoms (its visual-only convention).
@@ -184,6 +180,11 @@ def _geom(parent: ET.Element, **attrib: str) -> None:
     parent.append(ET.Element("geom", **attrib))
 
 
+def _obstacle(parent: ET.Element, **attrib: str) -> None:
+    """A geom the arm and the ball collide with, drawn from group 2 (see ``_OBSTACLE_BITS``)."""
+    _geom(parent, contype=_OBSTACLE_BITS, conaffinity=_OBSTACLE_BITS, group="2", **attrib)
+
+
 class PlacingTask(TabletopTask):
     """robosuite task of Placing-Sim: the Panda, the table, the hoop on its post, the ball."""
 
@@ -207,40 +208,31 @@ class PlacingTask(TabletopTask):
         ]
         for i in range(n):
             (x1, y1), (x2, y2) = ring[i], ring[i + 1]
-            _geom(
+            _obstacle(
                 hoop,
                 name=f"hoop_ring{i}",
                 type="capsule",
                 size=f"{lay.tube_radius}",
                 fromto=f"{x1} {y1} 0 {x2} {y2} 0",
                 rgba="0.95 0.45 0.05 1",
-                contype=_OBSTACLE_BITS,
-                conaffinity=_OBSTACLE_BITS,
-                group="2",
             )
         post_x = lay.outer_radius + 0.01
         post_h = hz - TABLE_TOP_Z
-        _geom(
+        _obstacle(
             hoop,
             name="hoop_post",
             type="cylinder",
             size=f"0.008 {post_h / 2}",
             pos=f"{post_x} 0 {-post_h / 2}",
             rgba="0.3 0.3 0.3 1",
-            contype=_OBSTACLE_BITS,
-            conaffinity=_OBSTACLE_BITS,
-            group="2",
         )
-        _geom(
+        _obstacle(
             hoop,
             name="hoop_arm",
             type="box",
             size=f"{0.01} 0.006 0.006",
             pos=f"{lay.outer_radius} 0 0",
             rgba="0.3 0.3 0.3 1",
-            contype=_OBSTACLE_BITS,
-            conaffinity=_OBSTACLE_BITS,
-            group="2",
         )
         r, w = lay.outer_radius, 0.003
         beams = {  # bounding square of the ring, visual only (the names of Table 3)
@@ -325,42 +317,25 @@ class PlacingTask(TabletopTask):
 class PlacingSimEnv(RobotTaskEnv):
     """Placing-Sim as a gymnasium env (see the module doc for the MDP).
 
-    Parameters:
-        max_episode_steps: horizon in decisions (None: 50 = 10 s at 5 Hz under the
-            appendix rules, 1000 under the authors')
-        render_size: (width, height) of ``render()`` frames
-        step_size: metres per decision for a unit action
-        physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
-        rules: ``appendix`` or ``authors`` (success, miss and horizon, see the module doc)
-        scene_graph: ``appendix`` (Table 3) or ``authors`` (their 36-cell partition)
+    Parameters: those of :class:`sim._robosuite.RobotTaskEnv`; ``rules="authors"`` changes
+    success, miss and horizon, ``scene_graph="authors"`` is their 36-cell partition.
     """
 
     name = "placing-sim"
     camera = FreeCamera(lookat=(-0.06, 0.0, 1.02), distance=0.95, azimuth=90.0, elevation=-14.0)
+    task_class = PlacingTask
 
-    def __init__(
-        self,
-        max_episode_steps: int | None = None,
-        render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
-        step_size: float = STEP_SIZE,
-        physics: RobotPhysics = FAST_PHYSICS,
-        rules: str = "appendix",
-        scene_graph: str = "appendix",
-    ) -> None:
-        self.rules, self.scene_graph_kind = check_rules(rules, scene_graph)
-        if max_episode_steps is None:
-            max_episode_steps = AUTHORS_HORIZON if rules == "authors" else 50
+    def __init__(self, **options: Any) -> None:
         self.holding = True
-        super().__init__(PlacingTask(physics), max_episode_steps, render_size)
+        super().__init__(**options)
         self.layout = PLACING_LAYOUT
-        self.step_size = float(step_size)
         lo = np.asarray([*self.layout.workspace_low, -1.0]) - [0.05, 0.05, 0.05, 0.0]
         hi = np.asarray([*self.layout.workspace_high, 1.0]) + [0.05, 0.05, 0.05, 0.0]
         self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.scene_graph_names = list(
             PLACING_AUTHORS_SCENE_GRAPH_NAMES
-            if scene_graph == "authors"
+            if self.scene_graph_kind == "authors"
             else PLACING_SCENE_GRAPH_NAMES
         )
         self.last_action = np.zeros(4)
@@ -427,9 +402,7 @@ class PlacingSimEnv(RobotTaskEnv):
         return self.state(), {"is_success": False}
 
     def step(self, action: Any):
-        a = check_action(self.action_space, action)
-        self.last_action = a
-        self.elapsed_steps += 1
+        a = self._next_decision(action)
         if self.holding and a[3] < 0.0:
             return self._release()
         candidate = self.goal + a[:3] * self.step_size

@@ -57,19 +57,16 @@ from robosuite.models.arenas import TableArena
 
 from sim import catalog
 from sim._robosuite import (
-    FAST_PHYSICS,
+    STEP_SIZE,
     TABLE_TOP_Z,
     FreeCamera,
-    RobotPhysics,
     RobotTaskEnv,
     TabletopTask,
 )
-from sim.base import DEFAULT_RENDER_SIZE, TaskError, check_action, check_rules
+from sim.base import TaskError
 
 REACHING_SCENE_GRAPH_NAMES: list[str] = list(catalog.REACHING_SIM.scene_graph_names)
-STEP_SIZE = 0.025
 EEF_HEIGHT = 0.10
-AUTHORS_HORIZON = 1000
 AUTHORS_START_STEPS = 100
 AUTHORS_START_NOISE = 0.05 * 0.05
 """Largest displacement per axis of one start step under the authors' rules (metres):
@@ -165,36 +162,19 @@ class ReachingTask(TabletopTask):
 class ReachingSimEnv(RobotTaskEnv):
     """Reaching-Sim as a gymnasium env (see the module doc for the MDP).
 
-    Parameters:
-        max_episode_steps: horizon in decisions (None: 50 = 10 s at 5 Hz under the
-            appendix rules, 1000 under the authors')
-        render_size: (width, height) of ``render()`` frames
-        step_size: metres per decision for a unit action
-        physics: how the arm is simulated (``sim._robosuite.FAST_PHYSICS`` by default)
-        rules: ``appendix`` or ``authors`` (the start and horizon, see the module doc)
-        scene_graph: ``appendix`` or ``authors``: the same partition here (the authors'
-            one-hot 3 x 3 cells of the post-step position are Table 2's four lines)
+    Parameters: those of :class:`sim._robosuite.RobotTaskEnv`; ``rules="authors"`` changes
+    the start and horizon, and ``scene_graph="authors"`` is the same partition here (the
+    authors' one-hot 3 x 3 cells of the post-step position are Table 2's four lines).
     """
 
     name = "reaching-sim"
     camera = FreeCamera(lookat=(-0.08, 0.0, 0.86), distance=1.45, azimuth=90.0, elevation=-42.0)
+    task_class = ReachingTask
 
-    def __init__(
-        self,
-        max_episode_steps: int | None = None,
-        render_size: tuple[int, int] = DEFAULT_RENDER_SIZE,
-        step_size: float = STEP_SIZE,
-        physics: RobotPhysics = FAST_PHYSICS,
-        rules: str = "appendix",
-        scene_graph: str = "appendix",
-    ) -> None:
-        self.rules, self.scene_graph_kind = check_rules(rules, scene_graph)
-        if max_episode_steps is None:
-            max_episode_steps = AUTHORS_HORIZON if rules == "authors" else 50
-        super().__init__(ReachingTask(physics), max_episode_steps, render_size)
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
         self.home_xy = self.eef_pos()[:2].copy()
         self.layout = REACHING_LAYOUT
-        self.step_size = float(step_size)
         self.height = TABLE_TOP_Z + EEF_HEIGHT
         lo = np.asarray(self.layout.workspace_low) - 0.05
         hi = np.asarray(self.layout.workspace_high) + 0.05
@@ -232,14 +212,12 @@ class ReachingSimEnv(RobotTaskEnv):
                 return xy
 
     def step(self, action: Any):
-        a = check_action(self.action_space, action)
+        a = self._next_decision(action)
         candidate = self.goal + np.array([a[0], a[1], 0.0]) * self.step_size
         blocked = not self.layout.in_workspace(candidate)
         if not blocked:
             self.goal = candidate
         self._drive(gripper=1.0)
-        self.last_action = a
-        self.elapsed_steps += 1
         s = self.state()
         success = self.layout.in_target(s)
         info = {"is_success": success, "blocked": blocked}

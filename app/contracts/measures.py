@@ -39,66 +39,29 @@ class Measure:
         return self.more_phrase if self.winner_is_higher else self.less_phrase
 
 
-TRAINING_TIME = Measure(
-    key="T",
-    column="T",
-    label="Total training time",
-    higher_is_better=False,
-    verb="leads to",
-    more_phrase="more training time",
-    less_phrase="less training time",
-    source="trial metrics",
+def _trial_metric(key: str, label: str, more_phrase: str, less_phrase: str) -> Measure:
+    """A count from the trial metrics, of which less is better."""
+    return Measure(key, key, label, False, "leads to", more_phrase, less_phrase, "trial metrics")
+
+
+def _rating(key: str, label: str, source: str) -> Measure:
+    """A survey rating, of which higher is better."""
+    return Measure(key, key, label, True, "is", "better", "worse", source)
+
+
+TRAINING_TIME = _trial_metric(
+    "T", "Total training time", "more training time", "less training time"
 )
-NO_FEEDBACK_COUNT = Measure(
-    key="NFC",
-    column="NFC",
-    label="No feedback count",
-    higher_is_better=False,
-    verb="leads to",
-    more_phrase="more \u201cno feedback\u201d responses",
-    less_phrase="fewer \u201cno feedback\u201d responses",
-    source="trial metrics",
+NO_FEEDBACK_COUNT = _trial_metric(
+    "NFC",
+    "No feedback count",
+    "more \u201cno feedback\u201d responses",
+    "fewer \u201cno feedback\u201d responses",
 )
-EXPERIENCE = Measure(
-    key="E",
-    column="E",
-    label="Overall experience",
-    higher_is_better=True,
-    verb="is",
-    more_phrase="better",
-    less_phrase="worse",
-    source="survey Q1",
-)
-INTELLIGENCE = Measure(
-    key="I",
-    column="I",
-    label="Perceived intelligence",
-    higher_is_better=True,
-    verb="is",
-    more_phrase="better",
-    less_phrase="worse",
-    source="survey Q2",
-)
-REWARD_MATCH = Measure(
-    key="I",
-    column="I",
-    label="Reward match",
-    higher_is_better=True,
-    verb="is",
-    more_phrase="better",
-    less_phrase="worse",
-    source="survey Q2",
-)
-COGNITIVE_EASE = Measure(
-    key="C",
-    column="C",
-    label="Cognitive ease",
-    higher_is_better=True,
-    verb="is",
-    more_phrase="better",
-    less_phrase="worse",
-    source="survey Q3",
-)
+EXPERIENCE = _rating("E", "Overall experience", "survey Q1")
+INTELLIGENCE = _rating("I", "Perceived intelligence", "survey Q2")
+REWARD_MATCH = _rating("I", "Reward match", "survey Q2")
+COGNITIVE_EASE = _rating("C", "Cognitive ease", "survey Q3")
 
 EVALUATIVE_MEASURES: tuple[Measure, ...] = (
     TRAINING_TIME,

@@ -37,26 +37,22 @@ def git_commit() -> str:
     return COMMIT
 
 
+def _git(root: Path, *args: str) -> str:
+    """What ``git -C root ARGS`` prints (stripped); raises if git fails or takes over 5 s."""
+    done = subprocess.run(
+        ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=5, check=True
+    )
+    return done.stdout.strip()
+
+
 def read_git_commit(root: Path) -> str:
     """The commit of the checkout at ``root`` (``+dirty`` if changed), or ``unknown``
     (also when ``root`` is not a checkout's top, e.g. inside another repository)."""
     if not (root / ".git").exists():
         return "unknown"
     try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
+        head = _git(root, "rev-parse", "--short=12", "HEAD")
+        dirty = _git(root, "status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"{head}+dirty" if dirty else head

@@ -11,6 +11,7 @@ done trials still run, it says how many and reloads itself every ``REFRESH_S`` s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Literal
 from urllib.parse import urlencode
 
@@ -39,21 +40,46 @@ MinCatchParam = Annotated[
 ]
 
 
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """The query parameters both routes take (see the module doc)."""
+
+    correction: CorrectionParam
+    extra: list[str]
+    min_catch: float | None
+
+    def query(self) -> str:
+        """The options as a query string, for the page's links."""
+        return urlencode(
+            [
+                ("correction", self.correction),
+                *(("extra", e) for e in self.extra),
+                *([("min_catch", self.min_catch)] if self.min_catch is not None else []),
+            ]
+        )
+
+
+def analysis_options(
+    correction: CorrectionParam = "holm",
+    extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
+    min_catch: MinCatchParam = None,
+) -> AnalysisOptions:
+    return AnalysisOptions(correction, list(extra), min_catch)
+
+
+Options = Annotated[AnalysisOptions, Depends(analysis_options)]
+
+
 def _analyse(
-    db: Session,
-    study_id: int,
-    correction: CorrectionParam,
-    extra: list[str],
-    user: Experimenter,
-    min_catch: float | None = None,
+    db: Session, study_id: int, options: AnalysisOptions, user: Experimenter
 ) -> tuple[StudyData, Report]:
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.study_data import analyse_study, load_study
 
     study_for(db, study_id, user)  # 404 for another experimenter's study
-    data = load_study(db, study_id, min_catch=min_catch)
+    data = load_study(db, study_id, min_catch=options.min_catch)
     try:
-        return data, analyse_study(data, extra=extra, correction=correction)
+        return data, analyse_study(data, extra=options.extra, correction=options.correction)
     except AnalysisInputError as error:
         raise HTTPException(status_code=422, detail=str(error)) from error
 
@@ -62,9 +88,7 @@ def _analyse(
 def analysis_page(
     request: Request,
     study_id: int,
-    correction: CorrectionParam = "holm",
-    extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
-    min_catch: MinCatchParam = None,
+    options: Options,
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> HTMLResponse:
@@ -72,26 +96,20 @@ def analysis_page(
     from app.analysis.study_data import TRIAL_METRICS
     from app.analysis.view import report_view
 
-    data, report = _analyse(db, study_id, correction, extra, user, min_catch)
+    data, report = _analyse(db, study_id, options, user)
     context = {
         "user": user,
         "study_id": study_id,
         "study": data,
-        "correction": correction,
-        "extra": extra,
+        "correction": options.correction,
+        "extra": options.extra,
         "metrics": TRIAL_METRICS,
-        "min_catch": min_catch,
+        "min_catch": options.min_catch,
         "catch_excluded": data.catch_excluded,
         "left_out": report.left_out,
         "pending_evaluations": report.pending_evaluations,
         "refresh_s": REFRESH_S,
-        "query": urlencode(
-            [
-                ("correction", correction),
-                *(("extra", e) for e in extra),
-                *([("min_catch", min_catch)] if min_catch is not None else []),
-            ]
-        ),
+        "query": options.query(),
         **report_view(report),
     }
     return templates.TemplateResponse(request, "analysis.html", context)
@@ -100,14 +118,12 @@ def analysis_page(
 @router.get("/admin/studies/{study_id}/analysis/statistics.csv")
 def statistics_csv(
     study_id: int,
-    correction: CorrectionParam = "holm",
-    extra: ExtraParam = [],  # noqa: B006 (FastAPI copies the default)
-    min_catch: MinCatchParam = None,
+    options: Options,
     db: Session = Depends(get_db),
     user: Experimenter = Depends(require_experimenter),
 ) -> Response:
     """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
-    _, report = _analyse(db, study_id, correction, extra, user, min_catch)
+    _, report = _analyse(db, study_id, options, user)
     text = safe_frame(report.statistics_frame()).to_csv(index=False)
     return Response(
         text,

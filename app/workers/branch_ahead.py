@@ -38,7 +38,6 @@ even without a spare core.
 from __future__ import annotations
 
 import logging
-import shutil
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -76,13 +75,8 @@ class BranchAhead(ClipsAhead):
         build_after_s: float = 0.3,
     ) -> None:
         self.branches = branches
-        self._renderer = renderer
-        self.folder = Path(folder)
-        shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.max_frames = max_frames
+        self._init_drawing(renderer, folder, max_frames, spare)
         self.build_after_s = build_after_s
-        self._init_spare(spare)
         self._step: int | None = None
         self._since = 0.0
         self._built_this_wait = False

@@ -41,7 +41,6 @@ default).
 
 from __future__ import annotations
 
-import shutil
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -82,12 +81,7 @@ class LookAhead(ClipsAhead):
     ) -> None:
         self.learner = learner
         self._cache = cache
-        self._renderer = renderer
-        self.folder = Path(folder)
-        shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.max_frames = max_frames
-        self._init_spare(spare)
+        self._init_drawing(renderer, folder, max_frames, spare)
         self._k: int | None = None
         self._plan: Iterator[None] | None = None
         self._computing: int | None = None  # the answer whose branch is in progress
@@ -210,29 +204,20 @@ def look_ahead_for(
     """
     if mode == "0":
         return None
+    drawing = {
+        "renderer": lambda: teacher.renderer,
+        "folder": folder,
+        "max_frames": getattr(teacher, "max_frames", 25),
+        "spare": None if mode == "both" else spare,
+    }
     if isinstance(trial_learner, OffersBranches):  # evaluative: app.workers.branch_ahead
         from app.workers.branch_ahead import BranchAhead
 
         branches = trial_learner.look_ahead_branches(getattr(teacher, "moment_recorded", None))
-        if branches is None:
-            return None
-        return BranchAhead(
-            branches,
-            lambda: teacher.renderer,
-            folder,
-            max_frames=getattr(teacher, "max_frames", 25),
-            spare=None if mode == "both" else spare,
-        )
+        return None if branches is None else BranchAhead(branches, **drawing)
     if not isinstance(trial_learner, OffersLookAhead):
         return None
     learner = trial_learner.look_ahead_learner()
     if not isinstance(learner, LookAheadLearner):
         return None
-    return LookAhead(
-        learner,
-        lambda: teacher.renderer,
-        folder,
-        max_frames=getattr(teacher, "max_frames", 25),
-        spare=None if mode == "both" else spare,
-        cache=lambda: getattr(teacher, "clip_cache", None),
-    )
+    return LookAhead(learner, cache=lambda: getattr(teacher, "clip_cache", None), **drawing)

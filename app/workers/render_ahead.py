@@ -36,10 +36,12 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import threading
 import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -80,6 +82,21 @@ class ClipsAhead(SpareCoreGate):
 
     _renderer: Any
     max_frames: int
+
+    def _init_drawing(
+        self,
+        renderer: ClipRenderer | Callable[[], ClipRenderer],
+        folder: Path,
+        max_frames: int,
+        spare: Callable[[], bool] | None,
+    ) -> None:
+        """Keep the renderer, the clip length and the spare-core test; empty ``folder``."""
+        self._renderer = renderer
+        self.folder = Path(folder)
+        shutil.rmtree(self.folder, ignore_errors=True)  # a crashed worker's scratch
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.max_frames = max_frames
+        self._init_spare(spare)
 
     @property
     def renderer(self) -> ClipRenderer:

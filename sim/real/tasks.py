@@ -237,6 +237,16 @@ class RealTaskEnv(TaskEnv):
         }
         return info, self.arm_state
 
+    def step(self, action: Any):
+        if self.stopped:
+            check_action(self.action_space, action)
+            return self._stopped_step()
+        return self._act(self._next_decision(action))
+
+    def _act(self, a: np.ndarray):
+        """One decision ``a`` (checked and counted) on the arm: the task's ``step`` result."""
+        raise NotImplementedError
+
     def _stopped_step(self):
         info = {
             "is_success": False,
@@ -361,12 +371,7 @@ class ReachingRealEnv(RealTaskEnv):
         self._begin_episode(np.array([x, y, self.height]))
         return self.state(), {"is_success": False}
 
-    def step(self, action: Any):
-        a = check_action(self.action_space, action)
-        if self.stopped:
-            return self._stopped_step()
-        self.last_action = a
-        self.elapsed_steps += 1
+    def _act(self, a: np.ndarray):
         out = self._move_step(np.array([a[0], a[1], 0.0]))
         if len(out) == 5:
             return out
@@ -436,12 +441,7 @@ class PlacingRealEnv(RealTaskEnv):
         self._begin_episode(np.array([x, y, z]))
         return self.state(), {"is_success": False}
 
-    def step(self, action: Any):
-        a = check_action(self.action_space, action)
-        if self.stopped:
-            return self._stopped_step()
-        self.last_action = a
-        self.elapsed_steps += 1
+    def _act(self, a: np.ndarray):
         holding = self.arm_state is not None and self.arm_state.grasped
         if holding and a[3] < 0.0:
             return self._release()
