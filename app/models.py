@@ -113,7 +113,8 @@ class Condition(Base):
     label: Mapped[str] = mapped_column(String(40))
     algo: Mapped[str] = mapped_column(String(40))
     budget: Mapped[int] = mapped_column(Integer)
-    #: the condition's parameters by catalog name ({"k": 3, "c": 0.5}); None: the defaults
+    #: the condition's complete parameters by catalog name ({"k": 3, "c": 0.5}), resolved
+    #: once when the study is made (``app.services.studies.StudySpec``)
     params: Mapped[dict | None] = mapped_column(JSON)
     study: Mapped[Study] = relationship(back_populates="conditions")
 
@@ -176,7 +177,6 @@ class Trial(Base):
     position: Mapped[int] = mapped_column(Integer)
     status: Mapped[str] = mapped_column(String(20), default=TrialStatus.PENDING)
     steps_done: Mapped[int] = mapped_column(Integer, default=0)
-    total_steps: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))

@@ -59,7 +59,7 @@
     const t = p.trial;
     const phase = `<span class="badge ${p.phase === "done" ? "done" : p.phase === "withdrawn" ? "withdrawn" : ""}">${esc(p.phase)}</span>`;
     const trial = t ? `${t.number}: ${esc(t.condition)}` : `<span class="muted">${p.trials_done} done</span>`;
-    const prog = t ? `<span class="minibar"><div style="width:${t.total_steps ? Math.min(100, 100 * t.steps_done / t.total_steps) : 0}%"></div></span>${t.steps_done}/${t.total_steps}` : "";
+    const prog = t ? `<span class="minibar"><div style="width:${t.budget ? Math.min(100, 100 * t.steps_done / t.budget) : 0}%"></div></span>${t.steps_done}/${t.budget}` : "";
     const queries = t ? `${t.queries_answered}/${t.queries_asked}` : "";
     const c = p.catch;
     const catchCell = c ? `${c.correct}/${c.answered}` + (c.accuracy === null ? "" : ` (${Math.round(100 * c.accuracy)}%)`) : "";

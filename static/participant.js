@@ -130,9 +130,9 @@
   function render(state) {
     if (state.phase !== "trial") { location.reload(); return; }
     const t = state.trial;
-    const pct = t.total_steps ? Math.min(100, 100 * t.steps_done / t.total_steps) : 0;
+    const pct = t.budget ? Math.min(100, 100 * t.steps_done / t.budget) : 0;
     document.getElementById("bar").style.width = `${pct}%`;
-    document.getElementById("progress-text").textContent = `${t.steps_done} / ${t.total_steps} ${t.unit}`;
+    document.getElementById("progress-text").textContent = `${t.steps_done} / ${t.budget} ${t.unit}`;
     document.getElementById("counts").textContent =
       `${t.queries_answered} of ${t.queries_asked} questions answered`;
     statusEl.dataset.waiting = t.waiting_on;

@@ -230,7 +230,7 @@ def dashboard(
         "task_name": protocol.TASK_TITLES[study.task],
         "robot_task": catalog.task(study.task).real,
         "robot_stopped": robot.is_stopped(get_settings(request)),
-        "params": {c.id: format_params(condition_params(study, c)) for c in study.conditions},
+        "params": {c.id: format_params(condition_params(c)) for c in study.conditions},
         "clips_ready": clips_ready(study, get_settings(request)),
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)

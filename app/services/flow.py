@@ -113,7 +113,7 @@ def participant_state(db: Session, participant: Participant) -> dict[str, Any]:
         replace(
             rows,
             trial=page_state.TrialRow(
-                trial.position, trial.status, trial.steps_done, trial.total_steps
+                trial.position, trial.status, trial.steps_done, trial.condition.budget
             ),
             asked=asked,
             answered=answered,

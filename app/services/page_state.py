@@ -28,7 +28,7 @@ class TrialRow:
     position: int
     status: str
     steps_done: int
-    total_steps: int
+    budget: int
 
 
 @dataclass(frozen=True)
@@ -128,7 +128,7 @@ def build(rows: StateRows) -> dict[str, Any]:
         "number": trial.position + 1,
         "status": trial.status,
         "steps_done": trial.steps_done,
-        "total_steps": trial.total_steps,
+        "budget": trial.budget,
         "unit": kind.budget_unit,
         "queries_asked": rows.asked,
         "queries_answered": rows.answered,

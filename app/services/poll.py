@@ -31,12 +31,13 @@ from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session
 
 from app.core.errors import Conflict, NotFound
-from app.models import Participant, Query, Response, Study, Trial, utcnow
+from app.models import Condition, Participant, Query, Response, Study, Trial, utcnow
 from app.services import page_state
 from app.services.page_state import FINISHED, OPEN
 from app.status import Phase, TrialStatus
 
 _p, _s, _t = Participant.__table__, Study.__table__, Trial.__table__
+_c = Condition.__table__
 _q, _r = Query.__table__, Response.__table__
 
 #: participant + study + its trials (ordered by position; one row with NULL trial if none)
@@ -51,10 +52,12 @@ _PARTICIPANT = (
         _t.c.position,
         _t.c.status,
         _t.c.steps_done,
-        _t.c.total_steps,
+        _c.c.budget,
     )
     .select_from(
-        _p.join(_s, _s.c.id == _p.c.study_id).outerjoin(_t, _t.c.participant_id == _p.c.id)
+        _p.join(_s, _s.c.id == _p.c.study_id)
+        .outerjoin(_t, _t.c.participant_id == _p.c.id)
+        .outerjoin(_c, _c.c.id == _t.c.condition_id)
     )
     .where(_p.c.token == bindparam("token"))
     .order_by(_t.c.position)
@@ -192,7 +195,7 @@ def read_state(conn: Connection, token: str) -> tuple[dict[str, Any], int | None
         reward = (row.theta, row.feature_names)
     facts = replace(
         facts,
-        trial=page_state.TrialRow(trial.position, status, trial.steps_done, trial.total_steps),
+        trial=page_state.TrialRow(trial.position, status, trial.steps_done, trial.budget),
         asked=agg.asked,
         answered=agg.answered,
         latest=agg.latest,

@@ -51,7 +51,7 @@ def study_progress(db: Session, study: Study, base_url: str) -> dict[str, Any]:
                 "condition": trial.condition.label,
                 "status": trial.status,
                 "steps_done": trial.steps_done,
-                "total_steps": trial.total_steps,
+                "budget": trial.condition.budget,
                 "queries_asked": asked,
                 "queries_answered": answered,
                 "waiting_on": waiting,

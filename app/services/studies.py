@@ -241,10 +241,10 @@ def create_study(
     return study
 
 
-def condition_params(study: Study, condition: Condition) -> dict[str, int | float]:
-    """A stored condition's parameters, complete (a row from before they were stored:
-    the defaults of its task)."""
-    return guidance.get(study.guidance).params(study.task, condition.algo, condition.params)
+def condition_params(condition: Condition) -> dict[str, int | float]:
+    """A stored condition's parameters: complete and typed, as :class:`StudySpec` resolved
+    them when the study was made (every reader takes them from here)."""
+    return dict(condition.params or {})
 
 
 def study_document(study: Study) -> dict[str, Any]:
@@ -259,7 +259,7 @@ def study_document(study: Study) -> dict[str, Any]:
                 "label": c.label,
                 "algo": c.algo,
                 "budget": c.budget,
-                "params": condition_params(study, c),
+                "params": condition_params(c),
             }
             for c in study.conditions
         ],
@@ -285,8 +285,7 @@ def add_participants(db: Session, study: Study, count: int) -> list[Participant]
         order = order_for(number, len(conditions))
         participant = Participant(study=study, number=number, token=new_token(), order=order)
         participant.trials = [
-            Trial(position=pos, condition=conditions[idx], total_steps=conditions[idx].budget)
-            for pos, idx in enumerate(order)
+            Trial(position=pos, condition=conditions[idx]) for pos, idx in enumerate(order)
         ]
         db.add(participant)
         made.append(participant)

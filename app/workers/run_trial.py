@@ -211,7 +211,7 @@ def run(trial_id: int, token: str, settings: Any, remote: Any = None) -> int:
         row = db.get(Trial, trial_id)
         if row.worker_token != token:
             return 0
-        row.steps_done = row.total_steps
+        row.steps_done = row.condition.budget
         row.final_return = result.final_return
         row.final_success = result.final_success
         row.theta = result.theta
@@ -363,16 +363,14 @@ def watch_robot_stop(path: Any, period: float = 0.05) -> threading.Event:
 def trial_spec(trial: Any, settings: Any) -> Any:
     """The :class:`~app.contracts.spec.TrialSpec` of a stored trial (a ``Trial`` row).
 
-    The condition's stored parameters travel typed (checked again against the catalog,
-    so a row from before parameters existed gets the Table 4 / 5 defaults).
+    The condition's budget and parameters are those stored with it when the study was
+    made (``app.services.studies.condition_params``).
     """
-    from app import guidance
     from app.contracts.spec import TrialSpec
-    from app.services.studies import learner_seed
+    from app.services.studies import condition_params, learner_seed
 
     cond, participant = trial.condition, trial.participant
     study = participant.study
-    kind = guidance.get(study.guidance)
     return TrialSpec(
         task=study.task,
         guidance=study.guidance,
@@ -380,7 +378,7 @@ def trial_spec(trial: Any, settings: Any) -> Any:
         budget=cond.budget,
         seed=learner_seed(study.seed, participant.number, trial.position),
         checkpoint_dir=settings.checkpoints_dir / str(trial.id),
-        params=kind.params(study.task, cond.algo, cond.params),
+        params=condition_params(cond),
         eval_episodes=settings.eval_episodes,
         pool_size=settings.preference_pool_size,
         pool_cache_dir=settings.cache,

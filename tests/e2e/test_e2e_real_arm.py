@@ -67,8 +67,9 @@ def _diagnosis(data, arm: SimulatedArm) -> str:
         with sqlite3.connect(data / "dualguide.db") as db:
             for row in db.execute(
                 "SELECT p.id, p.phase, p.current_position, t.id, t.position, t.status, "
-                "t.steps_done, t.total_steps, t.restarts, t.error FROM trial t "
-                "JOIN participant p ON p.id = t.participant_id ORDER BY t.id"
+                "t.steps_done, c.budget, t.restarts, t.error FROM trial t "
+                "JOIN participant p ON p.id = t.participant_id "
+                "JOIN condition c ON c.id = t.condition_id ORDER BY t.id"
             ):
                 who, phase, at, trial, pos, status, done, total, restarts, error = row
                 lines.append(
