@@ -1,20 +1,20 @@
 """Dependencies routes share (also for the analysis page): a DB session and the login check.
 
-    from app.deps import DbSession, require_experimenter, templates
+    from app.deps import DbSession, LoggedIn, templates
 
     @router.get("/admin/studies/{study_id}/analysis")
-    def page(request: Request, db: DbSession,
-             user: Experimenter = Depends(require_experimenter)): ...
+    def page(request: Request, db: DbSession, user: LoggedIn): ...
 
 ``DbSession`` (``get_db`` with ``scope="function"``) commits when the handler returns,
 before the response is sent, and rolls back on an error.
-``require_experimenter`` answers 401 JSON to API calls and redirects pages to the login;
+``LoggedIn`` (``require_experimenter``) answers 401 JSON to API calls and redirects pages to the login;
 the login is a server-side row (``app.core.sessions``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -29,6 +29,14 @@ from app.db import session_scope
 from app.models import Experimenter
 
 templates = Jinja2Templates(directory=str(dualguide_data.resource("templates")))
+
+
+def add_template_folder(folder: Path) -> None:
+    """Let the pages find templates in ``folder`` too, after ``templates/`` (a guidance
+    plugin's partial: ``app.guidance.register``)."""
+    searchpath = templates.env.loader.searchpath
+    if str(folder) not in searchpath:
+        searchpath.append(str(folder))
 
 
 class NotLoggedIn(Exception):
@@ -62,3 +70,7 @@ def require_experimenter(request: Request, db: DbSession) -> Experimenter:
         raise NotLoggedIn()
     request.state.csrf_token = session_token(request)
     return user
+
+
+#: The logged-in experimenter as a route's parameter type: ``user: LoggedIn``.
+LoggedIn = Annotated[Experimenter, Depends(require_experimenter)]

@@ -122,6 +122,47 @@ def _survey_body(rng: random.Random, n_trials: int) -> dict:
     return {"ratings": ratings, "comment": "load"}
 
 
+async def act_between_queries(
+    http: Any, load: Load, api: str, state: dict[str, Any], rng: random.Random
+) -> bool:
+    """What the page does on a state that asks for no answer: start, next trial, survey.
+
+    True once the participant is done; a trial state (waiting for its query, or for one
+    already answered) asks for nothing.
+    """
+    phase = state["phase"]
+    if phase == "instructions":
+        await _call(http, load, "start", "POST", f"{api}/start")
+    elif phase == "trial_done":
+        await _call(http, load, "next", "POST", f"{api}/next")
+    elif phase == "survey":
+        body = _survey_body(rng, state["n_trials"])
+        await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
+    elif phase == "done":
+        load.finished += 1
+        return True
+    return False
+
+
+async def latest_state(states: asyncio.Queue, timeout: float) -> tuple[float, dict, int]:
+    """The newest state an ``event_stream`` has queued, waiting up to ``timeout`` s for
+    one (``TimeoutError`` after): (its arrival time, the state, how many states were taken).
+    The ones before it are dropped: the page, too, draws only the latest."""
+    arrived, state = await asyncio.wait_for(states.get(), timeout=timeout)
+    taken = 1
+    while not states.empty():
+        arrived, state = states.get_nowait()
+        taken += 1
+    return arrived, state, taken
+
+
+async def stop_stream(reader: asyncio.Task) -> None:
+    """Cancel an ``event_stream`` task and wait for it to end (its errors are the caller's)."""
+    reader.cancel()
+    with contextlib.suppress(asyncio.CancelledError, Exception):
+        await reader
+
+
 async def participant(
     http: Any, token: str, load: Load, stop_at: float, rng: random.Random, etag: bool = True
 ) -> None:
@@ -199,20 +240,13 @@ async def push_participant(
     try:
         while time.monotonic() < stop_at:
             try:
-                arrived, state = await asyncio.wait_for(
-                    states.get(), timeout=max(0.01, stop_at - time.monotonic())
-                )
+                left = max(0.01, stop_at - time.monotonic())
+                arrived, state, taken = await latest_state(states, timeout=left)
             except TimeoutError:
                 break
-            load.events += 1
-            while not states.empty():  # act on the latest only, as the page draws it
-                arrived, state = states.get_nowait()
-                load.events += 1
-            phase = state["phase"]
-            if phase == "instructions":
-                await _call(http, load, "start", "POST", f"{api}/start")
-            elif phase == "trial" and state["query"] and state["query"]["id"] not in answered:
-                query = state["query"]
+            load.events += taken
+            phase, query = state["phase"], state.get("query")
+            if phase == "trial" and query and query["id"] not in answered:
                 if answered_at is not None:
                     load.push_gaps.append(arrived - answered_at)
                     answered_at = None
@@ -225,19 +259,13 @@ async def push_participant(
                     answered.add(query["id"])
                     load.answers += 1
                     answered_at = time.monotonic()
-            elif phase == "trial_done":
-                answered_at = None
-                await _call(http, load, "next", "POST", f"{api}/next")
-            elif phase == "survey":
-                body = _survey_body(rng, state["n_trials"])
-                await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
-            elif phase == "done":
-                load.finished += 1
+                continue
+            if phase == "trial_done":
+                answered_at = None  # a trial's last answer leads to no next query
+            if await act_between_queries(http, load, api, state, rng):
                 return
     finally:
-        reader.cancel()
-        with contextlib.suppress(asyncio.CancelledError, Exception):
-            await reader
+        await stop_stream(reader)
         if reader.done() and not reader.cancelled() and reader.exception() is not None:
             load.errors.append(f"events: {reader.exception()!r}")
 

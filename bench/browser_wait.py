@@ -63,19 +63,13 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench.chromium import CHROMIUM  # noqa: E402
+from bench.chromium import CHROMIUM_ARGS as BASE_ARGS  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 from bench.proc_cpu import Split  # noqa: E402
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--autoplay-policy=no-user-gesture-required",
-]
+# the clips play without a click: the participant's key press is what is measured
+CHROMIUM_ARGS = [*BASE_ARGS, "--autoplay-policy=no-user-gesture-required"]
 KEYS = {"evaluative": ["u", "t", "u", "y"], "preference": ["1", "2"]}
 
 # Installed once per page: records when a key goes down and when the stage next plays.
@@ -362,8 +356,9 @@ def main() -> None:
         # what a server does in the background for its preference studies, once per
         # machine (app.workers.prepare_clips); the cold setting starts from an empty cache
         from app.workers.prepare_clips import prepare
+        from sim.catalog import REACHING_SIM
 
-        print("clip cache:", prepare("reaching-sim"), flush=True)
+        print("clip cache:", prepare(REACHING_SIM.name), flush=True)
     settings = [(g, n) for g in ("evaluative", "preference") for n in (1, 4)]
     if args.only:
         settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import io
 import os
 import random
@@ -40,7 +39,13 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.api_load import Load, _call, _survey_body  # noqa: E402
+from bench.api_load import (  # noqa: E402
+    Load,
+    _call,
+    act_between_queries,
+    latest_state,
+    stop_stream,
+)
 from bench.browser_wait import (  # noqa: E402
     CHROMIUM,
     CHROMIUM_ARGS,
@@ -79,14 +84,9 @@ async def scripted(token: str, where: tuple[str, int], load: Load, waits: list[f
     replied_at: float | None = None
     try:
         while True:
-            _, state = await asyncio.wait_for(states.get(), timeout=600)
-            while not states.empty():  # act on the latest only, as the page draws it
-                _, state = states.get_nowait()
-            phase = state["phase"]
-            if phase == "instructions":
-                await _call(http, load, "start", "POST", f"{api}/start")
-            elif phase == "trial" and state["query"] and state["query"]["id"] not in answered:
-                query = state["query"]
+            _, state, _ = await latest_state(states, timeout=600)
+            phase, query = state["phase"], state.get("query")
+            if phase == "trial" and query and query["id"] not in answered:
                 seconds = 0.0
                 for clip in query["clips"]:
                     res = await _call(http, load, "clip", "GET", clip)
@@ -101,19 +101,13 @@ async def scripted(token: str, where: tuple[str, int], load: Load, waits: list[f
                 replied_at = (
                     time.monotonic() if res is not None and res.status_code == 200 else None
                 )
-            elif phase == "trial_done":
-                replied_at = None
-                await _call(http, load, "next", "POST", f"{api}/next")
-            elif phase == "survey":
-                body = _survey_body(rng, state["n_trials"])
-                await _call(http, load, "survey", "POST", f"{api}/survey", json_body=body)
-            elif phase == "done":
-                load.finished += 1
+                continue
+            if phase == "trial_done":
+                replied_at = None  # a trial's last answer leads to no next query
+            if await act_between_queries(http, load, api, state, rng):
                 return
     finally:
-        reader.cancel()
-        with contextlib.suppress(asyncio.CancelledError, Exception):
-            await reader
+        await stop_stream(reader)
         http.close()
 
 

@@ -31,7 +31,9 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-TASKS = ("reaching-sim", "placing-sim", "lunar-lander")
+from sim.catalog import TASK_NAMES  # noqa: E402
+
+TASKS = TASK_NAMES
 
 
 def _sim_bench():  # noqa: ANN202 (bench/sim.py as a module; named like the package)

@@ -76,6 +76,7 @@ def seed(data_dir: Path) -> Seeded:
     from app.services import flow
     from app.services.studies import StudySpec, create_experimenter, create_study
     from app.workers.clips import write_clip
+    from sim.catalog import REACHING_REAL
     from sim.real import Calibration
 
     settings = load_settings(data_dir=data_dir)
@@ -88,7 +89,7 @@ def seed(data_dir: Path) -> Seeded:
         user = create_experimenter(db, USERNAME, PASSWORD)
         arm = create_study(
             db,
-            StudySpec(name="fuzz arm", task="reaching-real", n_participants=1),
+            StudySpec(name="fuzz arm", task=REACHING_REAL.name, n_participants=1),
             owner=user,
             robot_configured=True,
         )

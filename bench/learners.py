@@ -34,6 +34,7 @@ from stable_baselines3 import SAC  # noqa: E402
 from learners.evaluative import CPU_PRESETS, PRESETS, EFOracle, build_learner  # noqa: E402
 from learners.evaluative.config import sac_kwargs  # noqa: E402
 from learners.evaluative.tasks import make_env  # noqa: E402
+from sim.catalog import LUNAR_LANDER  # noqa: E402
 
 
 class ScriptedTeacher:
@@ -52,7 +53,7 @@ def plain_sac(config, seed: int) -> SAC:
     """stable-baselines3's own SAC with the learner's networks and settings, warmed up."""
     model = SAC(
         "MlpPolicy",
-        make_env("lunar-lander", seed=seed),
+        make_env(LUNAR_LANDER.name, seed=seed),
         **sac_kwargs(config, seed),
     )
     model.learn(config.learning_starts + 1)  # warm-up (random actions) is not timed
@@ -68,12 +69,12 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(1)
     config = {**PRESETS, **CPU_PRESETS}[args.preset].replace(learning_starts=500)
-    teachers = {"oracle": EFOracle.for_task("lunar-lander"), "scripted": ScriptedTeacher()}
+    teachers = {"oracle": EFOracle.for_task(LUNAR_LANDER.name), "scripted": ScriptedTeacher()}
     base = plain_sac(config, seed=0)
     learners = {}
     for algo in args.algos.split(","):
         for name, teacher in teachers.items():
-            learner = build_learner("lunar-lander", algo, teacher, config, seed=0)
+            learner = build_learner(LUNAR_LANDER.name, algo, teacher, config, seed=0)
             learner.learn(config.learning_starts + 1)
             learners[f"{algo}/{name}"] = learner
     # Turns of `chunk` steps, round robin: load on the shared machine hits all alike.

@@ -27,6 +27,8 @@ from typing import IO
 
 import httpx
 
+from sim.catalog import REACHING_SIM
+
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTED_FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
 
@@ -170,7 +172,7 @@ class LoopbackServer:
 def make_study(
     data_dir: Path,
     name: str,
-    task: str = "reaching-sim",
+    task: str = REACHING_SIM.name,
     guidance: str = "evaluative",
     budget: int = 20,
     participants: int = 1,

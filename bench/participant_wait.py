@@ -58,9 +58,9 @@ if str(ROOT) not in sys.path:
 from app.bot import choose_key  # noqa: E402
 from bench.loopback import LoopbackServer, make_study  # noqa: E402
 from bench.quantiles import percentile  # noqa: E402
+from sim.catalog import REACHING_SIM, env_class  # noqa: E402
 
-TASK = "reaching-sim"
-DECISION_HZ = {"reaching-sim": 5.0, "placing-sim": 5.0, "lunar-lander": 50.0}
+TASK = REACHING_SIM.name
 
 
 @dataclass
@@ -204,7 +204,7 @@ def run_setting(
                         server.url,
                         t,
                         data / "dualguide.db",
-                        DECISION_HZ[TASK],
+                        float(env_class(TASK).decision_hz),
                         w,
                         timeout,
                         look,

@@ -26,6 +26,7 @@ from learners.preference import (
 )
 from learners.preference.belief_models import SamplingBasedBelief
 from learners.preference.user_models import SoftmaxUser, log_sigmoid
+from sim.catalog import REACHING_SIM
 
 
 class LoopUser(SoftmaxUser):
@@ -58,7 +59,7 @@ def mh_time(user: SoftmaxUser, diffs: np.ndarray, repeats: int = 3) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--task", default="reaching-sim")
+    ap.add_argument("--task", default=REACHING_SIM.name)
     ap.add_argument("--seeds", type=int, default=2)
     args = ap.parse_args()
     cfg = preset(args.task)

@@ -29,8 +29,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.quantiles import percentile  # noqa: E402
+from sim.catalog import REACHING_SIM  # noqa: E402
 
-TASK = "reaching-sim"
+TASK = REACHING_SIM.name
 
 
 def profile(queries: int, pool: int, max_frames: int = 25) -> dict:

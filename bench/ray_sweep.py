@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from sim.catalog import REACHING_SIM  # noqa: E402
 from tests.netns import CLI, run_in_netns  # noqa: E402
 
 
@@ -38,7 +39,7 @@ def timed(args: list[str], cwd: Path) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="reaching-sim")
+    parser.add_argument("--task", default=REACHING_SIM.name)
     parser.add_argument("--algo", default="ef-50,sac")
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--steps", type=int, default=300)

@@ -27,6 +27,7 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -38,6 +39,7 @@ sys.path.insert(0, str(_HERE.parent))
 import numpy as np  # noqa: E402
 
 import sim  # noqa: E402
+from sim.catalog import PLACING_SIM, REACHING_SIM, task  # noqa: E402
 from sim.clips import encode_mp4  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,18 +91,25 @@ def _encode_and_time(frames: list, fps: float, start: float) -> dict[str, float]
     }
 
 
+def _random_moments(env: sim.TaskEnv, steps: int, take: Callable[[sim.TaskEnv], object]) -> list:
+    """``take(env)`` now and after each of ``steps`` random actions (an episode that ends
+    starts again)."""
+    out = [take(env)]
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        out.append(take(env))
+        if terminated or truncated:
+            env.reset()
+    return out
+
+
 def clip_production(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0) -> dict[str, float]:
     """Time to roll + render + encode a clip of ``steps`` decisions, against its play time."""
     env.reset(seed=seed)
     env.action_space.seed(seed)
     env.render()  # GL context up, as in a running study
     start = time.perf_counter()
-    frames = [env.render()]
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        frames.append(env.render())
-        if terminated or truncated:
-            env.reset()
+    frames = _random_moments(env, steps, lambda e: e.render())
     return _encode_and_time(frames, fps, start)
 
 
@@ -110,12 +119,7 @@ def clip_from_snapshots(env: sim.TaskEnv, steps: int, fps: float, seed: int = 0)
 
     env.reset(seed=seed)
     env.action_space.seed(seed)
-    snaps = [env.snapshot()]
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        snaps.append(env.snapshot())
-        if terminated or truncated:
-            env.reset()
+    snaps = _random_moments(env, steps, lambda e: e.snapshot())
     env.render()
     start = time.perf_counter()
     frames = render_snapshots(env, snaps)
@@ -154,7 +158,7 @@ def default_renderer_fps(env: sim.TaskEnv, frames: int) -> float:
 def write_docs_frames() -> None:
     import cv2
 
-    poses = {"reaching-sim": [0.0, -0.24], "placing-sim": [-0.08, 0.0, 1.12]}
+    poses = {REACHING_SIM.name: [0.0, -0.24], PLACING_SIM.name: [-0.08, 0.0, 1.12]}
     for name in sim.TASK_NAMES:
         env = sim.make(name, render_size=(640, 480))
         env.reset(seed=2)
@@ -180,7 +184,7 @@ def measure_task(name: str, args: argparse.Namespace) -> dict:
     row["clip_10fps"] = best_of(lambda: clip_production(env, args.clip_steps, 10.0))
     row["snapshot_clip_10fps"] = best_of(lambda: clip_from_snapshots(env, args.clip_steps, 10.0))
     env.close()
-    if name == "lunar-lander":
+    if not task(name).robosuite:  # the baselines are stock robosuite's
         return row
     print(f"[{name}] baselines (stock robosuite, default renderer) ...", flush=True)
     base = stock_env(name)

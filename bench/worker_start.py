@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from sim.catalog import REACHING_SIM  # noqa: E402
+
 
 class FirstQuery(Exception):
     """Raised by the teacher at the first query (stops the learner there)."""
@@ -41,7 +43,7 @@ class StopAtFirst:
 def main() -> None:
     """Time the parts and print them."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="reaching-sim")
+    parser.add_argument("--task", default=REACHING_SIM.name)
     parser.add_argument("--guidance", default="evaluative")
     parser.add_argument("--algo", default="ef-50")
     parser.add_argument("--budget", type=int, default=30)

@@ -1,20 +1,21 @@
 """The catalog of guidance types, algorithms, default budgets and condition parameters.
 
 Written once and importable without torch or the simulators (it imports only
-:mod:`sim.catalog`), so the learners' configs, the study server's form and its API
-validation read the same lists. What it holds:
+:mod:`sim.catalog` and :mod:`learners.profiles`), so the learners' configs, the study
+server's form and its API validation read the same lists. What it holds:
 
-- the guidance types (:data:`EVALUATIVE`, :data:`PREFERENCE`) and the algorithms of each:
+- the guidance types (:data:`EVALUATIVE`, :data:`PREFERENCE`, and any that
+  :func:`register_guidance` adds) and the algorithms of each:
   evaluative ``sac``, ``dref`` and ``ef-<p>`` for any rate p in (0, 100] percent (the
   paper's EF-100/50/25 and the fixed rates EF-1.6/8.4/6.2 of its comparison at DREF's
   rate are instances); preference ``drpl``, ``drpl-ss``, ``random_fragment``,
   ``full_trajectory``;
-- the per-trial budgets of a human study: Table 4's human-study training steps
-  (1,250 Reaching, 2,500 Placing; Lunar-Lander was not in the human studies and reuses
-  Reaching's 1,250, a choice) and Table 5's query counts (60, 60, 70);
+- the per-trial budgets of a human study (:data:`STUDY_BUDGETS`, from each task's
+  profile in :mod:`learners.profiles`: Table 4's human-study training steps and Table 5's
+  query counts);
 - the parameters a study condition may set (:func:`params_of`), with Table 4 / 5 values
   as defaults: DREF's k and c, EF's p, the human-feedback weight lambda, DRPL's queries
-  per dimension and fragment length.
+  per dimension and fragment length (the per-task ones from the task's profile).
 """
 
 from __future__ import annotations
@@ -22,10 +23,16 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from learners.profiles import PROFILES, profile
 from sim.catalog import (
     ALL_TASKS,
+    LUNAR_LANDER,
+    PLACING_REAL,
+    PLACING_SIM,
+    REACHING_REAL,
+    REACHING_SIM,
     REAL_TASK_NAMES,
     REAL_TASKS,
     TASK_NAMES,
@@ -57,12 +64,6 @@ EVALUATIVE_ALGOS: tuple[str, ...] = (
     "ef-6.2",
     SAC,
 )
-#: The authors' EF runs at DREF's final query rates, per task (DESIGN.md, the paper's figures).
-PAPER_RATE_ALGO: dict[str, str] = {
-    "reaching-sim": "ef-1.6",
-    "placing-sim": "ef-8.4",
-    "lunar-lander": "ef-6.2",
-}
 DRPL, DRPL_SS, RANDOM_FRAGMENT, FULL_TRAJECTORY = (
     "drpl",
     "drpl-ss",
@@ -107,6 +108,13 @@ def ef_name(percent: float) -> str:
     return f"ef-{percent:g}"
 
 
+#: The authors' EF runs at DREF's final query rates, per task (DESIGN.md, the paper's
+#: figures; each profile's ``paper_rate``).
+PAPER_RATE_ALGO: dict[str, str] = {
+    p.name: ef_name(p.paper_rate) for p in PROFILES.values() if p.paper_rate is not None
+}
+
+
 def is_algo(guidance: str, algo: str, study: bool = False) -> bool:
     """Whether ``algo`` is an algorithm of ``guidance`` (``study``: one a condition may use)."""
     if guidance == EVALUATIVE and ef_percent(algo) is not None:
@@ -131,44 +139,26 @@ def check_algo(guidance: str, algo: str, study: bool = False) -> str:
 
 
 # -- budgets -----------------------------------------------------------------------------
-#: Per-trial budget of a human study: training steps (evaluative), queries (preference).
-#: The real tasks: Table 4's 1,250 / 2,500 training steps, Table 5's 30 / 30 queries.
+#: Per-trial budget of a human study: training steps (evaluative), queries (preference),
+#: per task (each profile's ``study_steps`` / ``study_queries``, learners.profiles).
 STUDY_BUDGETS: dict[str, dict[str, int]] = {
-    EVALUATIVE: {
-        "lunar-lander": 1250,
-        "reaching-sim": 1250,
-        "placing-sim": 2500,
-        "reaching-real": 1250,
-        "placing-real": 2500,
-    },
-    PREFERENCE: {
-        "lunar-lander": 60,
-        "reaching-sim": 60,
-        "placing-sim": 70,
-        "reaching-real": 30,
-        "placing-real": 30,
-    },
+    EVALUATIVE: {p.name: p.study_steps for p in PROFILES.values()},
+    PREFERENCE: {p.name: p.study_queries for p in PROFILES.values()},
 }
 
 
 def study_budget(task_name: str, guidance: str) -> int:
     """The default per-trial budget of a study of this task and guidance type."""
-    task(task_name)
-    return STUDY_BUDGETS[guidance][task_name]
+    if guidance in _REGISTERED:
+        return _REGISTERED[guidance].budget
+    return STUDY_BUDGETS[guidance][profile(task_name).name]
 
 
 # -- Table 4 / Table 5 values the conditions may change ------------------------------------
-#: DREF's rank threshold k and exploration constant c per task (Table 4).
-DREF_K: dict[str, int] = {"lunar-lander": 60, "reaching-sim": 2, "placing-sim": 4}
-DREF_C: dict[str, float] = {"lunar-lander": 0.2, "reaching-sim": 0.1, "placing-sim": 0.2}
+# (the per-task ones, DREF's k and c, DRPL's queries per dimension and the fragment length,
+# are each task's profile's: learners.profiles)
 #: Human-feedback weight: the actor maximises 0.1 Q + 0.9 H, i.e. lambda = 9 (Table 4).
 LAMBDA_H = 9.0
-#: DRPL's queries on one feature dimension before the next (Table 5).
-QUERIES_PER_DIMENSION = 10
-#: ... and on the real tasks (Table 5: 6 Reaching-Real, 10 Placing-Real).
-QUERIES_PER_DIMENSION_REAL: dict[str, int] = {"reaching-real": 6, "placing-real": 10}
-#: Steps of a random_fragment / DRPL fragment (this project's choice; the appendix is silent).
-FRAGMENT_LENGTH: dict[str, int] = {"lunar-lander": 25, "reaching-sim": 10, "placing-sim": 12}
 
 Value = int | float
 
@@ -221,9 +211,9 @@ class Param:
 
 
 K = Param(
-    "k", int, 0, 10_000, "rank_threshold", lambda t, a: DREF_K[twin(t)], "DREF's rank threshold"
+    "k", int, 0, 10_000, "rank_threshold", lambda t, a: profile(t).dref_k, "DREF's rank threshold"
 )
-C = Param("c", float, 0.0, 100.0, "ucb_c", lambda t, a: DREF_C[twin(t)], "DREF's UCB constant")
+C = Param("c", float, 0.0, 100.0, "ucb_c", lambda t, a: profile(t).dref_c, "DREF's UCB constant")
 LAMBDA = Param(
     "lambda", float, 0.0, 1000.0, "lambda_h", lambda t, a: LAMBDA_H, "human-critic weight"
 )
@@ -243,7 +233,7 @@ QPD = Param(
     1,
     10_000,
     "queries_per_dimension",
-    lambda t, a: QUERIES_PER_DIMENSION_REAL.get(t, QUERIES_PER_DIMENSION),
+    lambda t, a: profile(t).queries_per_dimension,
     "DRPL's queries per feature dimension",
 )
 FRAGMENT = Param(
@@ -252,7 +242,7 @@ FRAGMENT = Param(
     1,
     1000,
     "fragment_length",
-    lambda t, a: FRAGMENT_LENGTH[twin(t)],
+    lambda t, a: profile(t).fragment_length,
     "steps per fragment",
 )
 
@@ -262,13 +252,16 @@ _PREFERENCE_PARAMS: dict[str, tuple[Param, ...]] = {
     RANDOM_FRAGMENT: (FRAGMENT,),
     FULL_TRAJECTORY: (),
 }
+#: The parameters of each algorithm, per guidance type listed by algorithm (evaluative's
+#: follow from the algorithm's name: :func:`params_of`).
+_PARAMS: dict[str, Mapping[str, tuple[Param, ...]]] = {PREFERENCE: _PREFERENCE_PARAMS}
 
 
 def params_of(guidance: str, algo: str) -> tuple[Param, ...]:
     """The parameters a condition running ``algo`` may set."""
     check_algo(guidance, algo, study=True)
-    if guidance == PREFERENCE:
-        return _PREFERENCE_PARAMS[algo]
+    if guidance in _PARAMS:
+        return tuple(_PARAMS[guidance].get(algo, ()))
     if algo == DREF:
         return (K, C, LAMBDA)
     if ef_percent(algo) is not None:
@@ -305,12 +298,65 @@ def resolve_params(
     return values
 
 
+# -- guidance types registered from outside the catalog -----------------------------------
+@dataclass(frozen=True)
+class GuidanceAlgos:
+    """A guidance type the catalog does not list itself (a study-server plugin's, say):
+    what the catalog answers for it.
+
+    name: the type's id (a study's ``guidance``).
+    algos: the algorithms its conditions may use, in the study form's order.
+    budget: the default per-trial budget, for every task (in the type's budget unit).
+    params: the parameters a condition may set, per algorithm (absent: none).
+    """
+
+    name: str
+    algos: tuple[str, ...]
+    budget: int
+    params: Mapping[str, tuple[Param, ...]] = field(default_factory=dict)
+
+
+_REGISTERED: dict[str, GuidanceAlgos] = {}
+
+
+def register_guidance(entry: GuidanceAlgos) -> None:
+    """Add a guidance type's algorithms, parameters and budget to the catalog's tables.
+
+    Raises ValueError for a name the catalog has already, no algorithms, parameters of
+    an algorithm the entry does not list, or a budget below 1.
+    """
+    global GUIDANCE_TYPES
+    if entry.name in ALGOS:
+        raise ValueError(f"guidance type {entry.name!r} is in the catalog already")
+    if not entry.algos:
+        raise ValueError(f"guidance type {entry.name!r} lists no algorithms")
+    stray = sorted(set(entry.params) - set(entry.algos))
+    if stray:
+        raise ValueError(f"guidance type {entry.name!r}: parameters of unlisted {stray}")
+    if entry.budget < 1:
+        raise ValueError(f"guidance type {entry.name!r}: budget {entry.budget} is below 1")
+    _REGISTERED[entry.name] = entry
+    ALGOS[entry.name] = STUDY_ALGOS[entry.name] = tuple(entry.algos)
+    _PARAMS[entry.name] = dict(entry.params)
+    GUIDANCE_TYPES = (*GUIDANCE_TYPES, entry.name)
+
+
+def unregister_guidance(name: str) -> None:
+    """Remove a type :func:`register_guidance` added (KeyError for any other name)."""
+    global GUIDANCE_TYPES
+    del _REGISTERED[name]
+    for table in (ALGOS, STUDY_ALGOS, _PARAMS):
+        table.pop(name, None)
+    GUIDANCE_TYPES = tuple(g for g in GUIDANCE_TYPES if g != name)
+
+
 __all__ = [
     "ALGOS",
     "DREF",
     "EF_MATCH",
     "EVALUATIVE",
     "GUIDANCE_TYPES",
+    "GuidanceAlgos",
     "PREFERENCE",
     "PAPER_RATE_ALGO",
     "SAC",
@@ -318,6 +364,11 @@ __all__ = [
     "STUDY_BUDGETS",
     "TASKS",
     "ALL_TASKS",
+    "LUNAR_LANDER",
+    "PLACING_REAL",
+    "PLACING_SIM",
+    "REACHING_REAL",
+    "REACHING_SIM",
     "REAL_TASKS",
     "REAL_TASK_NAMES",
     "offered",
@@ -331,6 +382,10 @@ __all__ = [
     "ef_percent",
     "is_algo",
     "params_of",
+    "register_guidance",
     "resolve_params",
+    "profile",
     "study_budget",
+    "unregister_guidance",
+    "twin",
 ]

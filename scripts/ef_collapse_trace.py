@@ -3,7 +3,8 @@
 Every EF condition of the Reaching-Sim sweep rises and then stops succeeding while the
 oracle's share of +1 labels keeps growing (``scripts/fidelity_bins.py``). This replays
 one EF run of a task (the sweep's settings: ``--preset <task>-10k --oracle-rule authors``,
-2.5 / 25 per success on Reaching / Placing: ``APPENDIX_SWEEP_REWARD_SCALE``) on seeds that are *not* the reported ones and records, per
+2.5 / 25 per success on Reaching / Placing: each profile's ``sweep_reward_scale``) on seeds
+that are *not* the reported ones and records, per
 step: the state, the action, the oracle's Q*(s, a) and Q*(s, a*) (a* sampled, the
 authors' rule), the label, success and episode end. Then, in windows of 500 steps, it
 puts these questions to the oracle on the states the learner visited:

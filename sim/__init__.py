@@ -3,7 +3,7 @@
 Depends on nothing else of ours (the import direction is ``sim`` <- ``learners`` <- ``app``).
 
 ``sim.make(name, render_size=(320, 240), max_episode_steps=...)`` builds one of
-``sim.TASK_NAMES`` ("lunar-lander", "reaching-sim", "placing-sim") and returns the task env
+``sim.TASK_NAMES`` (the simulated tasks of ``sim.catalog``) and returns the task env
 itself (no wrappers). Every task keeps the contract of ``sim.base.TaskEnv``:
 ``reset``/``step`` (horizon -> ``truncated``, ``info["is_success"]``), the pure
 ``scene_graph(state, action)`` with ``scene_graph_names``, ``render()``, ``snapshot()`` /

@@ -1,4 +1,4 @@
-"""The catalog of tasks: names, display names and scene-graph dimension names, written once.
+"""The catalog of tasks: each task's sim-level profile (:class:`TaskEntry`), written once.
 
 Importable without MuJoCo, robosuite, Box2D or torch, so the study server's web process,
 the learners' configs and the sim registry all read the same list (``learners.catalog``
@@ -12,10 +12,14 @@ a robot is configured (``offered``); ``TASKS`` / ``TASK_NAMES`` stay the simulat
 The scene-graph names are those of Tables 1-3 (Lunar-Lander: all 12 predicates of
 Table 1, although its caption says 11); each task module builds its ``scene_graph``
 columns in this order, and preference features name their scene-graph columns from here.
+
+A task is one entry here (plus its env module); the learners' part of its profile is
+one row of :mod:`learners.profiles`, keyed by the entry.
 """
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 
 
@@ -27,15 +31,39 @@ class TaskEntry:
     title: how pages name it ("Reaching-Sim").
     scene_graph_names: the predicate of each abstract-state dimension, in column order.
 
+    factory: ``module:Class`` of its env (``sim.registry`` and ``sim.real`` build it; a
+        real task's class takes the arm's backend first).
+    aliases: other spellings ``sim.make`` accepts ("reaching").
+
     real: whether it runs on a physical arm (``sim.real``; needs a configured robot).
     twin: the simulated task a real one mirrors (its layout, scene graph and defaults).
+    rules: the task rules it has (``sim.base.TASK_RULES``), the first its default.
+    gripper: whether its last action dimension opens the gripper (Placing: opening it
+        releases the ball and ends the episode).
+    crashes: whether an episode that terminates without success is a failure the task
+        can name (Lunar-Lander's crash).
+    solved_return: an episode return that counts as a success where the env reports no
+        ``is_success`` (Lunar-Lander's usual "solved" bar); None: none does.
+    robosuite: whether it is built on robosuite (``sim._robosuite``): a build costs
+        0.2-1.9 s of CPU, so trial workers build its envs ahead (``sim.registry.prebuild``).
     """
 
     name: str
     title: str
     scene_graph_names: tuple[str, ...]
+    factory: str
+    aliases: tuple[str, ...] = ()
     real: bool = False
     twin: str = ""
+    rules: tuple[str, ...] = ("appendix", "authors")
+    gripper: bool = False
+    crashes: bool = False
+    solved_return: float | None = None
+    robosuite: bool = False
+
+    def rules_for(self, wanted: str) -> str:
+        """``wanted`` if this task has those rules, else its default rules."""
+        return wanted if wanted in self.rules else self.rules[0]
 
 
 LUNAR_LANDER = TaskEntry(
@@ -55,6 +83,11 @@ LUNAR_LANDER = TaskEntry(
         "contact(rightLeg, ground)",
         "fast(lander)",
     ),
+    factory="sim.lunar_lander:LunarLanderEnv",
+    aliases=("lunarlander",),
+    rules=("appendix",),
+    crashes=True,
+    solved_return=200.0,
 )
 REACHING_SIM = TaskEntry(
     "reaching-sim",
@@ -65,6 +98,9 @@ REACHING_SIM = TaskEntry(
         "inFront(gripper, blueLine)",
         "inFront(gripper, blackLine)",
     ),
+    factory="sim.reaching:ReachingSimEnv",
+    aliases=("reaching",),
+    robosuite=True,
 )
 PLACING_SIM = TaskEntry(
     "placing-sim",
@@ -77,6 +113,10 @@ PLACING_SIM = TaskEntry(
         "above(gripper, hoop)",
         "inside(gripper, ball)",
     ),
+    factory="sim.placing:PlacingSimEnv",
+    aliases=("placing",),
+    gripper=True,
+    robosuite=True,
 )
 
 #: Every task, by name, in the appendix's order.
@@ -89,6 +129,7 @@ REACHING_REAL = TaskEntry(
     "reaching-real",
     "Reaching-Real",
     REACHING_SIM.scene_graph_names,
+    factory="sim.real.tasks:ReachingRealEnv",
     real=True,
     twin=REACHING_SIM.name,
 )
@@ -96,8 +137,10 @@ PLACING_REAL = TaskEntry(
     "placing-real",
     "Placing-Real",
     PLACING_SIM.scene_graph_names,
+    factory="sim.real.tasks:PlacingRealEnv",
     real=True,
     twin=PLACING_SIM.name,
+    gripper=True,
 )
 #: The tasks on a physical arm (``sim.real``): offered only where a robot is configured.
 REAL_TASKS: dict[str, TaskEntry] = {t.name: t for t in (REACHING_REAL, PLACING_REAL)}
@@ -126,6 +169,12 @@ def task(name: str) -> TaskEntry:
         return ALL_TASKS[name]
     except KeyError:
         raise UnknownTask(f"unknown task {name!r}; choose one of {', '.join(ALL_TASKS)}") from None
+
+
+def env_class(name: str) -> type:
+    """The env class of a task (its entry's ``factory``), imported on first use."""
+    module, _, cls = task(name).factory.partition(":")
+    return getattr(importlib.import_module(module), cls)
 
 
 def scene_graph_names(name: str, *indexes: int) -> tuple[str, ...]:

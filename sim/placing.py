@@ -129,6 +129,14 @@ class PlacingLayout:
         r = self.outer_radius
         return hx - r, hx + r, hy - r, hy + r
 
+    def draw_start(self, rng: np.random.Generator) -> np.ndarray:
+        """An episode's start: the grip site ``start_offset_x`` from the hoop's centre in x, at
+        a random y (``start_y``) and height (the workspace's)."""
+        x = self.hoop_centre[0] + self.start_offset_x
+        y = rng.uniform(*self.start_y)
+        z = rng.uniform(self.workspace_low[2], self.workspace_high[2])
+        return np.array([x, y, z])
+
     def in_workspace(self, p: np.ndarray) -> bool:
         lo, hi = np.asarray(self.workspace_low), np.asarray(self.workspace_high)
         return bool(np.all(p >= lo - 1e-9) and np.all(p <= hi + 1e-9))
@@ -216,24 +224,17 @@ class PlacingTask(TabletopTask):
                 fromto=f"{x1} {y1} 0 {x2} {y2} 0",
                 rgba="0.95 0.45 0.05 1",
             )
-        post_x = lay.outer_radius + 0.01
         post_h = hz - TABLE_TOP_Z
-        _obstacle(
-            hoop,
-            name="hoop_post",
-            type="cylinder",
-            size=f"0.008 {post_h / 2}",
-            pos=f"{post_x} 0 {-post_h / 2}",
-            rgba="0.3 0.3 0.3 1",
-        )
-        _obstacle(
-            hoop,
-            name="hoop_arm",
-            type="box",
-            size=f"{0.01} 0.006 0.006",
-            pos=f"{lay.outer_radius} 0 0",
-            rgba="0.3 0.3 0.3 1",
-        )
+        supports = {  # the post the ring stands on and the arm that joins them
+            "hoop_post": (
+                "cylinder",
+                f"0.008 {post_h / 2}",
+                f"{lay.outer_radius + 0.01} 0 {-post_h / 2}",
+            ),
+            "hoop_arm": ("box", "0.01 0.006 0.006", f"{lay.outer_radius} 0 0"),
+        }
+        for name, (shape, size, pos) in supports.items():
+            _obstacle(hoop, name=name, type=shape, size=size, pos=pos, rgba="0.3 0.3 0.3 1")
         r, w = lay.outer_radius, 0.003
         beams = {  # bounding square of the ring, visual only (the names of Table 3)
             "beam1": ((-r, 0.0), (w, r), "0.9 0.1 0.1 1"),
@@ -391,12 +392,8 @@ class PlacingSimEnv(RobotTaskEnv):
     # -- gymnasium API -------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        lay = self.layout
-        x = lay.hoop_centre[0] + lay.start_offset_x
-        y = self.np_random.uniform(*lay.start_y)
-        z = self.np_random.uniform(lay.workspace_low[2], lay.workspace_high[2])
         self.holding = True
-        self._teleport(np.array([x, y, z]))
+        self._teleport(self.layout.draw_start(self.np_random))
         self.elapsed_steps = 0
         self.last_action = np.zeros(4)
         return self.state(), {"is_success": False}

@@ -9,34 +9,23 @@ from collections.abc import Callable
 from typing import Any
 
 from sim.base import TaskEnv, TaskError
-from sim.catalog import LUNAR_LANDER, PLACING_SIM, REACHING_SIM, REAL_TASK_NAMES, TASK_NAMES
+from sim.catalog import REAL_TASK_NAMES, TASK_NAMES, TASKS, env_class
 
 
-def _lunar_lander(**kwargs: Any) -> TaskEnv:
-    from sim.lunar_lander import LunarLanderEnv
+def _builder(name: str) -> Callable[..., TaskEnv]:
+    def build(**kwargs: Any) -> TaskEnv:
+        return env_class(name)(**kwargs)
 
-    return LunarLanderEnv(**kwargs)
-
-
-def _reaching(**kwargs: Any) -> TaskEnv:
-    from sim.reaching import ReachingSimEnv
-
-    return ReachingSimEnv(**kwargs)
+    build.__name__ = f"build_{name}"
+    return build
 
 
-def _placing(**kwargs: Any) -> TaskEnv:
-    from sim.placing import PlacingSimEnv
-
-    return PlacingSimEnv(**kwargs)
-
-
-# one builder per catalog entry (sim.catalog is the list of tasks)
-_BUILDERS: dict[str, Callable[..., TaskEnv]] = {
-    LUNAR_LANDER.name: _lunar_lander,
-    REACHING_SIM.name: _reaching,
-    PLACING_SIM.name: _placing,
+#: One builder per simulated catalog entry (its ``factory``; sim.catalog is the list of tasks).
+_BUILDERS: dict[str, Callable[..., TaskEnv]] = {name: _builder(name) for name in TASK_NAMES}
+#: The other spellings ``make`` accepts (catalog ``aliases``), without dashes.
+_ALIASES: dict[str, str] = {
+    alias.replace("-", ""): entry.name for entry in TASKS.values() for alias in entry.aliases
 }
-assert tuple(_BUILDERS) == TASK_NAMES, "sim.catalog and the registry's builders differ"
 
 
 #: Envs built ahead (``prebuild``), per task: handed out by ``make(task)`` without kwargs.
@@ -76,8 +65,7 @@ def _key(name: str) -> str:
     key = name.strip().lower().replace("_", "-")
     if key in REAL_TASK_NAMES or key in _BUILDERS:
         return key
-    aliases = {"lunarlander": "lunar-lander", "reaching": "reaching-sim", "placing": "placing-sim"}
-    key = aliases.get(key.replace("-", ""), key)
+    key = _ALIASES.get(key.replace("-", ""), key)
     if key not in _BUILDERS:
         raise TaskError(f"unknown task {name!r}; choose one of {', '.join(TASK_NAMES)}")
     return key
@@ -90,7 +78,7 @@ def make(name: str, **kwargs: Any) -> TaskEnv:
     ``snapshot``/``restore``, ``place`` and ``render`` are reachable on it. Common kwargs:
     ``render_size=(width, height)`` and ``max_episode_steps``.
 
-    A real task ("reaching-real", "placing-real") is built on the configured robot
+    A real task (``sim.catalog.REAL_TASK_NAMES``) is built on the configured robot
     (``sim.real.make_real_task``; the setting ``DUALGUIDE_ROBOT`` names its calibration
     file); without one it raises ``sim.real.CalibrationError`` (a ``TaskError``).
     Without kwargs, an env built ahead by ``prebuild`` is handed out first.

@@ -63,13 +63,17 @@
   if (!trialEl) return;
 
   const keys = DG.keys;
-  const videos = [document.getElementById("clip-a"), document.getElementById("clip-b")].filter(Boolean);
+  // What the guidance type says about its page (app/guidance: page_data): the clips a
+  // query shows (its partial's videos clip-a, clip-b, ... in that order), its keys, and
+  // whether the robot's latest motion shows between queries
+  const clipCount = Math.max(1, Number(DG.clips) || 1);
+  const videos = Array.from({length: clipCount}, (_, i) =>
+    document.getElementById(`clip-${String.fromCharCode(97 + i)}`)).filter(Boolean);
   const stage = document.getElementById("stage");
   const statusEl = document.getElementById("status");
   const statusText = document.getElementById("status-text");
   const buttons = Array.from(document.querySelectorAll(".answer"));
   const captionA = document.getElementById("caption-a");
-  // What the guidance type says about its page (app/guidance: page_data)
   const showsMotion = Boolean(DG.shows_motion);
   let pending = null;   // the query on screen
   let sending = false;
@@ -144,7 +148,7 @@
     stage.dataset.query = q ? String(q.id) : "";
     stage.classList.toggle("asking", Boolean(q));
     if (q) {
-      if (q.clips.length > 1) showTogether(q.clips);
+      if (videos.length > 1) showTogether(q.clips.slice(0, videos.length));
       else setClip(videos[0], q.clips[0]);
       if (captionA && showsMotion) captionA.textContent = `Question ${q.seq + 1}: what the robot just did`;
     } else if (t.latest_clip && showsMotion) {

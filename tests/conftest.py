@@ -32,19 +32,16 @@ import pytest
 from tests import pg
 
 ROOT = Path(__file__).resolve().parent.parent
-# test helper modules beside this file (``from experimenter_login import login``): the
-# importlib import mode puts no test folder on sys.path by itself
+# test helper modules beside this file (``from experimenter_login import login``) and the
+# benchmarks' modules (``from bench.loopback import make_study``): the importlib import
+# mode puts no test folder, nor the repository, on sys.path by itself
 sys.path.insert(0, str(ROOT / "tests"))
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from bench.chromium import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+
 SCRIPTED_FACTORY = str(ROOT / "tests" / "app" / "scripted_learners.py")
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 CLI = [sys.executable, "-c", "from app.cli import main; main()"]
 
 

@@ -2,6 +2,7 @@
 
     from experimenter_login import login
     res = login(client, "exp", "password1")   # the login's answer (redirects followed)
+    made = new_study(client, name="s", budget=10, n_participants=2)   # its id, links...
 
 The login page's form carries a token bound to a pre-login cookie; after the login, the
 client sends the login's own token in ``X-CSRF-Token`` on every request (as admin.js
@@ -57,6 +58,20 @@ def add_experimenter(data_dir: Path, username: str, password: str) -> None:
             create_experimenter(db, username, password)
     finally:
         engine.dispose()
+
+
+def new_study(client: httpx.Client, **fields: object) -> dict:
+    """Create a study through the experimenter API as ``client`` (``fields``: the JSON body);
+    the answer's JSON (``id``, ``links``...). A refused study raises AssertionError."""
+    res = client.post("/admin/api/studies", json=fields)
+    if res.status_code != 200:
+        raise AssertionError(f"the study was refused: {res.status_code} {res.text[:500]}")
+    return res.json()
+
+
+def link_tokens(links: list[str]) -> list[str]:
+    """The participants' tokens in their links (``.../p/<token>``)."""
+    return [link.rsplit("/p/", 1)[1] for link in links]
 
 
 @contextmanager

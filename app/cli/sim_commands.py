@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from app.cli._app import cli
+from sim.catalog import REACHING_SIM, TASK_NAMES
 
 
 def _parse_size(size: str) -> tuple[int, int]:
@@ -19,7 +20,7 @@ def _parse_size(size: str) -> tuple[int, int]:
 
 @cli.command("clip")
 def clip(
-    task: str = typer.Option("reaching-sim", help="lunar-lander | reaching-sim | placing-sim"),
+    task: str = typer.Option(REACHING_SIM.name, help=" | ".join(TASK_NAMES)),
     steps: int = typer.Option(20, min=1, help="decisions to roll (the clip has steps + 1 frames)"),
     out: Path = typer.Option(Path("clip.mp4"), help="MP4 file to write"),
     seed: int | None = typer.Option(None, help="seed of the episode and of the random policy"),
@@ -58,7 +59,7 @@ def clip(
 @cli.command("prepare-clips")
 def prepare_clips(
     task: list[str] = typer.Option(
-        ["reaching-sim"], help="task(s) whose preference clips to draw (repeat the option)"
+        [REACHING_SIM.name], help="task(s) whose preference clips to draw (repeat the option)"
     ),
     max_frames: int = typer.Option(
         25, min=1, help="frames per clip (the server's clip_max_frames)"

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from learners import catalog
+from learners.profiles import PROFILES
 
 #: Task id -> the name pages show ("Reaching-Sim"), from the catalog: the simulated tasks.
 TASKS: dict[str, str] = {name: entry.title for name, entry in catalog.TASKS.items()}
@@ -22,18 +23,8 @@ def offered_tasks(robot_configured: bool) -> dict[str, str]:
     return {name: entry.title for name, entry in catalog.offered(robot_configured).items()}
 
 
-#: The appendix's task descriptions shown in the instructions.
-TASK_DESCRIPTIONS: dict[str, str] = {
-    "reaching-sim": "Reaching: The goal is to teach the robot to move its hand to the "
-    "designated region on this table.",
-    "placing-sim": "Placing: The goal is to teach the robot to put the basketball inside the hoop.",
-    "lunar-lander": "Lunar-Lander: The goal is to teach the lander to land softly between "
-    "the two flags.",
-    "reaching-real": "Reaching: The goal is to teach the robot arm in front of the camera to "
-    "move its hand to the designated region on its table.",
-    "placing-real": "Placing: The goal is to teach the robot arm in front of the camera to put "
-    "the ball inside the hoop.",
-}
+#: The appendix's task descriptions shown in the instructions (each profile's).
+TASK_DESCRIPTIONS: dict[str, str] = {name: p.instructions for name, p in PROFILES.items()}
 
 
 @dataclass(frozen=True)

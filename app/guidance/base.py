@@ -4,8 +4,13 @@ A guidance type (evaluative feedback, pairwise preference, ...) is one unit: one
 package (``learners/<type>/``), one module here subclassing :class:`GuidanceType`, and one
 template partial (``templates/guidance/<type>.html``, macros ``legend``, ``stage`` and
 ``answers``). The rest of the server asks the type object (``app.guidance.get(name)``)
-and never compares the type's name. A third type (a 1-5 rating of one clip) would be one
-more of each.
+and never compares the type's name.
+
+A type from outside the product (a plugin module, :func:`app.guidance.register`) declares
+here as well what the catalog lists for the built-in ones (``catalog_entry``: algorithms,
+their parameters, the default budget) and the folder its partial is in
+(``template_folder``); its learner asks through ``Teacher.ask`` with a query type of its
+own (:class:`learners.teacher.GuidanceQuery`), whose ``kind`` is the type's name.
 """
 
 from __future__ import annotations
@@ -49,7 +54,8 @@ class ConditionPreset:
 class GuidanceType:
     """One guidance type as the server sees it (subclassed once per type).
 
-    name: the type's id, stored with each study (one of ``learners.catalog.GUIDANCE_TYPES``).
+    name: the type's id, stored with each study (one of ``learners.catalog.GUIDANCE_TYPES``)
+        and the ``kind`` of its learners' queries.
     title: its option in the study form.
     keys: the keys a participant may press.
     budget_unit: what a trial's budget counts ("steps", "queries").
@@ -64,6 +70,14 @@ class GuidanceType:
     acts_in_task: a trial acts in the task's environment (a real task's trial moves and
         holds the robot arm); False: it only shows recorded clips (preference: of the pool,
         which for a real task is collected on the arm beforehand).
+    catch_queries: it makes known-answer catch queries (``catch_query``); False: a study's
+        ``catch_rate`` asks none in its trials.
+    caches_clips: its clips show recorded moments that other trials show too (a pool's),
+        so a drawn clip is kept by content for them (``app.workers.clip_cache``).
+    catalog_entry: the algorithms, parameters and default budget of a type the catalog
+        does not list (a plugin's; ``app.guidance.register`` adds it); None: the catalog's.
+    template_folder: a folder holding the type's partial as ``guidance/<name>.html`` (a
+        plugin's; added to the pages' template search path); None: ``templates/``.
     """
 
     name: ClassVar[str]
@@ -79,6 +93,10 @@ class GuidanceType:
     counts_no_feedback: ClassVar[bool] = False
     shows_reward: ClassVar[bool] = False
     acts_in_task: ClassVar[bool] = True
+    catch_queries: ClassVar[bool] = False
+    caches_clips: ClassVar[bool] = False
+    catalog_entry: ClassVar[catalog.GuidanceAlgos | None] = None
+    template_folder: ClassVar[Path | None] = None
 
     # -- configuration ------------------------------------------------------------------
     @property
@@ -125,6 +143,7 @@ class GuidanceType:
             "keys": [k.key for k in self.keys],
             "ask": self.ask,
             "shows_motion": self.shows_motion,
+            "clips": self.clips,
         }
 
     # -- queries and results -----------------------------------------------------------

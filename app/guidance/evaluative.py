@@ -53,6 +53,7 @@ class Evaluative(GuidanceType):
     )
     measures = EVALUATIVE_MEASURES
     counts_no_feedback = True
+    catch_queries = True
 
     def instructions(self, task: str) -> str:
         """Appendix 4.1's instructions with the task's description."""

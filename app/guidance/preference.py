@@ -52,6 +52,8 @@ class Preference(GuidanceType):
     # what the page shows: two clips side by side, no motion between queries
     clips = 2
     shows_motion = False
+    caches_clips = True  # every trial of the task shows fragments of the same pool
+    catch_queries = True
     ask = "Which clip shows better behaviour?"
     keys = (
         Key("1", 0, "The first clip is better", "Clip 1 is better", "good"),

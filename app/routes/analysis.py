@@ -17,10 +17,8 @@ from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
-from sqlalchemy.orm import Session
 
-from app.deps import get_db, require_experimenter, templates
-from app.models import Experimenter
+from app.deps import DbSession, LoggedIn, templates
 from app.services.access import study_for
 from app.services.csv_safe import safe_frame
 
@@ -70,13 +68,17 @@ def analysis_options(
 Options = Annotated[AnalysisOptions, Depends(analysis_options)]
 
 
-def _analyse(
-    db: Session, study_id: int, options: AnalysisOptions, user: Experimenter
+def _analysed(
+    study_id: int,
+    options: Options,
+    db: DbSession,
+    user: LoggedIn,
 ) -> tuple[StudyData, Report]:
+    """The study's data and its analysis by ``options`` (404 for another's study)."""
     from app.analysis.complete_cases import AnalysisInputError
     from app.analysis.study_data import analyse_study, load_study
 
-    study_for(db, study_id, user)  # 404 for another experimenter's study
+    study_for(db, study_id, user)
     data = load_study(db, study_id, min_catch=options.min_catch)
     try:
         return data, analyse_study(data, extra=options.extra, correction=options.correction)
@@ -84,19 +86,23 @@ def _analyse(
         raise HTTPException(status_code=422, detail=str(error)) from error
 
 
+#: the study's data and analysis, as a route's dependency
+Analysed = Annotated[tuple, Depends(_analysed)]
+
+
 @router.get("/admin/studies/{study_id}/analysis", response_class=HTMLResponse)
 def analysis_page(
     request: Request,
     study_id: int,
     options: Options,
-    db: Session = Depends(get_db),
-    user: Experimenter = Depends(require_experimenter),
+    analysed: Analysed,
+    user: LoggedIn,
 ) -> HTMLResponse:
     """The repeated-measures ANOVA of every measure of one study, as in appendix 4.2/4.4."""
     from app.analysis.study_data import TRIAL_METRICS
     from app.analysis.view import report_view
 
-    data, report = _analyse(db, study_id, options, user)
+    data, report = analysed
     context = {
         "user": user,
         "study_id": study_id,
@@ -116,14 +122,9 @@ def analysis_page(
 
 
 @router.get("/admin/studies/{study_id}/analysis/statistics.csv")
-def statistics_csv(
-    study_id: int,
-    options: Options,
-    db: Session = Depends(get_db),
-    user: Experimenter = Depends(require_experimenter),
-) -> Response:
+def statistics_csv(study_id: int, analysed: Analysed) -> Response:
     """The statistics of the analysis page as CSV (one row per test, pair, descriptive, exclusion)."""
-    _, report = _analyse(db, study_id, options, user)
+    _, report = analysed
     text = safe_frame(report.statistics_frame()).to_csv(index=False)
     return Response(
         text,

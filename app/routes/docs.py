@@ -9,25 +9,22 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 
-from app.deps import require_experimenter, templates
-from app.models import Experimenter
+from app.deps import LoggedIn, templates
 
 router = APIRouter(tags=["docs"], include_in_schema=False)
 
 
 @router.get("/openapi.json")
-def openapi_schema(
-    request: Request, user: Experimenter = Depends(require_experimenter)
-) -> dict[str, Any]:
+def openapi_schema(request: Request, user: LoggedIn) -> dict[str, Any]:
     """The OpenAPI schema of this server."""
     return request.app.openapi()
 
 
 @router.get("/docs", response_class=HTMLResponse)
-def docs_page(request: Request, user: Experimenter = Depends(require_experimenter)) -> HTMLResponse:
+def docs_page(request: Request, user: LoggedIn) -> HTMLResponse:
     """Every route of the API with its method and summary."""
     schema = request.app.openapi()
     routes = [

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 from fastapi.responses import JSONResponse, Response
 
-from app.deps import DbSession, require_experimenter
-from app.models import Experimenter
+from app.deps import DbSession, LoggedIn
 from app.services.access import study_for
 from app.services.exports import export_csv
 from app.services.studies import study_document
@@ -19,7 +18,7 @@ def export(
     study_id: int,
     what: str,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> Response:
     """``survey``, ``responses`` or ``trials`` of one study as CSV (formulas neutralised)."""
     study = study_for(db, study_id, user)
@@ -36,7 +35,7 @@ def export(
 def export_study_file(
     study_id: int,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> Response:
     """The study's configuration in the schema ``dualguide study create --file`` reads.
 

@@ -219,45 +219,41 @@ async def resume(token: str, request: Request) -> dict[str, Any]:
     """Go on with a trial that went idle (its query unanswered too long): the same query
     is shown again and the robot resumes from its checkpoint (``flow.resume``)."""
 
-    def work(db: Session) -> dict[str, Any]:
-        participant = flow.participant_by_token(db, token)
-        with _WRITES:
-            flow.resume(db, participant)
-            db.commit()
-        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            return poll.state_after_change(db, token)
-
-    return await _in_session(request, work)
+    return await _change(request, token, flow.resume)
 
 
 @router.post("/p/{token}/api/next")
 async def next_trial(token: str, request: Request) -> dict[str, Any]:
     """After a finished trial: the next trial, or the survey."""
 
-    def work(db: Session) -> dict[str, Any]:
-        participant = flow.participant_by_token(db, token)
-        with _WRITES:
-            flow.advance(db, participant)
-            db.commit()
-        with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            answer = poll.state_after_change(db, token)
-        _prestart_early(request, token)
-        return answer
-
-    return await _in_session(request, work)
+    return await _change(request, token, flow.advance, then=lambda: _prestart_early(request, token))
 
 
 @router.post("/p/{token}/api/survey")
 async def survey(token: str, body: flow.SurveySubmission, request: Request) -> dict[str, Any]:
     """Submit the post-completion survey (every rating at once) and finish."""
 
+    return await _change(request, token, lambda db, p: flow.submit_survey(db, p, body))
+
+
+async def _change(
+    request: Request,
+    token: str,
+    action: Callable[[Session, Any], None],
+    then: Callable[[], None] | None = None,
+) -> Response:
+    """``action(db, participant)`` committed, then ``then()``; answers the new page state."""
+
     def work(db: Session) -> dict[str, Any]:
         participant = flow.participant_by_token(db, token)
         with _WRITES:
-            flow.submit_survey(db, participant, body)
+            action(db, participant)
             db.commit()
         with _WRITES:  # (writes only if the state needs one: a query shown the first time)
-            return poll.state_after_change(db, token)
+            answer = poll.state_after_change(db, token)
+        if then is not None:
+            then()
+        return answer
 
     return await _in_session(request, work)
 

@@ -20,7 +20,7 @@ from app.core.config import Settings
 from app.core.csrf import csrf_protect
 from app.core.errors import Invalid, NotFound, StudyError
 from app.core.text import Text
-from app.deps import DbSession, get_settings, require_experimenter, templates
+from app.deps import DbSession, LoggedIn, get_settings, templates
 from app.models import Experimenter, Study
 from app.services import flow, recruit, robot
 from app.services.access import (
@@ -106,7 +106,7 @@ def _form_conditions(values: dict[str, str]) -> list[ConditionSpec]:
 def study_list(
     request: Request,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> HTMLResponse:
     """All studies with their participant counts."""
     studies = visible_studies(db, user)
@@ -118,9 +118,7 @@ def study_list(
 
 
 @router.get("/admin/studies/new", response_class=HTMLResponse)
-def new_study_page(
-    request: Request, user: Experimenter = Depends(require_experimenter)
-) -> HTMLResponse:
+def new_study_page(request: Request, user: LoggedIn) -> HTMLResponse:
     """The study creation form, pre-filled with the appendix's defaults."""
     return _form(request, user, None, {})
 
@@ -157,7 +155,7 @@ def _create(db: Any, spec: Any, user: Experimenter, settings: Any) -> Any:
 async def create_study_from_form(
     request: Request,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> Response:
     """Create the study from the form, then show its dashboard."""
     form = await request.form()
@@ -198,7 +196,7 @@ def create_study_api(
     spec: StudyRequest,
     request: Request,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> dict[str, Any]:
     """Create a study from JSON; answers its id and participant links."""
     study = _create(db, spec, user, get_settings(request))
@@ -215,7 +213,7 @@ def dashboard(
     study_id: int,
     request: Request,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> HTMLResponse:
     """The study's live dashboard: links, progress per participant, exports."""
     study = study_for(db, study_id, user)
@@ -251,28 +249,26 @@ def progress(
     study_id: int,
     request: Request,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> dict[str, Any]:
     """Live progress of every participant (the dashboard polls this)."""
     return study_progress(db, study_for(db, study_id, user), get_settings(request).link_base())
 
 
-def _robot_operator(request: Request, db: DbSession, user: Experimenter) -> Experimenter:
-    """``user`` if they may STOP and release the arm (``robot.may_operate``), else 404."""
+def _robot_operator(request: Request, db: DbSession, user: LoggedIn) -> Experimenter:
+    """The experimenter if they may STOP and release the arm (``robot.may_operate``): an
+    admin, or an experimenter of a study on the arm; 404 for anyone else."""
     if not robot.may_operate(db, user):
         raise NotFound(f"nothing at {request.url.path}")
     return user
 
 
-@router.post("/admin/api/robot/stop")
-def robot_stop(
-    request: Request, db: DbSession, user: Experimenter = Depends(require_experimenter)
-) -> dict:
-    """STOP: the arm stops within one step; no trial moves it until resumed.
+RobotOperator = Annotated[Experimenter, Depends(_robot_operator)]
 
-    For an admin and the experimenters of a study on the arm; 404 for anyone else.
-    """
-    _robot_operator(request, db, user)
+
+@router.post("/admin/api/robot/stop")
+def robot_stop(request: Request, user: RobotOperator) -> dict:
+    """STOP: the arm stops within one step; no trial moves it until resumed."""
     settings = get_settings(request)
     if not settings.robot:
         raise Invalid("no robot arm is configured on this server (setting robot)")
@@ -282,14 +278,8 @@ def robot_stop(
 
 
 @router.post("/admin/api/robot/resume")
-def robot_resume(
-    request: Request, db: DbSession, user: Experimenter = Depends(require_experimenter)
-) -> dict:
-    """Release the STOP: the paused trial on the arm resumes from its checkpoint.
-
-    For an admin and the experimenters of a study on the arm; 404 for anyone else.
-    """
-    _robot_operator(request, db, user)
+def robot_resume(request: Request, user: RobotOperator) -> dict:
+    """Release the STOP: the paused trial on the arm resumes from its checkpoint."""
     robot.clear_stop(get_settings(request))
     robot.log_operation(user, "release", time.time())
     return {"stopped": False}
@@ -299,7 +289,7 @@ def robot_resume(
 def withdraw(
     participant_id: int,
     db: DbSession,
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> dict[str, Any]:
     """Withdraw a participant: their link shows a notice and their robot stops."""
     participant = participant_for(db, participant_id, user)
@@ -312,7 +302,7 @@ def add_collaborator_form(
     study_id: int,
     db: DbSession,
     username: Annotated[Text, Form(max_length=80)],
-    user: Experimenter = Depends(require_experimenter),
+    user: LoggedIn,
 ) -> RedirectResponse:
     """The owner lets another experimenter open this study (the dashboard's form)."""
     add_collaborator(db, study_for(db, study_id, user), user, username)

@@ -48,7 +48,7 @@ def ensure_demo(db: Session, settings: Settings) -> Demo:
     if study is None and (db.scalar(select(func.count()).select_from(Study)) or 0) == 0:
         spec = StudySpec(
             name=DEMO_STUDY,
-            task="reaching-sim",
+            task=catalog.REACHING_SIM.name,
             guidance=catalog.EVALUATIVE,
             budget=settings.demo_budget,
             n_participants=settings.demo_participants,

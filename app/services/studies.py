@@ -99,7 +99,7 @@ class StudySpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: Text = Field(min_length=1, max_length=200)
-    task: Text = Field(default="reaching-sim", max_length=40)
+    task: Text = Field(default=catalog.REACHING_SIM.name, max_length=40)
     guidance: Text = Field(default=catalog.EVALUATIVE, max_length=20)
     conditions: list[ConditionSpec] | None = Field(
         default=None, min_length=1, max_length=MAX_CONDITIONS

@@ -295,7 +295,13 @@ class RayExecutor:
 
     def spawn(self, trial_id: int, token: str, settings: Any) -> RayHandle:
         ray = self._ray()
+        from app.guidance import PLUGINS_ENV
+
         actor_class = ray.remote(TrialActor)
+        options: dict[str, Any] = {}
+        plugins = os.environ.get(PLUGINS_ENV)
+        if plugins:  # an actor on another node knows the server's guidance types too
+            options["runtime_env"] = {"env_vars": {PLUGINS_ENV: plugins}}
         actor = actor_class.options(
             name=actor_name(trial_id, token),
             namespace=RAY_NAMESPACE,
@@ -303,6 +309,7 @@ class RayExecutor:
             max_concurrency=4,
             max_restarts=0,
             scheduling_strategy="SPREAD",
+            **options,
         ).remote()
         return RayHandle(actor, actor.run.remote(trial_id, token, settings))
 

@@ -154,8 +154,8 @@ class SimCatchSource:
         return clip
 
     def _rollout(self, success: bool, rng: np.random.Generator) -> CatchClip:
-        from learners.preference.features import sim_twin
         from learners.preference.goals import GoalSeeker
+        from sim.catalog import task
 
         env = self._env
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
@@ -166,7 +166,7 @@ class SimCatchSource:
             action = np.asarray(seeker(obs), dtype=float)
             if not success:
                 motion = -action
-                if sim_twin(self.spec.task) == "placing-sim":
+                if task(self.spec.task).gripper:  # away from the goal, the gripper as set
                     motion[3:] = action[3:]
                 action = motion
             obs, _, terminated, truncated, _ = env.step(action)

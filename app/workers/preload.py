@@ -74,10 +74,11 @@ def _warm_up() -> None:
     try:
         import numpy as np
 
+        from sim.catalog import TASKS
         from sim.registry import _BUILDERS, prebuild
     except Exception:  # noqa: BLE001
         return
-    for task in ("reaching-sim", "placing-sim"):
+    for task in (name for name, entry in TASKS.items() if entry.robosuite):
         try:
             # one step compiles robosuite's numba functions (its controllers' transforms),
             # which each worker would otherwise load from numba's cache on its first step

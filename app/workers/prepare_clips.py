@@ -29,8 +29,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-PREPARED_METHODS = ("drpl", "drpl-ss", "full_trajectory")
-
 
 def candidate_moments(
     task: str,
@@ -71,16 +69,23 @@ def candidate_moments(
 
 def prepare(
     task: str,
-    methods: tuple[str, ...] = PREPARED_METHODS,
+    methods: tuple[str, ...] | None = None,
     max_frames: int = 25,
     cache_dir: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     config: Any = None,
 ) -> dict[str, int]:
-    """Draw and cache every candidate clip not cached yet; counts of drawn / cached."""
+    """Draw and cache every candidate clip not cached yet; counts of drawn / cached.
+
+    methods: the preference methods whose clips to draw (default: every ``prepared`` one,
+    ``learners.preference.query_strategies.PREPARED_METHODS``).
+    """
     from app.workers.clip_cache import clip_cache_for
     from app.workers.clips import write_clip
     from app.workers.learners import SimClipRenderer
+    from learners.preference.query_strategies import PREPARED_METHODS
+
+    methods = PREPARED_METHODS if methods is None else methods
 
     renderer = SimClipRenderer(task)
     cache = clip_cache_for(renderer, cache_dir)
@@ -181,14 +186,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def iter_tasks(studies: Iterator[Any]) -> list[str]:
-    """The simulated tasks of preference studies (real arms' clips come from a camera)."""
-    from learners import catalog
+    """The simulated tasks of studies whose guidance type keeps its clips by content
+    (``caches_clips``: preference, whose pool clips every trial shows; real arms' clips
+    come from a camera)."""
+    from app import guidance
     from sim.catalog import ALL_TASKS
 
     out = []
     for study in studies:
         entry = ALL_TASKS.get(study.task)
-        if study.guidance == catalog.PREFERENCE and entry is not None and not entry.real:
+        caches = study.guidance in guidance.TYPES and guidance.get(study.guidance).caches_clips
+        if caches and entry is not None and not entry.real:
             out.append(study.task)
     return out
 

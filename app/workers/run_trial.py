@@ -327,6 +327,9 @@ def catch_plan(factory: Any, spec: Any, learner: Any, rate: float) -> Any:
     from app.workers.catch import CatchPlan
 
     kind = guidance.get(spec.guidance)
+    if not kind.catch_queries:
+        print(f"catch queries off: guidance type {kind.name} makes none")
+        return None
     return CatchPlan(rate, spec.seed, kind.catch_query, lambda: make_source(spec, learner))
 
 

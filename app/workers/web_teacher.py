@@ -1,7 +1,11 @@
 """The web teacher: a learner's query becomes a stored query with its clip, answered in a browser.
 
-``evaluate`` / ``compare`` store the query (with its rendered H.264 clip) and block,
-polling the database, until the participant's answer is committed. Queries are numbered
+``ask(query)`` takes any guidance type's query (``learners.teacher.GuidanceQuery``): it
+stores it (its ``kind``, step, abstract state, ``record()`` and one rendered H.264 clip
+per snapshot sequence in ``clips``), blocks, polling the database, until the participant's
+answer is committed, and returns it once it is one of the query's ``answers``
+(``evaluate`` / ``compare`` ask through it). What the type's page shows and which keys
+commit which answer is the type's (``app.guidance``). Queries are numbered
 per trial (``seq``); when a crashed or interrupted trial is run again, a query whose
 number already has an answer is answered from the database at once (never asked
 again), and an unanswered one is reused as it was, so the participant sees the same
@@ -40,14 +44,15 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app import guidance
 from app.contracts.spec import ClipRenderer
+from app.core.errors import Invalid
 from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
 from app.status import TrialStatus
 from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
 from app.workers.clips import write_clip
-from learners import catalog
-from learners.teacher import EvaluativeQuery, Segment, TeacherError
+from learners.teacher import AskingTeacher, GuidanceQuery, TeacherError
 
 log = logging.getLogger("dualguide.worker")
 
@@ -98,7 +103,7 @@ class RobotStopped(TeacherError):
     """The experimenter's STOP: the arm holds, and this trial pauses while a query waits."""
 
 
-class WebTeacher:
+class WebTeacher(AskingTeacher):
     """A :class:`learners.teacher.Teacher` whose answers come from a participant's browser.
 
     sessions: database sessions (the worker's own engine).
@@ -195,33 +200,35 @@ class WebTeacher:
                 "trial %s: drawing clip frames ahead failed; drawn at the query", self.trial_id
             )
 
-    def evaluate(self, query: EvaluativeQuery) -> int:
-        """Show the recent motion, wait for U / T / Y: +1 / -1 / 0."""
-        info = _jsonable(query.info)
-        return self._ask(
-            kind=catalog.EVALUATIVE,
+    def ask(self, query: GuidanceQuery) -> int:
+        """Show the query's clips, wait for the participant's key: its answer.
+
+        TeacherError for a query of a type the server does not know, with more clips than
+        its type's page shows, or answered with an answer the query does not allow.
+        """
+        try:
+            kind = guidance.get(query.kind)
+        except Invalid as exc:
+            raise TeacherError(f"trial {self.trial_id}: {exc.message}") from None
+        clips = [list(c) for c in query.clips]
+        if not 1 <= len(clips) <= kind.clips:
+            raise TeacherError(
+                f"a {kind.name} query shows 1 to {kind.clips} clips, this one {len(clips)}"
+            )
+        answer = self._ask(
+            kind=kind,
             step=int(query.step),
             abstract_state=_bools(query.abstract_state),
-            info=info,
-            clips=[query.recent_snapshots],
-            stops_at_step=True,
+            info=_jsonable(query.record()),
+            clips=clips,
+            stops_at_step=query.stops_at_step,
         )
-
-    def compare(self, a: Segment, b: Segment) -> int:
-        """Show both segments, wait for key 1 / 2: 0 / 1."""
-        info = {
-            "a": _jsonable(a.meta),
-            "b": _jsonable(b.meta),
-            "features_a": np.asarray(a.features, dtype=float).tolist(),
-            "features_b": np.asarray(b.features, dtype=float).tolist(),
-        }
-        return self._ask(
-            kind=catalog.PREFERENCE,
-            step=int(a.meta.get("step", 0)) if isinstance(a.meta, dict) else 0,
-            abstract_state=None,
-            info=info,
-            clips=[a.snapshots or [], b.snapshots or []],
-        )
+        if answer not in query.answers:
+            raise TeacherError(
+                f"trial {self.trial_id}: answer {answer!r} to a {kind.name} query is none of "
+                f"{', '.join(map(str, query.answers))}"
+            )
+        return answer
 
     def check_lease(self, session: Session | None = None) -> None:
         """Raise LeaseLost unless this worker still owns a running trial."""
@@ -242,7 +249,7 @@ class WebTeacher:
 
     def _ask(
         self,
-        kind: str,
+        kind: guidance.GuidanceType,
         step: int,
         abstract_state: list[int] | None,
         info: dict[str, Any],
@@ -269,7 +276,9 @@ class WebTeacher:
             self.on_ask(seq)
         return self._wait(query_id)
 
-    def _ask_catch(self, n: int, seq: int, kind: str, step: int, stops_at_step: bool) -> None:
+    def _ask_catch(
+        self, n: int, seq: int, kind: guidance.GuidanceType, step: int, stops_at_step: bool
+    ) -> None:
         """Ask the catch query before the learner's query ``n``; its answer stays here.
 
         Stored at the step the robot stopped at for query ``n``; the progress the page
@@ -301,7 +310,7 @@ class WebTeacher:
         self,
         db: Session,
         seq: int,
-        kind: str,
+        kind: guidance.GuidanceType,
         step: int,
         abstract_state: list[int] | None,
         info: dict[str, Any],
@@ -318,7 +327,7 @@ class WebTeacher:
             ready = ahead.take(moments) if ahead is not None else None
             if files is not None:  # a catch query's clips, drawn while the person watched
                 ready = files[i]
-            cache = self.clip_cache if kind == catalog.PREFERENCE else None
+            cache = self.clip_cache if kind.caches_clips else None
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
@@ -336,7 +345,7 @@ class WebTeacher:
         row = Query(
             trial_id=self.trial_id,
             seq=seq,
-            kind=kind,
+            kind=kind.name,
             step=step,
             abstract_state=abstract_state,
             info=info,

@@ -10,6 +10,8 @@ from pathlib import Path
 import typer
 
 from experiments._app import cli
+from sim import catalog
+from sim.catalog import TASK_NAMES
 
 
 @cli.command("train-oracle")
@@ -163,15 +165,15 @@ def simulate_command(
 
     if oracle_rule not in ORACLE_RULES:
         raise typer.BadParameter(f"--oracle-rule must be one of {', '.join(ORACLE_RULES)}")
-    from experiments.evaluative.simulate import TEACHERS
+    from experiments.evaluative.simulate import EXACT_TASKS, TEACHERS
 
     if teacher not in TEACHERS:
         raise typer.BadParameter(f"--teacher must be one of {', '.join(TEACHERS)}")
-    if teacher == "exact" and task != "reaching-sim":
-        raise typer.BadParameter("--teacher exact exists for reaching-sim only")
+    if teacher == "exact" and task not in EXACT_TASKS:
+        raise typer.BadParameter(f"--teacher exact exists for {', '.join(EXACT_TASKS)} only")
     scale: float | None = None
     if reward_scale == "authors":
-        scale = AUTHORS_REWARD_SCALE[task] if task in AUTHORS_REWARD_SCALE else None
+        scale = AUTHORS_REWARD_SCALE.get(task)
     elif reward_scale is not None:
         try:
             scale = float(reward_scale)
@@ -245,9 +247,7 @@ def simulate_command(
 def evaluative_report_command(
     runs: Path = typer.Option(Path("runs/evaluative"), help="The simulate --out folder."),
     results: Path = typer.Option(Path("results/evaluative"), help="Where to publish."),
-    task: list[str] = typer.Option(
-        ["lunar-lander", "reaching-sim", "placing-sim"], help="Tasks to publish."
-    ),
+    task: list[str] = typer.Option(list(TASK_NAMES), help="Tasks to publish."),
     fidelity: bool = typer.Option(
         False, help="Print the matched-budget tables beside the authors' runs and paired tests."
     ),
@@ -288,7 +288,7 @@ def oracle_check_command(
     ),
     json_out: Path | None = typer.Option(None, "--json", help="Also write the figures here."),
     rollout_cap: int | None = typer.Option(
-        None, help="Most steps of one Monte-Carlo rollout (default 1000 Lunar-Lander, 200 arm)."
+        None, help="Most steps of one Monte-Carlo rollout (default: the task's, its profile's)."
     ),
 ) -> None:
     """Label accuracy of a task's oracle against a Monte-Carlo ground truth on the states an
@@ -319,7 +319,7 @@ def oracle_check_command(
         windows=(window(early, "early"), window(late, "late")),
         steps=steps,
         sample=sample,
-        rollout_cap=rollout_cap or (1000 if task == "lunar-lander" else 200),
+        rollout_cap=rollout_cap,
         seed=seed,
         oracle_rule=oracle_rule,
         task_rules=task_rules,
@@ -330,6 +330,6 @@ def oracle_check_command(
         import json
 
         json_out.write_text(json.dumps(figures, indent=2) + "\n")
-    rules = "appendix" if task == "lunar-lander" else task_rules
+    rules = catalog.task(task).rules_for(task_rules)
     if write and path is None:
         typer.echo(f"figures stored in {write_manifest(oracle_path(task, rules), figures)}")

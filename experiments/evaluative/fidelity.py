@@ -22,66 +22,30 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from experiments.evaluative.paper import MATCHED_ORDER, PAPER_RATE, paper
 from experiments.evaluative.plots import label
 from experiments.evaluative.simulate import open_log, read_rows
-from learners.evaluative.config import PAPER_RATE_ALGO, algo_order
-
-# Their mean cumulative training reward at each step count, in DESIGN.md's order
-# DREF / EF-100 / EF-50 / EF-25 / EF-at-paper-rate / SAC.
-_ORDER = ("dref", "ef-100", "ef-50", "ef-25", "paper-rate", "sac")
-_AUTHORS_RAW = {
-    "reaching-sim": {
-        2500: (18, 42, 16, 2, 0, 0),
-        5000: (145, 224, 121, 46, 15, 0),
-        10000: (390, 673, 286, 152, 133, 6),
-        20000: (1494, 1668, 1121, 536, 773, 32),
-    },
-    "placing-sim": {
-        2500: (30, 6, 10, 0, 0, 10),
-        5000: (380, 118, 110, 60, 15, 20),
-        10000: (1355, 904, 670, 515, 20, 30),
-        20000: (2340, 2266, 1405, 660, 110, 475),
-    },
-    "lunar-lander": {
-        5000: (-59, -184, -304, -593, -1055, -333),
-        10000: (484, 338, 116, -801, -2096, -787),
-        20000: (1817, 1559, 605, -1619, -4537, -1284),
-    },
-}
-# Their DREF's query rate as logged (DESIGN.md): early fractions and the paper's means over
-# 100k-150k steps.
-AUTHORS_DREF_EARLY = {
-    "reaching-sim": "24–58 % of the first 2.4k steps",
-    "placing-sim": "43–94 % of the first 5k steps",
-    "lunar-lander": "about 80 % by 5k steps",
-}
-AUTHORS_DREF_MEAN = {"reaching-sim": 0.0156, "placing-sim": 0.084, "lunar-lander": 0.063}
-# Their cumulative successes, rebuilt from their logs (DESIGN.md "What the authors' learners
-# were really given"), and Reaching DREF's cumulative ask rate.
-AUTHORS_SUCCESSES: dict[str, dict[int, dict[str, int]]] = {
-    "reaching-sim": {10000: {"ef-100": 273, "dref": 160}},
-    "placing-sim": {
-        5000: {"dref": 17, "ef-100": 5, "sac": 1},
-        10000: {"dref": 56, "ef-100": 33, "sac": 1},
-    },
-}
-AUTHORS_DREF_CUMULATIVE_RATE = {
-    "reaching-sim": "cumulative ask rate 1.0 at 0.7k steps, 0.44 at 1.6k, 0.37 at 5k, 0.25 at 10k",
-}
+from learners import catalog
+from learners.evaluative.config import algo_order
+from learners.evaluative.strategies import RANKED
+from learners.profiles import profile
 
 
 def authors_successes(task: str, algo: str, step: int) -> int | None:
     """The authors' mean cumulative successes of a condition at a step count, if rebuilt."""
-    return AUTHORS_SUCCESSES.get(task, {}).get(step, {}).get(algo)
+    figures = paper(task)
+    return None if figures is None else figures.successes.get(step, {}).get(algo)
 
 
 def authors_reward(task: str, algo: str, step: int) -> float | None:
     """The authors' mean cumulative reward of a condition at a step count, if logged."""
-    table = _AUTHORS_RAW.get(task, {}).get(step)
+    figures = paper(task)
+    table = None if figures is None else figures.matched.get(step)
     if table is None:
         return None
-    key = "paper-rate" if algo == PAPER_RATE_ALGO.get(task) else algo
-    return float(table[_ORDER.index(key)]) if key in _ORDER else None
+    rate = profile(task).paper_rate
+    key = PAPER_RATE if rate is not None and algo == catalog.ef_name(rate) else algo
+    return float(table[MATCHED_ORDER.index(key)]) if key in MATCHED_ORDER else None
 
 
 @dataclass(frozen=True)
@@ -177,7 +141,7 @@ def matched_table(task: str, curves: list[RunCurve], steps: tuple[int, ...]) -> 
     return "\n".join(lines)
 
 
-def query_fraction_table(curves: list[RunCurve], algo: str = "dref", block: int = 1000) -> str:
+def query_fraction_table(curves: list[RunCurve], algo: str = RANKED.name, block: int = 1000) -> str:
     """Markdown: the fraction of steps queried in each block of ``block`` steps, per seed."""
     runs = sorted((c for c in curves if c.algo == algo), key=lambda c: c.seed)
     if not runs:
@@ -261,17 +225,15 @@ def fidelity_section(task: str, task_dir: Path, steps: int = 10_000) -> str:
     parts = [matched_table(task, curves, matched), "", "DREF's query fraction per 1,000 steps:", ""]
     parts.append(query_fraction_table(curves))
     parts.append("")
-    parts.append(
-        f"Authors' DREF: {AUTHORS_DREF_EARLY[task]}; {100 * AUTHORS_DREF_MEAN[task]:.2f} % "
-        "over the paper's full budget"
-        + (
-            f"; {AUTHORS_DREF_CUMULATIVE_RATE[task]}."
-            if task in AUTHORS_DREF_CUMULATIVE_RATE
-            else "."
+    figures = paper(task)
+    if figures is not None:
+        rate = figures.dref_cumulative_rate
+        parts.append(
+            f"Authors' DREF: {figures.dref_early}; {100 * figures.dref_queried:.2f} % "
+            "over the paper's full budget" + (f"; {rate}." if rate else ".")
         )
-    )
-    parts.append("")
-    for b in ("ef-match", "ef-100"):
+        parts.append("")
+    for b in (catalog.EF_MATCH, catalog.ef_name(100)):
         for metric in ("cumulative_reward", "successes"):
-            parts.append("- " + paired_test(curves, "dref", b, steps, metric).sentence())
+            parts.append("- " + paired_test(curves, RANKED.name, b, steps, metric).sentence())
     return "\n".join(parts)

@@ -24,14 +24,17 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from learners.evaluative.teachers import alpha_schedule
+from learners.profiles import profile
 from learners.teacher import BAD, GOOD, EvaluativeQuery
+from sim import catalog
+from sim.catalog import REACHING_SIM
 
 ACCEPT_ACCURACY = 0.9
 WINDOWS: tuple[tuple[int, int], ...] = ((1, 1_000), (3_001, 4_000))
@@ -167,14 +170,15 @@ class CheckSettings:
 
     steps: the EF-100 % learner's budget (the last window's end).
     sample: labelled steps scored per window (drawn at random from the window's).
-    rollout_cap: most policy steps of one Monte-Carlo rollout.
+    rollout_cap: most policy steps of one Monte-Carlo rollout (None: the task's own, its
+        profile's ``oracle_rollout_cap``).
     reaching_episodes: Reaching-Sim episodes timing the oracle against the optimum.
     """
 
     windows: tuple[tuple[int, int], ...] = WINDOWS
     steps: int = 4_000
     sample: int = 150
-    rollout_cap: int = 200
+    rollout_cap: int | None = None
     reaching_episodes: int = 20
     seed: int = 0
     oracle_rule: str = "authors"
@@ -182,13 +186,14 @@ class CheckSettings:
 
 
 def learner_config(task: str, rules: str) -> Any:
-    """The EF-100 % learner's config: the task's 10k preset on the rules, authors' scale."""
-    from learners.evaluative.config import AUTHORS_REWARD_SCALE, resolve_preset
+    """The EF-100 % learner's config: the task's 10k preset on the rules, authors' scale
+    (a task with only its own rules, Lunar-Lander, keeps its preset)."""
+    from learners.evaluative.config import resolve_preset
 
     config = resolve_preset(task, f"{task}-10k")
-    if task == "lunar-lander":
+    if len(catalog.task(task).rules) == 1:
         return config
-    return config.replace(task_rules=rules, reward_scale=AUTHORS_REWARD_SCALE[task])
+    return config.replace(task_rules=rules, reward_scale=profile(task).authors_reward_scale)
 
 
 def reaching_steps(oracle: Any, episodes: int, rules: str, cap: int = 200) -> dict[str, Any]:
@@ -196,7 +201,7 @@ def reaching_steps(oracle: Any, episodes: int, rules: str, cap: int = 200) -> di
     from learners.evaluative.tasks import make_env
     from sim.reaching import steps_to_go
 
-    env = make_env("reaching-sim", rules=rules)
+    env = make_env(REACHING_SIM.name, rules=rules)
     taken, optimal, failures = [], [], 0
     for i in range(episodes):
         obs, _ = env.reset(seed=300_000 + i)
@@ -231,7 +236,9 @@ def oracle_check(
     from learners.evaluative.tasks import make_env
     from learners.evaluative.teachers import EFOracle, oracle_path
 
-    rules = "appendix" if task == "lunar-lander" else settings.task_rules
+    if settings.rollout_cap is None:
+        settings = replace(settings, rollout_cap=profile(task).oracle_rollout_cap)
+    rules = catalog.task(task).rules_for(settings.task_rules)
     path = oracle_file or oracle_path(task, rules)
     oracle = EFOracle.load(path, rule=settings.oracle_rule, seed=settings.seed)
     recorder = RecordingTeacher(oracle, settings.windows)
@@ -279,7 +286,7 @@ def oracle_check(
         ),
         "learner_successes": int(learner.stats().get("train_successes", 0)),
     }
-    if task == "reaching-sim":
+    if profile(task).exact_teacher:  # its optimum is known: time the oracle against it
         figures["own_policy"] = reaching_steps(oracle, settings.reaching_episodes, rules)
     return figures
 

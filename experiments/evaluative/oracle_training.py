@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ import torch as th
 from learners.evaluative.config import check_task, sac_kwargs
 from learners.evaluative.tasks import make_env
 from learners.evaluative.teachers import oracle_path
+from sim.catalog import LUNAR_LANDER, PLACING_SIM, REACHING_SIM
 
 
 @dataclass(frozen=True)
@@ -75,30 +77,29 @@ class OracleConfig:
     task_rules: str = "appendix"
 
 
+# The robot tasks' oracles: a faster learning rate, a short warm-up and frequent evaluations.
+_ROBOT_ORACLE: dict[str, Any] = dict(
+    learning_rate=1e-3, learning_starts=1_000, tau=0.005, eval_every=2_500
+)
+#: Each task's oracle (the experiments' part of its profile, keyed by the task's name).
 ORACLE_PRESETS: dict[str, OracleConfig] = {
     # rl-zoo's LunarLanderContinuous SAC (lr 7.3e-4, batch 256, tau 0.01, 10k warm-up).
-    "lunar-lander": OracleConfig(total_steps=400_000, target_return=250.0),
-    "reaching-sim": OracleConfig(
+    LUNAR_LANDER.name: OracleConfig(total_steps=400_000, target_return=250.0),
+    REACHING_SIM.name: OracleConfig(
         total_steps=30_000,
         net_arch=(128, 128),
-        learning_rate=1e-3,
-        learning_starts=1_000,
-        tau=0.005,
         buffer_size=100_000,
-        eval_every=2_500,
         target_success=0.98,
+        **_ROBOT_ORACLE,
     ),
-    "placing-sim": OracleConfig(
+    PLACING_SIM.name: OracleConfig(
         total_steps=60_000,
         net_arch=(256, 256),
-        learning_rate=1e-3,
-        learning_starts=1_000,
-        tau=0.005,
         buffer_size=200_000,
-        eval_every=2_500,
         eval_episodes=10,
         target_success=0.9,
         reward_scale=10.0,
+        **_ROBOT_ORACLE,
     ),
 }
 
@@ -123,8 +124,36 @@ _AUTHORS_ORACLE = dict(
     task_rules="authors",
 )
 AUTHORS_ORACLE_PRESETS: dict[str, OracleConfig] = {
-    "reaching-sim": OracleConfig(net_arch=(64, 64), reward_scale=10.0, **_AUTHORS_ORACLE),
-    "placing-sim": OracleConfig(net_arch=(128, 128), reward_scale=100.0, **_AUTHORS_ORACLE),
+    REACHING_SIM.name: OracleConfig(net_arch=(64, 64), reward_scale=10.0, **_AUTHORS_ORACLE),
+    PLACING_SIM.name: OracleConfig(net_arch=(128, 128), reward_scale=100.0, **_AUTHORS_ORACLE),
+}
+
+
+def _reaching_potential(base: Any, state: np.ndarray) -> float:
+    """Reaching-Sim: -(distance from the gripper to the target area) / step size."""
+    lay = base.layout
+    dx = max(lay.red_x - state[0], 0.0, state[0] - lay.green_x)
+    dy = max(lay.blue_y - state[1], 0.0, state[1] - lay.black_y)
+    return -float(np.hypot(dx, dy)) / base.step_size
+
+
+def _placing_potential(base: Any, state: np.ndarray) -> float:
+    """Placing-Sim: -(horizontal distance to the hoop + height missing to clear its zone)
+    / step size while the ball is held, 0 after release."""
+    if state[3] <= 0.0:  # released
+        return 0.0
+    lay = base.layout
+    hx, hy, _ = lay.hoop_centre
+    horizontal = float(np.hypot(state[0] - hx, state[1] - hy))
+    clear = lay.hoop_top + lay.zone_clearance + 0.02
+    missing = max(0.0, clear - float(state[2]))
+    return -(horizontal + missing) / base.step_size
+
+
+#: Each shaped task's potential Phi(base env, state); a task without one trains unshaped.
+POTENTIALS: dict[str, Callable[[Any, np.ndarray], float]] = {
+    REACHING_SIM.name: _reaching_potential,
+    PLACING_SIM.name: _placing_potential,
 }
 
 
@@ -142,24 +171,10 @@ class PotentialShaping(gym.Wrapper):
 
     def potential(self, state: np.ndarray) -> float:
         """Phi(s) of the task (0 where the task is not shaped)."""
-        if not self.shaped:
+        phi = POTENTIALS.get(self.task)
+        if not self.shaped or phi is None:
             return 0.0
-        base = self.env.unwrapped
-        if self.task == "reaching-sim":
-            lay = base.layout
-            dx = max(lay.red_x - state[0], 0.0, state[0] - lay.green_x)
-            dy = max(lay.blue_y - state[1], 0.0, state[1] - lay.black_y)
-            return -float(np.hypot(dx, dy)) / base.step_size
-        if self.task == "placing-sim":
-            if state[3] <= 0.0:  # released
-                return 0.0
-            lay = base.layout
-            hx, hy, _ = lay.hoop_centre
-            horizontal = float(np.hypot(state[0] - hx, state[1] - hy))
-            clear = lay.hoop_top + lay.zone_clearance + 0.02
-            missing = max(0.0, clear - float(state[2]))
-            return -(horizontal + missing) / base.step_size
-        return 0.0
+        return phi(self.env.unwrapped, state)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
@@ -264,7 +279,7 @@ def train_oracle(
             **sac_kwargs(config, seed),
         )
 
-    if task == "placing-sim" and config.shaped:
+    if task == PLACING_SIM.name and config.shaped:  # SAC from demonstrations (module doc)
         from experiments.evaluative.placing_curriculum import PlacingCurriculum, run_curriculum
         from experiments.evaluative.placing_oracle import PLACING_SACFD, run_sacfd
 

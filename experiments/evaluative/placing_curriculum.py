@@ -44,18 +44,34 @@ import numpy as np
 import torch as th
 
 from learners.evaluative.tasks import make_env
+from sim.catalog import PLACING_SIM
 
 
 @dataclass(frozen=True)
-class PlacingCurriculum:
+class ScriptedDemos:
+    """The scripted goal-seeking demonstrations a Placing-Sim oracle starts from.
+
+    demo_episodes: scripted-controller episodes put into the buffer (0 = none).
+    demo_noise: sd of the Gaussian noise on the controller's motion command.
+    demo_early_release: share of demo episodes that release at a random step on the way
+    (they show the -1 of a release away from the hoop).
+    """
+
+    demo_episodes: int = 30
+    demo_noise: float = 0.3
+    demo_early_release: float = 0.3
+
+
+@dataclass(frozen=True)
+class PlacingCurriculum(ScriptedDemos):
     """Budgets and the release region of the Placing-Sim oracle's two-phase curriculum.
 
     phase1_steps / phase2_steps: most env steps of each phase (phase 1 stops early once
     ``phase1_target`` of its evaluation episodes reach the region).
     release_radius: horizontal distance to the hoop's axis that counts as "above the hoop".
     release_margin: height above the no-entry zone's top (metres) of the release region.
-    demo_episodes: scripted-controller episodes put into each phase's buffer (0 = none).
-    demo_noise: sd of the Gaussian noise on the controller's motion command.
+    demo_episodes, demo_noise, demo_early_release (:class:`ScriptedDemos`): the scripted
+    episodes put into each phase's buffer; the early releases show phase 2 the -1.
     premature_penalty: phase 1 subtracts this x ``reward_scale`` on a step whose gripper
     command is < 0 (the -1 of a release away from the hoop, without the drop): without it
     the policy's gripper command stays random (it does not matter in phase 1) and phase 2
@@ -64,8 +80,6 @@ class PlacingCurriculum:
     phase1_terminate: end a phase-1 episode on arrival (the brief's +1 / termination);
     False pays the +1 on every step spent in the region instead, so the policy learns to
     stop over the hoop's centre rather than overshoot to the ring's edge.
-    demo_early_release: share of demo episodes that release at a random step on the way
-    (they show phase 2 the -1 of a release away from the hoop).
     phase2_demo_episodes: demo episodes put into phase 2's fresh buffer.
     phase2_learning_rate: SAC's learning rate while fine-tuning.
     phase2_ent_coef: a fixed entropy coefficient in phase 2 (None keeps SAC's automatic
@@ -78,9 +92,6 @@ class PlacingCurriculum:
     phase1_target: float = 0.9
     release_radius: float = 0.02
     release_margin: float = 0.02
-    demo_episodes: int = 30
-    demo_noise: float = 0.3
-    demo_early_release: float = 0.3
     premature_penalty: float = 1.0
     phase1_terminate: bool = True
     phase2_demo_episodes: int = 300
@@ -201,7 +212,7 @@ def fill_with_demos(
 
 def evaluate_reach(model: Any, curriculum: PlacingCurriculum, episodes: int) -> dict[str, float]:
     """Phase-1 quality: how often the deterministic policy reaches the release region."""
-    env = HoldGripper(make_env("placing-sim"), curriculum, 0.99, 1.0)
+    env = HoldGripper(make_env(PLACING_SIM.name), curriculum, 0.99, 1.0)
     reached = 0
     for i in range(episodes):
         obs, _ = env.reset(seed=100_000 + i)
@@ -266,7 +277,7 @@ def run_curriculum(
 
     if resume is None:
         env1 = HoldGripper(
-            make_env("placing-sim", seed=seed), curriculum, config.gamma, config.reward_scale
+            make_env(PLACING_SIM.name, seed=seed), curriculum, config.gamma, config.reward_scale
         )
         model = make_sac(env1)
         model.learning_starts = min(model.learning_starts, 200)

@@ -35,16 +35,21 @@ import gymnasium as gym
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 
-from experiments.evaluative.placing_curriculum import PLACING_CURRICULUM, fill_with_demos
+from experiments.evaluative.placing_curriculum import (
+    PLACING_CURRICULUM,
+    ScriptedDemos,
+    fill_with_demos,
+)
 from experiments.evaluative.sacfd import SACfD
 
 
 @dataclass(frozen=True)
-class PlacingSACfD:
+class PlacingSACfD(ScriptedDemos):
     """Settings of the Placing-Sim oracle's SACfD training (see the module doc).
 
     steps: online env steps (capped by the oracle config's ``total_steps``).
-    demo_episodes / demo_noise / demo_early_release: the scripted demonstrations.
+    demo_episodes / demo_noise / demo_early_release: the scripted demonstrations
+    (:class:`ScriptedDemos`).
     demo_share: share of each minibatch from the demo buffer.
     bc_weight / q_filter: the behaviour-cloning term of the actor's loss. Measured (10-episode
     checks, Q-filtered, seed 0): weight 1.0 lost the release at 500-1000 online steps, 20.0
@@ -63,10 +68,9 @@ class PlacingSACfD:
     policy's own (non-demo) actions, which the EF rule judges, not only the demos.
     """
 
-    steps: int = 10_000
     demo_episodes: int = 200
-    demo_noise: float = 0.3
     demo_early_release: float = 0.2
+    steps: int = 10_000
     demo_share: float = 0.25
     bc_weight: float = 5.0
     q_filter: bool = False

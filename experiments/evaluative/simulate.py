@@ -34,7 +34,13 @@ from learners.evaluative.config import (
     check_task,
     resolve_preset,
 )
-from learners.evaluative.strategies import ProbabilisticQuery
+from learners.evaluative.strategies import (
+    RANKED,
+    EvaluativeAlgorithm,
+    ProbabilisticQuery,
+    algorithm,
+)
+from learners.profiles import PROFILES, profile
 
 SUMMARY_COLUMNS = [
     "task",
@@ -82,6 +88,18 @@ LOG_COLUMNS = [
 ]
 
 
+class RunFile:
+    """A file of a run, ``out/<task>/<folder>/<algo>_seed<k><suffix>`` (read on a spec)."""
+
+    def __init__(self, folder: str, suffix: str) -> None:
+        self.folder, self.suffix = folder, suffix
+
+    def __get__(self, spec: RunSpec | None, owner: type | None = None) -> Any:
+        if spec is None:  # read on the class itself
+            return self
+        return spec.task_dir / self.folder / f"{spec.key}{self.suffix}"
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One run of a sweep.
@@ -121,28 +139,19 @@ class RunSpec:
         """``out/<task>``."""
         return Path(self.out_dir) / self.task
 
-    @property
-    def row_path(self) -> Path:
-        """The finished run's result row."""
-        return self.task_dir / "runs" / f"{self.key}.json"
-
-    @property
-    def log_path(self) -> Path:
-        """The per-step CSV log of a run that is training."""
-        return self.task_dir / "logs" / f"{self.key}.csv"
-
-    @property
-    def finished_log_path(self) -> Path:
-        """The per-step log of a finished run (gzipped)."""
-        return self.task_dir / "logs" / f"{self.key}.csv.gz"
-
-    @property
-    def checkpoint_path(self) -> Path:
-        """The learner checkpoint of an unfinished run."""
-        return self.task_dir / "checkpoints" / f"{self.key}.pt"
+    #: The finished run's result row.
+    row_path = RunFile("runs", ".json")
+    #: The per-step CSV log of a run that is training.
+    log_path = RunFile("logs", ".csv")
+    #: The per-step log of a finished run (gzipped).
+    finished_log_path = RunFile("logs", ".csv.gz")
+    #: The learner checkpoint of an unfinished run.
+    checkpoint_path = RunFile("checkpoints", ".pt")
 
 
 TEACHERS = ("oracle", "exact")
+#: The tasks whose exact optimal Q the ``exact`` teacher uses (their profile's ``exact_teacher``).
+EXACT_TASKS = tuple(p.name for p in PROFILES.values() if p.exact_teacher)
 
 # Sweep conditions that are another algorithm with other settings: the authors' plain-SAC
 # Reaching baseline ran at reward 10 per success while their feedback learners ran at 100.
@@ -165,11 +174,11 @@ def make_teacher(spec: RunSpec) -> Any:
     from learners.evaluative.exact import ExactReachingTeacher
     from learners.evaluative.teachers import EFOracle, NoisyTeacher, oracle_path
 
-    if learner_algo(spec.algo) == "sac":
+    if not _entry(spec.algo).asks:
         return None
     if spec.teacher == "exact":
-        if spec.task != "reaching-sim":
-            raise ValueError("the exact teacher exists for reaching-sim only")
+        if not profile(spec.task).exact_teacher:
+            raise ValueError(f"the exact teacher exists for {', '.join(EXACT_TASKS)} only")
         oracle: Any = ExactReachingTeacher(gamma=config_for(spec).gamma)
     elif spec.teacher == "oracle":
         rules = config_for(spec).task_rules
@@ -199,21 +208,31 @@ def config_for(spec: RunSpec) -> Any:
     alias = CONDITION_ALIASES.get(spec.algo)
     if alias is not None:
         config = config.replace(**alias[1])
-    if spec.algo == "ef-match":
+    if _matched(spec.algo):
         config = config.replace(query_probability=spec.query_probability)
     return config
 
 
+def _entry(condition: str) -> EvaluativeAlgorithm:
+    """The registry entry of the algorithm a sweep condition runs."""
+    return algorithm(learner_algo(condition))
+
+
+def _matched(condition: str) -> bool:
+    """Whether a sweep condition takes its rate from the same seed's ranked (DREF) run."""
+    return _entry(condition).matched
+
+
 # The reward per success of the 10k sweep on the appendix rules (results/evaluative/<task>/,
-# scripts/fidelity_sweep.sh): 2.5 on Reaching and 25 on Placing, the units of the authors'
-# plotting files, not the 100 their learners were paid (AUTHORS_REWARD_SCALE).
-APPENDIX_SWEEP_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 2.5, "placing-sim": 25.0}
+# scripts/fidelity_sweep.sh) is each profile's ``sweep_reward_scale``: 2.5 on Reaching and
+# 25 on Placing, the units of the authors' plotting files, not the 100 their learners were
+# paid (``authors_reward_scale``).
 
 
 def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Path) -> RunSpec:
     """A run of the 10k sweep on the appendix rules (``scripts/fidelity_sweep.sh``): the
     task's 10k preset, the authors' oracle rule and that sweep's reward per success
-    (``APPENDIX_SWEEP_REWARD_SCALE``), what replays of its runs rebuild."""
+    (the profile's ``sweep_reward_scale``), what replays of its runs rebuild."""
     return RunSpec(
         task=task,
         algo=algo,
@@ -222,7 +241,7 @@ def fidelity_spec(task: str, algo: str, seed: int, steps: int, out_dir: str | Pa
         out_dir=str(out_dir),
         preset=f"{task}-10k",
         oracle_rule="authors",
-        overrides={"reward_scale": APPENDIX_SWEEP_REWARD_SCALE[task]},
+        overrides={"reward_scale": profile(task).sweep_reward_scale},
     )
 
 
@@ -372,7 +391,7 @@ def resolve_matched(spec: RunSpec) -> RunSpec:
     The DREF run of the same task, seed and budget must have finished (its row exists);
     p = queries / steps of that run (``feedback_fraction``).
     """
-    dref = spec.task_dir / "runs" / f"dref_seed{spec.seed}.json"
+    dref = replace(spec, algo=RANKED.name).row_path
     if not dref.exists():
         raise ConfigError(
             f"ef-match seed {spec.seed} needs the finished DREF run {dref}; "
@@ -471,9 +490,9 @@ def simulate(
 
     # DREF first: ef-match runs read their rate from the finished DREF rows.
     runner = make_runner(workers, ray_address)
-    dref_runs = [s for s in todo if s.algo == "dref"]
-    runner.run(run_one, dref_runs, on_result, on_progress)
-    rest = [resolve_matched(s) if s.algo == "ef-match" else s for s in todo if s.algo != "dref"]
+    ranked = [s for s in todo if _entry(s.algo).by_rank]
+    runner.run(run_one, ranked, on_result, on_progress)
+    rest = [resolve_matched(s) if _matched(s.algo) else s for s in todo if s not in ranked]
     runner.run(run_one, rest, on_result, on_progress)
     bar.close()
     report(task_dir)

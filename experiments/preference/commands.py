@@ -96,7 +96,7 @@ def preference(
 
 @cli.command("preference-sac")
 def preference_sac(
-    task: str = typer.Option("reaching-sim", help="lunar-lander, reaching-sim or placing-sim"),
+    task: str = typer.Option(catalog.REACHING_SIM.name, help=", ".join(catalog.TASK_NAMES)),
     method: str = typer.Option("drpl", help="the preference method that learns theta"),
     seeds: int = typer.Option(3, min=1, help="seeds 0..N-1"),
     steps: int = typer.Option(4000, min=100, help="SAC environment steps per run"),

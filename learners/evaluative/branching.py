@@ -41,7 +41,7 @@ from learners.evaluative.learner import (
     _global_rng_state,
     _set_global_rng_state,
 )
-from learners.teacher import BAD, GOOD, NO_FEEDBACK, EvaluativeQuery
+from learners.teacher import BAD, GOOD, NO_FEEDBACK, BuiltInTeacher, EvaluativeQuery
 
 ANSWERS = (GOOD, BAD, NO_FEEDBACK)
 QUERY, PIECE, DONE = "query", "piece", "done"
@@ -51,7 +51,7 @@ class Abandoned(Exception):  # noqa: N818 (not an error: a branch not taken is d
     """Thrown into a learner's run that is no longer wanted, to unwind it."""
 
 
-class Relay:
+class Relay(BuiltInTeacher):
     """The teacher of a learner run in a :class:`LearnerRun`: a query goes to its driver.
 
     moments: called with each moment a clip will show (the web teacher's

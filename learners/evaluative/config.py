@@ -11,7 +11,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from learners import catalog
+from learners import catalog, profiles
+from learners.profiles import TaskProfile
 
 TASKS = (*catalog.TASK_NAMES, *catalog.REAL_TASK_NAMES)
 # (the real tasks, sim.real, run on a configured arm: Table 4's 1,250 / 2,500 steps)
@@ -24,12 +25,15 @@ ALGOS = catalog.EVALUATIVE_ALGOS
 PAPER_RATE_ALGO = catalog.PAPER_RATE_ALGO
 # The authors' feedback learners were paid 100 per success on Reaching and Placing (their
 # env's reward_scale 100: every TAMER/DREF run logs per-step training rewards in {0, 100},
-# DESIGN.md "What the authors' learners were really given"). ``reward_scale`` multiplies
-# the task reward (1 per success) that the SAC critic learns from; logs and summaries stay
-# in task units. Lunar-Lander is gymnasium's own reward. Their plain-SAC Reaching baseline
-# ran at 10 (the ``sac-10`` condition).
-AUTHORS_REWARD_SCALE = {"lunar-lander": 1.0, "reaching-sim": 100.0, "placing-sim": 100.0}
-AUTHORS_SAC_REWARD_SCALE = {"reaching-sim": 10.0}
+# DESIGN.md "What the authors' learners were really given"; each profile's
+# ``authors_reward_scale``). ``reward_scale`` multiplies the task reward (1 per success)
+# that the SAC critic learns from; logs and summaries stay in task units. Lunar-Lander is
+# gymnasium's own reward.
+AUTHORS_REWARD_SCALE: dict[str, float] = {
+    p.name: p.authors_reward_scale
+    for p in profiles.PROFILES.values()
+    if p.authors_reward_scale is not None
+}
 DREF_STATES = ("after", "before")
 ACTOR_OBJECTIVES = ("min-of-mix", "mix-of-mins")
 
@@ -170,29 +174,23 @@ class EvaluativeConfig:
 
 # Table 4 of the appendix. learning_starts, tau and ent_coef are not in the table (SB3-style
 # defaults, documented here); rank_threshold and ucb_c per task from Table 4 / DESIGN.md.
-def _table4(task: str, **fields: Any) -> EvaluativeConfig:
-    """Table 4's row of a task: k, c and lambda from the catalog (study conditions default
-    to them too), the rest given."""
+def _table4(task: TaskProfile) -> EvaluativeConfig:
+    """Table 4's row of a task, from its profile (study conditions default to its k and c
+    too; a real task's nets, k and c are its simulated twin's)."""
     return EvaluativeConfig(
-        rank_threshold=catalog.DREF_K[task],
-        ucb_c=catalog.DREF_C[task],
+        total_steps=task.train_steps,
+        net_arch=task.net_arch,
+        learning_starts=task.learning_starts,
+        rank_threshold=task.dref_k,
+        ucb_c=task.dref_c,
         lambda_h=catalog.LAMBDA_H,
-        **fields,
     )
 
 
-LUNAR_LANDER = _table4("lunar-lander", total_steps=150_000, net_arch=(400, 300))
-REACHING_SIM = _table4("reaching-sim", total_steps=100_000, net_arch=(64, 64), learning_starts=500)
-PLACING_SIM = _table4("placing-sim", total_steps=100_000, net_arch=(128, 128), learning_starts=500)
-PRESETS: dict[str, EvaluativeConfig] = {
-    "lunar-lander": LUNAR_LANDER,
-    "reaching-sim": REACHING_SIM,
-    "placing-sim": PLACING_SIM,
-    # Table 4: Reaching-Real 1,250 and Placing-Real 2,500 training steps; nets, k and c as
-    # the simulated twins'.
-    "reaching-real": REACHING_SIM.replace(total_steps=1_250),
-    "placing-real": PLACING_SIM.replace(total_steps=2_500),
-}
+PRESETS: dict[str, EvaluativeConfig] = {p.name: _table4(p) for p in profiles.PROFILES.values()}
+LUNAR_LANDER = PRESETS[profiles.LUNAR_LANDER_PROFILE.name]
+REACHING_SIM = PRESETS[profiles.REACHING_SIM_PROFILE.name]
+PLACING_SIM = PRESETS[profiles.PLACING_SIM_PROFILE.name]
 
 # Reduced budgets for sweeps on a shared 2-core CPU. What is reduced against Table 4:
 # training steps, gradient steps (8 -> 1), batch (512 -> 128/256), Lunar-Lander's nets

@@ -23,10 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from learners.evaluative.teachers import alpha_schedule
-from learners.teacher import BAD, GOOD, EvaluativeQuery, Segment, TeacherError
+from learners.teacher import BAD, GOOD, BuiltInTeacher, EvaluativeQuery, Segment, TeacherError
 
 
-class ExactReachingTeacher:
+class ExactReachingTeacher(BuiltInTeacher):
     """Evaluative feedback from Reaching-Sim's optimal Q (the module doc gives the model).
 
     gamma: the discount of Q* (the learners' 0.99).

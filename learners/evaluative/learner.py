@@ -402,15 +402,9 @@ def _restore_env(env: Any, state: dict[str, Any]) -> bool:
     return True
 
 
-def build_learner(
-    task: str,
-    algo: str,
-    teacher: Teacher | None,
-    config: EvaluativeConfig | None = None,
-    seed: int = 0,
-) -> EvaluativeLearner:
-    """A fresh learner (see :class:`EvaluativeLearner`)."""
-    return EvaluativeLearner(task, algo, teacher, config=config, seed=seed)
+#: A fresh learner: ``build_learner(task, algo, teacher, config=None, seed=0)`` (see
+#: :class:`EvaluativeLearner`).
+build_learner = EvaluativeLearner
 
 
 def load_learner(path: str | os.PathLike[str], teacher: Teacher | None) -> EvaluativeLearner:

@@ -24,7 +24,7 @@ in this process (a test's cluster) is used as it is.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 # (runner.ProgressSink's shape, not imported: runner.make_runner imports this module)
@@ -133,13 +133,7 @@ class RayRunner:
         self.num_cpus = num_cpus
         self.poll_s = poll_s
 
-    def run(
-        self,
-        fn: Callable[[Any, ProgressSink], Any],
-        items: Sequence[Any],
-        on_result: Callable[[Any, Any], None],
-        on_progress: ProgressSink,
-    ) -> None:
+    def run(self, fn, items, on_result, on_progress) -> None:  # typed as Runner.run
         """Submit every item, then report results and progress as they arrive."""
         if not items:
             return

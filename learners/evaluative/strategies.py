@@ -9,10 +9,12 @@ UCB rank is within the rank threshold k (Algorithm 1). Each strategy is seeded a
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
+from learners.catalog import DREF, EF_MATCH, SAC
 from learners.evaluative.config import ConfigError, EvaluativeConfig, check_algo, ef_probability
 
 
@@ -46,7 +48,7 @@ class QueryStrategy(Protocol):
 class NeverQuery:
     """Plain SAC: never asks."""
 
-    name = "sac"
+    name = SAC
     may_query = False  # (FeedbackEnv hands its teacher no moments to draw ahead)
 
     def should_query(self, abstract_state: np.ndarray) -> bool:
@@ -113,7 +115,7 @@ class DrefQuery:
     A state counts as seen from its first visit either way (it gets a row in the table).
     """
 
-    name = "dref"
+    name = DREF
     may_query = True
 
     def __init__(
@@ -226,10 +228,54 @@ def _ef_rate(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
     return ProbabilisticQuery(ef_probability(algo), seed=seed + 7919, name=algo)
 
 
-#: The evaluative algorithms by name, each with the factory of its query strategy; every
-#: ``ef-<p>`` (0 < p <= 100) is EF at that rate (``EF_FAMILY``).
-STRATEGIES: dict[str, StrategyFactory] = {"sac": _never, "dref": _dref, "ef-match": _matched}
-EF_FAMILY: StrategyFactory = _ef_rate
+@dataclass(frozen=True)
+class EvaluativeAlgorithm:
+    """One evaluative algorithm: its query strategy and what reports and sweeps ask of it.
+
+    name: its name in configs, run files and study conditions (``dref``, ``ef-50``).
+    factory: builds its query strategy from (name, config, seed).
+    label: how plots and tables name it (``DREF``, ``EF-50%``).
+    asks: whether it asks a teacher at all (False: plain SAC, which needs none).
+    by_rank: whether it asks by the abstract states' UCB rank (DREF); its runs go first
+        in a sweep, since matched runs read their rate from them.
+    matched: whether its rate is the measured rate of the same seed's ``by_rank`` run
+        (``ef-match``; simulation only).
+    rate: its fixed fraction of steps queried (EF's p / 100, plain SAC's 0); None where
+        the rate is measured, not set.
+    """
+
+    name: str
+    factory: StrategyFactory
+    label: str
+    asks: bool = True
+    by_rank: bool = False
+    matched: bool = False
+    rate: float | None = None
+
+
+#: The named evaluative algorithms; every ``ef-<p>`` (0 < p <= 100) is EF at that rate
+#: (:func:`algorithm` builds its entry).
+STRATEGIES: dict[str, EvaluativeAlgorithm] = {
+    a.name: a
+    for a in (
+        EvaluativeAlgorithm(SAC, _never, "SAC", asks=False, rate=0.0),
+        EvaluativeAlgorithm(DREF, _dref, "DREF", by_rank=True),
+        EvaluativeAlgorithm(EF_MATCH, _matched, "EF-match", matched=True),
+    )
+}
+
+
+def algorithm(algo: str) -> EvaluativeAlgorithm:
+    """The registry entry of an algorithm name, or :class:`ConfigError` naming the known."""
+    check_algo(algo)
+    if algo in STRATEGIES:
+        return STRATEGIES[algo]
+    p = ef_probability(algo)
+    return EvaluativeAlgorithm(algo, _ef_rate, f"EF-{algo[3:]}%", rate=p)
+
+
+#: The algorithm that asks by rank (DREF): the one whose runs ``matched`` ones follow.
+RANKED: EvaluativeAlgorithm = next(a for a in STRATEGIES.values() if a.by_rank)
 
 
 def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrategy:
@@ -238,8 +284,8 @@ def make_strategy(algo: str, config: EvaluativeConfig, seed: int) -> QueryStrate
     ``ef-match`` takes p from ``config.query_probability`` (the sweep sets it from the
     finished DREF run of the same task, seed and budget).
     """
-    check_algo(algo)
-    return STRATEGIES.get(algo, EF_FAMILY)(algo, config, seed)
+    entry = algorithm(algo)
+    return entry.factory(algo, config, seed)
 
 
 def ucb_scores(arpe: np.ndarray, counts: np.ndarray, ucb_c: float) -> np.ndarray:
@@ -250,10 +296,13 @@ def ucb_scores(arpe: np.ndarray, counts: np.ndarray, ucb_c: float) -> np.ndarray
 
 __all__ = [
     "DrefQuery",
+    "EvaluativeAlgorithm",
+    "RANKED",
     "NeverQuery",
     "ProbabilisticQuery",
     "QueryStrategy",
     "STRATEGIES",
+    "algorithm",
     "make_strategy",
     "ucb_scores",
 ]

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from learners.evaluative.config import ConfigError, check_task
+from sim import catalog
 
 SceneGraphFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -30,8 +31,9 @@ def make_env(
 
     kwargs: dict[str, str] = {}
     if rules != "appendix" or scene_graph != "appendix":
-        if task == "lunar-lander":
-            raise ConfigError("lunar-lander runs on gymnasium's own rules only")
+        entry = catalog.task(task)
+        if len(entry.rules) == 1:  # no choice of rules or scene graph (sim checks the names)
+            raise ConfigError(f"{task} runs on its {entry.rules[0]} rules only")
         kwargs = {"rules": rules, "scene_graph": scene_graph}
     env = sim.make(task, **kwargs)
     if seed is not None:
@@ -55,22 +57,26 @@ def is_success(task: str, info: dict[str, Any], episode_return: float) -> bool:
     """Whether a finished episode counts as a success: the env's ``info["is_success"]``.
 
     (sim's Lunar-Lander reports a landing at rest as success.) An env without the flag
-    falls back to Lunar-Lander's usual "solved" bar, an episode return >= 200.
+    falls back to the task's ``solved_return`` (Lunar-Lander's usual "solved" bar, an
+    episode return >= 200); a task without one has no success then.
     """
     if "is_success" in info:
         return bool(info["is_success"])
-    return task == "lunar-lander" and episode_return >= 200.0
+    solved = catalog.task(task).solved_return
+    return solved is not None and episode_return >= solved
 
 
 def is_miss(task: str, info: dict[str, Any], terminated: bool) -> bool:
     """Whether this step was a failure the task can name: Placing's ball dropped elsewhere.
 
-    Placing-Sim: a release that did not go through the hoop (``info["released"]`` without
-    success; the appendix's -1). Lunar-Lander: a crash (terminated without landing at
-    rest). Reaching-Sim has no failing end (an episode either arrives or runs out of time).
+    A task with a gripper (Placing): a release that did not go through the hoop
+    (``info["released"]`` without success; the appendix's -1). A task that ``crashes``
+    (Lunar-Lander): terminated without landing at rest. Reaching has no failing end (an
+    episode either arrives or runs out of time).
     """
-    if task in ("placing-sim", "placing-real"):
+    entry = catalog.task(task)
+    if entry.gripper:
         return bool(info.get("released")) and not bool(info.get("is_success"))
-    if task == "lunar-lander":
+    if entry.crashes:
         return terminated and not bool(info.get("is_success"))
     return False

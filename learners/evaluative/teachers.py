@@ -18,6 +18,7 @@ from learners.teacher import (
     BAD,
     GOOD,
     NO_FEEDBACK,
+    BuiltInTeacher,
     EvaluativeQuery,
     Segment,
     Teacher,
@@ -45,7 +46,7 @@ def oracle_path(task: str, rules: str = "appendix") -> Path:
     return ORACLE_DIR / (f"{task}.zip" if rules == "appendix" else f"{task}.{rules}.zip")
 
 
-class EFOracle:
+class EFOracle(BuiltInTeacher):
     """The synthetic human of appendix section 2: a fully trained SAC judges each action.
 
     Two rules, Q* being the minimum of the oracle's twin critics and
@@ -146,7 +147,7 @@ class EFOracle:
         raise TeacherError("EFOracle answers evaluative queries only; use a preference oracle")
 
 
-class NoisyTeacher:
+class NoisyTeacher(BuiltInTeacher):
     """A scripted teacher that wraps another and errs like people do (B-Pref style).
 
     inner: the teacher whose answers are perturbed.

@@ -7,7 +7,8 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from learners import catalog
+from learners import catalog, profiles
+from learners.profiles import TaskProfile
 
 TASKS = catalog.TASK_NAMES
 METHODS = catalog.PREFERENCE_ALGOS
@@ -105,29 +106,25 @@ class PreferenceConfig:
         return Path(self.cache_dir) if self.cache_dir else default_cache_dir()
 
 
-# Table 5. Horizons and fragment lengths are this project's choices (the appendix is
-# silent): Reaching/Placing decide at 5 Hz, so 50 steps = 10 s of robot time per episode.
-# (query budgets, queries per dimension and fragment lengths are the catalog's, which
-# study conditions default to)
-def _table5(task: str, pool_horizon: int, segments: tuple[int, int]) -> PreferenceConfig:
+# Table 5, from each task's profile (learners.profiles). Horizons and fragment lengths are
+# this project's choices (the appendix is silent): Reaching/Placing decide at 5 Hz, so 50
+# steps = 10 s of robot time per episode. Study conditions default to the same budgets,
+# queries per dimension and fragment lengths (learners.catalog).
+def _table5(task: TaskProfile) -> PreferenceConfig:
     return PreferenceConfig(
-        queries=catalog.STUDY_BUDGETS[catalog.PREFERENCE][task],
-        queries_per_dimension=catalog.QUERIES_PER_DIMENSION,
-        pool_horizon=pool_horizon,
-        fragment_length=catalog.FRAGMENT_LENGTH[task],
-        segment_min_length=segments[0],
-        segment_max_length=segments[1],
+        queries=task.study_queries,
+        queries_per_dimension=task.queries_per_dimension,
+        pool_horizon=task.pool_horizon,
+        fragment_length=task.fragment_length,
+        segment_min_length=task.segments[0],
+        segment_max_length=task.segments[1],
     )
 
 
-LUNAR_LANDER = _table5("lunar-lander", pool_horizon=400, segments=(5, 60))
-REACHING_SIM = _table5("reaching-sim", pool_horizon=50, segments=(3, 25))
-PLACING_SIM = _table5("placing-sim", pool_horizon=50, segments=(3, 25))
-PRESETS: dict[str, PreferenceConfig] = {
-    "lunar-lander": LUNAR_LANDER,
-    "reaching-sim": REACHING_SIM,
-    "placing-sim": PLACING_SIM,
-}
+PRESETS: dict[str, PreferenceConfig] = {p.name: _table5(p) for p in profiles.SIM_PROFILES.values()}
+LUNAR_LANDER = PRESETS[profiles.LUNAR_LANDER_PROFILE.name]
+REACHING_SIM = PRESETS[profiles.REACHING_SIM_PROFILE.name]
+PLACING_SIM = PRESETS[profiles.PLACING_SIM_PROFILE.name]
 
 
 def preset(task: str) -> PreferenceConfig:
@@ -140,7 +137,5 @@ def preset(task: str) -> PreferenceConfig:
     if task in PRESETS:
         return PRESETS[task]
     if task in catalog.REAL_TASK_NAMES:
-        return PRESETS[catalog.twin(task)].with_(
-            queries=catalog.STUDY_BUDGETS[catalog.PREFERENCE][task]
-        )
+        return PRESETS[catalog.twin(task)].with_(queries=profiles.profile(task).study_queries)
     raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")

@@ -4,7 +4,8 @@ The appendix assumes r(s, a) = theta^T phi(s, a) with features that "naturally o
 abstract state dimensions in the scene graphs", and says the oracle uses "selected
 features". Table 5's budgets are 10 queries per dimension times the number of features
 (Lunar-Lander 60, Reaching-Sim 60, Placing-Sim 70); this project reads that as 6, 6 and 7
-selected features and picks them as follows (a choice, documented here and in RESULTS.md):
+selected features and picks them as follows (a choice, documented here and in RESULTS.md;
+each task's profile, :mod:`learners.profiles`, lists its features and true weights):
 
 - lunar-lander: six of Table 1's twelve predicates, the ones a safe landing is about.
 - reaching-sim: Table 2's four line predicates, plus two derived predicates named like
@@ -30,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learners.preference.numerics import norm
-from sim.catalog import UnknownTask, scene_graph_names, twin
+from learners.profiles import SIM_PROFILES, TaskProfile
+from sim.catalog import UnknownTask, twin
 
 
 def sim_twin(task: str) -> str:
@@ -116,29 +118,24 @@ class FeatureSpec:
         return np.stack(cols, axis=1).astype(np.float64)
 
 
-# The scene-graph features are read from the task's scene-graph names (sim.catalog), by
-# their column index there; derived ones are named like the scene graph.
-FEATURES: dict[str, FeatureSpec] = {
-    # above(lander, pad), upright(lander), on(mainEngine), both legs' contact, fast(lander)
-    "lunar-lander": FeatureSpec(names=scene_graph_names("lunar-lander", 4, 5, 6, 9, 10, 11)),
-    # Table 2's four lines, then the target area and effort
-    "reaching-sim": FeatureSpec(
-        names=(
-            *scene_graph_names("reaching-sim"),
-            "inside(gripper, targetArea)",
-            "moving(gripper)",
-        ),
-        derived={
-            "inside(gripper, targetArea)": inside_target_area,
-            "moving(gripper)": moving_gripper,
-        },
-    ),
-    # Table 3's six predicates, then the release above the hoop
-    "placing-sim": FeatureSpec(
-        names=(*scene_graph_names("placing-sim"), "release(ball, hoop)"),
-        derived={"release(ball, hoop)": release_above_hoop},
-    ),
+#: The derived predicates by name (a task's profile lists them after its scene-graph ones).
+DERIVED: dict[str, Derived] = {
+    "inside(gripper, targetArea)": inside_target_area,
+    "moving(gripper)": moving_gripper,
+    "release(ball, hoop)": release_above_hoop,
 }
+
+
+def _spec(task: TaskProfile) -> FeatureSpec:
+    """A task's features: its profile's names, scene-graph ones read by their column."""
+    unknown = [
+        n for n in task.features if n not in DERIVED and n not in task.entry.scene_graph_names
+    ]
+    if unknown:
+        raise FeatureError(f"{task.name}: no scene-graph column or derivation for {unknown}")
+    return FeatureSpec(
+        names=task.features, derived={n: DERIVED[n] for n in task.features if n in DERIVED}
+    )
 
 
 def _unit(v: Sequence[float]) -> np.ndarray:
@@ -146,20 +143,11 @@ def _unit(v: Sequence[float]) -> np.ndarray:
     return v / norm(v)
 
 
-# The oracle's weights, in the order of FEATURES[task].names, normalised to unit length.
-TRUE_THETA: dict[str, np.ndarray] = {
-    # Land on the pad, upright, on both legs, slowly; the main engine costs fuel.
-    "lunar-lander": _unit([0.41, 0.27, -0.13, 0.36, 0.32, -0.52]),
-    # Reach the target area (the +1 region, which ends the episode). Every line predicate
-    # costs, most on the start side (inFront(blueLine)) and far left, so that each step
-    # outside the target costs (0 at most, in the far right corner) and the arrival pays:
-    # reaching the target quickly is optimal under this reward, as under the task's.
-    # Moving costs a little effort.
-    "reaching-sim": _unit([-0.21, -0.06, -0.31, -0.04, 0.89, -0.12]),
-    # Carry the ball over the hoop and release it there; carrying costs a little time
-    # (inside(gripper, ball) < 0), so holding the ball forever is not optimal.
-    "placing-sim": _unit([0.07, -0.04, 0.06, -0.03, 0.41, -0.12, 0.86]),
-}
+#: Each simulated task's features (its profile's ``features``, learners.profiles).
+FEATURES: dict[str, FeatureSpec] = {p.name: _spec(p) for p in SIM_PROFILES.values()}
+#: The oracle's weights (each profile's ``true_theta``), in the order of
+#: ``FEATURES[task].names``, normalised to unit length.
+TRUE_THETA: dict[str, np.ndarray] = {p.name: _unit(p.true_theta) for p in SIM_PROFILES.values()}
 
 
 def feature_spec(task: str) -> FeatureSpec:

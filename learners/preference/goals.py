@@ -8,12 +8,14 @@ episodes also visit the far sides of the scene-graph's lines before reaching the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from learners.preference.features import sim_twin
+from learners.profiles import profile
 
 # gymnasium's heuristic lander only reads env.unwrapped.continuous
 _CONTINUOUS = SimpleNamespace(unwrapped=SimpleNamespace(continuous=True))
@@ -33,11 +35,15 @@ class GoalSeeker:
 
     def __init__(self, task: str, env: Any, rng: np.random.Generator, waypoint: bool) -> None:
         self.task, self.env = sim_twin(task), env  # a real task moves like its twin
-        self.route: list[np.ndarray] = []
-        if self.task == "reaching-sim":
-            self.route = self._reaching_route(rng, waypoint)
-        elif self.task == "placing-sim":
-            self.route = self._placing_route(rng, waypoint)
+        self.goal = profile(self.task).goal
+        self.gripper = profile(self.task).entry.gripper
+        if self.goal != HEURISTIC and self.goal not in ROUTES:
+            raise ValueError(
+                f"{self.task}: unknown goal {self.goal!r}; known: {HEURISTIC}, {', '.join(ROUTES)}"
+            )
+        self.route: list[np.ndarray] = (
+            ROUTES[self.goal](self, rng, waypoint) if self.goal in ROUTES else []
+        )
 
     def _reaching_route(self, rng: np.random.Generator, waypoint: bool) -> list[np.ndarray]:
         lay = self.env.layout
@@ -78,7 +84,7 @@ class GoalSeeker:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The action toward the next point of the route (Lunar-Lander: the heuristic)."""
         obs = np.asarray(obs, dtype=float)
-        if self.task == "lunar-lander":
+        if self.goal == HEURISTIC:
             from gymnasium.envs.box2d.lunar_lander import heuristic
 
             return np.asarray(heuristic(_CONTINUOUS, obs), dtype=float)
@@ -88,7 +94,16 @@ class GoalSeeker:
             self.route.pop(0)
         step = getattr(self.env, "step_size", 0.025)  # a real arm's: per axis (metres)
         move = np.clip((self.route[0] - pos) / step, -1.0, 1.0)
-        if self.task == "placing-sim":
+        if self.gripper:  # closed until over the goal, then open
             arrived = len(self.route) == 1 and np.linalg.norm(self.route[0] - pos) < 0.02
             return np.append(move, -1.0 if arrived else 1.0)
         return move
+
+
+#: A profile's ``goal`` that steers by gymnasium's heuristic lander (no route).
+HEURISTIC = "heuristic"
+#: The route of each other ``goal`` (learners.profiles): the points to visit in turn.
+ROUTES: dict[str, Callable[[GoalSeeker, np.random.Generator, bool], list[np.ndarray]]] = {
+    "target-area": GoalSeeker._reaching_route,
+    "hoop": GoalSeeker._placing_route,
+}

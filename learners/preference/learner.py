@@ -74,7 +74,7 @@ class LookAheadBranch:
 class PreferenceLearner:
     """Learns the reward weights theta of r = theta^T phi from pairwise answers.
 
-    task: "lunar-lander", "reaching-sim" or "placing-sim".
+    task: a task name (``learners.profiles``; a real one takes its simulated twin's features).
     method: "drpl", "drpl-ss", "random_fragment" or "full_trajectory".
     teacher: anything with ``compare(a, b) -> 0 | 1`` (oracle, scripted, web teacher).
     config: hyperparameters; None takes the task's Table 5 preset.

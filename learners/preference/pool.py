@@ -1,7 +1,8 @@
 """Collecting the trajectory pool: 120 full trajectories per task (Table 5).
 
 The pool must cover the scene-graph states, or no query can tell the teacher's weights on
-a predicate apart. It mixes collection policies (fractions in :data:`POLICY_MIX`):
+a predicate apart. It mixes collection policies (fractions: each task profile's
+``pool_mix``, :data:`POLICY_MIX`):
 
 - ``random``: uniform actions;
 - ``biased``: uniform actions plus a drift toward the task's goal (the pad / the target
@@ -33,18 +34,16 @@ from tqdm import tqdm
 from learners.preference.features import feature_spec, sim_twin
 from learners.preference.goals import GoalSeeker
 from learners.preference.trajectory import Trajectory, TrajectoryPool
+from learners.profiles import SIM_PROFILES
+from sim import catalog
 from sim.catalog import REAL_TASK_NAMES
 
 log = logging.getLogger(__name__)
 # 2: robot snapshots carry the gripper command (sim 28def0d); v1 pools cannot be restored
 POOL_VERSION = 2
 
-# policy name -> fraction of the pool's episodes
-POLICY_MIX: dict[str, dict[str, float]] = {
-    "lunar-lander": {"random": 0.3, "biased": 0.3, "scripted": 0.4},
-    "reaching-sim": {"random": 0.25, "biased": 0.25, "scripted": 0.5},
-    "placing-sim": {"random": 0.3, "biased": 0.3, "scripted": 0.4},
-}
+# task -> policy name -> fraction of the pool's episodes (each profile's ``pool_mix``)
+POLICY_MIX: dict[str, dict[str, float]] = {p.name: dict(p.pool_mix) for p in SIM_PROFILES.values()}
 
 
 def make_env(task: str, **kwargs: Any):
@@ -65,6 +64,7 @@ class CollectionPolicy:
         if kind not in POLICY_KINDS:
             raise ValueError(f"unknown collection policy {kind!r}; known: {POLICY_KINDS}")
         self.task, self.kind = sim_twin(task), kind  # a real task collects like its twin
+        self.gripper = catalog.task(self.task).gripper
         self.seeker: GoalSeeker | None = None
 
     def reset(self, env: Any, rng: np.random.Generator) -> None:
@@ -80,7 +80,7 @@ class CollectionPolicy:
             a = np.clip(0.6 * self.seeker(obs) + rng.uniform(-1, 1, shape), -1, 1)
         else:
             return np.clip(self.seeker(obs) + rng.normal(0, 0.3, shape), -1, 1)
-        if self.task == "placing-sim":
+        if self.gripper:
             # Opening the gripper ends a Placing episode: random kinds hold the ball and
             # drop it with probability RANDOM_RELEASE per step, so they wander first.
             a[3] = -1.0 if rng.random() < RANDOM_RELEASE else 1.0

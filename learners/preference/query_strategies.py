@@ -185,11 +185,16 @@ class DRPLSS(DRPL):
 
 @dataclass(frozen=True)
 class Method:
-    """A query method: the fragments its queries compare, and its strategy over them."""
+    """A query method: the fragments its queries compare, and its strategy over them.
+
+    prepared: whether its candidate clips are a fixed set a server draws ahead of its
+    studies (``app.workers.prepare_clips``); False where they are drawn at any step.
+    """
 
     fragments: Callable[[TrajectoryPool, PreferenceConfig], FragmentSet]
     # (pool, its fragments when asked for, config): only DRPL's list them all
     strategy: Callable[[TrajectoryPool, Callable[[], FragmentSet], PreferenceConfig], QueryStrategy]
+    prepared: bool = True
 
 
 #: every query method by name; a new one is one entry here (and one in ``learners.catalog``)
@@ -208,6 +213,7 @@ METHODS: dict[str, Method] = {
     "random_fragment": Method(
         lambda pool, c: pool.windows(c.fragment_length),
         lambda pool, fragments, c: RandomFragment(pool, c.fragment_length),
+        prepared=False,  # some 5,000 windows per pool: its clips are cached as asked
     ),
     # the whole trajectories
     "full_trajectory": Method(
@@ -215,6 +221,10 @@ METHODS: dict[str, Method] = {
         lambda pool, fragments, c: FullTrajectory(pool),
     ),
 }
+
+
+#: The methods whose candidate clips a server draws ahead (``Method.prepared``).
+PREPARED_METHODS: tuple[str, ...] = tuple(name for name, m in METHODS.items() if m.prepared)
 
 
 def _method(name: str) -> Method:

@@ -19,14 +19,14 @@ import numpy as np
 
 from learners.preference.features import FeatureSpec
 from learners.preference.numerics import dot, strictly_greater
-from learners.teacher import EvaluativeQuery, Segment, TeacherError
+from learners.teacher import BuiltInTeacher, EvaluativeQuery, Segment, TeacherError
 
 
 class QuerySkipped(TeacherError):
     """The teacher declined to compare these two segments (B-Pref's skip)."""
 
 
-class PreferenceOracle:
+class PreferenceOracle(BuiltInTeacher):
     """The synthetic human of appendix section 3, who knows the true theta.
 
     theta: the true reward weights (in the task's feature order).
@@ -45,7 +45,7 @@ class PreferenceOracle:
         raise TeacherError("the preference oracle answers compare() only, not evaluate()")
 
 
-class ScriptedPreferenceTeacher:
+class ScriptedPreferenceTeacher(BuiltInTeacher):
     """A B-Pref style noisy preference teacher.
 
     theta: true reward weights.

@@ -26,6 +26,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from sim import catalog
 from sim.catalog import REAL_TASK_NAMES  # the names live in the catalog
 from sim.real.backend import (
     ArmBackend,
@@ -65,7 +66,7 @@ def make_real_task(
     """Build Reaching-Real / Placing-Real on a connected arm.
 
     Parameters:
-        name: "reaching-real" or "placing-real"
+        name: one of ``sim.catalog.REAL_TASK_NAMES``
         calibration: a ``Calibration``, a calibration file, or None for the configured robot
         backend: an ``ArmBackend`` (default: ``FrankyBackend`` on the calibration), connected
             here
@@ -75,11 +76,8 @@ def make_real_task(
             console prompt; the simulated arm's ``SimulatedArm.operator`` answers itself)
         kwargs: ``max_episode_steps``, ``render_size``, ``limits``
     """
-    from sim.real.tasks import PlacingRealEnv, ReachingRealEnv
-
     key = name.strip().lower().replace("_", "-")
-    classes = {"reaching-real": ReachingRealEnv, "placing-real": PlacingRealEnv}
-    if key not in classes:
+    if key not in REAL_TASK_NAMES:
         raise CalibrationError(f"unknown real task {name!r}; choose one of {REAL_TASK_NAMES}")
     if isinstance(calibration, (str, Path)):
         calibration = Calibration.load(calibration)
@@ -93,7 +91,7 @@ def make_real_task(
     if backend is None:
         from sim.real.franky_backend import FrankyBackend
 
-        backend = FrankyBackend(calibration, gripper=key == "placing-real")
+        backend = FrankyBackend(calibration, gripper=catalog.task(key).gripper)
     source = camera if camera is not None else (calibration.camera if calibration else "")
     cam = None
     backend.connect()
@@ -106,7 +104,7 @@ def make_real_task(
                 if isinstance(source, Camera)
                 else Camera(source, size=kwargs.get("render_size"))
             )
-        return classes[key](backend, camera=cam, operator=operator, **kwargs)
+        return catalog.env_class(key)(backend, camera=cam, operator=operator, **kwargs)
     except BaseException:
         backend.close()
         if cam is not None:

@@ -6,8 +6,10 @@ loopback address of its own (``127.x.y.z``: libfranka's ports 1337 / 1338 are fi
 two arms need two addresses) and an HTTP port for its camera:
 
     with SimulatedArm("placing") as arm:
-        env = sim.real.make_real_task("placing-real", calibration=arm.calibration,
+        env = sim.real.make_real_task(PLACING_REAL.name, calibration=arm.calibration,
                                       camera=arm.stream_url, operator=arm.operator)
+
+(``PLACING_REAL`` from ``sim.catalog``.)
 
 The scene (lines; hoop and ball) comes from the simulated tasks' layouts through the
 calibration, so it lies where the real tasks' scene graphs say it does. The server uses

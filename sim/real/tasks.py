@@ -93,6 +93,7 @@ class RealTaskEnv(TaskEnv):
 
     decision_hz: ClassVar[int] = 5
     limits: ClassVar[SafetyLimits]
+    position_axes: ClassVar[int]  # action dimensions that move the arm (the rest: gripper)
 
     def __init__(
         self,
@@ -296,8 +297,7 @@ class RealTaskEnv(TaskEnv):
     @property
     def step_size(self) -> np.ndarray:
         """Metres a unit action moves the target, per position axis (the goal seeker's)."""
-        dims = 2 if self.name == "reaching-real" else 3
-        return np.asarray(self.limits.max_delta[:dims], dtype=np.float64)
+        return np.asarray(self.limits.max_delta[: self.position_axes], dtype=np.float64)
 
     def snapshot(self) -> dict[str, Any]:
         """The present state and the camera's frame of it (JPEG), picklable."""
@@ -341,6 +341,7 @@ class ReachingRealEnv(RealTaskEnv):
 
     name = "reaching-real"
     limits = REACHING_REAL_LIMITS
+    position_axes = 2  # (dx, dy)
 
     def __init__(self, backend: ArmBackend, **kwargs: Any) -> None:
         from sim._robosuite import TABLE_TOP_Z
@@ -393,6 +394,7 @@ class PlacingRealEnv(RealTaskEnv):
 
     name = "placing-real"
     limits = PLACING_REAL_LIMITS
+    position_axes = 3  # (dx, dy, dz); the fourth dimension is the gripper
 
     def __init__(self, backend: ArmBackend, **kwargs: Any) -> None:
         from sim.placing import PLACING_LAYOUT, PLACING_SCENE_GRAPH_NAMES
@@ -434,11 +436,7 @@ class PlacingRealEnv(RealTaskEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        lay = self.layout
-        x = lay.hoop_centre[0] + lay.start_offset_x
-        y = self.np_random.uniform(*lay.start_y)
-        z = self.np_random.uniform(lay.workspace_low[2], lay.workspace_high[2])
-        self._begin_episode(np.array([x, y, z]))
+        self._begin_episode(self.layout.draw_start(self.np_random))
         return self.state(), {"is_success": False}
 
     def _act(self, a: np.ndarray):

@@ -7,6 +7,7 @@ through the server's own ``flow.submit_survey``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from datetime import timedelta
 from pathlib import Path
 
@@ -129,9 +130,9 @@ def test_cli_analyses_a_study_in_a_data_dir(tmp_path: Path) -> None:
     assert missing.exit_code == 2 and "no study with id or name 'nope'" in missing.output
 
 
-def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
-    from fastapi.testclient import TestClient
-
+def _analysis_app(tmp_path: Path, fill: Callable[[str], int]):  # noqa: ANN202 (a FastAPI app)
+    """The app without workers on a database ``fill`` makes a study in (its id), with the
+    experimenter ``ana`` (password ``password123``): (app, database URL, study id)."""
     from app.core.config import Settings
     from app.main import create_app
     from app.services.studies import create_experimenter
@@ -140,10 +141,17 @@ def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
         Settings(data_dir=tmp_path, database_url=pg.url_for(tmp_path)), start_workers=False
     )
     url = web.state.settings.database_url
-    study_id = _fill_study(url)
+    study_id = fill(url)
     with make_sessionmaker(make_engine(url))() as db:
         create_experimenter(db, "ana", "password123")
         db.commit()
+    return web, url, study_id
+
+
+def test_analysis_page_and_statistics_csv_need_a_login(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    web, url, study_id = _analysis_app(tmp_path, _fill_study)
     with TestClient(web) as client:
         page = f"/admin/studies/{study_id}/analysis"
         anonymous = client.get(page, headers={"accept": "text/html"}, follow_redirects=False)
@@ -267,18 +275,7 @@ def test_the_analysis_page_lists_the_left_out_and_reloads_while_evaluations_run(
 ) -> None:
     from fastapi.testclient import TestClient
 
-    from app.core.config import Settings
-    from app.main import create_app
-    from app.services.studies import create_experimenter
-
-    web = create_app(
-        Settings(data_dir=tmp_path, database_url=pg.url_for(tmp_path)), start_workers=False
-    )
-    url = web.state.settings.database_url
-    study_id = _left_out_study(url)
-    with make_sessionmaker(make_engine(url))() as db:
-        create_experimenter(db, "ana", "password123")
-        db.commit()
+    web, url, study_id = _analysis_app(tmp_path, _left_out_study)
     with TestClient(web) as client:
         assert login(client, "ana", "password123", next="/admin").status_code == 200
         page = f"/admin/studies/{study_id}/analysis?extra=final_return&min_catch=0.8"

@@ -12,22 +12,15 @@ import time
 from pathlib import Path
 
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.models import Query, Response
-from app.services.studies import StudySpec, create_study
+from app.models import Response
 from app.workers.web_teacher import CommitWatch, WebTeacher
+from tests.studies import evaluative_query, leased_trial
 
 
 def _trial_with_query(url: str) -> tuple[int, int]:
     sessions = make_sessionmaker(make_engine(url))
-    with sessions() as db:
-        study = create_study(db, StudySpec(name="watch", budget=20, n_participants=1))
-        trial = study.participants[0].trials[0]
-        trial.status, trial.worker_token = "running", "lease"
-        db.flush()
-        query = Query(trial_id=trial.id, seq=0, kind="evaluative", clip_path="x.mp4")
-        db.add(query)
-        db.commit()
-        return trial.id, query.id
+    trial_id = leased_trial(sessions, "watch")
+    return trial_id, evaluative_query(sessions, trial_id)
 
 
 def test_an_answer_committed_elsewhere_ends_the_wait_long_before_the_poll(tmp_path: Path) -> None:

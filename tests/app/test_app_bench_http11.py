@@ -8,14 +8,8 @@ and reconnect after the server closes it.
 from __future__ import annotations
 
 import asyncio
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from bench.http11 import Connection, HTTPFailure  # noqa: E402
+from bench.http11 import Connection, HTTPFailure
 
 REPLIES = {
     b"/json": b'HTTP/1.1 200 OK\r\ncontent-length: 11\r\netag: "t1"\r\n\r\n{"a": [1]} ',

@@ -10,13 +10,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from bench.proc_cpu import Split  # noqa: E402
+from bench.proc_cpu import Split
 
 BURNER = """
 import os, sys

@@ -17,31 +17,22 @@ from experimenter_login import login
 
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.models import Query, StoredCheckpoint, StoredClip, Trial
-from app.services.studies import StudySpec, create_study
 from app.workers.executor import AnswerInbox, RemoteTrial, make_executor
 from app.workers.web_teacher import WebTeacher
 from tests import pg
+from tests.studies import evaluative_query, leased_trial
 
 
 def _one_trial(tmp_path: Path):  # noqa: ANN202
     url = pg.url_for(tmp_path)
     upgrade_to_head(url)
     sessions = make_sessionmaker(make_engine(url))
-    with sessions() as db:
-        study = create_study(db, StudySpec(name="parts", budget=20, n_participants=1))
-        trial = study.participants[0].trials[0]
-        trial.status, trial.worker_token = "running", "lease"
-        db.commit()
-        return sessions, trial.id
+    return sessions, leased_trial(sessions, "parts")
 
 
 def test_an_answer_by_call_ends_the_wait_without_a_database_read(tmp_path: Path) -> None:
     sessions, trial_id = _one_trial(tmp_path)
-    with sessions() as db:
-        query = Query(trial_id=trial_id, seq=0, kind="evaluative", clip_path="x.mp4")
-        db.add(query)
-        db.commit()
-        query_id = query.id
+    query_id = evaluative_query(sessions, trial_id)
     inbox = AnswerInbox(recheck_s=60.0)  # the database would be read again only after 60 s
     teacher = WebTeacher(sessions, trial_id, "lease", tmp_path, renderer=None, inbox=inbox)
     threading.Timer(0.3, inbox.deliver, args=(query_id, -1)).start()

@@ -35,13 +35,20 @@ def _answer(http: httpx.Client, token: str, query: dict, key: str) -> None:
     assert res.status_code == 200, res.text
 
 
-def test_one_of_two_servers_supervises_and_a_kill_hands_over(tmp_path, live_server) -> None:
-    url = pg.session_cluster().create_database("several")
+def _shared_study(database: str, name: str) -> tuple[str, list[str]]:
+    """A new database on the session's PostgreSQL cluster, at the schema's head, holding a
+    study ``name`` of two participants: (its URL, the participants' link tokens)."""
+    url = pg.session_cluster().create_database(database)
     upgrade_to_head(url)
     with make_sessionmaker(make_engine(url))() as db:
-        study = create_study(db, StudySpec(name="two servers", budget=200, n_participants=2))
+        study = create_study(db, StudySpec(name=name, budget=200, n_participants=2))
         tokens = [p.token for p in study.participants]
         db.commit()
+    return url, tokens
+
+
+def test_one_of_two_servers_supervises_and_a_kill_hands_over(tmp_path, live_server) -> None:
+    url, tokens = _shared_study("several", "two servers")
     data = tmp_path / "data"
     first = live_server(data, database_url=url, idle_pause_s=3)
     second = live_server(data, database_url=url, idle_pause_s=3)

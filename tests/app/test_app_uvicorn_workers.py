@@ -10,64 +10,38 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import httpx
 
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.services.studies import StudySpec, create_study
-from tests import pg
-from tests.app.test_app_several_servers import _answer, _supervisors
-from tests.conftest import ROOT, free_port, server_env
+from tests.app.test_app_several_servers import _answer, _shared_study, _supervisors
+from tests.app.uvicorn_master import uvicorn_master
+from tests.conftest import free_port, server_env
 from tests.polling import pending_query
 
 
-def _children(pid: int) -> set[int]:
-    out: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        text = (task / "children").read_text().split()
-        out |= {int(p) for p in text}
-    return out
-
-
 def test_two_uvicorn_workers_one_supervisor_and_a_kill_hands_over(tmp_path) -> None:
-    url = pg.session_cluster().create_database("uvicorn_workers")
-    upgrade_to_head(url)
-    with make_sessionmaker(make_engine(url))() as db:
-        study = create_study(db, StudySpec(name="uvicorn", budget=200, n_participants=2))
-        tokens = [p.token for p in study.participants]
-        db.commit()
+    url, tokens = _shared_study("uvicorn_workers", "uvicorn")
     data = tmp_path / "data"
     data.mkdir()
     port = free_port()
     env = server_env(database_url=url, data_dir=data, idle_pause_s=30)
-    log_path = tmp_path / "uvicorn.log"
-    cmd = [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory"]
-    cmd += ["--workers", "2", "--host", "127.0.0.1", "--port", str(port)]
-    cmd += ["--http", "app.core.http_protocols:HeadCapProtocol"]
-    with open(log_path, "ab") as log:
-        master = subprocess.Popen(
-            cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-        )
     base = f"http://127.0.0.1:{port}"
-    try:
+    with uvicorn_master(tmp_path, port, env, "HeadCapProtocol") as master:
         deadline = time.monotonic() + 120
         while True:
-            assert master.poll() is None, log_path.read_text()[-3000:]
-            assert time.monotonic() < deadline, log_path.read_text()[-3000:]
+            assert master.process.poll() is None, master.tail()
+            assert time.monotonic() < deadline, master.tail()
             try:
                 if httpx.get(f"{base}/admin/login", timeout=2).status_code == 200:
                     break
             except httpx.HTTPError:
                 pass
             time.sleep(0.2)
-        while len(_children(master.pid)) < 2:
+        while len(master.workers()) < 2:
             assert time.monotonic() < deadline
             time.sleep(0.2)
-        workers = _children(master.pid)
+        workers = set(master.workers())
         while not _supervisors(url):
             assert time.monotonic() < deadline, "nobody supervises"
             time.sleep(0.2)
@@ -103,10 +77,3 @@ def test_two_uvicorn_workers_one_supervisor_and_a_kill_hands_over(tmp_path) -> N
             assert pending_query(http, tokens[0], after=again["id"])["seq"] == 3
             print(f"uvicorn: supervision handed over {handover_s:.2f} s after the kill")
         assert len(_supervisors(url)) == 1
-    finally:
-        os.killpg(master.pid, signal.SIGTERM)
-        try:
-            master.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(master.pid, signal.SIGKILL)
-            master.wait(timeout=10)

@@ -16,24 +16,13 @@ from datetime import UTC, datetime
 
 import httpx
 
-from app.core.config import Settings
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.services.studies import ConditionSpec, StudySpec, create_study
 from tests.polling import pending_query
+from tests.studies import dref_study
 
 
 def test_crashed_worker_resumes_from_checkpoint(tmp_path, live_server) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data).resolved()
-    upgrade_to_head(settings.database_url)
-    spec = StudySpec(
-        name="crash",
-        conditions=[ConditionSpec(label=name, algo="dref", budget=8) for name in ("A", "B", "C")],
-        n_participants=1,
-    )
-    with make_sessionmaker(make_engine(settings.database_url))() as db:
-        token = create_study(db, spec).participants[0].token
-        db.commit()
+    (token,) = dref_study(data, "crash", budget=8, labels=("A", "B", "C"))
     server = live_server(data, learner_factory=None, eval_episodes=0)
     db_file = data / "dualguide.db"
     with httpx.Client(base_url=server.url, timeout=10) as http:

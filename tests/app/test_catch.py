@@ -16,7 +16,7 @@ import json
 import sqlite3
 import time
 
-from experimenter_login import login
+from experimenter_login import link_tokens, login, new_study
 
 
 def _survey(i: int) -> list[dict]:
@@ -63,13 +63,8 @@ def _drive(client, tokens, db, answer_catch, other="T", timeout: float = 240) ->
 def test_catch_queries_are_scored_exported_and_kept_from_the_learner(tmp_path, app_study) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 0, max_concurrent_learners=4) as (client, _, _web):
         login(client, "exp", "password1")
-        res = client.post(
-            "/admin/api/studies",
-            json={"name": "catch", "budget": 40, "n_participants": 4, "catch_rate": 0.5},
-        )
-        assert res.status_code == 200, res.text
-        study_id = res.json()["id"]
-        tokens = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
+        made = new_study(client, name="catch", budget=40, n_participants=4, catch_rate=0.5)
+        study_id, tokens = made["id"], link_tokens(made["links"])
         client.cookies.clear()
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         answers = {t: WRONG if i == 1 else RIGHT for i, t in enumerate(tokens)}
@@ -127,18 +122,10 @@ def test_catch_queries_are_scored_exported_and_kept_from_the_learner(tmp_path, a
 def test_preference_catch_pairs_have_a_clear_winner(tmp_path, app_study) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 0) as (client, _, _web):
         login(client, "exp", "password1")
-        res = client.post(
-            "/admin/api/studies",
-            json={
-                "name": "pcatch",
-                "guidance": "preference",
-                "budget": 6,
-                "n_participants": 1,
-                "catch_rate": 0.5,
-            },
+        made = new_study(
+            client, name="pcatch", guidance="preference", budget=6, n_participants=1, catch_rate=0.5
         )
-        assert res.status_code == 200, res.text
-        (token,) = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
+        (token,) = link_tokens(made["links"])
         client.cookies.clear()
         db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
         _drive(client, [token], db, {token: {0: "1", 1: "2"}}, other="2")

@@ -22,17 +22,14 @@ from pathlib import Path
 from tests.app.deferred_eval_learners import FINAL, GATE
 from tests.polling import pid_alive as _alive
 from tests.polling import supervisor_ticks, wait_until
+from tests.studies import trial_row
 
 FACTORY = str(Path(__file__).with_name("deferred_eval_learners.py"))
 
 
 def _row(db: sqlite3.Connection, token: str, position: int) -> tuple:
-    return db.execute(
-        "select t.id, t.status, t.final_return, t.final_success, t.worker_pid,"
-        " t.evaluation_pending from trial t join participant p on p.id = t.participant_id"
-        " where p.token = ? and t.position = ?",
-        (token, position),
-    ).fetchone()
+    columns = "t.id, t.status, t.final_return, t.final_success, t.worker_pid, t.evaluation_pending"
+    return trial_row(db, token, position, columns)
 
 
 def _rerun_stores_the_metrics(db, token: str, trial_id: int, data, dead_pid: int) -> None:  # noqa: ANN001
@@ -46,7 +43,10 @@ def _rerun_stores_the_metrics(db, token: str, trial_id: int, data, dead_pid: int
     assert _row(db, token, 0)[1:4] == ("done", *FINAL)
 
 
-def _first_trial_to_done(client, db: sqlite3.Connection, token: str) -> tuple:  # noqa: ANN001
+def _first_trial_to_done(client, data: Path, token: str) -> tuple:  # noqa: ANN001
+    """Answer the first trial's two queries: (a connection to the data folder's database,
+    the trial's ``_row`` once it is done, its evaluation pending)."""
+    db = sqlite3.connect(data / "dualguide.db", isolation_level=None)
     assert client.post(f"/p/{token}/api/start").status_code == 200
     answered = 0
     while client.get(f"/p/{token}/api/state").json()["phase"] == "trial":
@@ -57,7 +57,9 @@ def _first_trial_to_done(client, db: sqlite3.Connection, token: str) -> tuple:  
         time.sleep(0.02)
     assert answered == 2
     assert client.get(f"/p/{token}/api/state").json()["phase"] == "trial_done"
-    return _row(db, token, 0)
+    row = _row(db, token, 0)
+    assert row[1] == "done" and row[5] == 1, row  # (status, evaluation_pending)
+    return db, row
 
 
 def test_the_trial_is_done_before_its_evaluation_and_gets_the_metrics_after(
@@ -66,12 +68,10 @@ def test_the_trial_is_done_before_its_evaluation_and_gets_the_metrics_after(
     # one worker slot: the next trial can start only if the evaluating worker leaves it
     study = app_study(tmp_path, "deferred", 1, learner_factory=FACTORY, max_concurrent_learners=1)
     with study as (client, (token,), web):
-        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
-        trial_id, status, final_return, final_success, pid, pending = _first_trial_to_done(
-            client, db, token
+        db, (trial_id, _, final_return, final_success, pid, _) = _first_trial_to_done(
+            client, tmp_path, token
         )
-        assert status == "done" and final_return is None and final_success is None
-        assert pending == 1
+        assert final_return is None and final_success is None
         # the next trial's worker runs while this one's worker evaluates
         wait_until(lambda: _row(db, token, 1)[1] == "running" and _row(db, token, 1)[4])
         supervisor_ticks(web.state.supervisor)  # its chances: the evaluating worker is left
@@ -99,9 +99,7 @@ def test_an_evaluation_whose_worker_is_killed_runs_again_in_a_new_worker(
     tmp_path, app_study
 ) -> None:  # noqa: ANN001
     with app_study(tmp_path, "rerun", 1, learner_factory=FACTORY) as (client, (token,), _):
-        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
-        trial_id, status, _, _, pid, pending = _first_trial_to_done(client, db, token)
-        assert status == "done" and pending == 1
+        db, (trial_id, _, _, _, pid, _) = _first_trial_to_done(client, tmp_path, token)
         os.kill(pid, signal.SIGKILL)  # mid-evaluation (it waits on the gate)
         # a new worker takes the evaluation up from the trial's checkpoint
         _rerun_stores_the_metrics(db, token, trial_id, tmp_path, pid)
@@ -119,9 +117,7 @@ def test_an_evaluation_cut_short_by_a_server_stop_runs_after_the_next_start(
     from tests import pg
 
     with app_study(tmp_path, "stop", 1, learner_factory=FACTORY) as (client, (token,), _):
-        db = sqlite3.connect(tmp_path / "dualguide.db", isolation_level=None)
-        trial_id, status, _, _, pid, pending = _first_trial_to_done(client, db, token)
-        assert status == "done" and pending == 1
+        db, (trial_id, _, _, _, pid, _) = _first_trial_to_done(client, tmp_path, token)
     # the server stopped (its supervisor stops every worker): the evaluation did not finish
     wait_until(lambda: not _alive(pid))
     assert _row(db, token, 0)[5] == 1 and _row(db, token, 0)[2] is None

@@ -16,38 +16,34 @@ behind, and the trial's step log has every step, in order, with the answers give
 from __future__ import annotations
 
 import json
-import sqlite3
-import threading
 import time
 from pathlib import Path
 
-import httpx
-
 from app.core.config import Settings
-from tests.app.test_preference_look_ahead import _ahead_files, _kill_worker, _loopback
+from tests.app.look_ahead_run import (
+    ahead_files,
+    answer_each_query,
+    kill_worker,
+    trial_record,
+    wait_for_clips,
+)
+from tests.bench_modules import bench_loopback
 
 TASK, ALGO, BUDGET, KILL_AT = "reaching-sim", "ef-50", 16, 3
 KEYS = {"u": 1, "t": -1, "y": 0}
 
 
-def _wait_until_drawn(folder: Path, after: float = 0.0, timeout: float = 90.0) -> int:
+def _wait_until_drawn(folder: Path, after: float = 0.0) -> int:
     """Until the look-ahead folder holds the three answers' clips made after ``after``, or
     at least one and no more for 3 s (a spare learner is built once per wait, so the
     first queries have fewer branches; the trial's last steps have no next query)."""
-    deadline = time.monotonic() + timeout
-    last, since = -1, time.monotonic()
-    while time.monotonic() < deadline:
-        n = len(_ahead_files(folder, after))
-        if n != last:
-            last, since = n, time.monotonic()
-        if n >= 3 or (n >= 1 and time.monotonic() - since > 3.0):
-            return n
-        time.sleep(0.05)
-    return last
+    return wait_for_clips(
+        folder, lambda n, still_s: n >= 3 or (n >= 1 and still_s > 3.0), after, timeout=90.0
+    )
 
 
 def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
-    lb = _loopback()
+    lb = bench_loopback()
     data = tmp_path / "data"
     (token,) = lb.make_study(data, "ahead", task=TASK, budget=BUDGET, algos=[ALGO])
     env = {
@@ -57,60 +53,23 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
         "DUALGUIDE_BENCH_LEARNING_STARTS": "0",
     }
     server = lb.LoopbackServer(data, learner_factory="bench/training_factory.py", env=env)
-    sent: dict[int, float] = {}
     drawn: dict[int, int] = {}
-    errors: list[str] = []
     killed: list[tuple[int, int]] = []
+    keys = list(KEYS)
 
-    def participant() -> None:
-        api = f"/p/{token}/api"
-        try:
-            with httpx.Client(base_url=server.url, timeout=30.0) as http:
-                http.post(f"{api}/start").raise_for_status()
-                seen, keys = None, list(KEYS)
-                deadline = time.monotonic() + 240
-                while time.monotonic() < deadline:
-                    state = http.get(f"{api}/state").json()
-                    if state["phase"] != "trial":
-                        return
-                    q = state["query"]
-                    if q is None or q["id"] == seen:
-                        time.sleep(0.05)
-                        continue
-                    seen = q["id"]
-                    folder = next((data / "clips").glob("*/ahead"))
-                    drawn[q["seq"]] = _wait_until_drawn(folder)
-                    if q["seq"] == KILL_AT and not killed:
-                        killed.append(_kill_worker(data / "dualguide.db"))
-                        drawn[q["seq"]] = _wait_until_drawn(folder, after=time.time() - 0.5)
-                    sent[q["seq"]] = time.time()
-                    key = keys[q["seq"] % len(keys)]
-                    http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
-                errors.append("timed out")
-        except Exception as exc:  # noqa: BLE001 (reported by the assertion)
-            errors.append(repr(exc))
+    def choose(q: dict) -> str:
+        folder = next((data / "clips").glob("*/ahead"))
+        drawn[q["seq"]] = _wait_until_drawn(folder)
+        if q["seq"] == KILL_AT and not killed:
+            killed.append(kill_worker(data / "dualguide.db"))
+            drawn[q["seq"]] = _wait_until_drawn(folder, after=time.time() - 0.5)
+        return keys[q["seq"] % len(keys)]
 
-    server.start()
-    try:
-        person = threading.Thread(target=participant)
-        person.start()
-        person.join(timeout=300)
-    finally:
-        server.stop()
+    sent, errors = answer_each_query(server, token, choose)
     assert not errors, f"{errors}\n{server.tail()}"
-    con = sqlite3.connect(data / "dualguide.db")
-    try:
-        rows = con.execute(
-            "select q.seq, q.step, q.info, q.clip_path, r.answer, q.trial_id from query q "
-            "join response r on r.query_id = q.id order by q.seq"
-        ).fetchall()
-        (n_queries,) = con.execute("select count(*) from query").fetchone()
-        seed, number, position, status, trial_id = con.execute(
-            "select s.seed, p.number, t.position, t.status, t.id from trial t "
-            "join participant p on p.id = t.participant_id join study s on s.id = p.study_id"
-        ).fetchone()
-    finally:
-        con.close()
+    rows, n_queries, (seed, number, position, status, trial_id) = trial_record(
+        data / "dualguide.db", "q.seq, q.step, q.info, q.clip_path, r.answer, q.trial_id"
+    )
     assert status == "done"
     assert len(killed) == 1 and killed[0][0] != killed[0][1], killed  # a new worker took over
     assert len(rows) > KILL_AT + 1 and n_queries == len(rows)
@@ -125,7 +84,7 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
         path = rows[seq][3]
         assert (clips / path).stat().st_mtime < sent[seq - 1], (seq, path)
     trial_dir = clips / str(rows[0][5])
-    assert _ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
+    assert ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
     assert set(trial_dir.glob("*.mp4")) == {clips / r[3] for r in rows}
 
     # the same queries as the plain learner with this seed and these answers

@@ -48,6 +48,16 @@ def _tmpfs(path: Path, size_mb: int) -> Iterator[bool]:
             subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
+@contextlib.contextmanager
+def _study_on_tmpfs(tmp_path: Path, name: str, size_mb: int, budget: int) -> Iterator[tuple]:
+    """A study ``name`` of one participant in ``data`` on a tmpfs of ``size_mb`` (``_tmpfs``,
+    mounted at ``data.parent``): yields (data, the participant's token, whether mounted)."""
+    with _tmpfs(tmp_path / "disk", size_mb) as mounted:
+        data = tmp_path / "disk" / "data"
+        (token,) = bench_loopback().make_study(data, name, budget=budget, participants=1)
+        yield data, token, mounted
+
+
 def _timed(method: str, url: str, **kw) -> tuple[httpx.Response, float]:  # noqa: ANN003
     began = time.monotonic()
     res = httpx.request(method, url, timeout=10.0, **kw)
@@ -99,10 +109,8 @@ def _assert_clear_503(url: str, token: str, data: Path, word: str) -> None:
 
 def test_faults_full_disk_gives_clear_error_then_recovers(tmp_path: Path) -> None:
     lb = bench_loopback()
-    mnt = tmp_path / "small-disk"
-    with _tmpfs(mnt, 24) as mounted:
-        data = mnt / "data"
-        (token,) = lb.make_study(data, "full-disk", budget=400, participants=1)
+    with _study_on_tmpfs(tmp_path, "full-disk", 24, budget=400) as (data, token, mounted):
+        mnt = data.parent
 
         def _no_sigxfsz() -> None:
             signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -151,10 +159,8 @@ def test_faults_full_disk_gives_clear_error_then_recovers(tmp_path: Path) -> Non
 
 def test_faults_read_only_data_folder_gives_clear_error(tmp_path: Path) -> None:
     lb = bench_loopback()
-    mnt = tmp_path / "ro-disk"
-    with _tmpfs(mnt, 32) as mounted:
-        data = mnt / "data"
-        (token,) = lb.make_study(data, "read-only", budget=40, participants=1)
+    with _study_on_tmpfs(tmp_path, "read-only", 32, budget=40) as (data, token, mounted):
+        mnt = data.parent
         wrap: list[str] = []
         if mounted:
             assert _mount("-o", "remount,ro", str(mnt)), "remount read-only failed"

@@ -114,6 +114,20 @@ def _wait(cond, timeout: float, what: str) -> None:  # noqa: ANN001
         time.sleep(0.02)
 
 
+def _kill_worker(watcher: Watcher, restarts: int, what: str) -> tuple[int, float]:
+    """SIGKILL the trial's worker and wait for the next one, the ``restarts``-th restart:
+    (the killed pid, the monotonic time of the kill)."""
+    pid = watcher.latest()[1]
+    os.kill(pid, signal.SIGKILL)
+    killed = time.monotonic()
+    _wait(
+        lambda: watcher.latest()[1] not in (None, pid) and watcher.latest()[2] == restarts,
+        60,
+        what,
+    )
+    return pid, killed
+
+
 def test_faults_worker_killed_resumes_from_checkpoint(tmp_path: Path) -> None:
     lb = bench_loopback()
     data = tmp_path / "data"
@@ -146,14 +160,7 @@ def test_faults_worker_killed_resumes_from_checkpoint(tmp_path: Path) -> None:
         waiting = next(q for q, _, _, a in _queries(db_file) if a == 0)
         _wait(lambda: person.shown and person.shown[-1][1] == waiting, 30, "the query shown")
         assert list(checkpoint.glob("*/evaluative.pt")), "no checkpoint after answers"
-        pid1 = watcher.latest()[1]
-        os.kill(pid1, signal.SIGKILL)
-        killed_1 = time.monotonic()
-        _wait(
-            lambda: watcher.latest()[1] not in (None, pid1) and watcher.latest()[2] == 1,
-            60,
-            "the worker restarted",
-        )
+        pid1, killed_1 = _kill_worker(watcher, 1, "the worker restarted")
         restarted_1 = next(t for t, _, pid, *_ in watcher.seen if t > killed_1 and pid != pid1)
         _wait(lambda: any(t > restarted_1 for t, _ in person.seen), 60, "a query after restart")
         first_after = next(q for t, q in person.seen if t > restarted_1)
@@ -165,14 +172,7 @@ def test_faults_worker_killed_resumes_from_checkpoint(tmp_path: Path) -> None:
         queries = _queries(db_file)
         answered_before = {q for q, *_ in queries}
         floor = queries[-2][2] if len(queries) >= 2 else 0  # step of the next-to-last answer
-        pid2 = watcher.latest()[1]
-        os.kill(pid2, signal.SIGKILL)
-        killed_2 = time.monotonic()
-        _wait(
-            lambda: watcher.latest()[1] not in (None, pid2) and watcher.latest()[2] == 2,
-            60,
-            "the worker restarted again",
-        )
+        pid2, killed_2 = _kill_worker(watcher, 2, "the worker restarted again")
         person.join(timeout=240)
         assert person.done and not person.errors, person.errors
         # the person saw "trial_done" from the server; the watcher polls on its own clock,

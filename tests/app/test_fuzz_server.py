@@ -9,37 +9,25 @@ server on loopback, so no client library normalises the ``..`` away first.
 
 from __future__ import annotations
 
-import importlib.util
 import socket
 import sqlite3
-import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.bench_modules import bench_module
+
 CASES_PER_OPERATION = 4
-
-
-def _bench(name: str):  # noqa: ANN202 (a module)
-    key = f"bench_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, ROOT / "bench" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[key] = module
-        spec.loader.exec_module(module)
-    return sys.modules[key]
 
 
 @pytest.fixture(scope="module")
 def seeded(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
-    return _bench("fuzz").seed(tmp_path_factory.mktemp("fuzz") / "data")
+    return bench_module("fuzz").seed(tmp_path_factory.mktemp("fuzz") / "data")
 
 
 def test_fuzz_schema_no_server_errors(seeded) -> None:  # noqa: ANN001
-    fuzz = _bench("fuzz")
+    fuzz = bench_module("fuzz")
     app = fuzz.make_app(seeded.data_dir)
     report = fuzz.fuzz(app, seeded, CASES_PER_OPERATION)
     assert not report.server_errors, "\n".join(report.server_errors)
@@ -59,7 +47,7 @@ NEW_ROUTES = ("POST /admin/api/robot/stop", "POST /admin/api/robot/resume", "GET
 def test_fuzz_robot_and_recruitment_routes(seeded) -> None:  # noqa: ANN001
     """More cases for these, reaching past their refusals: the seeded login owns a study
     on the configured arm; cases draw real slugs and recruiter ids."""
-    fuzz = _bench("fuzz")
+    fuzz = bench_module("fuzz")
     app = fuzz.make_app(seeded.data_dir)
     report = fuzz.fuzz(app, seeded, 4 * CASES_PER_OPERATION, only=set(NEW_ROUTES))
     assert not report.server_errors, "\n".join(report.server_errors)
@@ -108,7 +96,7 @@ class _Uvicorn:
 
 
 def test_fuzz_clip_urls_path_traversal_fails(seeded) -> None:  # noqa: ANN001
-    fuzz = _bench("fuzz")
+    fuzz = bench_module("fuzz")
     data = seeded.data_dir
     secret = (data / "secret_key").read_text().strip().encode()
     token, other_token = seeded.tokens[0], seeded.tokens[1]

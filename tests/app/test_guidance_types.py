@@ -11,6 +11,7 @@ import pytest
 from app import guidance
 from app.contracts.spec import TrialSpec
 from learners import catalog
+from learners.profiles import profile
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -80,7 +81,7 @@ def test_ef_condition_p_selects_the_learners_rate(tmp_path: Path) -> None:
     learner = trial.learner
     assert learner.algo == "ef-30" and learner.env.strategy.probability == pytest.approx(0.3)
     assert learner.config.lambda_h == pytest.approx(4.0)
-    assert learner.config.rank_threshold == catalog.DREF_K["reaching-sim"]
+    assert learner.config.rank_threshold == profile("reaching-sim").dref_k
 
 
 def test_ef_condition_whose_p_contradicts_its_name_is_refused() -> None:

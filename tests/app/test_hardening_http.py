@@ -10,12 +10,8 @@ body still pass.
 
 from __future__ import annotations
 
-import os
 import re
-import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -24,7 +20,8 @@ import httpx
 import pytest
 
 from tests import pg
-from tests.conftest import ROOT, free_port, server_env
+from tests.app.uvicorn_master import uvicorn_master
+from tests.conftest import free_port, server_env
 
 MB = 1 << 20
 HUGE = b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * (64 * MB) + b"\r\n\r\n"
@@ -125,13 +122,6 @@ def test_dualguide_serve_caps_request_heads(tmp_path, live_server) -> None:
     check_caps(server.port, [server.process.pid])
 
 
-def _children(pid: int) -> list[int]:
-    out: list[int] = []
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        out += [int(p) for p in (task / "children").read_text().split()]
-    return out
-
-
 @pytest.mark.parametrize("protocol", ["HeadCapProtocol", "H11HeadCap"])
 def test_uvicorn_workers_cap_request_heads(tmp_path, protocol) -> None:
     data = tmp_path / "data"
@@ -140,29 +130,13 @@ def test_uvicorn_workers_cap_request_heads(tmp_path, protocol) -> None:
     settings: dict[str, object] = {"data_dir": data}
     if pg.mode() == "postgresql":
         settings["database_url"] = pg.url_for(data)
-    env = server_env(**settings)
-    cmd = [sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory"]
-    cmd += ["--workers", "2", "--host", "127.0.0.1", "--port", str(port)]
-    cmd += ["--http", f"app.core.http_protocols:{protocol}"]
-    log_path = tmp_path / "uvicorn.log"
-    with open(log_path, "ab") as log:
-        master = subprocess.Popen(
-            cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-    try:
+    with uvicorn_master(tmp_path, port, server_env(**settings), protocol) as master:
         deadline = time.monotonic() + 120
-        while len(_children(master.pid)) < 2 or not _answers(port):
-            assert master.poll() is None, log_path.read_text()[-3000:]
-            assert time.monotonic() < deadline, log_path.read_text()[-3000:]
+        while len(master.workers()) < 2 or not _answers(port):
+            assert master.process.poll() is None, master.tail()
+            assert time.monotonic() < deadline, master.tail()
             time.sleep(0.2)
-        check_caps(port, _children(master.pid))
-    finally:
-        os.killpg(master.pid, signal.SIGTERM)
-        try:
-            master.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(master.pid, signal.SIGKILL)
-            master.wait(timeout=10)
+        check_caps(port, master.workers())
 
 
 def _answers(port: int) -> bool:

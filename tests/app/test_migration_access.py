@@ -10,28 +10,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from alembic import command
-from sqlalchemy import create_engine, inspect, text
+from sqlalchemy import inspect, text
 
-from app.db import alembic_config
-from tests import pg
+from tests.migrations import insert_participant, migrate, old_database
 
 BEFORE, REVISION = "0004_evaluation", "0005_access"
 
 
-def _alembic(url: str, action: str, revision: str) -> None:
-    getattr(command, action)(alembic_config(url), revision)
-
-
 @pytest.mark.parametrize("database", ["sqlite", "postgresql"])
 def test_access_migration_keeps_old_rows_and_goes_down_and_up(tmp_path: Path, database) -> None:  # noqa: ANN001
-    if database == "sqlite":
-        url = f"sqlite:///{tmp_path / 'old.db'}"
-    else:
-        url = pg.session_cluster().create_database("access")
-    _alembic(url, "upgrade", BEFORE)
-    engine = create_engine(url)
-    try:
+    with old_database(tmp_path, database, "access", BEFORE) as (url, engine):
         with engine.begin() as con:
             con.execute(
                 text(
@@ -46,15 +34,8 @@ def test_access_migration_keeps_old_rows_and_goes_down_and_up(tmp_path: Path, da
                 )
             )
             study = con.execute(text("select id from study")).scalar_one()
-            con.execute(
-                text(
-                    'insert into participant (study_id, number, token, "order", phase, '
-                    "current_position, created_at) values "
-                    "(:s, 0, 'tok', '[0]', 'instructions', 0, CURRENT_TIMESTAMP)"
-                ),
-                {"s": study},
-            )
-        _alembic(url, "upgrade", REVISION)
+            insert_participant(con, study)
+        migrate(url, "upgrade", REVISION)
         with engine.connect() as con:
             assert con.execute(text("select is_admin from experimenter")).scalar_one() in (
                 False,
@@ -69,12 +50,12 @@ def test_access_migration_keeps_old_rows_and_goes_down_and_up(tmp_path: Path, da
         with engine.begin() as con:  # the new columns take values
             con.execute(text("update experimenter set is_admin = :t"), {"t": True})
             con.execute(text("update participant set recruit_browser = :b"), {"b": "a" * 64})
-        _alembic(url, "downgrade", BEFORE)
+        migrate(url, "downgrade", BEFORE)
         engine.dispose()
         columns = {c["name"] for c in inspect(engine).get_columns("participant")}
         assert "recruit_browser" not in columns and "opened_at" not in columns
         assert "is_admin" not in {c["name"] for c in inspect(engine).get_columns("experimenter")}
-        _alembic(url, "upgrade", "head")
+        migrate(url, "upgrade", "head")
         engine.dispose()
         with engine.connect() as con:
             assert con.execute(text("select username from experimenter")).scalar_one() == "old"
@@ -82,5 +63,3 @@ def test_access_migration_keeps_old_rows_and_goes_down_and_up(tmp_path: Path, da
                 False,
                 0,
             )
-    finally:
-        engine.dispose()

@@ -11,18 +11,12 @@ import json
 from pathlib import Path
 
 import pytest
-from alembic import command
-from sqlalchemy import create_engine, inspect, text
+from sqlalchemy import inspect, text
 
-from app.db import alembic_config
 from learners import catalog
-from tests import pg
+from tests.migrations import insert_participant, migrate, old_database
 
 BEFORE, REVISION = "0006_study_names", "0007_budget_once"
-
-
-def _alembic(url: str, action: str, revision: str) -> None:
-    getattr(command, action)(alembic_config(url), revision)
 
 
 def _old_rows(con) -> None:  # noqa: ANN001
@@ -44,15 +38,7 @@ def _old_rows(con) -> None:  # noqa: ANN001
         {"s": study, "p": json.dumps({"k": 3})},
     )
     condition = con.execute(text("select id from condition")).scalar_one()
-    con.execute(
-        text(
-            'insert into participant (study_id, number, token, "order", phase, '
-            "current_position, created_at) values "
-            "(:s, 0, 'tok', '[0]', 'instructions', 0, CURRENT_TIMESTAMP)"
-        ),
-        {"s": study},
-    )
-    participant = con.execute(text("select id from participant")).scalar_one()
+    participant = insert_participant(con, study)
     con.execute(
         text(
             "insert into trial (participant_id, condition_id, position, status, steps_done, "
@@ -64,16 +50,10 @@ def _old_rows(con) -> None:  # noqa: ANN001
 
 @pytest.mark.parametrize("database", ["sqlite", "postgresql"])
 def test_budget_migration_completes_params_and_goes_down_and_up(tmp_path: Path, database) -> None:  # noqa: ANN001
-    if database == "sqlite":
-        url = f"sqlite:///{tmp_path / 'old.db'}"
-    else:
-        url = pg.session_cluster().create_database("budget")
-    _alembic(url, "upgrade", BEFORE)
-    engine = create_engine(url)
-    try:
+    with old_database(tmp_path, database, "budget", BEFORE) as (url, engine):
         with engine.begin() as con:
             _old_rows(con)
-        _alembic(url, "upgrade", REVISION)
+        migrate(url, "upgrade", REVISION)
         engine.dispose()
         assert "total_steps" not in {c["name"] for c in inspect(engine).get_columns("trial")}
         with engine.connect() as con:
@@ -81,13 +61,11 @@ def test_budget_migration_completes_params_and_goes_down_and_up(tmp_path: Path, 
         params = json.loads(params) if isinstance(params, str) else params
         expected = catalog.resolve_params("evaluative", "reaching-sim", "dref", {"k": 3})
         assert params == expected and params["k"] == 3 and set(params) > {"k"}
-        _alembic(url, "downgrade", BEFORE)
+        migrate(url, "downgrade", BEFORE)
         engine.dispose()
         with engine.connect() as con:  # the trial's own budget is back, from its condition
             assert con.execute(text("select total_steps from trial")).scalar_one() == 7
-        _alembic(url, "upgrade", "head")
+        migrate(url, "upgrade", "head")
         engine.dispose()
         with engine.connect() as con:
             assert con.execute(text("select budget from condition")).scalar_one() == 7
-    finally:
-        engine.dispose()

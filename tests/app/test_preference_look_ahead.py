@@ -13,68 +13,37 @@ prepares again, and no committed answer is lost or asked again.
 
 from __future__ import annotations
 
-import os
-import signal
-import sqlite3
-import threading
 import time
 from pathlib import Path
 
-import httpx
 import numpy as np
 
 from app.core.config import Settings
 from app.workers.look_ahead import look_ahead_for
+from tests.app.look_ahead_run import (
+    ahead_files,
+    answer_each_query,
+    kill_worker,
+    trial_record,
+    wait_for_clips,
+)
+from tests.bench_modules import bench_loopback
 
-ROOT = Path(__file__).resolve().parents[2]
 TASK, BUDGET, POOL, KILL_AT = "lunar-lander", 4, 4, 2
 
 
-def _loopback():  # noqa: ANN202 (a module)
-    import sys
-    from importlib import util
-
-    name = "bench_loopback"
-    if name not in sys.modules:
-        spec = util.spec_from_file_location(name, ROOT / "bench" / "loopback.py")
-        module = util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-def _ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
-    out = []
-    for path in folder.glob("*.mp4"):
-        try:
-            if ".tmp" not in path.name and path.stat().st_mtime > after:
-                out.append(path)
-        except FileNotFoundError:  # moved into place or discarded meanwhile
-            pass
-    return sorted(out)
-
-
-def _wait_until_prepared(folder: Path, after: float = 0.0, timeout: float = 60.0) -> int:
+def _wait_until_prepared(folder: Path, after: float = 0.0) -> int:
     """Until the look-ahead folder holds both branches' clips (made after ``after``).
 
     That is 4 clips, or fewer when the branches share a fragment: then >= 2, stable for
     5 s. (1 s was too short on a loaded machine: the second branch learns its answer on a
     copy before its first clip appears, and the answer sent may be that branch's.)
     """
-    deadline = time.monotonic() + timeout
-    last, since = -1, time.monotonic()
-    while time.monotonic() < deadline:
-        n = len(_ahead_files(folder, after))
-        if n != last:
-            last, since = n, time.monotonic()
-        if n >= 4 or (n >= 2 and time.monotonic() - since > 5.0):
-            return n
-        time.sleep(0.05)
-    return last
+    return wait_for_clips(folder, lambda n, still_s: n >= 4 or (n >= 2 and still_s > 5.0), after)
 
 
 def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
-    lb = _loopback()
+    lb = bench_loopback()
     data, cache = tmp_path / "data", tmp_path / "cache"
     (token,) = lb.make_study(
         data, "look", task=TASK, guidance="preference", budget=BUDGET, algos=["drpl"]
@@ -86,61 +55,23 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
         "DUALGUIDE_EVAL_EPISODES": "0",
     }
     server = lb.LoopbackServer(data, learner_factory="", env=env)  # the real learners
-    sent: dict[int, float] = {}  # seq -> wall time just before its answer was sent
     prepared: dict[int, int] = {}
-    errors: list[str] = []
     killed: list[tuple[int, int]] = []
 
-    def participant() -> None:
-        api = f"/p/{token}/api"
-        try:
-            with httpx.Client(base_url=server.url, timeout=30.0) as http:
-                http.post(f"{api}/start").raise_for_status()
-                seen = None
-                deadline = time.monotonic() + 240
-                while time.monotonic() < deadline:
-                    state = http.get(f"{api}/state").json()
-                    if state["phase"] != "trial":
-                        return
-                    q = state["query"]
-                    if q is None or q["id"] == seen:
-                        time.sleep(0.05)
-                        continue
-                    seen = q["id"]
-                    if q["seq"] < BUDGET - 1:
-                        folder = next((data / "clips").glob("*/ahead"))
-                        prepared[q["seq"]] = _wait_until_prepared(folder)
-                    if q["seq"] == KILL_AT:
-                        killed.append(_kill_worker(data / "dualguide.db"))
-                        prepared[q["seq"]] = _wait_until_prepared(folder, after=time.time() - 0.5)
-                    key = "1" if q["seq"] % 2 == 0 else "2"
-                    sent[q["seq"]] = time.time()
-                    http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
-                errors.append("timed out")
-        except Exception as exc:  # noqa: BLE001 (reported by the assertion)
-            errors.append(repr(exc))
+    def choose(q: dict) -> str:
+        if q["seq"] < BUDGET - 1:
+            folder = next((data / "clips").glob("*/ahead"))
+            prepared[q["seq"]] = _wait_until_prepared(folder)
+        if q["seq"] == KILL_AT:
+            killed.append(kill_worker(data / "dualguide.db"))
+            prepared[q["seq"]] = _wait_until_prepared(folder, after=time.time() - 0.5)
+        return "1" if q["seq"] % 2 == 0 else "2"
 
-    server.start()
-    try:
-        person = threading.Thread(target=participant)
-        person.start()
-        person.join(timeout=300)
-    finally:
-        server.stop()
+    sent, errors = answer_each_query(server, token, choose)  # seq -> time its answer was sent
     assert not errors, f"{errors}\n{server.tail()}"
-    con = sqlite3.connect(data / "dualguide.db")
-    try:
-        rows = con.execute(
-            "select q.seq, q.info, q.clip_path, q.clip_path_b, r.answer, q.trial_id from query q "
-            "join response r on r.query_id = q.id order by q.seq"
-        ).fetchall()
-        (n_queries,) = con.execute("select count(*) from query").fetchone()
-        seed, number, position, status = con.execute(
-            "select s.seed, p.number, t.position, t.status from trial t join participant p "
-            "on p.id = t.participant_id join study s on s.id = p.study_id"
-        ).fetchone()
-    finally:
-        con.close()
+    rows, n_queries, (seed, number, position, status, _) = trial_record(
+        data / "dualguide.db", "q.seq, q.info, q.clip_path, q.clip_path_b, r.answer, q.trial_id"
+    )
     assert status == "done"
     assert len(killed) == 1 and killed[0][0] != killed[0][1], killed  # a new worker took over
     assert n_queries == BUDGET and [r[0] for r in rows] == list(range(BUDGET))
@@ -152,7 +83,7 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
             assert (clips / rel).stat().st_mtime < sent[seq - 1], (seq, rel)
     # the other branch: no file left in the look-ahead folder, only registered clips
     trial_dir = clips / str(rows[0][5])
-    assert _ahead_files(trial_dir / "ahead") == []
+    assert ahead_files(trial_dir / "ahead") == []
     registered = {clips / r[2] for r in rows} | {clips / r[3] for r in rows}
     assert set(trial_dir.glob("*.mp4")) == registered
 
@@ -186,23 +117,6 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
         asked.append([[info[s]["trajectory"], info[s]["start"], info[s]["end"]] for s in "ab"])
     assert asked == [[a["a"], a["b"]] for a in plain.answers]
     assert np.isfinite(plain.estimate()).all()
-
-
-def _kill_worker(db_file: Path) -> tuple[int, int]:
-    """SIGKILL the trial's worker; (old pid, new pid) once the supervisor restarted it."""
-    con = sqlite3.connect(db_file, timeout=30)
-    try:
-        (pid,) = con.execute("select worker_pid from trial").fetchone()
-        os.kill(pid, signal.SIGKILL)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            (now,) = con.execute("select worker_pid from trial").fetchone()
-            if now is not None and now != pid:
-                return pid, now
-            time.sleep(0.05)
-        return pid, pid
-    finally:
-        con.close()
 
 
 def test_look_ahead_switch_and_non_preference_learners(tmp_path: Path) -> None:

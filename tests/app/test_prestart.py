@@ -15,15 +15,12 @@ import time
 from fastapi.testclient import TestClient
 
 from tests.polling import supervisor_ticks, wait_until
+from tests.studies import trial_row
 
 
 def _trial(db: sqlite3.Connection, token: str, position: int) -> tuple:
-    return db.execute(
-        "select t.id, t.status, t.started_at, (select count(*) from query q where q.trial_id = t.id)"
-        " from trial t join participant p on p.id = t.participant_id"
-        " where p.token = ? and t.position = ?",
-        (token, position),
-    ).fetchone()
+    queries = "(select count(*) from query q where q.trial_id = t.id)"
+    return trial_row(db, token, position, f"t.id, t.status, t.started_at, {queries}")
 
 
 def _pending(client: TestClient, token: str) -> dict:

@@ -12,7 +12,7 @@ import io
 import json
 import sqlite3
 
-from experimenter_login import login
+from experimenter_login import login, new_study
 
 from app.services.counterbalance import order_for
 
@@ -42,20 +42,17 @@ def test_public_link_assigns_slots_keeps_ids_and_enforces_the_cap(tmp_path, app_
 
         # a study with its own id name, a cap beyond its slots, and a completion code
         login(client, "exp", "password1")
-        res = client.post(
-            "/admin/api/studies",
-            json={
-                "name": "mturk",
-                "slug": "mturk-1",
-                "external_id_param": "workerId",
-                "recruit_cap": 3,
-                "completion_code": "C0DE42",
-                "budget": 10,
-                "n_participants": 1,
-            },
+        made = new_study(
+            client,
+            name="mturk",
+            slug="mturk-1",
+            external_id_param="workerId",
+            recruit_cap=3,
+            completion_code="C0DE42",
+            budget=10,
+            n_participants=1,
         )
-        assert res.status_code == 200, res.text
-        assert res.json()["public_link"].endswith("/s/mturk-1?workerId={workerId}")
+        assert made["public_link"].endswith("/s/mturk-1?workerId={workerId}")
         client.cookies.clear()
         made = [_link(client, f"/s/mturk-1?workerId=w{i}") for i in range(3)]
         assert len(set(made)) == 3

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import io
 
-from experimenter_login import logged_in, serve
+from experimenter_login import logged_in, new_study, serve
 
 from app.bot import run_bot
 
@@ -18,10 +18,7 @@ from app.bot import run_bot
 def test_analysis_with_two_participants_of_three_conditions(tmp_path, live_server) -> None:
     server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
-        res = admin.post(
-            "/admin/api/studies", json={"name": "two", "budget": 10, "n_participants": 3}
-        )
-        links = res.json()["links"]
+        links = new_study(admin, name="two", budget=10, n_participants=3)["links"]
         # one participant: the page already said so
         run_bot(server.url, links[0], teacher="random", timeout_s=120, seed=1)
         page = admin.get("/admin/studies/1/analysis")

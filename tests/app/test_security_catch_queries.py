@@ -20,7 +20,7 @@ import time
 from typing import Any
 
 import pytest
-from experimenter_login import login
+from experimenter_login import link_tokens, login, new_study
 
 from app.models import Participant
 from app.services import flow
@@ -85,18 +85,10 @@ def _settled(client, web, token: str, state: dict) -> dict:  # noqa: ANN001
 def test_catch_queries_look_like_the_learners_own(tmp_path, app_study, guidance, budget) -> None:  # noqa: ANN001
     with app_study(tmp_path, "first", 0) as (client, _, web):
         login(client, "exp", "password1")
-        res = client.post(
-            "/admin/api/studies",
-            json={
-                "name": "catch",
-                "guidance": guidance,
-                "budget": budget,
-                "n_participants": 1,
-                "catch_rate": 0.5,
-            },
+        made = new_study(
+            client, name="catch", guidance=guidance, budget=budget, n_participants=1, catch_rate=0.5
         )
-        assert res.status_code == 200, res.text
-        (token,) = [link.rsplit("/p/", 1)[1] for link in res.json()["links"]]
+        (token,) = link_tokens(made["links"])
         client.cookies.clear()
         asked = _walk(client, web, token, guidance)
         catch = [a["state"] for a in asked if a["catch"]]

@@ -6,7 +6,7 @@ Against ``dualguide serve`` on loopback, with one scripted participant (``run_bo
 
 from __future__ import annotations
 
-from experimenter_login import logged_in, serve
+from experimenter_login import logged_in, new_study, serve
 
 from app.bot import run_bot
 from tests import pg
@@ -15,10 +15,7 @@ from tests import pg
 def test_finished_participant_cannot_be_withdrawn(tmp_path, live_server) -> None:
     server, data = serve(live_server, tmp_path)
     with logged_in(server.url, "exp", "password1") as admin:
-        res = admin.post(
-            "/admin/api/studies", json={"name": "w", "budget": 10, "n_participants": 2}
-        )
-        links = res.json()["links"]
+        links = new_study(admin, name="w", budget=10, n_participants=2)["links"]
         run_bot(server.url, links[0], teacher="random", timeout_s=120)
         people = admin.get("/admin/api/studies/1/progress").json()["participants"]
         done, waiting = people

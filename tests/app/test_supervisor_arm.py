@@ -60,15 +60,20 @@ def _status(sessions, trial_id: int) -> tuple[str, int]:  # noqa: ANN001
         return trial.status, trial.restarts
 
 
+def _holds_the_arm(supervisor, sessions, spawned, holder: int, waiter: int) -> None:  # noqa: ANN001
+    """Trial ``holder`` starts and runs on the arm; trial ``waiter``, started next, waits."""
+    start(sessions, holder)
+    supervisor.tick()
+    start(sessions, waiter)
+    supervisor.tick()
+    assert spawned == [holder]
+    assert _status(sessions, waiter)[0] == TrialStatus.QUEUED
+
+
 def _first_trial_on_the_arm(supervisor, sessions, ids, spawned) -> None:  # noqa: ANN001
     """Participant 1's first trial runs on the arm; participant 2's first one waits."""
     (p1a, _), (p2a, _) = ids
-    start(sessions, p1a)
-    supervisor.tick()
-    start(sessions, p2a)
-    supervisor.tick()
-    assert spawned == [p1a]
-    assert _status(sessions, p2a)[0] == TrialStatus.QUEUED
+    _holds_the_arm(supervisor, sessions, spawned, p1a, p2a)
 
 
 def test_continue_between_the_queue_read_and_the_holder_read(arm, caplog) -> None:
@@ -131,11 +136,7 @@ def test_next_trial_started_ahead_keeps_the_arm_from_earlier_ids(arm, pressed) -
     supervisor, sessions, ids, spawned = arm
     # participant 2 (later ids) goes first; participant 1 (earlier ids) waits for the arm
     (p1a, _), (p2a, p2b) = ids
-    start(sessions, p2a)
-    supervisor.tick()
-    start(sessions, p1a)
-    supervisor.tick()
-    assert spawned == [p2a]
+    _holds_the_arm(supervisor, sessions, spawned, p2a, p1a)
     _finish(sessions, p2a)
     supervisor.handles[p2a].code = 0
     if pressed:

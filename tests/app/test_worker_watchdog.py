@@ -17,10 +17,8 @@ from pathlib import Path
 
 import httpx
 
-from app.core.config import Settings
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.services.studies import ConditionSpec, StudySpec, create_study
 from tests.polling import pending_query, pid_alive, wait_until
+from tests.studies import dref_study
 
 HANGING = str(Path(__file__).with_name("hanging_learners.py"))
 
@@ -37,16 +35,7 @@ def _row(db_file: Path) -> tuple:
 
 def test_a_hung_worker_is_restarted_from_its_checkpoint(tmp_path, live_server) -> None:
     data = tmp_path / "data"
-    settings = Settings(data_dir=data).resolved()
-    upgrade_to_head(settings.database_url)
-    spec = StudySpec(
-        name="hang",
-        conditions=[ConditionSpec(label="A", algo="dref", budget=15)],
-        n_participants=1,
-    )
-    with make_sessionmaker(make_engine(settings.database_url))() as db:
-        token = create_study(db, spec).participants[0].token
-        db.commit()
+    (token,) = dref_study(data, "hang", budget=15)
     server = live_server(data, learner_factory=HANGING, worker_stall_s=20, worker_nice=0)
     db_file = data / "dualguide.db"
     marker = data / "checkpoints" / "1" / "hung"

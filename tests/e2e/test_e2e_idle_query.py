@@ -19,24 +19,8 @@ from pathlib import Path
 import httpx
 from playwright.sync_api import Page, expect
 
-from app.core.config import Settings
-from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.services.studies import ConditionSpec, StudySpec, create_study
 from tests.polling import pid_alive, wait_until
-
-
-def _tokens(data: Path) -> list[str]:
-    settings = Settings(data_dir=data).resolved()
-    upgrade_to_head(settings.database_url)
-    spec = StudySpec(
-        name="idle",
-        conditions=[ConditionSpec(label="A", algo="dref", budget=15)],
-        n_participants=2,
-    )
-    with make_sessionmaker(make_engine(settings.database_url))() as db:
-        tokens = [p.token for p in create_study(db, spec).participants]
-        db.commit()
-    return tokens
+from tests.studies import dref_study
 
 
 def _trial(db_file: Path, token: str) -> tuple[int, str, int | None]:
@@ -61,7 +45,7 @@ def test_an_open_page_left_unanswered_frees_its_slot_and_resumes(
     tmp_path, live_server, browser
 ) -> None:
     data = tmp_path / "data"
-    first, second = _tokens(data)
+    first, second = dref_study(data, "idle", budget=15, participants=2)
     server = live_server(data, query_idle_s=2, max_concurrent_learners=1, worker_nice=0)
     db_file = data / "dualguide.db"
     page = browser.new_page()

@@ -13,16 +13,9 @@ arrives with 200 and the page shows it.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 from playwright.sync_api import Response, expect
 
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from bench.loopback import make_study  # noqa: E402
+from bench.loopback import make_study
 
 
 def test_page_polls_with_etag_and_keeps_showing_the_query(tmp_path, live_server, browser) -> None:

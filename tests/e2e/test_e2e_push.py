@@ -9,16 +9,9 @@ on screen; the stream's events carry them.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 from playwright.sync_api import Request, expect
 
-ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from bench.loopback import make_study  # noqa: E402
+from bench.loopback import make_study
 
 
 def test_page_gets_queries_pushed_and_barely_polls(tmp_path, live_server, browser) -> None:

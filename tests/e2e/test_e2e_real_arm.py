@@ -10,21 +10,18 @@ resume lets it go on to the end.
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import io
 import threading
 import time
 
-import cv2
 import httpx
 import numpy as np
 import pytest
-from experimenter_login import login
+from experimenter_login import link_tokens, login, new_study
 from playwright.sync_api import expect
 
 from app.bot import run_bot
 from sim.real.armsim import SimulatedArm
+from tests.arm_study import arm_with_experimenter, export_rows, first_clip_frame
 
 pytestmark = [pytest.mark.armsim, pytest.mark.timeout(600)]
 
@@ -101,13 +98,7 @@ def _diagnosis(data, arm: SimulatedArm) -> str:
 
 def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli, browser):
     data = tmp_path / "data"
-    made = run_cli(
-        "admin", "create", "--data-dir", str(data), "--username", "exp", "--password", "arm-pass-1"
-    )
-    assert made.returncode == 0, made.stderr
-    with SimulatedArm("reaching") as arm:
-        cal = dataclasses.replace(arm.calibration, camera=arm.stream_url)
-        cal_path = cal.save(tmp_path / "arm.json")
+    with arm_with_experimenter(run_cli, data, tmp_path) as (arm, _, cal_path):
         server = live_server(
             data, learner_factory=None, eval_episodes=0, robot=cal_path, max_concurrent_learners=2
         )
@@ -115,22 +106,15 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             login(http, "exp", "arm-pass-1")
             form = http.get("/admin/studies/new").text
             assert 'value="reaching-real"' in form  # offered: a robot is configured
-            res = http.post(
-                "/admin/api/studies",
-                json={
-                    "name": "arm demo",
-                    "task": "reaching-real",
-                    "n_participants": 2,
-                    "conditions": [
-                        {"label": "DREF", "algo": "dref", "budget": 8},
-                        {"label": "EF-50%", "algo": "ef-50", "budget": 8},
-                    ],
-                },
+            conditions = [
+                {"label": "DREF", "algo": "dref", "budget": 8},
+                {"label": "EF-50%", "algo": "ef-50", "budget": 8},
+            ]
+            made = new_study(
+                http, name="arm demo", task="reaching-real", n_participants=2, conditions=conditions
             )
-            assert res.status_code == 200, res.text
-            study = res.json()["id"]
-            links = res.json()["links"]
-            first, second = (link.rsplit("/p/", 1)[1] for link in links)
+            study, links = made["id"], made["links"]
+            first, second = link_tokens(links)
             # the experimenter watches the study page in Chromium
             page = browser.new_page()
             page.goto(f"{server.url}/admin/login")
@@ -165,11 +149,7 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             assert _state(http, first)["phase"] == "done"
 
             # the clips show the camera's view of the arm (not a blank or schematic frame)
-            clips = sorted((data / "clips").rglob("*.mp4"))
-            assert clips, "no query clip was written"
-            cap = cv2.VideoCapture(str(clips[0]))
-            ok, frame = cap.read()
-            cap.release()
+            ok, frame = first_clip_frame(data)
             assert ok and frame.shape[:2] == (240, 320) and frame.std() > 20
 
             # the lease passed on: participant 2's trial runs on the arm now
@@ -204,15 +184,7 @@ def test_reaching_real_study_on_the_simulated_arm(tmp_path, live_server, run_cli
             assert second_bot["out"].trials == 2, second_bot
             assert _state(http, second)["phase"] == "done"
 
-            rows = list(
-                csv.DictReader(
-                    io.StringIO(http.get(f"/admin/studies/{study}/export/trials.csv").text)
-                )
-            )
+            rows = export_rows(http, study, "trials")
             assert len(rows) == 4
-            responses = list(
-                csv.DictReader(
-                    io.StringIO(http.get(f"/admin/studies/{study}/export/responses.csv").text)
-                )
-            )
+            responses = export_rows(http, study, "responses")
             assert responses, "the bots' answers are exported"

@@ -10,9 +10,6 @@ trial only shows recorded clips, so it does not hold the arm and nobody waits fo
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import io
 import threading
 import time
 
@@ -20,7 +17,7 @@ import cv2
 import httpx
 import numpy as np
 import pytest
-from experimenter_login import login
+from experimenter_login import link_tokens, login, new_study
 
 from app.bot import run_bot
 from learners.preference.robot_pool import (
@@ -30,7 +27,7 @@ from learners.preference.robot_pool import (
     robot_pool_path,
 )
 from sim.reaching import REACHING_LAYOUT, reaching_scene_graph
-from sim.real.armsim import SimulatedArm
+from tests.arm_study import arm_with_experimenter, export_rows, first_clip_frame
 
 pytestmark = [pytest.mark.armsim, pytest.mark.timeout(600)]
 
@@ -45,13 +42,7 @@ def test_pool_on_the_arm_then_a_preference_study(tmp_path, live_server, run_cli)
     import sim.real
 
     data, cache = tmp_path / "data", tmp_path / "cache"
-    made = run_cli(
-        "admin", "create", "--data-dir", str(data), "--username", "exp", "--password", "arm-pass-1"
-    )
-    assert made.returncode == 0, made.stderr
-    with SimulatedArm("reaching") as arm:
-        cal = dataclasses.replace(arm.calibration, camera=arm.stream_url)
-        cal_path = cal.save(tmp_path / "arm.json")
+    with arm_with_experimenter(run_cli, data, tmp_path) as (_, cal, cal_path):
         target = robot_pool_path("reaching-real", cal.name, cache)
 
         # An interrupted collection keeps what it had and goes on from there.
@@ -139,12 +130,11 @@ def test_pool_on_the_arm_then_a_preference_study(tmp_path, live_server, run_cli)
             moved = [np.linalg.norm(t.states[-1] - t.states[0]) for t in pool.trajectories]
             assert max(moved) > 0.03, moved  # the arm did move while collecting
 
-            made = http.post("/admin/api/studies", json=study)
-            assert made.status_code == 200, made.text
-            sid, links = made.json()["id"], made.json()["links"]
+            made = new_study(http, **study)
+            sid, links = made["id"], made["links"]
 
             # Preference trials never hold the arm: both participants' trials run at once.
-            tokens = [link.rsplit("/p/", 1)[1] for link in links]
+            tokens = link_tokens(links)
             for token in tokens:
                 http.post(f"/p/{token}/api/start")
 
@@ -173,14 +163,7 @@ def test_pool_on_the_arm_then_a_preference_study(tmp_path, live_server, run_cli)
 
         with httpx.Client(base_url=server.url, timeout=30) as http:
             login(http, "exp", "arm-pass-1")
-            rows = list(
-                csv.DictReader(
-                    io.StringIO(http.get(f"/admin/studies/{sid}/export/responses.csv").text)
-                )
-            )
+            rows = export_rows(http, sid, "responses")
         assert len(rows) == 2 * 2 * 3, len(rows)  # 2 participants x 2 trials x 3 queries
-        clips = sorted((data / "clips").rglob("*.mp4"))
-        cap = cv2.VideoCapture(str(clips[0]))
-        ok, frame = cap.read()
-        cap.release()
+        ok, frame = first_clip_frame(data)
         assert ok and frame.shape[:2] == (240, 320) and frame.std() > 20  # the camera's view

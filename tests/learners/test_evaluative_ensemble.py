@@ -16,6 +16,7 @@ from learners.evaluative import PRESETS, build_learner
 from learners.evaluative.config import sac_kwargs
 from learners.evaluative.ensemble import EnsembleCritic, EnsembleError, sample_actions
 from learners.evaluative.tasks import make_env
+from tests.bench_modules import bench_learners
 
 TINY = PRESETS["lunar-lander"].replace(
     net_arch=(32, 32), batch_size=32, gradient_steps=1, buffer_size=5_000, learning_starts=100
@@ -123,14 +124,8 @@ def test_learner_starts_from_sb3s_initialisation():
     assert not th.allclose(critic.weights[0][2], critic.weights[0][0])
 
 
-class _Teacher:
-    wants_snapshots = False
-
-    def evaluate(self, query) -> int:
-        return 1 if query.action[0] <= 0 else -1
-
-    def compare(self, a, b) -> int:
-        return 0
+# the learner bench's teacher: main engine off = good, no cost of its own
+_Teacher = bench_learners().ScriptedTeacher
 
 
 def _reference_update(ref, data, labels, model) -> None:

@@ -1,0 +1,133 @@
+"""A participant thread against a real server with look-ahead, for the look-ahead tests.
+
+    sent, errors = answer_each_query(server, token, choose)   # server started and stopped
+    n = wait_for_clips(folder, lambda n, still_s: n >= 4 or (n >= 2 and still_s > 5.0))
+    old_pid, new_pid = kill_worker(data / "dualguide.db")
+    rows, n_queries, (seed, number, position, status, trial_id) = trial_record(db_file, "q.seq")
+
+``choose(query)`` is called once per new query (the participant API's ``state["query"]``)
+and returns the key to answer it with; it may wait (for the look-ahead's clips) or kill
+the worker first. ``sent`` maps each query's ``seq`` to the wall time just before its
+answer was sent.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+
+def ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
+    """The finished clips in a look-ahead folder made after ``after`` (wall time)."""
+    out = []
+    for path in folder.glob("*.mp4"):
+        try:
+            if ".tmp" not in path.name and path.stat().st_mtime > after:
+                out.append(path)
+        except FileNotFoundError:  # moved into place or discarded meanwhile
+            pass
+    return sorted(out)
+
+
+def wait_for_clips(
+    folder: Path, enough: Callable[[int, float], bool], after: float = 0.0, timeout: float = 60.0
+) -> int:
+    """How many clips (made after ``after``) the look-ahead folder holds once
+    ``enough(count, seconds the count has not changed)``; at the timeout, the last count."""
+    deadline = time.monotonic() + timeout
+    last, since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        n = len(ahead_files(folder, after))
+        if n != last:
+            last, since = n, time.monotonic()
+        if enough(n, time.monotonic() - since):
+            return n
+        time.sleep(0.05)
+    return last
+
+
+def kill_worker(db_file: Path) -> tuple[int, int]:
+    """SIGKILL the trial's worker; (old pid, new pid) once the supervisor restarted it."""
+    con = sqlite3.connect(db_file, timeout=30)
+    try:
+        (pid,) = con.execute("select worker_pid from trial").fetchone()
+        os.kill(pid, signal.SIGKILL)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            (now,) = con.execute("select worker_pid from trial").fetchone()
+            if now is not None and now != pid:
+                return pid, now
+            time.sleep(0.05)
+        return pid, pid
+    finally:
+        con.close()
+
+
+def answer_each_query(
+    server: Any, token: str, choose: Callable[[dict], str]
+) -> tuple[dict[int, float], list[str]]:
+    """Start ``server`` (a bench ``LoopbackServer``), answer each query of the participant's trial with the key
+    ``choose`` gives until the trial is over, stop the server: (sent, errors)."""
+    sent: dict[int, float] = {}
+    errors: list[str] = []
+
+    def participant() -> None:
+        api = f"/p/{token}/api"
+        try:
+            with httpx.Client(base_url=server.url, timeout=30.0) as http:
+                http.post(f"{api}/start").raise_for_status()
+                seen = None
+                deadline = time.monotonic() + 240
+                while time.monotonic() < deadline:
+                    state = http.get(f"{api}/state").json()
+                    if state["phase"] != "trial":
+                        return
+                    q = state["query"]
+                    if q is None or q["id"] == seen:
+                        time.sleep(0.05)
+                        continue
+                    seen = q["id"]
+                    key = choose(q)
+                    sent[q["seq"]] = time.time()
+                    http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
+                errors.append("timed out")
+        except Exception as exc:  # noqa: BLE001 (reported by the caller's assertion)
+            errors.append(repr(exc))
+
+    server.start()
+    try:
+        person = threading.Thread(target=participant)
+        person.start()
+        person.join(timeout=300)
+    finally:
+        server.stop()
+    return sent, errors
+
+
+def trial_record(db_file: Path, query_columns: str) -> tuple[list[tuple], int, tuple]:
+    """What the study's one trial left in the database: its answered queries'
+    ``query_columns`` (SQL over the query ``q`` and its response ``r``) in seq order, the
+    number of queries in all, and (study seed, participant number, trial position, trial
+    status, trial id)."""
+    con = sqlite3.connect(db_file)
+    try:
+        rows = con.execute(
+            f"select {query_columns} from query q join response r on r.query_id = q.id"
+            " order by q.seq"
+        ).fetchall()
+        (n_queries,) = con.execute("select count(*) from query").fetchone()
+        trial = con.execute(
+            "select s.seed, p.number, t.position, t.status, t.id from trial t "
+            "join participant p on p.id = t.participant_id join study s on s.id = p.study_id"
+        ).fetchone()
+    finally:
+        con.close()
+    return rows, n_queries, trial
