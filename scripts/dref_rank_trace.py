@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.catalog import REACHING_SIM
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
@@ -101,7 +103,7 @@ def trace(task: str, seed: int, steps: int, out: Path, sweep: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="reaching-sim")
+    parser.add_argument("--task", default=REACHING_SIM.name)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--steps", type=int, default=4000)
     parser.add_argument("--out", type=Path, default=None)

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.catalog import PLACING_SIM, REACHING_SIM
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 WINDOW = 500
@@ -90,7 +92,7 @@ def _placing_describe(xs: np.ndarray) -> dict:
 # what the oracle is asked about besides the learner's own action), and a description
 # of the visited states.
 TASKS = {
-    "reaching-sim": {
+    REACHING_SIM.name: {
         "state": ["x", "y"],
         "action": ["ax", "ay"],
         "probes": {
@@ -100,7 +102,7 @@ TASKS = {
         },
         "describe": _reaching_describe,
     },
-    "placing-sim": {
+    PLACING_SIM.name: {
         "state": ["x", "y", "z", "g"],
         "action": ["ax", "ay", "az", "ag"],
         "probes": {
@@ -284,7 +286,7 @@ def trace(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="reaching-sim", choices=sorted(TASKS))
+    parser.add_argument("--task", default=REACHING_SIM.name, choices=sorted(TASKS))
     parser.add_argument("--algo", default="ef-100")
     parser.add_argument("--seeds", type=int, nargs="+", default=[5, 6])
     parser.add_argument("--steps", type=int, default=4000)

@@ -113,7 +113,7 @@ class LunarLanderEnv(TaskEnv):
             to fit, aspect kept: 320x240 shows it at 320x213 under a strip of sky)
     """
 
-    name = "lunar-lander"
+    name = catalog.LUNAR_LANDER.name
     decision_hz = ll.FPS  # 50 Hz: one decision per physics step
 
     def __init__(

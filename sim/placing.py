@@ -322,7 +322,7 @@ class PlacingSimEnv(RobotTaskEnv):
     success, miss and horizon, ``scene_graph="authors"`` is their 36-cell partition.
     """
 
-    name = "placing-sim"
+    name = catalog.PLACING_SIM.name
     camera = FreeCamera(lookat=(-0.06, 0.0, 1.02), distance=0.95, azimuth=90.0, elevation=-14.0)
     task_class = PlacingTask
 

@@ -167,7 +167,7 @@ class ReachingSimEnv(RobotTaskEnv):
     authors' one-hot 3 x 3 cells of the post-step position are Table 2's four lines).
     """
 
-    name = "reaching-sim"
+    name = catalog.REACHING_SIM.name
     camera = FreeCamera(lookat=(-0.08, 0.0, 0.86), distance=1.45, azimuth=90.0, elevation=-42.0)
     task_class = ReachingTask
 

@@ -38,6 +38,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from sim import catalog
 from sim.base import DEFAULT_RENDER_SIZE, TaskEnv, TaskError, check_action
 from sim.real.backend import ArmBackend, ArmState, ArmStopped, RealArmError, RobotFault
 from sim.real.camera import Camera, decode_jpeg, encode_jpeg
@@ -339,7 +340,7 @@ class RealTaskEnv(TaskEnv):
 class ReachingRealEnv(RealTaskEnv):
     """Reaching-Real: Reaching-Sim's MDP on an arm, dx, dy of a unit action = 5 cm."""
 
-    name = "reaching-real"
+    name = catalog.REACHING_REAL.name
     limits = REACHING_REAL_LIMITS
     position_axes = 2  # (dx, dy)
 
@@ -392,7 +393,7 @@ class ReachingRealEnv(RealTaskEnv):
 class PlacingRealEnv(RealTaskEnv):
     """Placing-Real: Placing-Sim's MDP on an arm, a unit action = 4 / 4 / 8 cm."""
 
-    name = "placing-real"
+    name = catalog.PLACING_REAL.name
     limits = PLACING_REAL_LIMITS
     position_axes = 3  # (dx, dy, dz); the fourth dimension is the gripper
 

@@ -117,10 +117,11 @@ def test_the_algorithm_registry_says_what_reports_and_sweeps_ask():
 
 
 def _lines_matching(pattern: re.Pattern[str], allowed: set[Path]) -> list[str]:
-    """``file:line`` of every line of app, learners, experiments and bench matching."""
+    """``file:line`` of every line of the product's code (app, learners, experiments, sim,
+    bench, scripts) matching."""
     return [
         f"{path.relative_to(ROOT)}:{i}"
-        for package in ("app", "learners", "experiments", "bench")
+        for package in ("app", "learners", "experiments", "sim", "bench", "scripts")
         for path in sorted((ROOT / package).rglob("*.py"))
         if path not in allowed
         for i, line in enumerate(path.read_text().splitlines(), 1)
@@ -129,7 +130,11 @@ def _lines_matching(pattern: re.Pattern[str], allowed: set[Path]) -> list[str]:
 
 
 def test_task_names_are_written_only_in_the_profiles_and_catalogs():
-    allowed = {ROOT / "learners" / "catalog.py", ROOT / "learners" / "profiles.py"}
+    allowed = {
+        ROOT / "sim" / "catalog.py",
+        ROOT / "learners" / "catalog.py",
+        ROOT / "learners" / "profiles.py",
+    }
     found = _lines_matching(TASK_LITERAL, allowed)
     assert len(found) <= 2, found
 
