@@ -93,9 +93,10 @@ class EvaluativeConfig:
     net_arch: tuple[int, ...] = (400, 300)
     human_net_arch: tuple[int, ...] | None = None
     learning_starts: int = 1000
-    lambda_h: float = 9.0
-    rank_threshold: int = 60
-    ucb_c: float = 0.2
+    # written once, in the task's profile and the catalog (a condition's k, c, lambda):
+    lambda_h: float = field(kw_only=True)
+    rank_threshold: int = field(kw_only=True)
+    ucb_c: float = field(kw_only=True)
     tau: float = 0.005
     gamma: float = 0.99
     ent_coef: str | float = "auto"
