@@ -10,7 +10,7 @@ server's form and its API validation read the same lists. What it holds:
   paper's EF-100/50/25 and the fixed rates EF-1.6/8.4/6.2 of its comparison at DREF's
   rate are instances); preference ``drpl``, ``drpl-ss``, ``random_fragment``,
   ``full_trajectory``;
-- the per-trial budgets of a human study (:data:`STUDY_BUDGETS`, from each task's
+- the per-trial budgets of a human study (:func:`study_budget`, from each task's
   profile in :mod:`learners.profiles`: Table 4's human-study training steps and Table 5's
   query counts);
 - the parameters a study condition may set (:func:`params_of`), with Table 4 / 5 values
@@ -139,19 +139,17 @@ def check_algo(guidance: str, algo: str, study: bool = False) -> str:
 
 
 # -- budgets -----------------------------------------------------------------------------
-#: Per-trial budget of a human study: training steps (evaluative), queries (preference),
-#: per task (each profile's ``study_steps`` / ``study_queries``, learners.profiles).
-STUDY_BUDGETS: dict[str, dict[str, int]] = {
-    EVALUATIVE: {p.name: p.study_steps for p in PROFILES.values()},
-    PREFERENCE: {p.name: p.study_queries for p in PROFILES.values()},
-}
+#: The profile field of a built-in type's per-trial budget: training steps (evaluative),
+#: queries (preference).
+_BUDGET_FIELD = {EVALUATIVE: "study_steps", PREFERENCE: "study_queries"}
 
 
 def study_budget(task_name: str, guidance: str) -> int:
-    """The default per-trial budget of a study of this task and guidance type."""
+    """The default per-trial budget of a study of this task and guidance type (a built-in
+    type's from the task's profile, a registered one's from its catalog entry)."""
     if guidance in _REGISTERED:
         return _REGISTERED[guidance].budget
-    return STUDY_BUDGETS[guidance][profile(task_name).name]
+    return getattr(profile(task_name), _BUDGET_FIELD[guidance])
 
 
 # -- Table 4 / Table 5 values the conditions may change ------------------------------------
@@ -361,7 +359,6 @@ __all__ = [
     "PAPER_RATE_ALGO",
     "SAC",
     "STUDY_ALGOS",
-    "STUDY_BUDGETS",
     "TASKS",
     "ALL_TASKS",
     "LUNAR_LANDER",

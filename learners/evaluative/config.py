@@ -21,8 +21,6 @@ TASKS = (*catalog.TASK_NAMES, *catalog.REAL_TASK_NAMES)
 # task's, seed's and budget's DREF run measured (its rate is resolved by the sweep, see
 # simulate.py).
 ALGOS = catalog.EVALUATIVE_ALGOS
-# The authors' EF runs at DREF's final query rates (DESIGN.md, the paper's figures).
-PAPER_RATE_ALGO = catalog.PAPER_RATE_ALGO
 # The authors' feedback learners were paid 100 per success on Reaching and Placing (their
 # env's reward_scale 100: every TAMER/DREF run logs per-step training rewards in {0, 100},
 # DESIGN.md "What the authors' learners were really given"; each profile's
