@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import hashlib
+import logging
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from anyio import CapacityLimiter, to_thread
@@ -20,10 +22,11 @@ from app.core.text import Text
 from app.db import poll_engine, session_scope
 from app.deps import DbSession, templates
 from app.models import utcnow
-from app.services import flow, poll
+from app.services import flow, next_query, poll
 from app.status import Phase
 
 router = APIRouter(tags=["participant"])
+log = logging.getLogger("dualguide.web")
 
 #: Held by this process's participant writes from their first write to their commit. SQLite
 #: lets one writer in at a time and makes the others retry with growing sleeps (up to 100 ms
@@ -205,13 +208,25 @@ async def answer(token: str, body: AnswerIn, request: Request) -> dict[str, Any]
         with _WRITES:
             response = flow.answer(db, participant, body.query_id, body.key)
             db.commit()
+            reply = {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+            # the next query, if the worker's look-ahead left it ready (app.services.next_query)
+            _promote_next(db, request.app.state.settings.clips_dir, response)
         supervisor = getattr(request.app.state, "supervisor", None)
         if supervisor is not None:  # committed first, then handed to the worker (Ray)
             trial = response.query.trial
             supervisor.deliver(trial.id, trial.worker_token, body.query_id, response.answer)
-        return {"query_id": body.query_id, "key": response.key, "answer": response.answer}
+        return reply
 
     return await _in_session(request, work)
+
+
+def _promote_next(db: Session, clips_dir: Path, response: Any) -> None:
+    """Store the next query the answer leads to, if it is ready on disk (never fails the answer)."""
+    try:
+        next_query.promote(db, clips_dir, response.query, response.answer)
+    except Exception:  # noqa: BLE001 (an optimisation: the worker stores the query anyway)
+        db.rollback()
+        log.exception("storing the next query ready on disk failed; the worker stores it")
 
 
 @router.post("/p/{token}/api/resume")

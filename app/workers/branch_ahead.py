@@ -7,9 +7,10 @@ for all of it. While the web teacher waits for the answer to query t,
 :class:`BranchAhead` does that work ahead, in pieces between the teacher's answer
 checks, on the trial's :class:`learners.evaluative.branching.Branches`:
 
-Only once the learner trains (past its ``learning_starts``, 500 steps in a human-study
-trial): before that it acts at random and makes no gradient step, so an answer changes
-nothing of what follows, and the wait is a few milliseconds of env steps anyway.
+Also before the learner trains (its ``learning_starts``, 500 steps in a human-study
+trial), when each answer's next steps are cheap: the branch's next query, with its clip,
+is what :mod:`app.services.next_query` leaves on disk for the web process to store on the
+answer, which needs a branch per answer whatever the learner's phase.
 
 1. for each answer, most given first (U, T, Y on ties), a spare learner runs the asked
    step again with that answer and goes on to its next query, one step per piece. With
@@ -93,7 +94,7 @@ class BranchAhead(ClipsAhead):
         """Do look-ahead pieces for up to ``seconds``; the seconds left unused."""
         deadline = time.monotonic() + seconds
         step = self.branches.pending_step
-        if step is None or self.broken or not self.branches.will_train:
+        if step is None or self.broken:
             return seconds
         if step != self._step:  # a new query is being asked: plan for its answers
             self._step, self._since = step, time.monotonic()
@@ -119,6 +120,13 @@ class BranchAhead(ClipsAhead):
             return path
         return None
 
+    def ready_next(self) -> Iterator[tuple[int, Any, Path]]:
+        """(answer, its next query, that query's drawn clip) of each branch drawn so far."""
+        for answer, query in self.branches.ready_queries():
+            entry = self._ready.get(self.key(list(query.recent_snapshots)[-self.max_frames :]))
+            if entry is not None and entry[0].exists():
+                yield answer, query, entry[0]
+
     def discard(self) -> None:
         """Drop every ready clip (the branches not chosen)."""
         for path, _ in self._ready.values():
@@ -137,8 +145,6 @@ class BranchAhead(ClipsAhead):
             # so the spare learners are built now rather than during later waits
             branches.make_spare()
             return True
-        if not branches.answers_matter:
-            return False
         for answer in answers:
             if answer not in branches.branches:
                 if branches.start(answer):

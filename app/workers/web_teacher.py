@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -49,6 +50,7 @@ from app.contracts.spec import ClipRenderer
 from app.core.errors import Invalid
 from app.core.version import sha256_of
 from app.models import Query, Trial, utcnow
+from app.services import next_query
 from app.status import TrialStatus
 from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
 from app.workers.clips import write_clip
@@ -161,6 +163,8 @@ class WebTeacher(AskingTeacher):
         self._clip_cache_made = False
         self._watch: Any = False  # the CommitWatch, made on the first wait
         self._drawing_failed = False
+        self._left: set[int] = set()  # answers whose next query is on disk (this wait)
+        self._leaving_failed = False
 
     @property
     def clip_cache(self) -> Any:
@@ -267,14 +271,18 @@ class WebTeacher(AskingTeacher):
         with self.sessions() as db:
             self.check_lease(db)
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
-            if row is not None and row.response is not None:
-                return row.response.answer
             if row is None:
                 row = self._store(db, seq, kind, step, abstract_state, info, clips, stops_at_step)
+            elif self.look_ahead is not None:  # stored by a crashed run, or from a candidate
+                self.look_ahead.discard()
+            next_query.tidy(self.clips_dir, self.trial_id, seq, {row.clip_path, row.clip_path_b})
+            if row.response is not None:
+                return row.response.answer
             query_id = row.id
         if self.on_ask is not None:
             self.on_ask(seq)
-        return self._wait(query_id)
+        self._left.clear()
+        return self._wait(query_id, seq=seq)
 
     def _ask_catch(
         self, n: int, seq: int, kind: guidance.GuidanceType, step: int, stops_at_step: bool
@@ -356,8 +364,8 @@ class WebTeacher(AskingTeacher):
             catch=expected is not None,
             expected_answer=expected,
         )
+        trial = db.get(Trial, self.trial_id)  # (before the add: no flush of the row here)
         db.add(row)
-        trial = db.get(Trial, self.trial_id)
         if trial is not None and expected is None:
             trial.latest_clip = paths[0]
             trial.heartbeat_at = utcnow()
@@ -368,16 +376,19 @@ class WebTeacher(AskingTeacher):
             trial.steps_done = max(trial.steps_done, shown)
         try:
             db.commit()
-        except IntegrityError:  # stored by an earlier run of this worker already
+        except IntegrityError:  # stored meanwhile (an earlier run, or the answer's candidate)
             db.rollback()
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
+            for rel in set(paths) - {row.clip_path, row.clip_path_b}:
+                (self.clips_dir / rel).unlink(missing_ok=True)  # drawn for nothing
         return row
 
-    def _wait(self, query_id: int, look_ahead: bool = True) -> int:
+    def _wait(self, query_id: int, look_ahead: bool = True, seq: int | None = None) -> int:
         """Wait until the answer is committed (polled, or delivered); stop if the lease is lost.
 
         look_ahead=False (a catch query): the look-ahead prepares the learner's next query,
-        which a catch answer does not decide, so it does not run meanwhile.
+        which a catch answer does not decide, so it does not run meanwhile. ``seq``: the
+        query's number, for the next queries the look-ahead has ready (``_leave_next``).
         """
         checks, read_at = 0, 0.0
         prepared = not look_ahead
@@ -414,8 +425,10 @@ class WebTeacher(AskingTeacher):
                 continue
             pause = self.poll_s if watch is None else min(self.poll_s, WATCH_S)
             left = pause
-            if look_ahead and self.look_ahead is not None:  # the next query, for both answers
+            if look_ahead and self.look_ahead is not None:  # the next query, for each answer
                 left = self.look_ahead.work(pause)
+                if seq is not None:
+                    self._leave_next(seq)
             idle = getattr(self._renderer, "idle", None)  # render ahead while the person watches
             if idle is not None:
                 idle(left)
@@ -423,6 +436,43 @@ class WebTeacher(AskingTeacher):
                 inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
+
+    def _leave_next(self, seq: int) -> None:
+        """Leave each next query the look-ahead has drawn on disk (:mod:`app.services.next_query`).
+
+        For the web process to store the one the answer to query ``seq`` leads to, at the
+        answer. Not for a catch query due next, nor with the clips kept in the database.
+        """
+        ready = getattr(self.look_ahead, "ready_next", None)
+        if ready is None or self.clip_sink is not None or self._leaving_failed:
+            return
+        if self.catch is not None and self.catch.due(self.asked):
+            return
+        try:
+            for answer, query, clip in ready():
+                if answer in self._left:
+                    continue
+                self._left.add(answer)
+                rel = next_query.clip_name(self.trial_id, seq + 1, answer)
+                target = self.clips_dir / rel
+                target.unlink(missing_ok=True)
+                try:
+                    os.link(clip, target)  # (the look-ahead may still move its own into place)
+                except OSError:
+                    shutil.copyfile(clip, target)
+                row = {
+                    "kind": query.kind,
+                    "step": int(query.step),
+                    "abstract_state": _bools(query.abstract_state),
+                    "info": _jsonable(query.record()),
+                    "stops_at_step": bool(query.stops_at_step),
+                    "clips": [rel],
+                    "sha256": [sha256_of(target)],
+                }
+                next_query.write(self.clips_dir, self.trial_id, seq + 1, answer, row)
+        except Exception:  # noqa: BLE001 (an optimisation: the worker stores its queries anyway)
+            self._leaving_failed = True
+            log.exception("trial %s: leaving the next queries on disk failed", self.trial_id)
 
     def _answered(self, answer: int, look_ahead: bool) -> int:
         """The answer, once the look-ahead has finished its branch if it was computing it."""

@@ -210,24 +210,6 @@ class Branches:
         self._start = live.learner.step_start
 
     @property
-    def answers_matter(self) -> bool:
-        """Whether the pending query's answer changes what the learner does next.
-
-        Not before SB3's ``learning_starts``: until then the learner acts at random and
-        makes no gradient step, so every answer's next steps are the same (and cheap).
-        """
-        if self._query is None or self._live is None:
-            return False
-        return int(self._query.step) > int(self._live.learner.model.learning_starts)
-
-    @property
-    def will_train(self) -> bool:
-        """Whether the learner trains before its target (else no answer ever matters)."""
-        if self._live is None:
-            return False
-        return self.target > int(self._live.learner.model.learning_starts)
-
-    @property
     def first_query(self) -> bool:
         """Whether the pending query is the learner's first (no answer taken yet)."""
         return self._live is not None and self._live.learner.env.counts.queries == 0

@@ -294,11 +294,6 @@ class EvaluativeLearner:
         self.model.rollout_hook = self._keep_step_start if on else None
 
     def _keep_step_start(self) -> None:
-        if self.model.num_timesteps < self.model.learning_starts:
-            # acting at random, no gradient step after it: every answer's next steps are
-            # the same, so no branch is made from here (``Branches.answers_matter``)
-            self.step_start = None
-            return
         self.step_start = copy.deepcopy(self._state(in_step=False, buffer=False))
 
     def restore_step(self, start: dict[str, Any], buffer_of: EvaluativeLearner) -> None:

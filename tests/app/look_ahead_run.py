@@ -25,10 +25,10 @@ from typing import Any
 import httpx
 
 
-def ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
-    """The finished clips in a look-ahead folder made after ``after`` (wall time)."""
+def ahead_files(folder: Path, after: float = 0.0, pattern: str = "*.mp4") -> list[Path]:
+    """The finished files (clips) in a look-ahead folder made after ``after`` (wall time)."""
     out = []
-    for path in folder.glob("*.mp4"):
+    for path in folder.glob(pattern):
         try:
             if ".tmp" not in path.name and path.stat().st_mtime > after:
                 out.append(path)
@@ -38,14 +38,19 @@ def ahead_files(folder: Path, after: float = 0.0) -> list[Path]:
 
 
 def wait_for_clips(
-    folder: Path, enough: Callable[[int, float], bool], after: float = 0.0, timeout: float = 60.0
+    folder: Path,
+    enough: Callable[[int, float], bool],
+    after: float = 0.0,
+    timeout: float = 60.0,
+    pattern: str = "*.mp4",
 ) -> int:
-    """How many clips (made after ``after``) the look-ahead folder holds once
-    ``enough(count, seconds the count has not changed)``; at the timeout, the last count."""
+    """How many clips (files matching ``pattern``, made after ``after``) the look-ahead
+    folder holds once ``enough(count, seconds the count has not changed)``; at the
+    timeout, the last count."""
     deadline = time.monotonic() + timeout
     last, since = -1, time.monotonic()
     while time.monotonic() < deadline:
-        n = len(ahead_files(folder, after))
+        n = len(ahead_files(folder, after, pattern))
         if n != last:
             last, since = n, time.monotonic()
         if enough(n, time.monotonic() - since):

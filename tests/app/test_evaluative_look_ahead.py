@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from app.core.config import Settings
+from app.services.next_query import _tag
 from tests.app.look_ahead_run import (
     ahead_files,
     answer_each_query,
@@ -33,12 +34,17 @@ TASK, ALGO, BUDGET, KILL_AT = "reaching-sim", "ef-50", 16, 3
 KEYS = {"u": 1, "t": -1, "y": 0}
 
 
-def _wait_until_drawn(folder: Path, after: float = 0.0) -> int:
-    """Until the look-ahead folder holds the three answers' clips made after ``after``, or
-    at least one and no more for 3 s (a spare learner is built once per wait, so the
-    first queries have fewer branches; the trial's last steps have no next query)."""
+def _wait_until_drawn(folder: Path, seq: int, after: float = 0.0) -> int:
+    """Until the worker has left the next query of all three answers to query ``seq`` on
+    disk (``app.services.next_query``) made after ``after``, or at least one and no more
+    for 3 s (a spare learner is built once per wait, so the first queries have fewer
+    branches; the trial's last steps have no next query): how many."""
     return wait_for_clips(
-        folder, lambda n, still_s: n >= 3 or (n >= 1 and still_s > 3.0), after, timeout=90.0
+        folder,
+        lambda n, still_s: n >= 3 or (n >= 1 and still_s > 3.0),
+        after,
+        timeout=90.0,
+        pattern=f"{seq + 1:05d}-*.json",
     )
 
 
@@ -58,11 +64,11 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     keys = list(KEYS)
 
     def choose(q: dict) -> str:
-        folder = next((data / "clips").glob("*/ahead"))
-        drawn[q["seq"]] = _wait_until_drawn(folder)
+        folder = next((data / "clips").glob("*/ahead")).parent / "next"
+        drawn[q["seq"]] = _wait_until_drawn(folder, q["seq"])
         if q["seq"] == KILL_AT and not killed:
             killed.append(kill_worker(data / "dualguide.db"))
-            drawn[q["seq"]] = _wait_until_drawn(folder, after=time.time() - 0.5)
+            drawn[q["seq"]] = _wait_until_drawn(folder, q["seq"], after=time.time() - 0.5)
         return keys[q["seq"] % len(keys)]
 
     sent, errors = answer_each_query(server, token, choose)
@@ -85,7 +91,16 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
         assert (clips / path).stat().st_mtime < sent[seq - 1], (seq, path)
     trial_dir = clips / str(rows[0][5])
     assert ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
-    assert set(trial_dir.glob("*.mp4")) == {clips / r[3] for r in rows}
+    assert set(trial_dir.glob("*.mp4")) == {clips / r[3] for r in rows}, server.tail()
+    # where every answer's branch was ready, the web process stored the next query at the
+    # answer (the candidate's clip, app.services.next_query); no candidate is left over
+    promoted = [
+        seq
+        for seq in range(1, len(rows))
+        if rows[seq][3] == f"{rows[0][5]}/{seq:05d}-{_tag(rows[seq - 1][4])}-a.mp4"
+    ]
+    assert set(ahead) <= set(promoted), (promoted, ahead, [r[3] for r in rows])
+    assert list((trial_dir / "next").glob("*")) == []
 
     # the same queries as the plain learner with this seed and these answers
     from app.workers.web_teacher import _jsonable

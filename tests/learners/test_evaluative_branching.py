@@ -77,10 +77,9 @@ def test_branches_ask_what_the_plain_learner_asks(algo: str) -> None:
 
     assert len(teacher.asked) >= 10
     assert teacher.asked == plain_teacher.asked
-    # every answer once the learner trains had its next steps run ahead (before, every
-    # answer's next steps are the same random ones: no branch is made)
+    # every answer had its next steps run ahead, before the learner trains and after
     training = [q for q in teacher.asked if q[0] > _config().learning_starts]
-    assert len(training) >= 8 and branches.adopted == len(training)
+    assert len(training) >= 8 and branches.adopted == len(teacher.asked)
     assert end.num_timesteps == BUDGET
     for mine, theirs in zip(
         end.model.policy.parameters(), plain.model.policy.parameters(), strict=True

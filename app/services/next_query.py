@@ -1,0 +1,163 @@
+"""The next query, ready before the answer: left on disk by the worker, stored by the answer.
+
+While a participant watches query ``seq``, the trial's look-ahead
+(:mod:`app.workers.branch_ahead`) runs the learner's next steps for each answer and draws
+the clip of the query each answer leads to. The worker leaves each such query on disk as a
+*candidate*: ``<clips>/<trial>/next/<seq+1>-<answer>.json`` (the query row's fields) beside
+its clip ``<clips>/<trial>/<seq+1>-<answer>-a.mp4``. When the participant's answer to
+``seq`` is committed, the web process stores the candidate of that answer as query
+``seq + 1`` (:func:`promote`), in the same request: the page has its next query without
+waiting on the worker, and after a crash without waiting for a new worker to start, build
+its learner and replay to that point.
+
+Why this is exact: a candidate for (``seq``, answer) is the query the learner asks after
+that answer, given every earlier answer, which are stored and never change; the branch
+that made it runs the learner's step again with that answer, bit for bit as the learner
+would (``tests/learners/test_evaluative_branching.py``). The worker that goes on (the
+trial's, or a new one replaying from its checkpoint) finds query ``seq + 1`` stored and
+waits on it as on any query a crashed run had stored (``WebTeacher._ask``); the row's
+unique (trial, seq) settles a race between the two writers.
+
+Not written: for a catch query due next (its seq is the catch query's), for a trial whose
+clips go into the database (``clip_sink``, a Ray worker on another machine: the web
+process cannot read its disk), and with look-ahead off. The worker removes the candidates
+of a query once it is stored (:func:`tidy`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from app.models import Query, Trial, utcnow
+from app.services.page_state import FINISHED
+from app.status import TrialStatus
+
+log = logging.getLogger("dualguide.next_query")
+
+FOLDER = "next"
+
+
+def folder(clips_dir: Path, trial_id: int) -> Path:
+    """Where a trial's candidates lie."""
+    return Path(clips_dir) / str(trial_id) / FOLDER
+
+
+def record_path(clips_dir: Path, trial_id: int, seq: int, answer: int) -> Path:
+    """The candidate record of query ``seq`` after ``answer`` to query ``seq - 1``."""
+    return folder(clips_dir, trial_id) / f"{seq:05d}-{_tag(answer)}.json"
+
+
+def clip_name(trial_id: int, seq: int, answer: int, which: str = "a") -> str:
+    """A candidate clip's path relative to the clips folder (where its query row points)."""
+    return f"{trial_id}/{seq:05d}-{_tag(answer)}-{which}.mp4"
+
+
+def write(clips_dir: Path, trial_id: int, seq: int, answer: int, row: dict[str, Any]) -> Path:
+    """Leave a candidate (``row``: the query's fields, its clips already in place).
+
+    Written whole or not at all (a temporary file renamed), so a reader never sees half.
+    """
+    path = record_path(clips_dir, trial_id, seq, answer)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({**row, "trial_id": trial_id, "seq": seq, "answer": answer}))
+    os.replace(tmp, path)
+    return path
+
+
+def read(clips_dir: Path, trial_id: int, seq: int, answer: int) -> dict[str, Any] | None:
+    """The candidate of query ``seq`` after ``answer``, or None (none, or not readable)."""
+    path = record_path(clips_dir, trial_id, seq, answer)
+    try:
+        row = json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        log.warning("unreadable next-query candidate %s: ignored", path)
+        return None
+    if (row.get("trial_id"), row.get("seq"), row.get("answer")) != (trial_id, seq, answer):
+        log.warning("next-query candidate %s names another query: ignored", path)
+        return None
+    for rel in row.get("clips", []):
+        if not (Path(clips_dir) / rel).is_file():
+            return None
+    return row
+
+
+def promote(db: Session, clips_dir: Path, answered: Query, answer: int) -> Query | None:
+    """Store the candidate that follows ``answered``'s ``answer`` as the trial's next query.
+
+    Call with the answer committed. Returns the stored query, or None: no candidate, the
+    next query stored already (by the worker, or a catch query), or the trial not running
+    any more. Commits.
+    """
+    seq = answered.seq + 1
+    row = read(clips_dir, answered.trial_id, seq, answer)
+    if row is None:
+        return None
+    trial = db.get(Trial, answered.trial_id)
+    if trial is None or trial.status in (*FINISHED, TrialStatus.CANCELLED):
+        return None
+    if db.scalar(select(Query.id).where(Query.trial_id == trial.id, Query.seq == seq)):
+        return None
+    clips = list(row["clips"])
+    hashes = list(row.get("sha256", []))
+    query = Query(
+        trial_id=trial.id,
+        seq=seq,
+        kind=row["kind"],
+        step=int(row["step"]),
+        abstract_state=row.get("abstract_state"),
+        info=row.get("info"),
+        clip_path=clips[0],
+        clip_path_b=clips[1] if len(clips) > 1 else None,
+        clip_sha256=hashes[0] if hashes else None,
+        clip_sha256_b=hashes[1] if len(hashes) > 1 else None,
+    )
+    db.add(query)
+    trial.latest_clip = clips[0]
+    trial.heartbeat_at = utcnow()
+    if row.get("stops_at_step"):  # as the worker's own store: progress shows where it stopped
+        trial.steps_done = max(trial.steps_done, int(row["step"]))
+    try:
+        db.commit()
+    except IntegrityError:  # the worker stored it meanwhile: its row stands
+        db.rollback()
+        return None
+    return query
+
+
+def tidy(clips_dir: Path, trial_id: int, upto_seq: int, keep: set[str]) -> None:
+    """Remove the candidates of queries ``<= upto_seq`` (stored now), but the clips in ``keep``."""
+    where = folder(clips_dir, trial_id)
+    if not where.is_dir():
+        return
+    root = Path(clips_dir)
+    for path in where.glob("*.json"):
+        try:
+            seq = int(path.name.split("-", 1)[0])
+        except ValueError:
+            continue
+        if seq > upto_seq:
+            continue
+        try:
+            row = json.loads(path.read_text())
+            clips = row.get("clips", [])
+        except (OSError, ValueError):
+            clips = []
+        for rel in clips:
+            if rel not in keep:
+                (root / rel).unlink(missing_ok=True)
+        path.unlink(missing_ok=True)
+
+
+def _tag(answer: int) -> str:
+    return f"m{-int(answer)}" if int(answer) < 0 else str(int(answer))
