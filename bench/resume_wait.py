@@ -6,7 +6,9 @@
 A real ``dualguide serve`` on 127.0.0.1 (a fresh temporary data folder per run, the real
 learners, one evaluative participant of a ``--steps``-step Reaching-Sim trial) and the
 participant's page in Debian's Chromium, driven by Playwright as ``bench.browser_wait``
-drives it: each key pressed the moment the query's clip plays. After ``--answers`` answers
+drives it: each key pressed ``--look-s`` seconds after the query's clip starts to play
+(each setting its own rows: 1.5 s, a person's look, as ``bench/participant_wait.py``'s
+participants, and 0, the key the moment the clip plays). After ``--answers`` answers
 the bench sends SIGKILL to the server's whole process group (the web process, its fork
 server, the trial workers: the server runs in a process group of its own), in one of two
 cases, each its own row:
@@ -23,7 +25,9 @@ the page (``Date.now()`` against the clock read just before the new process star
 - ``first_query_s``: to the first query playing after the restart (answerable, its clip
   playing, drawn by the page from the new server's state: the bench blanks the stage's
   ``data-query`` right before the restart and the page's next render sets it), which may
-  be the query shown at the kill, shown again; its query id and seq are recorded;
+  be the query shown at the kill, shown again; its query id and seq are recorded (in case
+  ``answered`` the next query may have reached the page between the answer's reply and
+  the kill: it is then not blanked, the run says so, and the figure is its clip playing);
 - ``new_query_s``: to the first query with a seq greater than any the page showed before
   the kill (in case ``shown`` the participant answers the query shown again first).
 
@@ -35,7 +39,8 @@ counted too (``page_reloads``). After the run every answer the page had back as 
 no process of the killed group may be left (``survivors``).
 
 Figures go to ``bench/results.json``: ``resume_after_kill_s`` (the largest ``new_query_s``
-of case ``answered`` over the runs; the target is <= 3 s) and ``resume_after_kill`` (every
+of case ``answered`` over the runs at a person's look; the target is <= 3 s),
+``resume_after_kill_key_at_once_s`` (the same, each key at once) and ``resume_after_kill`` (every
 case's figures, per run and p50 / max, with the 1-minute load average; the host's speed is
 added by ``bench.report``), and a table in BENCHMARKS.md (``resume_wait``).
 """
@@ -74,6 +79,7 @@ CASES = {
     "answered": "killed the moment an answer came back stored, the page waiting for the next clip",
 }
 TARGET_S = 3.0
+LOOK_S = 1.5  # a person's look at a query before the key (as bench/participant_wait.py's)
 # Set by the page's render only: blanked before the restart, it marks a query drawn anew.
 BLANK_STAGE = "() => { const s = document.getElementById('stage'); if (s) s.dataset.query = ''; }"
 SHOWN_QUERY = "() => (document.getElementById('stage') || {dataset: {}}).dataset.query || ''"
@@ -93,11 +99,12 @@ class Run:
     """One kill and restart: where it hit, and what the page then waited."""
 
     case: str
+    look_s: float = 0.0  # how long each query was looked at before its key (and the kill)
     killed_query: int = 0  # the query shown (shown) or just answered (answered) at the kill
     killed_seq: int = 0
     max_seq_before: int = -1  # the largest seq the page showed before the kill
     answers_before: int = 0  # answers stored (HTTP 200 in the page) before the kill
-    next_shown_at_kill: bool = False  # answered: the next query was on the page already
+    next_shown_at_kill: bool = False  # answered: the next query was on the page at the kill
     processes_killed: int = 0
     survivors: int = 0  # processes of the killed group still there 10 s after the kill
     restart_s: float | None = None  # new process start -> the server answers HTTP
@@ -131,6 +138,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=float,
         default=60.0,
         help="seconds the page gets to show a query by itself before the bench reloads it",
+    )
+    parser.add_argument(
+        "--look-s",
+        type=float,
+        nargs="+",
+        default=[LOOK_S, 0.0],
+        help="seconds the participant looks at each query before the key (and before the"
+        " kill in case shown), one setting each; 0: the key the moment its clip plays",
     )
     parser.add_argument("--nice", type=int, default=0, help="niceness of the server")
     parser.add_argument("--no-write", action="store_true", help="print only")
@@ -234,18 +249,19 @@ class Page:
             raise RuntimeError(f"the answer was refused: {(await reply.value).status}")
 
 
-async def _before_kill(page: Page, run: Run, answers: int) -> None:
-    """Answer ``answers`` queries, then get to the kill's moment of ``run.case``."""
+async def _before_kill(page: Page, run: Run, answers: int, look_s: float = 0.0) -> None:
+    """Answer ``answers`` queries, then get to the kill's moment of ``run.case``; each
+    query looked at for ``look_s`` first (the kill's too)."""
     last, max_seq = "", -1
     for i in range(answers + 1):
         query, seq, _ = await page.next_query(last)
         last, max_seq = str(query), max(max_seq, seq)
+        await asyncio.sleep(look_s)
         if i < answers:  # the last one is the kill's query
             await page.press()
     run.killed_query, run.killed_seq, run.max_seq_before = int(last), max_seq, max_seq
     if run.case == "answered":
         await page.press_until_stored()
-        run.next_shown_at_kill = await page.page.evaluate(SHOWN_QUERY) not in ("", last)
 
 
 async def _after_restart(page: Page, run: Run, started: float, recover_s: float) -> None:
@@ -270,12 +286,12 @@ async def _after_restart(page: Page, run: Run, started: float, recover_s: float)
     run.note = "no new query after 5 answers"
 
 
-async def one_run(case: str, args: argparse.Namespace, say) -> Run:  # noqa: ANN001
+async def one_run(case: str, args: argparse.Namespace, say, look_s: float = 0.0) -> Run:  # noqa: ANN001
     """A fresh server and data folder: answer, kill, restart, measure."""
     from playwright.async_api import TimeoutError as PlaywrightTimeout
     from playwright.async_api import async_playwright
 
-    run = Run(case)
+    run = Run(case, look_s=look_s)
     with tempfile.TemporaryDirectory(prefix="dg-resume-") as tmp:
         data = Path(tmp) / "data"
         (token,) = make_study(data, f"resume {case}", budget=args.steps)
@@ -295,14 +311,21 @@ async def one_run(case: str, args: argparse.Namespace, say) -> Run:  # noqa: ANN
                 page = Page(await context.new_page(), data / "dualguide.db", say)
                 await page.page.goto(f"{server.url}/p/{token}")
                 await page.page.click("#start")
-                await _before_kill(page, run, args.answers)
+                await _before_kill(page, run, args.answers, run.look_s)
                 run.processes_killed, run.survivors = kill_group(server)
                 run.answers_before = len(page.acked)
                 say(
                     f"  {case}: killed {run.processes_killed} processes at query seq {run.killed_seq}"
                 )
                 page.reloads = 0
-                await page.page.evaluate(BLANK_STAGE)
+                shown = await page.page.evaluate(SHOWN_QUERY)
+                if run.case == "answered" and shown not in ("", str(run.killed_query)):
+                    # the next query reached the page between the answer's reply and the
+                    # kill: it is not blanked (an unchanged state renders nothing again),
+                    # and its clip playing, from either server, is the figure
+                    run.next_shown_at_kill = True
+                else:
+                    await page.page.evaluate(BLANK_STAGE)
                 started = page.restarted = time.time()
                 restart = asyncio.create_task(asyncio.to_thread(server.start))
                 try:
@@ -347,25 +370,37 @@ def summary(runs: list[Run]) -> dict:
     }
 
 
+def setting(case: str, look_s: float) -> str:
+    """The key of a case at a look (``bench/results.json``, the table's first column)."""
+    return f"{case}, look {look_s:g} s"
+
+
 def results(by_case: dict[str, list[Run]]) -> dict:
-    """``bench/results.json``'s keys: the headline figure and every case's figures."""
+    """``bench/results.json``'s keys: the headline figures and every setting's figures.
+
+    ``resume_after_kill_s``: the answered case's largest wait for a new query at a
+    person's look (``LOOK_S``); ``resume_after_kill_key_at_once_s``: the same with each
+    key pressed the moment its clip plays.
+    """
     out: dict = {
         "resume_after_kill": {
-            **{case: summary(runs) for case, runs in by_case.items()},
+            **{key: summary(runs) for key, runs in by_case.items()},
             "target_s": TARGET_S,
         }
     }
-    if "answered" in by_case:
-        runs = by_case["answered"]
-        waits = [r.new.after_s for r in runs if r.new]
-        # a run that saw no new query has no figure: the headline is then None, not a smaller max
-        out["resume_after_kill_s"] = round(max(waits), 3) if len(waits) == len(runs) else None
+    for name, look in (("resume_after_kill_s", LOOK_S), ("resume_after_kill_key_at_once_s", 0.0)):
+        runs = by_case.get(setting("answered", look))
+        if runs:
+            waits = [r.new.after_s for r in runs if r.new]
+            # a run that saw no new query has no figure: None, not a smaller max
+            out[name] = round(max(waits), 3) if len(waits) == len(runs) else None
     return out
 
 
-def row(case: str, s: dict) -> str:
-    """A Markdown table row for one case's summary."""
+def row(key: str, s: dict) -> str:
+    """A Markdown table row for one setting's summary."""
     runs = s["runs"]
+    case, look = runs[0]["case"], runs[0]["look_s"]
     fmt = lambda d: "-" if d["p50"] is None else f"{d['p50']:.2f} / {d['max']:.2f}"  # noqa: E731
     shown = ", ".join(
         "-"
@@ -380,19 +415,19 @@ def row(case: str, s: dict) -> str:
         recovered += f" (the page reloaded itself {own}x)"
     kept = sum(r["answers_stored"] for r in runs)
     return (
-        f"| {CASES[case]} | {len(runs)} | {fmt(s['restart_s'])} | {fmt(s['contact_s'])} "
+        f"| {CASES[case]} | {look:g} | {len(runs)} | {fmt(s['restart_s'])} | {fmt(s['contact_s'])} "
         f"| {fmt(s['first_query_s'])} | {shown} | **{fmt(s['new_query_s'])}** | {recovered} "
         f"| {kept} stored, {s['answers_lost']} lost | {fmt(s['load_average_1min'])} |"
     )
 
 
 HEADER = [
-    "| case | runs | new process start -> server answers p50 / max (s) "
+    "| case | look (s) | runs | new process start -> server answers p50 / max (s) "
     "| -> page's first reply from it p50 / max (s) "
     "| -> first query playing p50 / max (s) | first query after the restart "
     "| -> first new query playing p50 / max (s) | page recovered by itself "
     "| answers | load p50 / max |",
-    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
 ]
 NOTES = [
     "**Reading the resume rows** (`bench/resume_wait.py`). Times run from the clock read"
@@ -405,8 +440,13 @@ NOTES = [
     " back. Every process of the killed server's group (web process, fork server, trial"
     " workers) was gone before the restart unless the run says otherwise, and every answer"
     " the page had back as stored was in the database after it. `resume_after_kill_s` in"
-    " `bench/results.json` is the answered case's largest wait for a new query (target"
-    " <= 3 s).",
+    " `bench/results.json` is the answered case's largest wait for a new query with each"
+    " query looked at for 1.5 s (target <= 3 s); `resume_after_kill_key_at_once_s` the"
+    " same with each key pressed the moment its clip plays. The new query is there at once"
+    " when the killed worker's look-ahead had left it on disk before the answer"
+    " (`app/services/next_query.py`: the answer's request stores it, in the old process or"
+    " the new one); otherwise it waits for the new server's fork server, a worker, its"
+    " learner and its replay from the checkpoint.",
 ]
 
 
@@ -419,23 +459,26 @@ def main() -> None:
 
     args = parse_args()
     cases = args.only or list(CASES)
-    by_case: dict[str, list[Run]] = {case: [] for case in cases}
+    settings = [(case, look) for look in args.look_s for case in cases]
+    by_case: dict[str, list[Run]] = {setting(c, look): [] for c, look in settings}
     console = Console()
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("kill and restart", total=len(cases) * args.repeat)
+        task = progress.add_task("kill and restart", total=len(settings) * args.repeat)
         for i in range(args.repeat):
-            for case in cases:
-                progress.update(task, description=f"{case}, run {i + 1} of {args.repeat}")
-                run = asyncio.run(one_run(case, args, progress.console.print))
-                by_case[case].append(run)
+            for case, look in settings:
+                key = setting(case, look)
+                progress.update(task, description=f"{key}, run {i + 1} of {args.repeat}")
+                run = asyncio.run(one_run(case, args, progress.console.print, look))
+                by_case[key].append(run)
                 progress.console.print(_line(run))
                 progress.advance(task)
     figures = results(by_case)
-    rows = [row(case, figures["resume_after_kill"][case]) for case in cases]
+    rows = [row(key, figures["resume_after_kill"][key]) for key in by_case]
     speed = once()
     console.print("\n".join(HEADER + rows), soft_wrap=True)
     console.print(
-        f"resume_after_kill_s = {figures.get('resume_after_kill_s')} (target <= {TARGET_S} s); "
+        f"resume_after_kill_s = {figures.get('resume_after_kill_s')} (target <= {TARGET_S} s), "
+        f"key at once {figures.get('resume_after_kill_key_at_once_s')}; "
         f"host speed workload {speed['workload_s']} s at load {speed['load_average_1min']}",
         soft_wrap=True,
     )

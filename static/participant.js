@@ -88,6 +88,20 @@
     stage.classList.add("has-clip");
   }
 
+  // A clip that failed to load (the server restarting, a dropped connection) is asked for
+  // again every half second while it is still the one to show: its query's state does
+  // not change when the server is back, so nothing else would load it again.
+  videos.forEach((video) => {
+    video.addEventListener("error", () => {
+      const url = video.dataset.src;
+      setTimeout(() => {
+        if (!url || video.dataset.src !== url) return;
+        video.src = url;
+        video.play().catch(() => {});
+      }, 500);
+    });
+  });
+
   // Two clips to compare start together, from their first frame, once both can play
   // (a person compares them side by side; the first one loaded would otherwise run ahead).
   let together = 0;  // which pair is loading (a pair replaced before it played is ignored)

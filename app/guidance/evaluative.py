@@ -171,9 +171,10 @@ class EvaluativeTrial:
 
         Only where a branch can step exactly as the learner would: a simulated task whose
         env copies its exact state (not a real arm: a branch would drive it; not Lunar-Lander:
-        Box2D's contact state cannot be copied), and a trial that trains before its budget
-        is spent (before ``learning_starts`` an answer changes nothing that follows). Spare
-        learners are built like this one.
+        Box2D's contact state cannot be copied). Also for a trial that never trains (its
+        budget within ``learning_starts``): each answer's next steps are then the same, but
+        a branch's next query, with its clip, is ready before the answer
+        (:mod:`app.services.next_query`). Spare learners are built like this one.
         """
         from learners.evaluative import build_learner
         from learners.evaluative.branching import Branches, Relay
@@ -182,8 +183,6 @@ class EvaluativeTrial:
         base = self.learner.env.unwrapped
         if catalog_task(self.spec.task).real or not hasattr(base, "exact_state"):
             return None
-        if self.spec.budget <= self.learner.model.learning_starts:
-            return None  # it never trains: every answer's next steps are the same
         learner = self.learner
         if self.branches is None:
             self.branches = Branches(
