@@ -10,7 +10,9 @@ checks, on the trial's :class:`learners.evaluative.branching.Branches`:
 Also before the learner trains (its ``learning_starts``, 500 steps in a human-study
 trial), when each answer's next steps are cheap: the branch's next query, with its clip,
 is what :mod:`app.services.next_query` leaves on disk for the web process to store on the
-answer, which needs a branch per answer whatever the learner's phase.
+answer, which needs a branch per answer whatever the learner's phase. Then the work
+starts only once the query has been shown ``start_after_s`` (a key pressed at once would
+otherwise share its core with branches it gains nothing from).
 
 1. for each answer, most given first (U, T, Y on ties), a spare learner runs the asked
    step again with that answer and goes on to its next query, one step per piece. With
@@ -64,6 +66,9 @@ class BranchAhead(ClipsAhead):
     max_frames: a clip shows the last ``max_frames`` moments (as the web teacher).
     spare: whether the server has a core to spare; None: always.
     build_after_s: a spare learner is built only once the query has waited this long.
+    start_after_s: before the learner trains, no work starts until the query has waited
+        this long (a key pressed at once then shares no core with it; a person's look
+        leaves the branches time to have the next query ready).
     """
 
     def __init__(
@@ -74,10 +79,12 @@ class BranchAhead(ClipsAhead):
         max_frames: int = 25,
         spare: Callable[[], bool] | None = None,
         build_after_s: float = 0.3,
+        start_after_s: float = 0.3,
     ) -> None:
         self.branches = branches
         self._init_drawing(renderer, folder, max_frames, spare)
         self.build_after_s = build_after_s
+        self.start_after_s = start_after_s
         self._step: int | None = None
         self._since = 0.0
         self._built_this_wait = False
@@ -100,6 +107,8 @@ class BranchAhead(ClipsAhead):
             self._step, self._since = step, time.monotonic()
             self._built_this_wait, self._drawing = False, None
             self._order = self.branches.order()
+        if not self.branches.training and time.monotonic() - self._since < self.start_after_s:
+            return seconds  # (before training: only once the person has looked a moment)
         try:
             while time.monotonic() < deadline and self._piece():
                 pass

@@ -210,6 +210,14 @@ class Branches:
         self._start = live.learner.step_start
 
     @property
+    def training(self) -> bool:
+        """Whether the learner trains after the pending query's step (past SB3's
+        ``learning_starts``); before, every answer's next steps are the same random ones."""
+        if self._query is None or self._live is None:
+            return False
+        return int(self._query.step) > int(self._live.learner.model.learning_starts)
+
+    @property
     def first_query(self) -> bool:
         """Whether the pending query is the learner's first (no answer taken yet)."""
         return self._live is not None and self._live.learner.env.counts.queries == 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from sqlalchemy import select
@@ -209,3 +209,52 @@ def _until(done: Any, timeout: float = 20.0) -> None:
     while not done():
         assert time.monotonic() < deadline, "timed out"
         time.sleep(0.01)
+
+
+class PlainBranches:
+    """Branches of a learner that does not train yet, at its query of step 5 (a stand-in)."""
+
+    pending_step = 5
+    training = False
+    first_query = True
+    built = 0
+
+    def __init__(self) -> None:
+        self.spares_made = 0
+
+    def order(self) -> list[int]:
+        return [GOOD, BAD, NO_FEEDBACK]
+
+    def make_spare(self) -> None:
+        self.spares_made += 1
+        self.built += 1
+
+    # (nothing else to do: no branch is started)
+    branches: ClassVar[dict] = {}
+
+    def start(self, answer: int) -> bool:
+        return False
+
+    def spare_needed(self) -> bool:
+        return False
+
+    def ready_queries(self) -> list:
+        return []
+
+    def drop(self) -> None:
+        pass
+
+
+def test_before_the_learner_trains_the_branches_wait_for_a_look(tmp_path: Path) -> None:
+    from app.workers.branch_ahead import BranchAhead
+
+    branches = PlainBranches()
+    ahead = BranchAhead(branches, DotRenderer(), tmp_path / "ahead", start_after_s=0.3)
+    assert ahead.work(0.05) == 0.05 and branches.spares_made == 0  # a key now costs nothing
+    time.sleep(0.35)
+    ahead.work(0.05)
+    assert branches.spares_made >= 1  # once the query has been shown a moment
+    branches.training = True  # (a training learner's branches start at once)
+    branches.pending_step, branches.built, branches.spares_made = 6, 0, 0
+    ahead.work(0.05)
+    assert branches.spares_made >= 1
