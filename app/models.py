@@ -236,6 +236,16 @@ class Query(Base):
     trial: Mapped[Trial] = relationship(back_populates="queries")
     response: Mapped[Response | None] = relationship(back_populates="query", uselist=False)
 
+    @staticmethod
+    def clip_columns(paths: list[str], hashes: list[str]) -> dict[str, str | None]:
+        """The clip columns of a query showing ``paths`` (one or two) with their SHA-256s."""
+        return {
+            "clip_path": paths[0],
+            "clip_path_b": paths[1] if len(paths) > 1 else None,
+            "clip_sha256": hashes[0] if hashes else None,
+            "clip_sha256_b": hashes[1] if len(hashes) > 1 else None,
+        }
+
 
 class Response(Base):
     """The participant's committed answer to a query (at most one per query).

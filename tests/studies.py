@@ -72,3 +72,31 @@ def evaluative_query(sessions: Callable[[], Session], trial_id: int) -> int:
         db.add(query)
         db.commit()
         return query.id
+
+
+def answer_when_stored(
+    sessions: Callable[[], Session],
+    trial_id: int,
+    seq: int,
+    answer: int,
+    key: str = "A",
+    timeout_s: float = 20.0,
+) -> int | None:
+    """As a web process: commit ``answer`` to the trial's query ``seq`` once it is stored;
+    that query's id (None if it was not stored within ``timeout_s``)."""
+    import time
+
+    from sqlalchemy import select
+
+    from app.models import Query, Response
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with sessions() as db:
+            query = db.scalar(select(Query).where(Query.trial_id == trial_id, Query.seq == seq))
+            if query is not None:
+                db.add(Response(query_id=query.id, answer=answer, key=key))
+                db.commit()
+                return query.id
+        time.sleep(0.02)
+    return None

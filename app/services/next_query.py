@@ -109,7 +109,6 @@ def promote(db: Session, clips_dir: Path, answered: Query, answer: int) -> Query
     if db.scalar(select(Query.id).where(Query.trial_id == trial.id, Query.seq == seq)):
         return None
     clips = list(row["clips"])
-    hashes = list(row.get("sha256", []))
     query = Query(
         trial_id=trial.id,
         seq=seq,
@@ -117,10 +116,7 @@ def promote(db: Session, clips_dir: Path, answered: Query, answer: int) -> Query
         step=int(row["step"]),
         abstract_state=row.get("abstract_state"),
         info=row.get("info"),
-        clip_path=clips[0],
-        clip_path_b=clips[1] if len(clips) > 1 else None,
-        clip_sha256=hashes[0] if hashes else None,
-        clip_sha256_b=hashes[1] if len(hashes) > 1 else None,
+        **Query.clip_columns(clips, list(row.get("sha256", []))),
     )
     db.add(query)
     trial.latest_clip = clips[0]

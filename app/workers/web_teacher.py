@@ -357,10 +357,7 @@ class WebTeacher(AskingTeacher):
             step=step,
             abstract_state=abstract_state,
             info=info,
-            clip_path=paths[0],
-            clip_path_b=paths[1] if len(paths) > 1 else None,
-            clip_sha256=hashes[0] if hashes else None,
-            clip_sha256_b=hashes[1] if len(hashes) > 1 else None,
+            **Query.clip_columns(paths, hashes),
             catch=expected is not None,
             expected_answer=expected,
         )

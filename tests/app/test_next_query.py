@@ -16,11 +16,11 @@ import numpy as np
 from sqlalchemy import select
 
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
-from app.models import Query, Response, Trial
+from app.models import Query, Trial
 from app.services import next_query
 from app.workers.web_teacher import WebTeacher
 from learners.teacher import BAD, GOOD, NO_FEEDBACK, EvaluativeQuery
-from tests.studies import leased_trial
+from tests.studies import answer_when_stored, leased_trial
 
 
 class DotRenderer:
@@ -80,17 +80,11 @@ def _setup(tmp_path: Path) -> tuple[Any, int, Path]:
 
 def _answer(sessions: Any, clips: Path, trial_id: int, seq: int, answer: int) -> Query | None:
     """What the web process does on the participant's key: commit, then promote."""
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:
-        with sessions() as db:
-            query = db.scalar(select(Query).where(Query.trial_id == trial_id, Query.seq == seq))
-            if query is not None:
-                db.add(Response(query_id=query.id, answer=answer, key="X"))
-                db.commit()
-                made = next_query.promote(db, clips, query, answer)
-                return None if made is None else db.get(Query, made.id)
-        time.sleep(0.02)
-    raise AssertionError(f"query {seq} was never stored")
+    query_id = answer_when_stored(sessions, trial_id, seq, answer, key="X")
+    assert query_id is not None, f"query {seq} was never stored"
+    with sessions() as db:
+        made = next_query.promote(db, clips, db.get(Query, query_id), answer)
+        return None if made is None else db.get(Query, made.id)
 
 
 def test_the_answer_stores_the_next_query_the_worker_left_and_the_worker_waits_on_it(

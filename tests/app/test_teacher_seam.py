@@ -10,7 +10,6 @@ checks it against the answers the query allows.
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -24,7 +23,7 @@ from app.contracts.protocol import SurveyQuestion
 from app.db import make_engine, make_sessionmaker, upgrade_to_head
 from app.deps import templates
 from app.guidance.base import ConditionPreset, GuidanceType, Key
-from app.models import Query, Response
+from app.models import Query
 from app.workers.web_teacher import WebTeacher
 from learners import catalog
 from learners.preference.teachers import PreferenceOracle
@@ -36,7 +35,7 @@ from learners.teacher import (
     Teacher,
     TeacherError,
 )
-from tests.studies import leased_trial
+from tests.studies import answer_when_stored, leased_trial
 
 TALLY = "tally"
 
@@ -174,15 +173,7 @@ def _answer_when_asked(url: str, trial_id: int, seq: int, answer: int) -> thread
     web = make_sessionmaker(make_engine(url))
 
     def commit() -> None:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            with web() as db:
-                query = db.scalar(select(Query).where(Query.trial_id == trial_id, Query.seq == seq))
-                if query is not None:
-                    db.add(Response(query_id=query.id, answer=answer, key="A"))
-                    db.commit()
-                    return
-            time.sleep(0.02)
+        answer_when_stored(web, trial_id, seq, answer)
 
     thread = threading.Thread(target=commit)
     thread.start()
