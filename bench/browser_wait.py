@@ -24,13 +24,18 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
   when the server reports its trial workers ready (``/healthz?ready=1``: the fork server
   has imported the learner stack; ``cold_first_trial_s``), once clicking Start the moment
   the server first answers, while they are still starting
-  (``cold_first_trial_at_server_start_s``).
+  (``cold_first_trial_at_server_start_s``), and once so with the study's first queries
+  made ahead, as ``dualguide study create`` makes them (``dualguide study prepare``, run
+  and timed before the server starts: ``cold_first_trial_made_ahead_s``; from the
+  server's launch to that clip playing: ``cold_first_clip_since_serve_s``).
 
 Beside each row, where the CPU went while the participants ran (``bench.proc_cpu``): the
 server's process tree (web process, fork server, trial workers), Chromium, and the rest
 of the machine, in cores on average, and the server's CPU seconds per answer. ``--look-s
 S`` makes each participant watch a query for S seconds before the key (a person's pace;
-the recorded figures use 0), ``--no-cold`` skips the cold rows. ``--repeat N`` runs each warm setting N
+the recorded figures use 0), ``--no-cold`` skips the cold rows, ``--cold-only`` runs only
+them. With ``--only`` or ``--cold-only`` the rows measured replace those of the same
+setting in the stored table, and the others stay. ``--repeat N`` runs each warm setting N
 times (a fresh server each) and pools the waits. ``--learning-starts N``
 makes the evaluative learners train from step N (``bench/training_factory.py``): a
 human-study trial trains after every step from its 500th, which these short trials never
@@ -107,6 +112,8 @@ class Waits:
     # checkpoint and whatever else the worker does before the trial counts as done)
     trial_done: list[float] = field(default_factory=list)
     first_clip: list[float] = field(default_factory=list)
+    # the server's launch -> the first clip playing (cold rows)
+    since_launch: list[float] = field(default_factory=list)
     # CPU seconds while the participants ran (bench.proc_cpu.Split): server tree, browser
     cpu: dict[str, float] = field(default_factory=dict)
 
@@ -125,6 +132,7 @@ async def participant(  # noqa: ANN001
     read_s: float = 0.0,
     look_s: float = 0.0,
     look_through: float | None = None,
+    launched: float | None = None,
 ) -> None:
     """One person: instructions -> every trial, pressing keys as soon as clips play.
 
@@ -133,6 +141,7 @@ async def participant(  # noqa: ANN001
     look_s: seconds watching each query's clip(s) before pressing its key (0: at once).
     look_through: if set, the key comes this many seconds after the clip(s) have played
         through once (their longest ``duration``), instead of after ``look_s``.
+    launched: the wall time the server was launched at (``since_launch`` is measured).
     """
     context = await browser.new_context(viewport={"width": 1280, "height": 720})
     page = await context.new_page()
@@ -165,6 +174,8 @@ async def participant(  # noqa: ANN001
             last = seen["query"]
         elif first_of_trial:
             waits.first_clip.append(seen["epoch"] / 1000 - began)
+            if launched is not None:
+                waits.since_launch.append(seen["epoch"] / 1000 - launched)
             last = seen["query"]
         else:
             pressed_at = await page.evaluate("() => window.__dg.pressed")
@@ -200,8 +211,11 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         if args.learning_starts is not None:  # the learners train from this step on
             factory = str(ROOT / "bench" / "training_factory.py")
             env["DUALGUIDE_BENCH_LEARNING_STARTS"] = str(args.learning_starts)
+        if getattr(args, "made_ahead", False):  # as `dualguide study create` does
+            took = prepare_first_queries(data, env, factory)
+            print(f"  first queries made ahead in {took:.1f} s", flush=True)
         server = LoopbackServer(data, learner_factory=factory, env=env, nice=args.nice)
-        started = time.monotonic()
+        started, launched = time.monotonic(), time.time()
         server.start()
         if args.wait_ready:  # participants arrive once the server says its workers are ready
             wait_ready(server.url)
@@ -215,8 +229,15 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
                 await asyncio.gather(
                     *(
                         participant(
-                            browser, server.url, t, guidance, waits, args.read_s, args.look_s
-                        )
+                            browser,
+                            server.url,
+                            t,
+                            guidance,
+                            waits,
+                            args.read_s,
+                            args.look_s,
+                            launched=launched if args.cold else None,
+                        )  # fmt: skip
                         for t in tokens
                     )
                 )
@@ -228,6 +249,20 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
     return waits, load
 
 
+def prepare_first_queries(data: Path, env: dict[str, str], factory: str) -> float:
+    """``dualguide study prepare`` for the study in ``data``, as a user runs it (seconds)."""
+    import subprocess
+
+    began = time.monotonic()
+    subprocess.run(
+        [sys.executable, "-c", "from app.cli import main; main()", "study", "prepare",
+         "--study", "1", "--data-dir", str(data)],
+        cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
+        env={**os.environ, **env, "DUALGUIDE_LEARNER_FACTORY": factory},
+    )  # fmt: skip
+    return time.monotonic() - began
+
+
 def pooled(runs: list[Waits]) -> Waits:
     """The waits of repeated runs of one setting together (CPU seconds and wall time add)."""
     out = Waits()
@@ -236,6 +271,7 @@ def pooled(runs: list[Waits]) -> Waits:
         out.next_trial += w.next_trial
         out.trial_done += w.trial_done
         out.first_clip += w.first_clip
+        out.since_launch += w.since_launch
         for key, value in w.cpu.items():
             out.cpu[key] = value if key == "cores" else out.cpu.get(key, 0.0) + value
     return out
@@ -325,6 +361,7 @@ def main() -> None:
         help="seconds watching each query before the key (0: at once, the recorded figure)",
     )
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
+    parser.add_argument("--cold-only", action="store_true", help="only the cold-machine rows")
     parser.add_argument(
         "--repeat",
         type=int,
@@ -362,6 +399,8 @@ def main() -> None:
     settings = [(g, n) for g in ("evaluative", "preference") for n in (1, 4)]
     if args.only:
         settings = [s for s in settings if f"{s[0]}-{s[1]}" in args.only]
+    if args.cold_only:
+        settings = []
     header = [
         "| setting | answers | key -> next clip p50 (s) | p95 (s) | max (s) "
         "| last key -> trial done p95 (s) | Continue -> next trial's clip p95 (s) "
@@ -400,23 +439,40 @@ def main() -> None:
     # evaluative; first once the server says its workers are ready (``/healthz``: the fork
     # server has imported and warmed up the learner stack, a few seconds after the start),
     # then clicking Start the moment the server first answers, during that warm-up.
-    cold: list[float] = []
-    at_start: list[float] = []
-    for wait in () if args.no_cold else (True, False):
+    # Last, the same clicking Start at once on a study whose first queries were made
+    # ahead (``dualguide study create`` / ``study prepare``, before the server starts).
+    cold: dict[str, list[float]] = {"ready": [], "at_start": [], "made_ahead": []}
+    since_serve: list[float] = []
+    cases = {
+        "ready": (True, False, "server ready"),
+        "at_start": (False, False, "Start at the server's start"),
+        "made_ahead": (False, True, "Start at the server's start, first queries made ahead"),
+    }
+    for case, (wait, made_ahead, when) in () if args.no_cold else cases.items():
         for guidance in ("preference", "evaluative"):
             if args.only and not any(o.startswith(guidance) for o in args.only):
                 continue
-            args.cold, args.wait_ready = True, wait
+            args.cold, args.wait_ready, args.made_ahead = True, wait, made_ahead
             waits, load = asyncio.run(run_setting(guidance, 1, args))
-            (cold if wait else at_start).append(waits.first_clip[0])
-            when = "server ready" if wait else "Start at the server's start"
+            cold[case].append(waits.first_clip[0])
+            if made_ahead:
+                since_serve += waits.since_launch
             rows.append(row(f"{guidance}, cold machine, {when}", waits, load))
-            print(rows[-1], flush=True)
-    args.wait_ready = False
-    results["next_trial_first_clip_p95_s"] = p95(all_next) if all_next else None
-    results["trial_done_p95_s"] = p95(all_done) if all_done else None
-    results["cold_first_trial_s"] = max(cold) if cold else None
-    results["cold_first_trial_at_server_start_s"] = max(at_start) if at_start else None
+            print(rows[-1], f"(server launch -> first clip {waits.since_launch})", flush=True)
+    args.wait_ready = args.made_ahead = False
+    if all_next:
+        results["next_trial_first_clip_p95_s"] = p95(all_next)
+    if all_done:
+        results["trial_done_p95_s"] = p95(all_done)
+    for case, key in (
+        ("ready", "cold_first_trial_s"),
+        ("at_start", "cold_first_trial_at_server_start_s"),
+        ("made_ahead", "cold_first_trial_made_ahead_s"),
+    ):
+        if cold[case]:
+            results[key] = max(cold[case])
+    if since_serve:
+        results["cold_first_clip_since_serve_s"] = max(since_serve)
     print("\n".join(header + rows))
     print(results)
     if not args.no_write:
@@ -426,7 +482,23 @@ def main() -> None:
         command = "nice -n 5 .venv/bin/python -m bench.browser_wait"
         if args.repeat > 1:
             command += f" --repeat {args.repeat}"
+        if args.only or args.cold_only:  # the other settings' rows stay
+            rows = merged_rows(rows)
         write_rows("browser_wait", [f"\n**Browser wait** (`{command}`)\n", *header, *rows])
+
+
+def merged_rows(rows: list[str]) -> list[str]:
+    """The stored table's rows with those of the same settings replaced by ``rows``."""
+    from bench.report import load_results
+
+    def setting(line: str) -> str:
+        return line.split("|")[1].strip().split(" (")[0]
+
+    stored = load_results().get("_rows", {}).get("browser_wait", [])
+    old = [line for line in stored if line.startswith("| ") and not line.startswith("| setting")]
+    new = {setting(line): line for line in rows}
+    out = [new.pop(setting(line), line) for line in old]
+    return out + list(new.values())
 
 
 if __name__ == "__main__":

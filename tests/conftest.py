@@ -56,8 +56,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 # The machine's preference clip cache (app.workers.clip_cache) and its background filling
 # are off in the servers tests start, unless a test turns them on: a cache left by an
-# earlier run would change what a test sees drawn, and filling it takes minutes of CPU.
-QUIET_SETTINGS = {"DUALGUIDE_CLIP_CACHE": "0", "DUALGUIDE_PREPARE_CLIPS": "0"}
+# earlier run would change what a test sees drawn, and filling it takes minutes of CPU. So
+# is the background making of first queries (app.workers.first_query): each server would
+# import the learner stack once more.
+QUIET_SETTINGS = {
+    "DUALGUIDE_CLIP_CACHE": "0",
+    "DUALGUIDE_PREPARE_CLIPS": "0",
+    "DUALGUIDE_PREPARE_FIRST_QUERIES": "0",
+}
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -4,6 +4,9 @@ A study's configuration (task, guidance type, its 2-6 conditions with their budg
 parameters, instructions, participants, seed) can be kept in version control and created
 again on another server; the schema is the API's (``POST /admin/api/studies``,
 :class:`app.services.studies.StudyRequest`), and ``study show`` prints a stored study in it.
+``study create`` also makes each participant's first query ahead (``study prepare`` for a
+study made in the browser): Start then shows it at once, even the moment the server starts
+(:mod:`app.workers.first_query`).
 """
 
 from __future__ import annotations
@@ -32,6 +35,9 @@ def study_create(
         None,
         help="Username of the experimenter it belongs to (default: the first admin; "
         "refused if there is none).",
+    ),
+    prepare: bool = typer.Option(
+        True, help="Make each participant's first query now (as `study prepare`)."
     ),
 ) -> None:
     """Create a study from a JSON file; prints its id and the participant links."""
@@ -63,6 +69,7 @@ def study_create(
                 robot_configured=bool(settings.robot),  # real tasks need DUALGUIDE_ROBOT
                 robot_pool=lambda task: pool_problem(settings, task),
             )
+            study_id = study.id
             lines = [f"study {study.id} {study.name!r}: {len(study.participants)} participants"]
             lines += [
                 f"{p.number + 1}\t{participant_link(base_url, p)}" for p in study.participants
@@ -74,6 +81,57 @@ def study_create(
             "invalid request: a number in the request is out of range", param_hint="--file"
         ) from None
     typer.echo("\n".join(lines))  # once committed
+    if prepare:
+        _prepare(settings, sessions, study_id)
+
+
+@study_cli.command("prepare")
+def study_prepare(
+    study: str = typer.Option(..., help="Study id or name."),
+    data_dir: Path = typer.Option(None, help=DATA_DIR_HELP),
+) -> None:
+    """Make each participant's first query now, so that Start shows it at once.
+
+    For the first trial of every participant yet to start; one made already under the
+    server's settings is kept. Run with the server's settings (``DUALGUIDE_*``).
+    """
+    from app.core.errors import StudyError
+    from app.services.studies import find_study
+
+    settings, sessions = _sessions(data_dir)
+    with sessions() as db:
+        try:
+            study_id = find_study(db, study).id
+        except StudyError as exc:
+            raise typer.BadParameter(exc.message, param_hint="--study") from None
+    _prepare(settings, sessions, study_id)
+
+
+def _prepare(settings, sessions, study_id: int) -> None:  # noqa: ANN001
+    """Make the study's first queries ahead, with a progress bar; says what it did."""
+    import time
+
+    from rich.progress import Progress
+
+    from app.workers.first_query import prepare, trials_to_prepare
+
+    with sessions() as db:
+        todo = trials_to_prepare(db, study_id, settings)
+    if not todo:
+        typer.echo("first queries: all made already")
+        return
+    began = time.monotonic()
+    with Progress(transient=True) as progress:
+        bar = progress.add_task("making each participant's first query", total=len(todo))
+        counts = prepare(
+            settings, sessions, todo, advance=lambda _trial, _outcome: progress.advance(bar)
+        )
+    took = time.monotonic() - began
+    typer.echo(
+        f"first queries: {counts['made']} made in {took:.0f} s"
+        + (f", {counts['skipped']} not needed" if counts["skipped"] else "")
+        + (f", {counts['failed']} failed (their workers make them)" if counts["failed"] else "")
+    )
 
 
 def _experimenter(db, username: str):  # noqa: ANN001, ANN202 (Session -> Experimenter)

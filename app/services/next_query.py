@@ -22,6 +22,17 @@ Not written: for a catch query due next (its seq is the catch query's), for a tr
 clips go into the database (``clip_sink``, a Ray worker on another machine: the web
 process cannot read its disk), and with look-ahead off. The worker removes the candidates
 of a query once it is stored (:func:`tidy`).
+
+**A trial's first query, ready before its worker starts.** ``dualguide study create`` (and
+``dualguide study prepare``) runs each participant's first trial up to its first query in
+the real learner and leaves it on disk as that trial's *first* candidate
+(``<clips>/<trial>/next/00000-first.json``), with the next query of each answer to it
+(:mod:`app.workers.first_query`). The participant's Start stores it (:func:`promote_first`),
+so the first clip plays without waiting on a fork server's warm-up, a worker, its learner
+and its first steps, even the moment the server has started; the worker that starts
+finds it stored and waits on it. A first candidate records what decides it besides the
+trial's seed (the code version, the learner factory, the clip length: ``fingerprint``),
+and one made under other settings is left unused.
 """
 
 from __future__ import annotations
@@ -50,17 +61,20 @@ def folder(clips_dir: Path, trial_id: int) -> Path:
     return Path(clips_dir) / str(trial_id) / FOLDER
 
 
-def record_path(clips_dir: Path, trial_id: int, seq: int, answer: int) -> Path:
-    """The candidate record of query ``seq`` after ``answer`` to query ``seq - 1``."""
+def record_path(clips_dir: Path, trial_id: int, seq: int, answer: int | None) -> Path:
+    """The candidate record of query ``seq`` after ``answer`` to query ``seq - 1``
+    (answer None: the trial's first query, ``seq`` 0)."""
     return folder(clips_dir, trial_id) / f"{seq:05d}-{_tag(answer)}.json"
 
 
-def clip_name(trial_id: int, seq: int, answer: int, which: str = "a") -> str:
+def clip_name(trial_id: int, seq: int, answer: int | None, which: str = "a") -> str:
     """A candidate clip's path relative to the clips folder (where its query row points)."""
     return f"{trial_id}/{seq:05d}-{_tag(answer)}-{which}.mp4"
 
 
-def write(clips_dir: Path, trial_id: int, seq: int, answer: int, row: dict[str, Any]) -> Path:
+def write(
+    clips_dir: Path, trial_id: int, seq: int, answer: int | None, row: dict[str, Any]
+) -> Path:
     """Leave a candidate (``row``: the query's fields, its clips already in place).
 
     Written whole or not at all (a temporary file renamed), so a reader never sees half.
@@ -73,7 +87,7 @@ def write(clips_dir: Path, trial_id: int, seq: int, answer: int, row: dict[str, 
     return path
 
 
-def read(clips_dir: Path, trial_id: int, seq: int, answer: int) -> dict[str, Any] | None:
+def read(clips_dir: Path, trial_id: int, seq: int, answer: int | None) -> dict[str, Any] | None:
     """The candidate of query ``seq`` after ``answer``, or None (none, or not readable)."""
     path = record_path(clips_dir, trial_id, seq, answer)
     try:
@@ -103,7 +117,40 @@ def promote(db: Session, clips_dir: Path, answered: Query, answer: int) -> Query
     row = read(clips_dir, answered.trial_id, seq, answer)
     if row is None:
         return None
-    trial = db.get(Trial, answered.trial_id)
+    return _store(db, db.get(Trial, answered.trial_id), seq, row)
+
+
+def fingerprint(settings: Any) -> dict[str, Any]:
+    """What a trial's first query depends on besides the trial itself (its seed, its
+    condition): a first candidate made under another is not used."""
+    from app.core.version import code_version
+
+    return {
+        "code_version": code_version(),
+        "learner_factory": str(settings.learner_factory or ""),
+        "clip_max_frames": int(settings.clip_max_frames),
+        "preference_pool_size": int(settings.preference_pool_size),
+    }
+
+
+def promote_first(db: Session, settings: Any, trial: Trial) -> Query | None:
+    """Store ``trial``'s first candidate as its query 0 (the participant has reached it).
+
+    None: no first candidate, one made under other settings (:func:`fingerprint`), a query
+    stored already, or the trial finished. Commits when it stores.
+    """
+    row = read(settings.clips_dir, trial.id, 0, None)
+    if row is None:
+        return None
+    if row.get("fingerprint") != fingerprint(settings):
+        log.info("trial %s: its first query was made under other settings: unused", trial.id)
+        tidy(settings.clips_dir, trial.id, 1, set())  # (its answers' next queries with it)
+        return None
+    return _store(db, trial, 0, row)
+
+
+def _store(db: Session, trial: Trial | None, seq: int, row: dict[str, Any]) -> Query | None:
+    """The candidate ``row`` stored as ``trial``'s query ``seq`` (None: not stored; commits)."""
     if trial is None or trial.status in (*FINISHED, TrialStatus.CANCELLED):
         return None
     if db.scalar(select(Query.id).where(Query.trial_id == trial.id, Query.seq == seq)):
@@ -155,5 +202,7 @@ def tidy(clips_dir: Path, trial_id: int, upto_seq: int, keep: set[str]) -> None:
         path.unlink(missing_ok=True)
 
 
-def _tag(answer: int) -> str:
+def _tag(answer: int | None) -> str:
+    if answer is None:
+        return "first"
     return f"m{-int(answer)}" if int(answer) < 0 else str(int(answer))

@@ -149,8 +149,6 @@ def read_status(task: str, cache_dir: Path | None) -> dict[str, Any] | None:
 
 def prepare_in_background(tasks: list[str], settings: Any) -> Any:
     """Start ``prepare`` for ``tasks`` in a niceness-19 subprocess (returns it, or None)."""
-    import subprocess
-
     tasks = [t for t in dict.fromkeys(tasks) if t]
     if not tasks:
         return None
@@ -162,7 +160,15 @@ def prepare_in_background(tasks: list[str], settings: Any) -> Any:
         *(["--cache-dir", str(settings.cache)] * bool(settings.cache)),
     ]
     cmd += tasks
-    log = open(logs / "prepare-clips.log", "ab")  # noqa: SIM115 (the child keeps it)
+    return niced_process(cmd, logs / "prepare-clips.log")
+
+
+def niced_process(cmd: list[str], log_path: Path) -> Any:
+    """``cmd`` started at niceness 19, its output appended to ``log_path`` (the server's
+    background work: these clips, the first queries of ``app.workers.first_query``)."""
+    import subprocess
+
+    log = open(log_path, "ab")  # noqa: SIM115 (the child keeps it)
     return subprocess.Popen(
         cmd,
         stdout=log,

@@ -92,6 +92,9 @@ class Supervisor:
         self._prepared: set[str] = set()  # tasks whose preference clips were prepared
         self._preparing: Any = None  # the background prepare_clips process
         self._prepare_checked = -1e9
+        self._first_tried: set[int] = set()  # trials whose first query was made ahead here
+        self._first_making: Any = None  # the background first_query process
+        self._idle_since: float | None = None
         self._rerunning: set[int] = set()  # final evaluations run again (_start_evaluations)
         self._arm_said: dict[int, str] = {}  # the last decision logged per trial on the arm
         self._holder_said: tuple[int | None, str] | None = None
@@ -228,6 +231,7 @@ class Supervisor:
             self._start_queued(db)
             self._start_evaluations(db)
             self._prepare_clips(db)
+            self._prepare_first_queries(db)
             db.commit()
 
     def _prepare_clips(self, db: Session, every_s: float = 30.0) -> None:
@@ -251,6 +255,41 @@ class Supervisor:
             self._prepared.update(todo)
             self._preparing = prepare_in_background(todo, self.settings)
             log.info("preparing the preference clips of %s in the background", ", ".join(todo))
+
+    def _prepare_first_queries(self, db: Session, idle_s: float = 10.0) -> None:
+        """Make the first queries of the participants yet to start, in a niceness-19
+        process, once the server has run no trial for ``idle_s`` (``app.workers.first_query``):
+        their Start then shows the first clip at once, also after the server restarts.
+        Each trial is tried once per process (one that fails is left to its worker)."""
+        if not self.settings.prepare_first_queries or self.executor.name != "local":
+            return
+        if self._first_making is not None and self._first_making.poll() is None:
+            return
+        busy = db.scalar(
+            select(func.count())
+            .select_from(Trial)
+            .where(Trial.status.in_((TrialStatus.QUEUED, TrialStatus.RUNNING)))
+        )
+        now = time.monotonic()
+        if busy or self._idle_since is None:
+            self._idle_since = None if busy else now
+            return
+        if now - self._idle_since < idle_s:
+            return
+        self._idle_since = now  # (looked again only after another idle_s)
+        from app.models import Study
+        from app.workers.first_query import prepare_in_background, trials_to_prepare
+
+        todo = [
+            trial
+            for study in db.scalars(select(Study.id))
+            for trial in trials_to_prepare(db, study, self.settings)
+            if trial not in self._first_tried
+        ]
+        if todo:
+            self._first_tried.update(todo)
+            self._first_making = prepare_in_background(todo, self.settings)
+            log.info("making %d participants' first queries in the background", len(todo))
 
     def _prestart_early(self, db: Session) -> None:
         """``prestart_early="auto"``: queue the next trial of each participant whose current

@@ -273,8 +273,19 @@ class WebTeacher(AskingTeacher):
             row = db.scalar(select(Query).where(Query.trial_id == self.trial_id, Query.seq == seq))
             if row is None:
                 row = self._store(db, seq, kind, step, abstract_state, info, clips, stops_at_step)
-            elif self.look_ahead is not None:  # stored by a crashed run, or from a candidate
-                self.look_ahead.discard()
+                first = next_query.clip_name(self.trial_id, 0, None)
+                if seq == 0 and row.clip_path != first:  # (a first query made ahead was not
+                    # used: nor are its answers' next queries; app.workers.first_query)
+                    next_query.tidy(self.clips_dir, self.trial_id, 1, {row.clip_path})
+            else:  # stored by a crashed run, or from a candidate (app.services.next_query)
+                if (row.kind, row.step, row.abstract_state) != (kind.name, step, abstract_state):
+                    log.error(
+                        "trial %s: stored query %s (%s at step %s) is not the one the learner "
+                        "asks (%s at step %s); its answer is taken for the learner's",
+                        self.trial_id, seq, row.kind, row.step, kind.name, step,
+                    )  # fmt: skip
+                if self.look_ahead is not None:
+                    self.look_ahead.discard()
             next_query.tidy(self.clips_dir, self.trial_id, seq, {row.clip_path, row.clip_path_b})
             if row.response is not None:
                 return row.response.answer
@@ -335,15 +346,11 @@ class WebTeacher(AskingTeacher):
             ready = ahead.take(moments) if ahead is not None else None
             if files is not None:  # a catch query's clips, drawn while the person watched
                 ready = files[i]
-            cache = self.clip_cache if kind.caches_clips else None
             if ready is not None:  # made while the person watched the previous query
                 (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(ready, self.clips_dir / rel)
-            elif cache is None or not cache.copy_to(moments, self.clips_dir / rel):
-                frames = self.renderer.frames(moments)
-                write_clip(frames, self.clips_dir / rel, self.renderer.fps)
-                if cache is not None:
-                    cache.store(moments, self.clips_dir / rel)
+            else:
+                self._draw(kind, moments, rel)
             paths.append(rel)
             if self.clip_sink is not None:
                 self.clip_sink(db, rel, self.clips_dir / rel)
@@ -379,6 +386,15 @@ class WebTeacher(AskingTeacher):
             for rel in set(paths) - {row.clip_path, row.clip_path_b}:
                 (self.clips_dir / rel).unlink(missing_ok=True)  # drawn for nothing
         return row
+
+    def _draw(self, kind: guidance.GuidanceType, moments: list[Any], rel: str) -> None:
+        """Draw the clip of ``moments`` to ``rel`` (the machine's clip cache's copy if it has one)."""
+        cache = self.clip_cache if kind.caches_clips else None
+        if cache is None or not cache.copy_to(moments, self.clips_dir / rel):
+            frames = self.renderer.frames(moments)
+            write_clip(frames, self.clips_dir / rel, self.renderer.fps)
+            if cache is not None:
+                cache.store(moments, self.clips_dir / rel)
 
     def _wait(self, query_id: int, look_ahead: bool = True, seq: int | None = None) -> int:
         """Wait until the answer is committed (polled, or delivered); stop if the lease is lost.

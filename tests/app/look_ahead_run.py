@@ -4,6 +4,7 @@
     n = wait_for_clips(folder, lambda n, still_s: n >= 4 or (n >= 2 and still_s > 5.0))
     old_pid, new_pid = kill_worker(data / "dualguide.db")
     rows, n_queries, (seed, number, position, status, trial_id) = trial_record(db_file, "q.seq")
+    asked = plain_queries(task, algo, budget, seed * 100_000 + number * 10 + position, answers)
 
 ``choose(query)`` is called once per new query (the participant API's ``state["query"]``)
 and returns the key to answer it with; it may wait (for the look-ahead's clips) or kill
@@ -77,10 +78,14 @@ def kill_worker(db_file: Path) -> tuple[int, int]:
 
 
 def answer_each_query(
-    server: Any, token: str, choose: Callable[[dict], str]
+    server: Any,
+    token: str,
+    choose: Callable[[dict], str],
+    on_start: Callable[[dict], None] | None = None,
 ) -> tuple[dict[int, float], list[str]]:
     """Start ``server`` (a bench ``LoopbackServer``), answer each query of the participant's trial with the key
-    ``choose`` gives until the trial is over, stop the server: (sent, errors)."""
+    ``choose`` gives until the trial is over, stop the server: (sent, errors).
+    ``on_start``: called with the Start's reply (the page state)."""
     sent: dict[int, float] = {}
     errors: list[str] = []
 
@@ -88,7 +93,10 @@ def answer_each_query(
         api = f"/p/{token}/api"
         try:
             with httpx.Client(base_url=server.url, timeout=30.0) as http:
-                http.post(f"{api}/start").raise_for_status()
+                started = http.post(f"{api}/start")
+                started.raise_for_status()
+                if on_start is not None:
+                    on_start(started.json())
                 seen = None
                 deadline = time.monotonic() + 240
                 while time.monotonic() < deadline:
@@ -136,3 +144,32 @@ def trial_record(db_file: Path, query_columns: str) -> tuple[list[tuple], int, t
     finally:
         con.close()
     return rows, n_queries, trial
+
+
+def plain_queries(
+    task: str, algo: str, budget: int, seed: int, answers: list[int]
+) -> list[tuple[int, dict]]:
+    """The (step, info) of each query the plain evaluative learner asks, with ``seed``,
+    training from its first step (``bench/training_factory.py`` with
+    ``DUALGUIDE_BENCH_LEARNING_STARTS=0``), given ``answers`` in turn."""
+    from app.workers.web_teacher import _jsonable
+    from learners.evaluative import PRESETS, build_learner
+
+    given = iter(answers)
+
+    class Replay:
+        wants_snapshots = False
+
+        def __init__(self) -> None:
+            self.asked: list[tuple[int, dict]] = []
+
+        def evaluate(self, query: Any) -> int:
+            self.asked.append((int(query.step), _jsonable(query.info)))
+            return next(given)
+
+    config = PRESETS[task].replace(
+        total_steps=budget, buffer_size=max(budget + 100, 1000), learning_starts=0
+    )
+    replay = Replay()
+    build_learner(task, algo, replay, config, seed).learn(budget)
+    return replay.asked

@@ -25,6 +25,7 @@ from tests.app.look_ahead_run import (
     ahead_files,
     answer_each_query,
     kill_worker,
+    plain_queries,
     trial_record,
     wait_for_clips,
 )
@@ -103,28 +104,9 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     assert list((trial_dir / "next").glob("*")) == []
 
     # the same queries as the plain learner with this seed and these answers
-    from app.workers.web_teacher import _jsonable
-    from learners.evaluative import PRESETS, build_learner
-
-    answers = iter([r[4] for r in rows])
-
-    class Replay:
-        wants_snapshots = False
-
-        def __init__(self) -> None:
-            self.asked: list[tuple[int, dict]] = []
-
-        def evaluate(self, query):  # noqa: ANN001, ANN202
-            self.asked.append((int(query.step), _jsonable(query.info)))
-            return next(answers)
-
-    config = PRESETS[TASK].replace(
-        total_steps=BUDGET, buffer_size=max(BUDGET + 100, 1000), learning_starts=0
-    )
-    replay = Replay()
-    plain = build_learner(TASK, ALGO, replay, config, seed * 100_000 + number * 10 + position)
-    plain.learn(BUDGET)
-    assert [(r[1], json.loads(r[2])) for r in rows] == replay.asked
+    seed = seed * 100_000 + number * 10 + position
+    asked = plain_queries(TASK, ALGO, BUDGET, seed, [r[4] for r in rows])
+    assert [(r[1], json.loads(r[2])) for r in rows] == asked
 
     # the step log: every step (a step run again after the kill keeps its last record),
     # in order, the answers given at the queried ones
