@@ -363,6 +363,12 @@ def main() -> None:
     parser.add_argument("--no-cold", action="store_true", help="skip the cold-machine rows")
     parser.add_argument("--cold-only", action="store_true", help="only the cold-machine rows")
     parser.add_argument(
+        "--cold-case",
+        action="append",
+        choices=("ready", "at_start", "made_ahead"),
+        help="only these cold rows (default: all three)",
+    )
+    parser.add_argument(
         "--repeat",
         type=int,
         default=1,
@@ -448,6 +454,8 @@ def main() -> None:
         "at_start": (False, False, "Start at the server's start"),
         "made_ahead": (False, True, "Start at the server's start, first queries made ahead"),
     }
+    if args.cold_case:
+        cases = {case: cases[case] for case in args.cold_case}
     for case, (wait, made_ahead, when) in () if args.no_cold else cases.items():
         for guidance in ("preference", "evaluative"):
             if args.only and not any(o.startswith(guidance) for o in args.only):
@@ -482,23 +490,30 @@ def main() -> None:
         command = "nice -n 5 .venv/bin/python -m bench.browser_wait"
         if args.repeat > 1:
             command += f" --repeat {args.repeat}"
+        title = f"\n**Browser wait** (`{command}`)\n"
         if args.only or args.cold_only:  # the other settings' rows stay
-            rows = merged_rows(rows)
-        write_rows("browser_wait", [f"\n**Browser wait** (`{command}`)\n", *header, *rows])
+            flags = " ".join(sys.argv[1:])
+            when = time.strftime("%Y-%m-%d")
+            title, rows = merged_rows(rows, f"rows of `{command} {flags}` rerun {when}")
+        write_rows("browser_wait", [title, *header, *rows])
 
 
-def merged_rows(rows: list[str]) -> list[str]:
-    """The stored table's rows with those of the same settings replaced by ``rows``."""
+def merged_rows(rows: list[str], rerun: str) -> tuple[str, list[str]]:
+    """The stored table's title, with ``rerun`` said, and its rows with those of the same
+    settings replaced by ``rows``."""
     from bench.report import load_results
 
     def setting(line: str) -> str:
         return line.split("|")[1].strip().split(" (")[0]
 
     stored = load_results().get("_rows", {}).get("browser_wait", [])
+    title = stored[0] if stored and not stored[0].startswith("|") else "\n**Browser wait**\n"
+    title = title.rstrip().removesuffix(")").split("; rows of `")[0] + f"; {rerun})\n"
     old = [line for line in stored if line.startswith("| ") and not line.startswith("| setting")]
+    old = [line for line in old if not line.startswith("| ---")]
     new = {setting(line): line for line in rows}
     out = [new.pop(setting(line), line) for line in old]
-    return out + list(new.values())
+    return title, out + list(new.values())
 
 
 if __name__ == "__main__":

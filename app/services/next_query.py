@@ -1,10 +1,11 @@
 """The next query, ready before the answer: left on disk by the worker, stored by the answer.
 
-While a participant watches query ``seq``, the trial's look-ahead
-(:mod:`app.workers.branch_ahead`) runs the learner's next steps for each answer and draws
-the clip of the query each answer leads to. The worker leaves each such query on disk as a
-*candidate*: ``<clips>/<trial>/next/<seq+1>-<answer>.json`` (the query row's fields) beside
-its clip ``<clips>/<trial>/<seq+1>-<answer>-a.mp4``. When the participant's answer to
+While a participant watches query ``seq``, the trial's look-ahead runs the learner on
+with each answer (evaluative: its next steps, :mod:`app.workers.branch_ahead`; preference:
+the belief's update and the next pair's choice, :mod:`app.workers.look_ahead`) and draws
+the clips of the query each answer leads to. The worker leaves each such query on disk as
+a *candidate*: ``<clips>/<trial>/next/<seq+1>-<answer>.json`` (the query row's fields)
+beside its clips ``<clips>/<trial>/<seq+1>-<answer>-a.mp4`` (and ``-b.mp4``). When the participant's answer to
 ``seq`` is committed, the web process stores the candidate of that answer as query
 ``seq + 1`` (:func:`promote`), in the same request: the page has its next query without
 waiting on the worker, and after a crash without waiting for a new worker to start, build
@@ -13,7 +14,8 @@ its learner and replay to that point.
 Why this is exact: a candidate for (``seq``, answer) is the query the learner asks after
 that answer, given every earlier answer, which are stored and never change; the branch
 that made it runs the learner's step again with that answer, bit for bit as the learner
-would (``tests/learners/test_evaluative_branching.py``). The worker that goes on (the
+would (``tests/learners/test_evaluative_branching.py``,
+``tests/learners/test_preference_lookahead.py``). The worker that goes on (the
 trial's, or a new one replaying from its checkpoint) finds query ``seq + 1`` stored and
 waits on it as on any query a crashed run had stored (``WebTeacher._ask``); the row's
 unique (trial, seq) settles a race between the two writers.

@@ -129,12 +129,12 @@ class BranchAhead(ClipsAhead):
             return path
         return None
 
-    def ready_next(self) -> Iterator[tuple[int, Any, Path]]:
-        """(answer, its next query, that query's drawn clip) of each branch drawn so far."""
+    def ready_next(self) -> Iterator[tuple[int, Any, list[Path]]]:
+        """(answer, its next query, that query's drawn clips) of each branch drawn so far."""
         for answer, query in self.branches.ready_queries():
             entry = self._ready.get(self.key(list(query.recent_snapshots)[-self.max_frames :]))
             if entry is not None and entry[0].exists():
-                yield answer, query, entry[0]
+                yield answer, query, [entry[0]]
 
     def discard(self) -> None:
         """Drop every ready clip (the branches not chosen)."""

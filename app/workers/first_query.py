@@ -90,7 +90,7 @@ class FirstQueryTeacher(WebTeacher):
             self._draw(kind, list(snapshots)[-self.max_frames :], rel)
             paths.append(rel)
         self._left.clear()
-        self._answers_ahead(seq=0)
+        self._answers_ahead(0, len(set(kind.key_answers().values())))
         row = {
             "kind": kind.name,
             "step": int(step),
@@ -104,18 +104,19 @@ class FirstQueryTeacher(WebTeacher):
         next_query.write(self.clips_dir, self.trial_id, 0, None, row)  # (last: all is there)
         raise Prepared
 
-    def _answers_ahead(self, seq: int) -> None:
-        """Run the look-ahead until every answer's next query is drawn, and leave them."""
+    def _answers_ahead(self, seq: int, answers: int) -> None:
+        """Run the look-ahead until each of the ``answers`` answers' next query is drawn
+        (or it has nothing left to do), and leave them on disk."""
         ahead = self.look_ahead
         if ahead is None or not hasattr(ahead, "ready_next"):
             return
-        ahead.start_after_s = 0.0
+        if hasattr(ahead, "start_after_s"):  # (no one is watching: no reason to wait)
+            ahead.start_after_s = 0.0
         deadline = time.monotonic() + BRANCH_LIMIT_S
-        answers = len(getattr(ahead.branches, "order", lambda: [])())
         while time.monotonic() < deadline and not getattr(ahead, "broken", False):
             left = ahead.work(0.5)
             self._leave_next(seq)
-            if answers and len(self._left) >= answers or left > 0.25:
+            if len(self._left) >= answers or left > 0.25:
                 break  # (every answer's is left, or nothing is left to do)
         self.next_left = len(self._left)
 

@@ -51,6 +51,7 @@ import numpy as np
 from app.contracts.spec import ClipRenderer, LookAheadLearner, OffersBranches, OffersLookAhead
 from app.workers.clips import write_clip
 from app.workers.render_ahead import ClipsAhead
+from learners.teacher import PreferenceQuery
 
 FRAMES_PER_PIECE = 2  # ~30-60 ms of drawing between two answer polls
 BOTH = -1  # ``LookAhead._computing`` while both answers' branches are being computed
@@ -87,6 +88,7 @@ class LookAhead(ClipsAhead):
         self._computing: int | None = None  # the answer whose branch is in progress
         self._answered: int | None = None  # the answer, once ``finish`` was told it
         self._ready: dict[tuple[int, ...], Path] = {}
+        self._next: dict[int, Any] = {}  # answer -> its branch (its next query chosen)
         self._made = 0
         self.branches = 0  # branches computed (for the benchmark and tests)
         self.clips = 0  # clips encoded ahead
@@ -132,6 +134,20 @@ class LookAhead(ClipsAhead):
             return path
         return None
 
+    def ready_next(self) -> Iterator[tuple[int, PreferenceQuery, list[Path]]]:
+        """(answer, its next query, that query's two drawn clips) of each branch whose
+        clips are drawn: the query the learner asks after that answer (``teacher.compare``
+        asks ``PreferenceQuery(a, b)`` of the segments it chose)."""
+        for answer, branch in list(self._next.items()):
+            if branch.next_segments is None:
+                continue
+            paths = [
+                self._ready.get(self.key(list(seg.snapshots or [])[-self.max_frames :]))
+                for seg in branch.next_segments
+            ]
+            if all(path is not None and path.exists() for path in paths):
+                yield answer, PreferenceQuery(*branch.next_segments), paths
+
     def discard(self) -> None:
         """Drop every ready clip (the branch not chosen) and the plan in progress."""
         for path in self._ready.values():
@@ -140,6 +156,7 @@ class LookAhead(ClipsAhead):
             except OSError:
                 pass
         self._ready.clear()
+        self._next.clear()
         self._k, self._plan, self._computing, self._answered = None, None, None, None
 
     # -- the work, in pieces ---------------------------------------------------------------
@@ -158,11 +175,12 @@ class LookAhead(ClipsAhead):
             self._computing = None
             self.branches += 1
         yield
-        for branch in branches:
+        for answer, branch in zip(order, branches, strict=False):
             if branch is None or branch.next_segments is None:
                 continue
             for segment in branch.next_segments:
                 yield from self._clip(k + 1, list(segment.snapshots or []))
+            self._next[answer] = branch
 
     def _clip(self, seq: int, snapshots: list[Any]) -> Iterator[None]:
         moments = snapshots[-self.max_frames :]

@@ -462,25 +462,28 @@ class WebTeacher(AskingTeacher):
         if self.catch is not None and self.catch.due(self.asked):
             return
         try:
-            for answer, query, clip in ready():
+            for answer, query, clips in ready():
                 if answer in self._left:
                     continue
                 self._left.add(answer)
-                rel = next_query.clip_name(self.trial_id, seq + 1, answer)
-                target = self.clips_dir / rel
-                target.unlink(missing_ok=True)
-                try:
-                    os.link(clip, target)  # (the look-ahead may still move its own into place)
-                except OSError:
-                    shutil.copyfile(clip, target)
+                paths = []
+                for which, clip in zip("ab", clips, strict=False):
+                    rel = next_query.clip_name(self.trial_id, seq + 1, answer, which)
+                    target = self.clips_dir / rel
+                    target.unlink(missing_ok=True)
+                    try:
+                        os.link(clip, target)  # (the look-ahead may still move its own)
+                    except OSError:
+                        shutil.copyfile(clip, target)
+                    paths.append(rel)
                 row = {
                     "kind": query.kind,
                     "step": int(query.step),
                     "abstract_state": _bools(query.abstract_state),
                     "info": _jsonable(query.record()),
                     "stops_at_step": bool(query.stops_at_step),
-                    "clips": [rel],
-                    "sha256": [sha256_of(target)],
+                    "clips": paths,
+                    "sha256": [sha256_of(self.clips_dir / rel) for rel in paths],
                 }
                 next_query.write(self.clips_dir, self.trial_id, seq + 1, answer, row)
         except Exception:  # noqa: BLE001 (an optimisation: the worker stores its queries anyway)

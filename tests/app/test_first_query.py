@@ -135,3 +135,40 @@ def test_an_idle_server_makes_first_queries_in_the_background(tmp_path: Path) ->
         server.stop()
     log = (data / "logs" / "first-queries.log").read_text()
     assert "first queries: {'made': 2, 'skipped': 0, 'failed': 0}" in log, log
+
+
+def test_a_preference_trials_first_query_and_both_answers_next_made_ahead(tmp_path: Path) -> None:
+    """The real DRPL learner (Lunar-Lander, a tiny pool): the first pair and each answer's
+    next pair are made ahead, Start shows the first, the answer stores its next."""
+    lb = bench_loopback()
+    data = tmp_path / "data"
+    (token,) = lb.make_study(
+        data, "pairs", task="lunar-lander", guidance="preference", budget=3, algos=["drpl"]
+    )
+    env = {
+        "DUALGUIDE_CACHE": str(tmp_path / "cache"),
+        "DUALGUIDE_PREFERENCE_POOL_SIZE": "4",
+        "DUALGUIDE_EVAL_EPISODES": "0",
+        "DUALGUIDE_ANSWER_POLL_S": "0.05",
+    }
+    assert "first queries: 1 made" in _prepare(data, env)
+    clips = data / "clips"
+    first = next_query.read(clips, 1, 0, None)
+    assert first is not None and len(first["clips"]) == 2 and len(first["sha256"]) == 2
+    nexts = {a: next_query.read(clips, 1, 1, a) for a in (0, 1)}
+    assert all(n is not None and len(n["clips"]) == 2 for n in nexts.values()), nexts
+    replies: list[dict] = []
+    server = lb.LoopbackServer(data, learner_factory="", env=env)
+    _, errors = answer_each_query(
+        server, token, lambda q: "1" if q["seq"] % 2 == 0 else "2", on_start=replies.append
+    )
+    assert not errors, f"{errors}\n{server.tail()}"
+    assert replies[0]["query"] is not None and replies[0]["query"]["seq"] == 0, replies
+    assert "is not the one the learner asks" not in server.tail()
+    rows, _, (*_, status, _) = trial_record(
+        data / "dualguide.db", "q.seq, q.info, q.clip_path, q.clip_path_b, r.answer"
+    )
+    assert status == "done" and len(rows) == 3
+    assert [rows[0][2], rows[0][3]] == first["clips"]
+    assert json.loads(rows[0][1]) == first["info"]
+    assert [rows[1][2], rows[1][3]] == nexts[rows[0][4]]["clips"]

@@ -52,7 +52,7 @@ class ReadyAhead:
         for answer, query in nexts.items():
             clip = folder / f"ahead-{answer}.mp4"
             clip.write_bytes(b"clip of answer %d" % answer)
-            self.ready.append((answer, query, clip))
+            self.ready.append((answer, query, [clip]))
         self.discarded = 0
 
     def work(self, seconds: float) -> float:

@@ -58,14 +58,24 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
     prepared: dict[int, int] = {}
     killed: list[tuple[int, int]] = []
 
+    left: list[int] = []  # queries whose candidate was on disk when the answer was sent
+
     def choose(q: dict) -> str:
+        key = "1" if q["seq"] % 2 == 0 else "2"
         if q["seq"] < BUDGET - 1:
             folder = next((data / "clips").glob("*/ahead"))
             prepared[q["seq"]] = _wait_until_prepared(folder)
         if q["seq"] == KILL_AT:
             killed.append(kill_worker(data / "dualguide.db"))
             prepared[q["seq"]] = _wait_until_prepared(folder, after=time.time() - 0.5)
-        return "1" if q["seq"] % 2 == 0 else "2"
+        if q["seq"] < BUDGET - 1:  # the next query of this answer, left on disk
+            candidate = folder.parent / "next" / f"{q['seq'] + 1:05d}-{int(key) - 1}.json"
+            deadline = time.monotonic() + 5
+            while not candidate.exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if candidate.exists():
+                left.append(q["seq"] + 1)
+        return key
 
     sent, errors = answer_each_query(server, token, choose)  # seq -> time its answer was sent
     assert not errors, f"{errors}\n{server.tail()}"
@@ -86,6 +96,17 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
     assert ahead_files(trial_dir / "ahead") == []
     registered = {clips / r[2] for r in rows} | {clips / r[3] for r in rows}
     assert set(trial_dir.glob("*.mp4")) == registered
+    # the next query left on disk for the answer given was stored by the web process at
+    # the answer, both its clips (app.services.next_query); no candidate is left over
+    assert len(left) >= BUDGET - 2, left
+    trial = rows[0][5]
+    for seq in left:
+        tag = rows[seq - 1][4]
+        assert rows[seq][2:4] == (
+            f"{trial}/{seq:05d}-{tag}-a.mp4",
+            f"{trial}/{seq:05d}-{tag}-b.mp4",
+        )
+    assert list((trial_dir / "next").glob("*")) == []
 
     # the same queries as the plain learner with this seed and these answers
     import json
