@@ -22,7 +22,7 @@ from app.core.errors import Invalid, NotFound, StudyError
 from app.core.text import Text
 from app.deps import DbSession, LoggedIn, get_settings, templates
 from app.models import Experimenter, Study
-from app.services import flow, recruit, robot
+from app.services import flow, next_query, recruit, robot
 from app.services.access import (
     add_collaborator,
     collaborators,
@@ -230,6 +230,7 @@ def dashboard(
         "robot_stopped": robot.is_stopped(get_settings(request)),
         "params": {c.id: format_params(condition_params(c)) for c in study.conditions},
         "clips_ready": clips_ready(study, get_settings(request)),
+        "first_ready": first_ready(db, study, get_settings(request)),
     }
     return templates.TemplateResponse(request, "admin/dashboard.html", context)
 
@@ -242,6 +243,15 @@ def clips_ready(study: Study, settings: Settings) -> dict[str, Any] | None:
     if not iter_tasks([study]) or not (settings.prepare_clips and settings.clip_cache):
         return None
     return read_status(study.task, settings.cache) or {"done": 0, "total": 0, "percent": 0}
+
+
+def first_ready(db: Any, study: Study, settings: Settings) -> dict[str, int] | None:
+    """Of the participants yet to start, how many have their first query made ahead
+    (``app.workers.first_query``); None when none is yet to start."""
+    made, todo = next_query.first_queries(db, study.id, settings)
+    if not made and not todo:
+        return None
+    return {"made": len(made), "waiting": len(made) + len(todo)}
 
 
 @router.get("/admin/api/studies/{study_id}/progress")

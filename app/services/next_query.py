@@ -151,6 +151,32 @@ def promote_first(db: Session, settings: Any, trial: Trial) -> Query | None:
     return _store(db, trial, 0, row)
 
 
+def first_queries(db: Session, study_id: int, settings: Any) -> tuple[list[int], list[int]]:
+    """The study's participants yet to start, by their first trial's id: those whose first
+    query is made ahead under these settings, and those whose is not (both in participant
+    order). A trial with a query stored, or started, is in neither."""
+    from app.models import Participant
+
+    trials = db.scalars(
+        select(Trial.id)
+        .join(Participant, Trial.participant_id == Participant.id)
+        .where(
+            Participant.study_id == study_id,
+            Trial.position == 0,
+            Trial.status == TrialStatus.PENDING,
+            ~select(Query.id).where(Query.trial_id == Trial.id).exists(),
+        )
+        .order_by(Participant.number)
+    ).all()
+    made: list[int] = []
+    todo: list[int] = []
+    stamp = fingerprint(settings)
+    for trial_id in trials:
+        row = read(settings.clips_dir, trial_id, 0, None)
+        (made if row is not None and row.get("fingerprint") == stamp else todo).append(trial_id)
+    return made, todo
+
+
 def _store(db: Session, trial: Trial | None, seq: int, row: dict[str, Any]) -> Query | None:
     """The candidate ``row`` stored as ``trial``'s query ``seq`` (None: not stored; commits)."""
     if trial is None or trial.status in (*FINISHED, TrialStatus.CANCELLED):

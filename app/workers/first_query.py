@@ -33,10 +33,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models import Participant, Query, Trial
+from app.models import Trial
 from app.services import next_query
 from app.status import TrialStatus
 from app.workers.web_teacher import WebTeacher
@@ -130,26 +129,8 @@ def _sha256(path: Path) -> str | None:
 def trials_to_prepare(db: Session, study_id: int, settings: Any) -> list[int]:
     """The first trial of each participant of the study that is still to be started and
     has no query stored nor a first candidate made under these settings."""
-    rows = db.scalars(
-        select(Trial)
-        .join(Participant, Trial.participant_id == Participant.id)
-        .where(
-            Participant.study_id == study_id,
-            Trial.position == 0,
-            Trial.status == TrialStatus.PENDING,
-        )
-        .order_by(Participant.number)
-    ).all()
-    fingerprint = next_query.fingerprint(settings)
-    out = []
-    for trial in rows:
-        if db.scalar(select(Query.id).where(Query.trial_id == trial.id).limit(1)):
-            continue
-        made = next_query.read(settings.clips_dir, trial.id, 0, None)
-        if made is not None and made.get("fingerprint") == fingerprint:
-            continue
-        out.append(trial.id)
-    return out
+    made, todo = next_query.first_queries(db, study_id, settings)
+    return todo
 
 
 def prepare(
