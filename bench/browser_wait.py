@@ -47,7 +47,8 @@ server does in the background for its preference studies, once per machine:
 
 Settings: each guidance type with 1 and with 4 concurrent participants (each its own
 browser context, each a trial worker), three trials each (the study's conditions).
-Figures go to ``bench/results.json`` (``browser_wait_p95_s``, ``next_trial_first_clip_p95_s``,
+Figures go to ``bench/results.json`` (``browser_wait_p95_s``: one participant's p95 per guidance
+type, ``browser_wait_p95_stress_s``: four participants', ``next_trial_first_clip_p95_s``,
 ``cold_first_trial_s``, ``server_cpu_per_answer_s``: the server's CPU seconds per answer
 with one participant, per guidance type) and to a table in BENCHMARKS.md.
 """
@@ -413,7 +414,7 @@ def main() -> None:
         "| first clip after Start, max (s) | load | CPU while the participants ran |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    rows, results = [], {"browser_wait_p95_s": {}, "browser_wait_cpu": {}}
+    rows, results = [], {"browser_wait_cpu": {}}
     all_next: list[float] = []
     all_done: list[float] = []
     for guidance, n in settings:
@@ -436,9 +437,10 @@ def main() -> None:
             f"slowest answers (s): {[round(x, 2) for x in sorted(waits.answers)[-5:]]}",
             flush=True,
         )
-        # The figure of a guidance type: the worse p95 of its 1- and 4-participant runs.
-        worst = results["browser_wait_p95_s"].get(guidance, 0.0)
-        results["browser_wait_p95_s"][guidance] = max(worst, p95(waits.answers))
+        # The figure of a guidance type: its one-participant p95 (the four-participant
+        # rows, four Chromiums on the server's two cores, are a stress row)
+        key = "browser_wait_p95_s" if n == 1 else "browser_wait_p95_stress_s"
+        results.setdefault(key, {})[guidance] = p95(waits.answers)
         all_next += waits.next_trial
         all_done += waits.trial_done
     # Cold: a fresh data folder and pool and clip cache, one preference participant and one
@@ -494,7 +496,10 @@ def main() -> None:
         if args.only or args.cold_only:  # the other settings' rows stay
             flags = " ".join(sys.argv[1:])
             when = time.strftime("%Y-%m-%d")
-            title, rows = merged_rows(rows, f"rows of `{command} {flags}` rerun {when}")
+            rerun = (
+                f"rows of `nice -n 5 .venv/bin/python -m bench.browser_wait {flags}` rerun {when}"
+            )
+            title, rows = merged_rows(rows, rerun)
         write_rows("browser_wait", [title, *header, *rows])
 
 
