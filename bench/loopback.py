@@ -51,6 +51,11 @@ class LoopbackServer:
     learner_factory: ``DUALGUIDE_LEARNER_FACTORY`` ('' = the real learners).
     env: further environment variables (``DUALGUIDE_*`` settings).
     nice: niceness of the server process (benchmarks share 2 cores with other work).
+
+    The server does not make first queries in the background while it is idle
+    (``DUALGUIDE_PREPARE_FIRST_QUERIES=0`` unless ``env`` says otherwise): a measurement
+    makes them where it says so (``dualguide study prepare``), not by the timing of its
+    server's idle seconds.
     """
 
     def __init__(
@@ -78,6 +83,7 @@ class LoopbackServer:
             PYOPENGL_PLATFORM=os.environ.get("PYOPENGL_PLATFORM", "egl"),
             OMP_NUM_THREADS="1",
             PYTHONUNBUFFERED="1",
+            DUALGUIDE_PREPARE_FIRST_QUERIES="0",
         )
         self.env.update(env or {})
         self.process: subprocess.Popen | None = None

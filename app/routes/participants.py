@@ -176,10 +176,8 @@ async def start(token: str, request: Request) -> dict[str, Any]:
     def work() -> dict[str, Any]:
         with _WRITES, engine.begin() as conn:
             answer = poll.start(conn, token)
-        with session_scope(request.app.state.sessions) as db:
-            with _WRITES:
-                promoted = _promote_first(db, request.app.state.settings, token, 0)
-            if promoted:  # the answer shows it
+        with session_scope(request.app.state.sessions) as db, _WRITES:
+            if _promote_first(db, request.app.state.settings, token):  # the answer shows it
                 answer = poll.state_after_change(db, token)
         _prestart_early(request, token)
         return answer
@@ -187,25 +185,24 @@ async def start(token: str, request: Request) -> dict[str, Any]:
     return JSONResponse(await to_thread.run_sync(work, limiter=_threads(request)))
 
 
-def _promote_first(db: Session, settings: Any, token: str, position: int) -> bool:
-    """Store the first query of the participant's trial at ``position`` if it was made
-    ahead (``app.workers.first_query``; never fails the request). Whether it was stored.
+def _promote_first(db: Session, settings: Any, token: str) -> bool:
+    """Store the first query of the participant's first trial if it was made ahead
+    (``app.workers.first_query``; never fails the request). Whether it was stored.
     The caller holds ``_WRITES``."""
-    trial_id = db.scalar(
-        select(Trial.id)
-        .join(Participant, Trial.participant_id == Participant.id)
-        .where(Participant.token == token, Trial.position == position)
-    )
-    if (
-        trial_id is None
-        or not next_query.record_path(settings.clips_dir, trial_id, 0, None).exists()
-    ):
-        return False
     try:
+        trial_id = db.scalar(
+            select(Trial.id)
+            .join(Participant, Trial.participant_id == Participant.id)
+            .where(Participant.token == token, Trial.position == 0)
+        )
+        if trial_id is None:
+            return False
+        if not next_query.record_path(settings.clips_dir, trial_id, 0, None).exists():
+            return False
         return next_query.promote_first(db, settings, db.get(Trial, trial_id)) is not None
     except Exception:  # noqa: BLE001 (an optimisation: the worker makes the query anyway)
         db.rollback()
-        log.exception("storing trial %s's first query made ahead failed", trial_id)
+        log.exception("storing a first query made ahead failed; its worker makes it")
         return False
 
 
@@ -269,15 +266,7 @@ async def resume(token: str, request: Request) -> dict[str, Any]:
 async def next_trial(token: str, request: Request) -> dict[str, Any]:
     """After a finished trial: the next trial, or the survey."""
 
-    settings = request.app.state.settings
-
-    def advance(db: Session, participant: Any) -> None:
-        flow.advance(db, participant)
-        db.commit()
-        if participant.phase == Phase.TRIAL:  # (its first query made ahead, if not started)
-            _promote_first(db, settings, token, participant.current_position)
-
-    return await _change(request, token, advance, then=lambda: _prestart_early(request, token))
+    return await _change(request, token, flow.advance, then=lambda: _prestart_early(request, token))
 
 
 @router.post("/p/{token}/api/survey")

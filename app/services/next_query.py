@@ -33,8 +33,9 @@ the real learner and leaves it on disk as that trial's *first* candidate
 so the first clip plays without waiting on a fork server's warm-up, a worker, its learner
 and its first steps, even the moment the server has started; the worker that starts
 finds it stored and waits on it. A first candidate records what decides it besides the
-trial's seed (the code version, the learner factory, the clip length: ``fingerprint``),
-and one made under other settings is left unused.
+trial's seed (the code version, the learner factory, the clip length, the preference pool
+size: ``fingerprint``); one made under other settings is removed unused. Not made for a
+real arm's task (its first query is the arm's and the camera's, not the seed's).
 """
 
 from __future__ import annotations
@@ -154,8 +155,14 @@ def promote_first(db: Session, settings: Any, trial: Trial) -> Query | None:
 def first_queries(db: Session, study_id: int, settings: Any) -> tuple[list[int], list[int]]:
     """The study's participants yet to start, by their first trial's id: those whose first
     query is made ahead under these settings, and those whose is not (both in participant
-    order). A trial with a query stored, or started, is in neither."""
-    from app.models import Participant
+    order). A trial with a query stored, or started, is in neither; nor is any trial of a
+    real arm's task (its first query is what the arm and the camera give, not the seed's)."""
+    from app.models import Participant, Study
+    from learners import catalog
+
+    task = db.scalar(select(Study.task).where(Study.id == study_id))
+    if task is None or catalog.task(task).real:
+        return [], []
 
     trials = db.scalars(
         select(Trial.id)

@@ -14,28 +14,33 @@ Why this is exact: the learner built here is the worker's (the same factory, spe
 teacher look-ahead), and it stops at its first question; the worker that runs the trial
 later takes the same steps to the same query, finds it stored, and checks it
 (``WebTeacher._ask`` logs a stored query that is not the learner's). A candidate records
-the settings it was made under (``next_query.fingerprint``) and is left unused under
-others. Not made for a trial that starts with a catch query, one already started, or one
-with a query stored.
+the settings it was made under (``next_query.fingerprint``) and is removed unused under
+others. Not made for a trial that starts with a catch query, one already started or with
+a query stored, nor for a real arm's task (``next_query.first_queries``). One process
+makes a trial's at a time (a lock file beside its clips); one that finds the trial started
+once its query is drawn leaves nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import logging
 import os
-import shutil
+import signal
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models import Trial
+from app.models import Query, Trial
 from app.services import next_query
 from app.status import TrialStatus
 from app.workers.web_teacher import WebTeacher
@@ -59,7 +64,8 @@ class FirstQueryTeacher(WebTeacher):
 
     No database row is written and no lease is held: the query goes to the trial's first
     candidate (``next_query.record_path(..., 0, None)``), the next query of each answer
-    (evaluative look-ahead) to the answers' candidates.
+    (the look-ahead's branches, evaluative or preference) to the answers' candidates.
+    Nothing is left once the trial has started meanwhile (its worker makes its own).
     """
 
     def __init__(self, *args: Any, fingerprint: dict[str, Any], **kwargs: Any) -> None:
@@ -88,8 +94,14 @@ class FirstQueryTeacher(WebTeacher):
             (self.clips_dir / rel).parent.mkdir(parents=True, exist_ok=True)
             self._draw(kind, list(snapshots)[-self.max_frames :], rel)
             paths.append(rel)
+        self._run_ahead(len(set(kind.key_answers().values())))
+        if not self._still_to_start():  # started meanwhile: its worker asks it itself
+            for rel in paths:
+                (self.clips_dir / rel).unlink(missing_ok=True)
+            raise Skipped("the trial started meanwhile")
         self._left.clear()
-        self._answers_ahead(0, len(set(kind.key_answers().values())))
+        self._leave_next(0)
+        self.next_left = len(self._left)
         row = {
             "kind": kind.name,
             "step": int(step),
@@ -103,9 +115,9 @@ class FirstQueryTeacher(WebTeacher):
         next_query.write(self.clips_dir, self.trial_id, 0, None, row)  # (last: all is there)
         raise Prepared
 
-    def _answers_ahead(self, seq: int, answers: int) -> None:
-        """Run the look-ahead until each of the ``answers`` answers' next query is drawn
-        (or it has nothing left to do), and leave them on disk."""
+    def _run_ahead(self, answers: int) -> None:
+        """Run the look-ahead until each of the ``answers`` answers' next query is drawn,
+        or it has nothing left to do."""
         ahead = self.look_ahead
         if ahead is None or not hasattr(ahead, "ready_next"):
             return
@@ -114,10 +126,14 @@ class FirstQueryTeacher(WebTeacher):
         deadline = time.monotonic() + BRANCH_LIMIT_S
         while time.monotonic() < deadline and not getattr(ahead, "broken", False):
             left = ahead.work(0.5)
-            self._leave_next(seq)
-            if len(self._left) >= answers or left > 0.25:
-                break  # (every answer's is left, or nothing is left to do)
-        self.next_left = len(self._left)
+            if len(list(ahead.ready_next())) >= answers or left > 0.25:
+                break  # (every answer's is drawn, or nothing is left to do)
+
+    def _still_to_start(self) -> bool:
+        with self.sessions() as db:
+            trial = db.get(Trial, self.trial_id)
+            stored = db.scalar(select(Query.id).where(Query.trial_id == self.trial_id).limit(1))
+            return trial is not None and trial.status == TrialStatus.PENDING and stored is None
 
 
 def _sha256(path: Path) -> str | None:
@@ -142,11 +158,10 @@ def prepare(
     """Make each trial's first query (and its answers' next ones) ahead, in this process.
 
     ``advance(trial_id, outcome)`` after each trial ("made", "skipped" or "failed").
-    Counts of each outcome. A trial that fails is logged and left to its worker.
+    Counts of each outcome. A trial that fails is logged and left to its worker; one that
+    another process is making now is skipped.
     """
     from app.workers.factory import load_factory
-    from app.workers.look_ahead import look_ahead_for
-    from app.workers.run_trial import catch_plan, trial_spec
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -154,19 +169,45 @@ def prepare(
     fingerprint = next_query.fingerprint(settings)
     renderers: dict[str, Any] = {}  # one per task (a GL context each)
     counts = {"made": 0, "skipped": 0, "failed": 0}
-    for trial_id in trial_ids:
-        outcome = _prepare_one(
-            settings, sessions, trial_id, factory, fingerprint, renderers,
-            look_ahead_for, catch_plan, trial_spec,
-        )  # fmt: skip
-        counts[outcome] += 1
-        if advance is not None:
-            advance(trial_id, outcome)
-    for renderer in renderers.values():
-        close = getattr(renderer, "close", None)
-        if close is not None:
-            close()
+    try:
+        for trial_id in trial_ids:
+            try:
+                with _making(settings.clips_dir, trial_id) as mine:
+                    outcome = (
+                        _prepare_one(settings, sessions, trial_id, factory, fingerprint, renderers)
+                        if mine
+                        else "skipped"
+                    )
+            except Exception:  # noqa: BLE001 (the trial's worker makes its first query itself)
+                log.exception("trial %s: its first query could not be made ahead", trial_id)
+                outcome = "failed"
+            counts[outcome] += 1
+            if advance is not None:
+                advance(trial_id, outcome)
+    finally:
+        for renderer in renderers.values():
+            close = getattr(renderer, "close", None)
+            if close is not None:
+                close()
     return counts
+
+
+@contextlib.contextmanager
+def _making(clips_dir: Path, trial_id: int) -> Iterator[bool]:
+    """Whether this process may make the trial's first query now (an exclusive lock on
+    ``<clips>/<trial>/.first.lock``, released when this process ends, however it ends)."""
+    folder = Path(clips_dir) / str(trial_id)
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / ".first.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)
 
 
 def _prepare_one(
@@ -176,19 +217,22 @@ def _prepare_one(
     factory: Any,
     fingerprint: dict[str, Any],
     renderers: dict[str, Any],
-    look_ahead_for: Any,
-    catch_plan: Any,
-    trial_spec: Any,
 ) -> str:
+    from app.workers.look_ahead import look_ahead_for
+    from app.workers.run_trial import catch_plan, trial_spec
+    from sim.catalog import ALL_TASKS
+
     with sessions() as db:
         trial = db.get(Trial, trial_id)
         if trial is None or trial.status != TrialStatus.PENDING:
             return "skipped"
         spec = trial_spec(trial, settings)
         catch_rate = trial.participant.study.catch_rate or 0.0
+    entry = ALL_TASKS.get(spec.task)
+    if entry is None or entry.real:  # (a real arm's first query is the world's, not the seed's)
+        return "skipped"
     with tempfile.TemporaryDirectory(prefix=f"dg-first-{trial_id}-") as scratch:
         spec = replace(spec, checkpoint_dir=Path(scratch) / "checkpoint")
-        ahead = settings.clips_dir / str(trial_id) / "ahead"
         spec.checkpoint_dir.mkdir()
         if spec.task not in renderers:
             renderers[spec.task] = factory.renderer(spec)
@@ -203,21 +247,18 @@ def _prepare_one(
             clip_cache_salt=getattr(factory, "clip_cache_salt", lambda _task: None)(spec.task),
             fingerprint=fingerprint,
         )
+        mode = "0" if settings.look_ahead == "0" else "both"  # (every answer: no one waits)
         try:
             learner = factory.build(spec, teacher)
             teacher.catch = catch_plan(factory, spec, learner, catch_rate)
-            teacher.look_ahead = look_ahead_for(learner, teacher, ahead, spare=None, mode="both")
+            teacher.look_ahead = look_ahead_for(
+                learner, teacher, Path(scratch) / "ahead", spare=None, mode=mode
+            )
             learner.run(lambda _info: None)
         except Prepared:
             return "made"
         except Skipped:
             return "skipped"
-        except Exception:  # noqa: BLE001 (the trial's worker makes its first query itself)
-            log.exception("trial %s: its first query could not be made ahead", trial_id)
-            next_query.tidy(settings.clips_dir, trial_id, 1, set())
-            return "failed"
-        finally:  # (the answers' clips are linked to their candidates' names)
-            shutil.rmtree(ahead, ignore_errors=True)
     return "skipped"  # (a learner that finished without asking)
 
 
@@ -241,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data-dir", type=Path, default=None)
     parser.add_argument("trials", nargs="+", type=int)
     args = parser.parse_args(argv)
+    # stopped by the server (a trial started, or the server stops): its cleanup runs
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     settings = load_settings(data_dir=args.data_dir)
     engine = make_engine(settings.database_url)

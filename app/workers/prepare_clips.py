@@ -168,15 +168,15 @@ def niced_process(cmd: list[str], log_path: Path) -> Any:
     background work: these clips, the first queries of ``app.workers.first_query``)."""
     import subprocess
 
-    log = open(log_path, "ab")  # noqa: SIM115 (the child keeps it)
-    return subprocess.Popen(
-        cmd,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL,
-        preexec_fn=lambda: os.nice(19),  # noqa: PLW1509 (no threads in the child yet)
-        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
-    )
+    with open(log_path, "ab") as log:  # (the child keeps its own copy)
+        return subprocess.Popen(
+            cmd,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            preexec_fn=lambda: os.nice(19),  # noqa: PLW1509 (no threads in the child yet)
+            env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

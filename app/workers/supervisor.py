@@ -94,6 +94,8 @@ class Supervisor:
         self._prepare_checked = -1e9
         self._first_tried: set[int] = set()  # trials whose first query was made ahead here
         self._first_making: Any = None  # the background first_query process
+        self._first_stopping = False  # it was told to stop
+        self._first_batch: set[int] = set()  # the trials it was started for
         self._idle_since: float | None = None
         self._rerunning: set[int] = set()  # final evaluations run again (_start_evaluations)
         self._arm_said: dict[int, str] = {}  # the last decision logged per trial on the arm
@@ -136,6 +138,7 @@ class Supervisor:
         if self._preparing is not None and self._preparing.poll() is None:
             self._preparing.kill()  # (its clips so far are kept; the next start goes on)
             self._preparing.wait(timeout=5)
+        self._stop_first_making(wait=True)
         with self._lock:
             for trial_id, worker in list(self.workers.items()):
                 self._kill(worker)
@@ -260,16 +263,20 @@ class Supervisor:
         """Make the first queries of the participants yet to start, in a niceness-19
         process, once the server has run no trial for ``idle_s`` (``app.workers.first_query``):
         their Start then shows the first clip at once, also after the server restarts.
-        Each trial is tried once per process (one that fails is left to its worker)."""
+        Each trial is tried once per process (one that fails is left to its worker); the
+        making stops when a trial is queued (the cores are its participant's), and what it
+        had not made yet is tried again the next time the server is idle."""
         if not self.settings.prepare_first_queries or self.executor.name != "local":
-            return
-        if self._first_making is not None and self._first_making.poll() is None:
             return
         busy = db.scalar(
             select(func.count())
             .select_from(Trial)
             .where(Trial.status.in_((TrialStatus.QUEUED, TrialStatus.RUNNING)))
         )
+        if busy:  # the cores are the participants' now (what is made so far is kept)
+            self._stop_first_making()
+        if self._first_making is not None and self._first_making.poll() is None:
+            return
         now = time.monotonic()
         if busy or self._idle_since is None:
             self._idle_since = None if busy else now
@@ -288,8 +295,27 @@ class Supervisor:
         ]
         if todo:
             self._first_tried.update(todo)
+            self._first_batch = set(todo)
             self._first_making = prepare_in_background(todo, self.settings)
+            self._first_stopping = False
             log.info("making %d participants' first queries in the background", len(todo))
+
+    def _stop_first_making(self, wait: bool = False) -> None:
+        """Stop the background making of first queries, if it runs (SIGTERM: it cleans up
+        and exits; a later ``poll`` reaps it). wait: until it has exited (killed after 5 s)."""
+        making = self._first_making
+        if making is None or making.poll() is not None:
+            return
+        if not self._first_stopping:
+            making.terminate()
+            self._first_stopping = True
+            self._first_tried -= self._first_batch  # (cut short: tried again when idle)
+        if wait:
+            try:
+                making.wait(timeout=5)
+            except Exception:  # noqa: BLE001 (it did not stop in time)
+                making.kill()
+                making.wait(timeout=5)
 
     def _prestart_early(self, db: Session) -> None:
         """``prestart_early="auto"``: queue the next trial of each participant whose current

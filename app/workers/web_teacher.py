@@ -278,7 +278,8 @@ class WebTeacher(AskingTeacher):
                     # used: nor are its answers' next queries; app.workers.first_query)
                     next_query.tidy(self.clips_dir, self.trial_id, 1, {row.clip_path})
             else:  # stored by a crashed run, or from a candidate (app.services.next_query)
-                if (row.kind, row.step, row.abstract_state) != (kind.name, step, abstract_state):
+                mine = (kind.name, step, abstract_state, info)
+                if (row.kind, row.step, row.abstract_state, row.info) != mine:
                     log.error(
                         "trial %s: stored query %s (%s at step %s) is not the one the learner "
                         "asks (%s at step %s); its answer is taken for the learner's",

@@ -102,11 +102,19 @@ def test_first_query_made_under_other_settings_is_not_used(tmp_path: Path) -> No
         with httpx.Client(base_url=server.url, timeout=30.0) as http:
             started = http.post(f"/p/{token}/api/start").json()
             assert started["query"] is None, started  # not stored: the worker makes its own
-            assert not next_query.folder(data / "clips", 1).exists() or not list(
-                next_query.folder(data / "clips", 1).glob("*.json")
-            )
+            assert not list(next_query.folder(data / "clips", 1).glob("*.json"))
+            assert not (data / "clips" / next_query.clip_name(1, 0, None)).exists()
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                query = http.get(f"/p/{token}/api/state").json()["query"]
+                if query is not None:
+                    break
+                time.sleep(0.1)
     finally:
         server.stop()
+    with sqlite3.connect(data / "dualguide.db") as con:
+        (clip,) = con.execute("select clip_path from query where seq = 0").fetchone()
+    assert clip == "1/00000-a.mp4"  # the worker's own
 
 
 def test_an_idle_server_makes_first_queries_in_the_background(tmp_path: Path) -> None:
@@ -122,9 +130,13 @@ def test_an_idle_server_makes_first_queries_in_the_background(tmp_path: Path) ->
             firsts = [r[0] for r in con.execute("select id from trial where position = 0")]
         assert len(firsts) == 2
         records = [next_query.record_path(data / "clips", t, 0, None) for t in firsts]
+        log = data / "logs" / "first-queries.log"
         deadline = time.monotonic() + 120
-        while not all(r.exists() for r in records) and time.monotonic() < deadline:
+        while time.monotonic() < deadline:  # (its last line once it has made them all)
+            if log.exists() and "first queries: {" in log.read_text():
+                break
             time.sleep(0.2)
+        assert "first queries: {'made': 2, 'skipped': 0, 'failed': 0}" in log.read_text()
         assert all(r.exists() for r in records), server.tail()
         with httpx.Client(base_url=server.url, timeout=30.0) as http:
             started = http.post(f"/p/{tokens[1]}/api/start").json()
@@ -133,8 +145,6 @@ def test_an_idle_server_makes_first_queries_in_the_background(tmp_path: Path) ->
             assert clip.status_code == 200 and clip.content[4:8] == b"ftyp"
     finally:
         server.stop()
-    log = (data / "logs" / "first-queries.log").read_text()
-    assert "first queries: {'made': 2, 'skipped': 0, 'failed': 0}" in log, log
 
 
 def test_a_preference_trials_first_query_and_both_answers_next_made_ahead(tmp_path: Path) -> None:
