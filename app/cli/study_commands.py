@@ -113,10 +113,11 @@ def _prepare(settings, sessions, study_id: int) -> None:  # noqa: ANN001
 
     from rich.progress import Progress
 
-    from app.workers.first_query import prepare, trials_to_prepare
+    from app.services.next_query import first_queries
+    from app.workers.first_query import prepare
 
     with sessions() as db:
-        todo = trials_to_prepare(db, study_id, settings)
+        _, todo = first_queries(db, study_id, settings)
     if not todo:
         typer.echo("first queries: all made already")
         return

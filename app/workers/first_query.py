@@ -40,6 +40,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.core.version import sha256_of
 from app.models import Query, Trial
 from app.services import next_query
 from app.status import TrialStatus
@@ -71,7 +72,6 @@ class FirstQueryTeacher(WebTeacher):
     def __init__(self, *args: Any, fingerprint: dict[str, Any], **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.fingerprint = fingerprint
-        self.next_left = 0
 
     def check_lease(self, session: Session | None = None) -> None:
         """No lease: nothing runs the trial yet."""
@@ -101,7 +101,6 @@ class FirstQueryTeacher(WebTeacher):
             raise Skipped("the trial started meanwhile")
         self._left.clear()
         self._leave_next(0)
-        self.next_left = len(self._left)
         row = {
             "kind": kind.name,
             "step": int(step),
@@ -109,7 +108,7 @@ class FirstQueryTeacher(WebTeacher):
             "info": info,
             "stops_at_step": bool(stops_at_step),
             "clips": paths,
-            "sha256": [_sha256(self.clips_dir / rel) for rel in paths],
+            "sha256": [sha256_of(self.clips_dir / rel) for rel in paths],
             "fingerprint": self.fingerprint,
         }
         next_query.write(self.clips_dir, self.trial_id, 0, None, row)  # (last: all is there)
@@ -134,19 +133,6 @@ class FirstQueryTeacher(WebTeacher):
             trial = db.get(Trial, self.trial_id)
             stored = db.scalar(select(Query.id).where(Query.trial_id == self.trial_id).limit(1))
             return trial is not None and trial.status == TrialStatus.PENDING and stored is None
-
-
-def _sha256(path: Path) -> str | None:
-    from app.core.version import sha256_of
-
-    return sha256_of(path)
-
-
-def trials_to_prepare(db: Session, study_id: int, settings: Any) -> list[int]:
-    """The first trial of each participant of the study that is still to be started and
-    has no query stored nor a first candidate made under these settings."""
-    made, todo = next_query.first_queries(db, study_id, settings)
-    return todo
 
 
 def prepare(

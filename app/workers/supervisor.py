@@ -285,12 +285,13 @@ class Supervisor:
             return
         self._idle_since = now  # (looked again only after another idle_s)
         from app.models import Study
-        from app.workers.first_query import prepare_in_background, trials_to_prepare
+        from app.services.next_query import first_queries
+        from app.workers.first_query import prepare_in_background
 
         todo = [
             trial
             for study in db.scalars(select(Study.id))
-            for trial in trials_to_prepare(db, study, self.settings)
+            for trial in first_queries(db, study, self.settings)[1]
             if trial not in self._first_tried
         ]
         if todo:
