@@ -26,8 +26,11 @@ machine. Measured in the page (``performance.now()``, or ``Date.now()`` across a
   the server first answers, while they are still starting
   (``cold_first_trial_at_server_start_s``), and once so with the study's first queries
   made ahead, as ``dualguide study create`` makes them (``dualguide study prepare``, run
-  and timed before the server starts: ``cold_first_trial_made_ahead_s``; from the
-  server's launch to that clip playing: ``cold_first_clip_since_serve_s``).
+  and timed before the server starts; for a preference study it draws the task's clip
+  cache first: ``cold_first_trial_made_ahead_s``; from the server's launch to that clip
+  playing: ``cold_first_clip_since_serve_s``); last, on such a study, arriving when the
+  workers are ready (``cold_first_trial_made_ahead_ready_s``): a study made with
+  ``dualguide study create`` on a fresh machine and tried at once.
 
 Beside each row, where the CPU went while the participants ran (``bench.proc_cpu``): the
 server's process tree (web process, fork server, trial workers), Chromium, and the rest
@@ -366,8 +369,8 @@ def main() -> None:
     parser.add_argument(
         "--cold-case",
         action="append",
-        choices=("ready", "at_start", "made_ahead"),
-        help="only these cold rows (default: all three)",
+        choices=("ready", "at_start", "made_ahead", "made_ahead_ready"),
+        help="only these cold rows (default: all four)",
     )
     parser.add_argument(
         "--repeat",
@@ -447,14 +450,21 @@ def main() -> None:
     # evaluative; first once the server says its workers are ready (``/healthz``: the fork
     # server has imported and warmed up the learner stack, a few seconds after the start),
     # then clicking Start the moment the server first answers, during that warm-up.
-    # Last, the same clicking Start at once on a study whose first queries were made
-    # ahead (``dualguide study create`` / ``study prepare``, before the server starts).
-    cold: dict[str, list[float]] = {"ready": [], "at_start": [], "made_ahead": []}
+    # Then the same clicking Start at once on a study whose first queries were made
+    # ahead (``dualguide study create`` / ``study prepare``, before the server starts);
+    # last, on such a study, arriving once the workers are ready.
+    cold: dict[str, list[float]] = {
+        "ready": [],
+        "at_start": [],
+        "made_ahead": [],
+        "made_ahead_ready": [],
+    }
     since_serve: list[float] = []
     cases = {
         "ready": (True, False, "server ready"),
         "at_start": (False, False, "Start at the server's start"),
         "made_ahead": (False, True, "Start at the server's start, first queries made ahead"),
+        "made_ahead_ready": (True, True, "server ready, first queries made ahead"),
     }
     if args.cold_case:
         cases = {case: cases[case] for case in args.cold_case}
@@ -465,7 +475,7 @@ def main() -> None:
             args.cold, args.wait_ready, args.made_ahead = True, wait, made_ahead
             waits, load = asyncio.run(run_setting(guidance, 1, args))
             cold[case].append(waits.first_clip[0])
-            if made_ahead:
+            if made_ahead and not wait:
                 since_serve += waits.since_launch
             rows.append(row(f"{guidance}, cold machine, {when}", waits, load))
             print(rows[-1], f"(server launch -> first clip {waits.since_launch})", flush=True)
@@ -478,6 +488,7 @@ def main() -> None:
         ("ready", "cold_first_trial_s"),
         ("at_start", "cold_first_trial_at_server_start_s"),
         ("made_ahead", "cold_first_trial_made_ahead_s"),
+        ("made_ahead_ready", "cold_first_trial_made_ahead_ready_s"),
     ):
         if cold[case]:
             results[key] = max(cold[case])

@@ -52,8 +52,9 @@ class LoopbackServer:
     env: further environment variables (``DUALGUIDE_*`` settings).
     nice: niceness of the server process (benchmarks share 2 cores with other work).
 
-    The server does not make first queries in the background while it is idle
-    (``DUALGUIDE_PREPARE_FIRST_QUERIES=0`` unless ``env`` says otherwise): a measurement
+    The server does not make first queries nor draw other tasks' clips in the background
+    while it is idle (``DUALGUIDE_PREPARE_FIRST_QUERIES=0``,
+    ``DUALGUIDE_PREPARE_CLIPS_AHEAD=0`` unless ``env`` says otherwise): a measurement
     makes them where it says so (``dualguide study prepare``), not by the timing of its
     server's idle seconds.
     """
@@ -84,6 +85,7 @@ class LoopbackServer:
             OMP_NUM_THREADS="1",
             PYTHONUNBUFFERED="1",
             DUALGUIDE_PREPARE_FIRST_QUERIES="0",
+            DUALGUIDE_PREPARE_CLIPS_AHEAD="0",
         )
         self.env.update(env or {})
         self.process: subprocess.Popen | None = None

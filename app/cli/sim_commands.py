@@ -72,11 +72,16 @@ def prepare_clips(
 
     The server does this in the background for its preference studies (niceness 19); run it
     by hand to have the clips ready before the first participant (app.workers.prepare_clips).
+    The pool is the server's (``DUALGUIDE_PREFERENCE_POOL_SIZE``, ``DUALGUIDE_CACHE``).
     """
     from rich.progress import Progress
 
     import sim
-    from app.workers.prepare_clips import prepare
+    from app.core.config import Settings
+    from app.workers.prepare_clips import prepare, server_config
+
+    settings = Settings()
+    cache_dir = cache_dir or settings.cache
 
     for name in task:
         if name not in sim.TASK_NAMES:
@@ -90,5 +95,6 @@ def prepare_clips(
                 max_frames=max_frames,
                 cache_dir=cache_dir,
                 progress=lambda n, total, bar=bar: progress.update(bar, completed=n, total=total),
+                config=server_config(name, settings.preference_pool_size, cache_dir),
             )
         typer.echo(f"{name}: {counts['drawn']} drawn, {counts['cached']} already cached")

@@ -6,7 +6,9 @@ again on another server; the schema is the API's (``POST /admin/api/studies``,
 :class:`app.services.studies.StudyRequest`), and ``study show`` prints a stored study in it.
 ``study create`` also makes each participant's first query ahead (``study prepare`` for a
 study made in the browser): Start then shows it at once, even the moment the server starts
-(:mod:`app.workers.first_query`).
+(:mod:`app.workers.first_query`); for a preference study it first draws every clip its
+learners can ask about into the machine's clip cache (:mod:`app.workers.prepare_clips`),
+so its first participant does not wait on the drawing either.
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ def study_create(
         "refused if there is none).",
     ),
     prepare: bool = typer.Option(
-        True, help="Make each participant's first query now (as `study prepare`)."
+        True,
+        help="Make each participant's first query now, a preference study's clips first "
+        "(as `study prepare`).",
     ),
 ) -> None:
     """Create a study from a JSON file; prints its id and the participant links."""
@@ -93,7 +97,9 @@ def study_prepare(
     """Make each participant's first query now, so that Start shows it at once.
 
     For the first trial of every participant yet to start; one made already under the
-    server's settings is kept. Run with the server's settings (``DUALGUIDE_*``).
+    server's settings is kept. A preference study's candidate clips are drawn into the
+    machine's clip cache first (minutes, once per machine; its queries then copy them).
+    Run with the server's settings (``DUALGUIDE_*``).
     """
     from app.core.errors import StudyError
     from app.services.studies import find_study
@@ -108,7 +114,8 @@ def study_prepare(
 
 
 def _prepare(settings, sessions, study_id: int) -> None:  # noqa: ANN001
-    """Make the study's first queries ahead, with a progress bar; says what it did."""
+    """Draw a preference study's clips into the machine's cache, then make its first
+    queries ahead, with progress bars; says what it did."""
     import time
 
     from rich.progress import Progress
@@ -116,6 +123,7 @@ def _prepare(settings, sessions, study_id: int) -> None:  # noqa: ANN001
     from app.services.next_query import first_queries
     from app.workers.first_query import prepare
 
+    _prepare_clips(settings, sessions, study_id)
     with sessions() as db:
         _, todo = first_queries(db, study_id, settings)
     if not todo:
@@ -133,6 +141,55 @@ def _prepare(settings, sessions, study_id: int) -> None:  # noqa: ANN001
         + (f", {counts['skipped']} not needed" if counts["skipped"] else "")
         + (f", {counts['failed']} failed (their workers make them)" if counts["failed"] else "")
     )
+
+
+def _prepare_clips(settings, sessions, study_id: int) -> None:  # noqa: ANN001
+    """The candidate clips of a preference study's methods into the machine's clip cache
+    (``app.workers.prepare_clips``; what the server would draw in the background), unless
+    the server keeps no cache, draws none (``DUALGUIDE_CLIP_CACHE``,
+    ``DUALGUIDE_PREPARE_CLIPS``) or runs its trials on Ray (their machines have their own
+    caches). Clips already cached are not drawn again; a drawing that fails is reported,
+    and the first queries are made anyway (their clips then drawn as they are asked)."""
+    from rich.progress import Progress
+
+    from app.models import Study
+    from app.workers import prepare_clips
+    from learners.preference.query_strategies import PREPARED_METHODS
+
+    if not (settings.prepare_clips and settings.clip_cache) or settings.executor != "local":
+        return
+    with sessions() as db:
+        study = db.get(Study, study_id)
+        tasks = prepare_clips.iter_tasks([study])
+        methods = tuple(
+            dict.fromkeys(c.algo for c in study.conditions if c.algo in PREPARED_METHODS)
+        )
+    for task in tasks if methods else ():
+        try:
+            with Progress(transient=True) as progress:
+                bar = progress.add_task(f"{task}: drawing the preference clips", total=None)
+                counts = prepare_clips.prepare(
+                    task,
+                    methods=methods,
+                    max_frames=settings.clip_max_frames,
+                    cache_dir=settings.cache,
+                    progress=lambda n, total, bar=bar: progress.update(
+                        bar, completed=n, total=total
+                    ),
+                    config=prepare_clips.server_config(
+                        task, settings.preference_pool_size, settings.cache
+                    ),
+                )
+        except Exception as exc:  # noqa: BLE001 (the study is made; the clips are drawn later)
+            typer.echo(
+                f"WARNING: drawing {task}'s preference clips failed ({exc}); they are drawn "
+                "as the trials ask for them",
+                err=True,
+            )
+            continue
+        typer.echo(
+            f"{task} preference clips: {counts['drawn']} drawn, {counts['cached']} already cached"
+        )
 
 
 def _experimenter(db, username: str):  # noqa: ANN001, ANN202 (Session -> Experimenter)

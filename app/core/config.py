@@ -59,6 +59,10 @@ class Settings(BaseSettings):
         trial on the machine (``app.workers.clip_cache``; ``DUALGUIDE_CLIP_CACHE=0``: off).
     prepare_clips: draw the candidate clips of every preference study's task into that
         cache in the background (niceness 19, once per machine; ``app.workers.prepare_clips``).
+    prepare_clips_ahead: with ``prepare_clips`` and ``clip_cache``, also draw the clips of
+        every other simulated task while no trial runs (niceness 19, stopped when one is
+        queued; the tasks of the server's studies first), so that a preference study made
+        later finds its clips ready.
     prepare_first_queries: make the first query of each participant's first trial in the
         background while no trial runs (niceness 19; ``app.workers.first_query``), so their
         Start shows it at once, also right after the server starts.
@@ -184,6 +188,7 @@ class Settings(BaseSettings):
     render_ahead: bool = True
     clip_cache: bool = True
     prepare_clips: bool = True
+    prepare_clips_ahead: bool = True
     prepare_first_queries: bool = True
     prestart: bool = True
     prestart_early: Literal["0", "1", "auto"] = "auto"

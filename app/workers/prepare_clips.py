@@ -9,19 +9,23 @@ who answers as soon as the clips play waits only for the learner's update and ch
 ``random_fragment`` draws windows at any step (some 5,000 per pool): not prepared, its
 clips are cached as they are asked.
 
-    dualguide clips prepare --task reaching-sim [--method drpl,drpl-ss,full_trajectory]
+    dualguide prepare-clips --task reaching-sim [--task lunar-lander]
 
-The server runs this in the background (niceness 19) at start for the tasks of its
-preference studies (``Settings.prepare_clips``), once per machine: a clip already cached is
-not drawn again. How far it got is kept beside the cache (``ready-<task>.json``, every 20
-clips and at the end: :func:`read_status`), and a preference study's dashboard shows it. Clips are drawn for the task's preset pool and fragment settings (Table 5,
-the shipped pools) and the server's ``clip_max_frames``; a condition that overrides them
-gets its clips drawn when asked, as before.
+The server runs this in the background (niceness 19) for the task of each preference
+study as soon as the study exists (``Settings.prepare_clips``), and while it runs no trial
+for every other simulated task (``Settings.prepare_clips_ahead``), once per machine: a clip
+already cached is not drawn again, and one process draws a task's at a time. How far it got is kept beside the cache (``ready-<task>.json``, every 20
+clips and at the end: :func:`read_status`), and a preference study's dashboard shows it;
+``dualguide study create`` draws them before it returns. Clips are drawn for the task's
+preset fragment settings (Table 5), the server's pool (the shipped one unless
+``preference_pool_size``) and its ``clip_max_frames``; a condition that overrides them
+gets its clips drawn when asked.
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import sys
 import tempfile
@@ -30,14 +34,15 @@ from pathlib import Path
 from typing import Any
 
 
-def candidate_moments(
+def candidate_clips(
     task: str,
     method: str,
     max_frames: int,
     cache_dir: Path | None = None,
     config: Any = None,
-) -> Iterator[list[Any]]:
-    """The moments of every clip ``method`` can ask about on ``task``'s pool.
+) -> Iterator[tuple[int, int, list[Any]]]:
+    """Every clip ``method`` can ask about on ``task``'s pool: ``(trajectory, index of its
+    first moment, its moments)``.
 
     config: the learner's :class:`~learners.preference.PreferenceConfig` (default: the
     task's preset, i.e. Table 5 and the shipped pool).
@@ -64,7 +69,7 @@ def candidate_moments(
         if (traj, start, end) in seen:
             continue
         seen.add((traj, start, end))
-        yield list(snaps[start:end])
+        yield traj, start, list(snaps[start:end])
 
 
 def prepare(
@@ -81,7 +86,6 @@ def prepare(
     ``learners.preference.query_strategies.PREPARED_METHODS``).
     """
     from app.workers.clip_cache import clip_cache_for
-    from app.workers.clips import write_clip
     from app.workers.learners import SimClipRenderer
     from learners.preference.query_strategies import PREPARED_METHODS
 
@@ -91,26 +95,81 @@ def prepare(
     cache = clip_cache_for(renderer, cache_dir)
     if cache is None:
         raise ValueError(f"{task}'s clips are not cacheable")
-    clips: list[list[Any]] = []
+    clips: list[tuple[int, int, list[Any]]] = []
     for method in methods:
-        clips += list(candidate_moments(task, method, max_frames, cache_dir, config))
-    counts = {"drawn": 0, "cached": 0, "clips": len(clips)}
+        clips += list(candidate_clips(task, method, max_frames, cache_dir, config))
     status = status_path(task, cache_dir)
+    # One process draws a task's clips at a time (the server's background drawing and a
+    # `study create` beside it): the second waits, then finds them cached.
+    status.parent.mkdir(parents=True, exist_ok=True)
+    with open(status.with_name(f".drawing-{task}.lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return draw_clips(renderer, cache, clips, status, progress)
+
+
+def draw_clips(
+    renderer: Any,
+    cache: Any,
+    clips: list[tuple[int, int, list[Any]]],
+    status: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, int]:
+    """Draw each of ``clips`` (``(trajectory, first index, moments)``) into ``cache``
+    unless it is there; counts of drawn / cached (``prepare``'s loop).
+
+    One trajectory's clips after another, in order: the methods' windows and segments
+    overlap (each moment is in about 3.4 clips on Reaching-Sim), and a moment's frame is
+    drawn once for all of them (``_TrajectoryFrames``).
+    """
+    from app.workers.clips import write_clip
+
+    clips = sorted(clips, key=lambda clip: clip[:2])
+    frames = _TrajectoryFrames(renderer)
+    counts = {"drawn": 0, "cached": 0, "clips": len(clips)}
     with tempfile.TemporaryDirectory(prefix="dg-clips-") as tmp:
-        for n, moments in enumerate(clips):
+        for n, (traj, start, moments) in enumerate(clips):
             if cache.has(moments):
                 counts["cached"] += 1
             else:
                 path = Path(tmp) / "clip.mp4"
-                write_clip(renderer.frames(moments), path, renderer.fps)
+                write_clip(frames.of(traj, start, moments), path, renderer.fps)
                 cache.store(moments, path)
                 counts["drawn"] += 1
             if progress is not None:
                 progress(n + 1, len(clips))
-            if n % 20 == 0:
+            if status is not None and n % 20 == 0:
                 _write_status(status, n + 1, len(clips))
-    _write_status(status, len(clips), len(clips))
+    if status is not None:
+        _write_status(status, len(clips), len(clips))
     return counts
+
+
+class _TrajectoryFrames:
+    """The frames of one trajectory's moments, each drawn once while its clips are drawn.
+
+    Keyed by the moment's index in its trajectory; the clips come in the order of their
+    first moment, so a frame before the clip asked for is not needed again: at most one
+    clip's span of frames is kept (25 frames of 230 KB), not a trajectory's or the pool's.
+    """
+
+    def __init__(self, renderer: Any) -> None:
+        self.renderer = renderer
+        self.trajectory: int | None = None
+        self.kept: dict[int, Any] = {}
+
+    def of(self, traj: int, start: int, moments: list[Any]) -> list[Any]:
+        """The frames of ``moments``, the moments ``start, start + 1, ...`` of ``traj``
+        (asked in the order of ``start``: the frames before it are let go)."""
+        if traj != self.trajectory:
+            self.trajectory, self.kept = traj, {}
+        for index in [i for i in self.kept if i < start]:
+            del self.kept[index]
+        todo = [i for i in range(len(moments)) if start + i not in self.kept]
+        if todo:
+            drawn = self.renderer.frames([moments[i] for i in todo])
+            for i, frame in zip(todo, drawn, strict=True):
+                self.kept[start + i] = frame
+        return [self.kept[start + i] for i in range(len(moments))]
 
 
 def status_path(task: str, cache_dir: Path | None) -> Path:
@@ -147,6 +206,15 @@ def read_status(task: str, cache_dir: Path | None) -> dict[str, Any] | None:
     return {"done": done, "total": total, "percent": percent, "at": float(data.get("at", 0))}
 
 
+def server_config(task: str, pool_size: int, cache_dir: Path | None) -> Any:
+    """The preference config whose pool the server's trials of ``task`` use (its
+    ``preference_pool_size`` and cache: ``app.guidance.preference.pool_changes``)."""
+    from app.guidance.preference import pool_changes
+    from learners.preference import preset
+
+    return preset(task).with_(**pool_changes(pool_size, cache_dir))
+
+
 def prepare_in_background(tasks: list[str], settings: Any) -> Any:
     """Start ``prepare`` for ``tasks`` in a niceness-19 subprocess (returns it, or None)."""
     tasks = [t for t in dict.fromkeys(tasks) if t]
@@ -158,6 +226,10 @@ def prepare_in_background(tasks: list[str], settings: Any) -> Any:
     cmd += [
         str(settings.clip_max_frames),
         *(["--cache-dir", str(settings.cache)] * bool(settings.cache)),
+        *(
+            ["--pool-size", str(settings.preference_pool_size)]
+            * bool(settings.preference_pool_size)
+        ),
     ]
     cmd += tasks
     return niced_process(cmd, logs / "prepare-clips.log")
@@ -180,15 +252,34 @@ def niced_process(cmd: list[str], log_path: Path) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The server's background drawing: each task in turn (one that fails is reported and
+    the next drawn); SIGTERM stops it cleanly (its scratch folder removed)."""
+    import signal
+    import traceback
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("tasks", nargs="+")
     parser.add_argument("--max-frames", type=int, default=25)
     parser.add_argument("--cache-dir", type=Path, default=None)
+    parser.add_argument("--pool-size", type=int, default=0, help="0: the preset's pool")
     args = parser.parse_args(argv)
+    failed = 0
     for task in args.tasks:
-        counts = prepare(task, max_frames=args.max_frames, cache_dir=args.cache_dir)
+        try:
+            counts = prepare(
+                task,
+                max_frames=args.max_frames,
+                cache_dir=args.cache_dir,
+                config=server_config(task, args.pool_size, args.cache_dir),
+            )
+        except Exception:  # noqa: BLE001 (reported; the other tasks are still drawn)
+            failed += 1
+            print(f"{task}: drawing its clips failed", flush=True)
+            traceback.print_exc()
+            continue
         print(f"{task}: {counts}", flush=True)
-    return 0
+    return 1 if failed else 0
 
 
 def iter_tasks(studies: Iterator[Any]) -> list[str]:

@@ -37,6 +37,7 @@ import os
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import timedelta
 from typing import Any
@@ -91,7 +92,11 @@ class Supervisor:
         self._flushed_at = 0.0
         self._prepared: set[str] = set()  # tasks whose preference clips were prepared
         self._preparing: Any = None  # the background prepare_clips process
-        self._prepare_checked = -1e9
+        self._prepare_seen: int | None = -1  # the newest study looked at for clips
+        self._ahead: Any = None  # the background drawing of other tasks' clips (idle time)
+        self._ahead_tasks: list[str] = []
+        self._ahead_done: set[str] = set()  # drawn ahead by this process
+        self._ahead_stopped: list[Any] = []  # stopped, not reaped yet
         self._first_tried: set[int] = set()  # trials whose first query was made ahead here
         self._first_making: Any = None  # the background first_query process
         self._first_stopping = False  # it was told to stop
@@ -139,6 +144,7 @@ class Supervisor:
             self._preparing.kill()  # (its clips so far are kept; the next start goes on)
             self._preparing.wait(timeout=5)
         self._stop_first_making(wait=True)
+        self._stop_ahead(wait=True)
         with self._lock:
             for trial_id, worker in list(self.workers.items()):
                 self._kill(worker)
@@ -234,12 +240,14 @@ class Supervisor:
             self._start_queued(db)
             self._start_evaluations(db)
             self._prepare_clips(db)
-            self._prepare_first_queries(db)
+            self._use_idle_time(db)
             db.commit()
 
-    def _prepare_clips(self, db: Session, every_s: float = 30.0) -> None:
+    def _prepare_clips(self, db: Session) -> None:
         """Draw the preference studies' candidate clips into the machine's clip cache, in a
-        niceness-19 process, once per task and process (``app.workers.prepare_clips``)."""
+        niceness-19 process, once per task and process (``app.workers.prepare_clips``);
+        looked at again whenever a study was added, so a study made in the browser has its
+        drawing started within a tick."""
         if (
             not (self.settings.prepare_clips and self.settings.clip_cache)
             or self.executor.name != "local"
@@ -247,26 +255,35 @@ class Supervisor:
             return
         if self._preparing is not None and self._preparing.poll() is None:
             return
-        if time.monotonic() - self._prepare_checked < every_s:
-            return
-        self._prepare_checked = time.monotonic()
         from app.models import Study
         from app.workers.prepare_clips import iter_tasks, prepare_in_background
 
+        newest = db.scalar(select(func.max(Study.id)))
+        if newest == self._prepare_seen:
+            return
         todo = [t for t in iter_tasks(db.scalars(select(Study))) if t not in self._prepared]
         if todo:
-            self._prepared.update(todo)
+            self._stop_ahead()  # (what it drew is kept; these tasks first)
             self._preparing = prepare_in_background(todo, self.settings)
+            self._prepared.update(todo)
             log.info("preparing the preference clips of %s in the background", ", ".join(todo))
+        self._prepare_seen = newest  # (once started: a failed start is tried again)
 
-    def _prepare_first_queries(self, db: Session, idle_s: float = 10.0) -> None:
-        """Make the first queries of the participants yet to start, in a niceness-19
-        process, once the server has run no trial for ``idle_s`` (``app.workers.first_query``):
-        their Start then shows the first clip at once, also after the server restarts.
-        Each trial is tried once per process (one that fails is left to its worker); the
-        making stops when a trial is queued (the cores are its participant's), and what it
-        had not made yet is tried again the next time the server is idle."""
-        if not self.settings.prepare_first_queries or self.executor.name != "local":
+    def _use_idle_time(self, db: Session, idle_s: float = 10.0) -> None:
+        """Once the server has run no trial for ``idle_s``, work ahead in a niceness-19
+        process: first the first queries of the participants yet to start
+        (``_prepare_first_queries``), then the clips of tasks no preference study has yet
+        (``_draw_clips_ahead``). Both stop when a trial is queued (the cores are its
+        participant's; what is made so far is kept) and go on the next time it is idle."""
+        local = self.executor.name == "local"
+        first = self.settings.prepare_first_queries and local
+        ahead = (
+            self.settings.prepare_clips_ahead
+            and self.settings.prepare_clips
+            and self.settings.clip_cache
+            and local
+        )
+        if not (first or ahead):
             return
         busy = db.scalar(
             select(func.count())
@@ -275,8 +292,10 @@ class Supervisor:
         )
         if busy:  # the cores are the participants' now (what is made so far is kept)
             self._stop_first_making()
+            self._stop_ahead()
         if self._first_making is not None and self._first_making.poll() is None:
             return
+        drawing = self._ahead_running()
         now = time.monotonic()
         if busy or self._idle_since is None:
             self._idle_since = None if busy else now
@@ -284,6 +303,17 @@ class Supervisor:
         if now - self._idle_since < idle_s:
             return
         self._idle_since = now  # (looked again only after another idle_s)
+        if first and self._prepare_first_queries(db, before=self._stop_ahead):
+            return  # (the clips ahead go on once the first queries are made)
+        if ahead and not drawing:
+            self._draw_clips_ahead(db)
+
+    def _prepare_first_queries(self, db: Session, before: Callable[[], None]) -> bool:
+        """Make the first queries of the participants yet to start, in the background
+        (``app.workers.first_query``): their Start then shows the first clip at once, also
+        after the server restarts. Each trial is tried once per process (one that fails is
+        left to its worker); one cut short is tried again. ``before`` is called first if
+        there are any (the drawing ahead stops: these come first). Whether it started any."""
         from app.models import Study
         from app.services.next_query import first_queries
         from app.workers.first_query import prepare_in_background
@@ -294,12 +324,72 @@ class Supervisor:
             for trial in first_queries(db, study, self.settings)[1]
             if trial not in self._first_tried
         ]
+        if not todo:
+            return False
+        before()
+        self._first_tried.update(todo)
+        self._first_batch = set(todo)
+        self._first_making = prepare_in_background(todo, self.settings)
+        self._first_stopping = False
+        log.info("making %d participants' first queries in the background", len(todo))
+        return True
+
+    def _draw_clips_ahead(self, db: Session) -> None:
+        """Draw the candidate preference clips of every simulated task not drawn on this
+        machine yet (``app.workers.prepare_clips``): a preference study made later, in the
+        browser and tried at once, finds its task's ready. The tasks of the server's
+        studies first (the demo's Reaching-Sim on a fresh machine), then the others; each
+        once per process unless cut short (a finished cache is not drawn again)."""
+        from app.models import Study
+        from app.workers.learners import clip_cache_salt
+        from app.workers.prepare_clips import prepare_in_background, read_status
+        from sim.catalog import TASK_NAMES
+
+        if self._preparing is not None and self._preparing.poll() is None:
+            return
+        used = list(dict.fromkeys(db.scalars(select(Study.task))))
+        todo = []
+        for task in [*(t for t in used if t in TASK_NAMES), *TASK_NAMES]:
+            if task in todo or task in self._prepared or task in self._ahead_done:
+                continue
+            status = read_status(task, self.settings.cache)
+            if status is not None and status["done"] >= status["total"]:
+                continue
+            if clip_cache_salt(task) is not None:
+                todo.append(task)
         if todo:
-            self._first_tried.update(todo)
-            self._first_batch = set(todo)
-            self._first_making = prepare_in_background(todo, self.settings)
-            self._first_stopping = False
-            log.info("making %d participants' first queries in the background", len(todo))
+            self._ahead_tasks = todo
+            self._ahead = prepare_in_background(todo, self.settings)
+            log.info("drawing the preference clips of %s ahead (idle)", ", ".join(todo))
+
+    def _ahead_running(self) -> bool:
+        """Whether the drawing ahead runs; one that ended by itself is not started again
+        (each task that failed in it is logged in its log)."""
+        self._ahead_stopped = [p for p in self._ahead_stopped if p.poll() is None]
+        if self._ahead is None:
+            return False
+        if self._ahead.poll() is None:
+            return True
+        self._ahead_done.update(self._ahead_tasks)  # (finished: not drawn again)
+        self._ahead = None
+        return False
+
+    def _stop_ahead(self, wait: bool = False) -> None:
+        """Stop the drawing ahead, if it runs (SIGTERM: it removes its scratch files and
+        exits; a later look reaps it). Its clips so far are kept: the next idle time goes
+        on from there. wait: until it has exited (killed after 5 s)."""
+        if self._ahead is not None and self._ahead.poll() is None:
+            self._ahead.terminate()
+            self._ahead_stopped.append(self._ahead)
+        self._ahead = None
+        if wait:
+            for process in self._ahead_stopped:
+                try:
+                    process.wait(timeout=5)
+                except Exception:  # noqa: BLE001 (it did not stop in time)
+                    process.kill()
+                    process.wait(timeout=5)
+            self._ahead_stopped = []
 
     def _stop_first_making(self, wait: bool = False) -> None:
         """Stop the background making of first queries, if it runs (SIGTERM: it cleans up
