@@ -54,10 +54,9 @@ def measure(task: str, trajectories: int, max_frames: int = 25) -> dict:
     """Both ways on the clips of ``task``'s first ``trajectories`` trajectories."""
     from app.workers.clip_cache import ClipCache
     from app.workers.learners import SimClipRenderer
-    from app.workers.prepare_clips import candidate_clips, draw_clips
-    from learners.preference.query_strategies import PREPARED_METHODS
+    from app.workers.prepare_clips import clips_to_draw, draw_clips
 
-    every = [c for m in PREPARED_METHODS for c in candidate_clips(task, m, max_frames)]
+    every = clips_to_draw(task, max_frames=max_frames)
     clips = [c for c in every if c[0] < trajectories]
     renderer = SimClipRenderer(task)
     renderer.frames(clips[0][2][:2])  # the GL context and first frames, not timed

@@ -154,16 +154,14 @@ def _prepare_clips(settings, sessions, study_id: int) -> None:  # noqa: ANN001
 
     from app.models import Study
     from app.workers import prepare_clips
-    from learners.preference.query_strategies import PREPARED_METHODS
+    from learners.preference.query_strategies import METHODS
 
     if not (settings.prepare_clips and settings.clip_cache) or settings.executor != "local":
         return
     with sessions() as db:
         study = db.get(Study, study_id)
         tasks = prepare_clips.iter_tasks([study])
-        methods = tuple(
-            dict.fromkeys(c.algo for c in study.conditions if c.algo in PREPARED_METHODS)
-        )
+        methods = tuple(dict.fromkeys(c.algo for c in study.conditions if c.algo in METHODS))
     for task in tasks if methods else ():
         try:
             with Progress(transient=True) as progress:

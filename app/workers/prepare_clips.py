@@ -3,11 +3,11 @@
 A preference trial asks about fragments of the task's shipped pool; which ones depends on
 the answers, but the candidates are a fixed set per method: DRPL's windows (half a fragment
 apart), DRPL-SS's scene-graph segments, full_trajectory's trajectories (about a thousand
-clips per method on the robot tasks). With all of them in the cache
+clips in all on the robot tasks), random_fragment's every window of the fragment length
+(2,509 on Reaching-Sim, 1,795 on Placing-Sim; Lunar-Lander's 16,765 are more than
+``MOST_ANY_WINDOW``: not drawn ahead, cached as asked). With all of them in the cache
 (:mod:`app.workers.clip_cache`), a query's clips are copied instead of drawn, so a person
 who answers as soon as the clips play waits only for the learner's update and choice.
-``random_fragment`` draws windows at any step (some 5,000 per pool): not prepared, its
-clips are cached as they are asked.
 
     dualguide prepare-clips --task reaching-sim [--task lunar-lander]
 
@@ -33,6 +33,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+#: Most clips of a method whose queries may show any window (``random_fragment``) drawn
+#: ahead (about 80 s of a core and 85 MB per 2,500 on this machine).
+MOST_ANY_WINDOW = 4000
+
 
 def candidate_clips(
     task: str,
@@ -49,16 +53,13 @@ def candidate_clips(
     """
     from learners.preference import preset
     from learners.preference.pool import config_pool
-    from learners.preference.query_strategies import make_strategy
+    from learners.preference.query_strategies import query_fragments
 
     config = config or preset(task)
     if cache_dir is not None:
         config = config.with_(cache_dir=str(cache_dir))
     pool = config_pool(task, config, progress=False)
-    strategy = make_strategy(method, pool, config)
-    fragments = getattr(strategy, "fragments", None)
-    if fragments is None:  # full_trajectory: every trajectory
-        fragments = pool.full_trajectories()
+    fragments = query_fragments(method, pool, config)
     seen: set[tuple[int, int, int]] = set()
     for k in range(len(fragments)):
         traj, start, end = fragments.key(k)
@@ -72,6 +73,25 @@ def candidate_clips(
         yield traj, start, list(snaps[start:end])
 
 
+def clips_to_draw(
+    task: str,
+    methods: tuple[str, ...] | None = None,
+    max_frames: int = 25,
+    cache_dir: Path | None = None,
+    config: Any = None,
+) -> list[tuple[int, int, list[Any]]]:
+    """The candidate clips of ``methods`` (default: all) that ``prepare`` draws: every one,
+    but a method's whose queries may show any window only up to ``MOST_ANY_WINDOW``."""
+    from learners.preference.query_strategies import METHODS
+
+    clips: list[tuple[int, int, list[Any]]] = []
+    for method in tuple(METHODS) if methods is None else methods:
+        found = list(candidate_clips(task, method, max_frames, cache_dir, config))
+        if METHODS[method].prepared or len(found) <= MOST_ANY_WINDOW:
+            clips += found
+    return clips
+
+
 def prepare(
     task: str,
     methods: tuple[str, ...] | None = None,
@@ -82,22 +102,19 @@ def prepare(
 ) -> dict[str, int]:
     """Draw and cache every candidate clip not cached yet; counts of drawn / cached.
 
-    methods: the preference methods whose clips to draw (default: every ``prepared`` one,
-    ``learners.preference.query_strategies.PREPARED_METHODS``).
+    methods: the preference methods whose clips to draw (default: all of them). One whose
+    queries may show any window (``random_fragment``: not ``prepared``) is drawn only where
+    the pool has at most ``MOST_ANY_WINDOW`` of them (Reaching-Sim's 2,509 and
+    Placing-Sim's 1,795 windows, not Lunar-Lander's 16,765: its clips are cached as asked).
     """
     from app.workers.clip_cache import clip_cache_for
     from app.workers.learners import SimClipRenderer
-    from learners.preference.query_strategies import PREPARED_METHODS
-
-    methods = PREPARED_METHODS if methods is None else methods
 
     renderer = SimClipRenderer(task)
     cache = clip_cache_for(renderer, cache_dir)
     if cache is None:
         raise ValueError(f"{task}'s clips are not cacheable")
-    clips: list[tuple[int, int, list[Any]]] = []
-    for method in methods:
-        clips += list(candidate_clips(task, method, max_frames, cache_dir, config))
+    clips = clips_to_draw(task, methods, max_frames, cache_dir, config)
     status = status_path(task, cache_dir)
     # One process draws a task's clips at a time (the server's background drawing and a
     # `study create` beside it): the second waits, then finds them cached.

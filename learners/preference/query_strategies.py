@@ -187,8 +187,9 @@ class DRPLSS(DRPL):
 class Method:
     """A query method: the fragments its queries compare, and its strategy over them.
 
-    prepared: whether its candidate clips are a fixed set a server draws ahead of its
-    studies (``app.workers.prepare_clips``); False where they are drawn at any step.
+    prepared: whether its candidate clips are a fixed set of about a thousand that a server
+    draws ahead of its studies (``app.workers.prepare_clips``); False where its queries
+    may show any window (drawn ahead only where the pool has few).
     """
 
     fragments: Callable[[TrajectoryPool, PreferenceConfig], FragmentSet]
@@ -213,7 +214,9 @@ METHODS: dict[str, Method] = {
     "random_fragment": Method(
         lambda pool, c: pool.windows(c.fragment_length),
         lambda pool, fragments, c: RandomFragment(pool, c.fragment_length),
-        prepared=False,  # some 5,000 windows per pool: its clips are cached as asked
+        # every window: drawn ahead only where a pool has few (Reaching-Sim's 2,509, not
+        # Lunar-Lander's 16,765: app.workers.prepare_clips.MOST_ANY_WINDOW)
+        prepared=False,
     ),
     # the whole trajectories
     "full_trajectory": Method(

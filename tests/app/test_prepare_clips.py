@@ -20,7 +20,7 @@ from app.workers.clips import write_clip
 from app.workers.learners import SimClipRenderer, clip_cache_salt
 from app.workers.prepare_clips import (
     _write_status,
-    candidate_clips,
+    clips_to_draw,
     draw_clips,
     prepare,
     read_status,
@@ -28,7 +28,6 @@ from app.workers.prepare_clips import (
 )
 from learners.preference import TRUE_THETA, PreferenceLearner, PreferenceOracle, preset
 from learners.preference.pool import config_pool
-from learners.preference.query_strategies import PREPARED_METHODS
 from tests.bench_modules import bench_loopback
 
 TASK = "lunar-lander"
@@ -57,7 +56,7 @@ def test_every_candidate_is_drawn_once(setup):
     assert (status["done"], status["total"], status["percent"]) == (counts["clips"],) * 2 + (100,)
 
 
-@pytest.mark.parametrize("method", ["drpl", "drpl-ss", "full_trajectory"])
+@pytest.mark.parametrize("method", ["drpl", "drpl-ss", "full_trajectory", "random_fragment"])
 def test_what_the_learner_asks_is_already_cached(setup, method):
     cache_dir, config, _ = setup
     pool = config_pool(TASK, config, progress=False)
@@ -84,9 +83,7 @@ class CountingRenderer:
 
 def test_each_moment_is_drawn_once_into_the_same_clips(setup, tmp_path):
     cache_dir, config, _ = setup
-    clips = [
-        c for m in PREPARED_METHODS for c in candidate_clips(TASK, m, MAX_FRAMES, cache_dir, config)
-    ]
+    clips = clips_to_draw(TASK, None, MAX_FRAMES, cache_dir, config)
     renderer = SimClipRenderer(TASK)
     counting = CountingRenderer(renderer)
     fresh = ClipCache(tmp_path / "cache", renderer.clip_cache_salt)
