@@ -89,6 +89,33 @@ document.addEventListener('keydown', () => {
   sessionStorage.setItem('__dg_pressed_epoch', String(Date.now()));  // survives the reload
 }, {capture: true});
 """
+# With --trace: when the page's answer request returns, each pushed state arrives (with its
+# query's id) and each clip's video events fire, as console lines ``DG|event|ms|detail``.
+TRACE = """
+(() => {
+  const log = (name, extra) => console.log(`DG|${name}|${performance.now().toFixed(1)}|${extra ?? ''}`);
+  document.addEventListener('keydown', () => log('key'), {capture: true});
+  const fetch0 = window.fetch;
+  window.fetch = async function (url, opts) {
+    const answer = String(url).includes('/api/answer');
+    const res = await fetch0.apply(this, arguments);
+    if (answer) log('answer stored');
+    return res;
+  };
+  const listen = EventSource.prototype.addEventListener;
+  EventSource.prototype.addEventListener = function (type, fn, o) {
+    return listen.call(this, type, function (ev) {
+      let q = ''; try { q = (JSON.parse(ev.data).query || {}).id ?? ''; } catch (e) {}
+      log('state pushed', q);
+      return fn.apply(this, arguments);
+    }, o);
+  };
+  for (const e of ['loadstart', 'canplay', 'playing']) {
+    document.addEventListener(e, (ev) => log(e, ev.target.id), {capture: true});
+  }
+})();
+"""
+
 # True once the stage shows query `last`'s successor, or the trial-done page.
 NEXT_PLAYING = """
 (last) => {
@@ -137,6 +164,7 @@ async def participant(  # noqa: ANN001
     look_s: float = 0.0,
     look_through: float | None = None,
     launched: float | None = None,
+    trace: list[str] | None = None,
 ) -> None:
     """One person: instructions -> every trial, pressing keys as soon as clips play.
 
@@ -146,10 +174,14 @@ async def participant(  # noqa: ANN001
     look_through: if set, the key comes this many seconds after the clip(s) have played
         through once (their longest ``duration``), instead of after ``look_s``.
     launched: the wall time the server was launched at (``since_launch`` is measured).
+    trace: if given, the page's ``TRACE`` lines are appended to it.
     """
     context = await browser.new_context(viewport={"width": 1280, "height": 720})
     page = await context.new_page()
     await page.add_init_script(PROBE)
+    if trace is not None:
+        await page.add_init_script(TRACE)
+        page.on("console", lambda m: trace.append(m.text) if m.text.startswith("DG|") else None)
     await page.goto(f"{url}/p/{token}")
     await asyncio.sleep(read_s)
     began = time.time()
@@ -241,6 +273,7 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
                             args.read_s,
                             args.look_s,
                             launched=launched if args.cold else None,
+                            trace=getattr(args, "trace_lines", None),
                         )  # fmt: skip
                         for t in tokens
                     )
@@ -251,6 +284,43 @@ async def run_setting(guidance: str, n: int, args: argparse.Namespace) -> tuple[
         finally:
             server.stop()
     return waits, load
+
+
+def trace_table(lines: list[str]) -> list[str]:
+    """Per answer, the milliseconds from the key to each traced event's first time after it
+    (the new query's push: the first pushed state with another query): median, p90, max."""
+    answers: list[dict[str, float]] = []
+    shown = ""
+    for line in lines:
+        _, name, at, detail = (line.split("|") + [""])[:4]
+        t = float(at)
+        if name == "key":
+            answers.append({"key": t})
+            continue
+        if not answers:
+            continue
+        a = answers[-1]
+        if name == "state pushed":
+            name = "next query pushed" if detail and detail != shown else "state pushed"
+            if detail:
+                shown = detail
+        elif name in ("loadstart", "canplay", "playing"):
+            name = f"{name} {detail}"
+        a.setdefault(name, t - a["key"])
+    names: dict[str, list[float]] = {}
+    for a in answers:
+        for name, ms in a.items():
+            if name != "key":
+                names.setdefault(name, []).append(ms)
+    out = [
+        "| after the key (ms) | answers | median | p90 | max |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for name, v in sorted(names.items(), key=lambda kv: statistics.median(kv[1])):
+        v.sort()
+        p90 = v[max(0, int(0.9 * len(v)) - 1)]
+        out.append(f"| {name} | {len(v)} | {statistics.median(v):.0f} | {p90:.0f} | {v[-1]:.0f} |")
+    return out
 
 
 def prepare_first_queries(data: Path, env: dict[str, str], factory: str) -> float:
@@ -398,7 +468,14 @@ def main() -> None:
         action="store_true",
         help="do not fill the machine's preference clip cache before the warm settings",
     )
+    parser.add_argument(
+        "--trace",
+        action="store_true",
+        help="also print where each answer's wait went (the page's answer request, pushed "
+        "states, video events; TRACE), pooled over the settings run",
+    )
     args = parser.parse_args()
+    args.trace_lines = [] if args.trace else None
     if not args.no_prepare:
         # what a server does in the background for its preference studies, once per
         # machine (app.workers.prepare_clips); the cold setting starts from an empty cache
@@ -496,6 +573,8 @@ def main() -> None:
         results["cold_first_clip_since_serve_s"] = max(since_serve)
     print("\n".join(header + rows))
     print(results)
+    if args.trace_lines:
+        print("\n".join(trace_table(args.trace_lines)))
     if not args.no_write:
         from bench.report import update_results, write_rows
 
