@@ -37,7 +37,6 @@ import os
 import secrets
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import timedelta
 from typing import Any
@@ -303,17 +302,17 @@ class Supervisor:
         if now - self._idle_since < idle_s:
             return
         self._idle_since = now  # (looked again only after another idle_s)
-        if first and self._prepare_first_queries(db, before=self._stop_ahead):
+        if first and self._prepare_first_queries(db):
             return  # (the clips ahead go on once the first queries are made)
         if ahead and not drawing:
             self._draw_clips_ahead(db)
 
-    def _prepare_first_queries(self, db: Session, before: Callable[[], None]) -> bool:
+    def _prepare_first_queries(self, db: Session) -> bool:
         """Make the first queries of the participants yet to start, in the background
         (``app.workers.first_query``): their Start then shows the first clip at once, also
         after the server restarts. Each trial is tried once per process (one that fails is
-        left to its worker); one cut short is tried again. ``before`` is called first if
-        there are any (the drawing ahead stops: these come first). Whether it started any."""
+        left to its worker); one cut short is tried again. The drawing ahead stops for them
+        (they come first). Whether it started any."""
         from app.models import Study
         from app.services.next_query import first_queries
         from app.workers.first_query import prepare_in_background
@@ -326,7 +325,7 @@ class Supervisor:
         ]
         if not todo:
             return False
-        before()
+        self._stop_ahead()
         self._first_tried.update(todo)
         self._first_batch = set(todo)
         self._first_making = prepare_in_background(todo, self.settings)
