@@ -28,18 +28,32 @@ MDP choices where the appendix is silent or literal reading fails:
   as ``truncated``.
 
 The authors' rules (``rules="authors"``, their ``reaching_saywerEF.py`` in
-misoshiruseijin/robosuite) change the start and the horizon, nothing else:
+misoshiruseijin/robosuite, run as their scripts run it: a Sawyer under OSC_POSITION at
+``control_freq=20``) change the geometry of a decision, the start and the horizon:
 
-- s0: the arm's home pose (grip site at about (-0.103, 0.0)) moved by 100 random steps,
-  each drawn U(-1, 1) x 0.05 per axis in the controller's normalised units, i.e. up to
-  2.5 mm (robosuite's OSC_POSITION maps 1 to its default ``output_max`` of 0.05 m); a
+- a decision moves the gripper by up to ``AUTHORS_STEP_SIZE`` = 1 cm per axis. Their
+  controller re-anchors its goal at the measured position every 50 ms decision and the
+  arm (kp 150) gets about 1.1 cm of the commanded 5 cm per decision at full speed,
+  ramping up from 0.46 cm over about ten decisions from rest (measured on robosuite 1.5.2
+  with their Sawyer, controller and base offset). This project keeps its point-mass arm
+  (the goal moves by the step, the arm settles on it within the decision, so the state
+  stays Markov in (x, y)) with their mean speed: a greedy policy needs 18 decisions from
+  their start into the target area, as theirs does (the minimum of their episode lengths
+  in their logs, 18.2-18.8; their oracle's last 100 training episodes took 20.4);
+- s0: their arm's home, the grip site at ``AUTHORS_HOME_XY`` (17.9 cm left of the red
+  line, on the target's centre line in y), moved by 100 random steps, each drawn
+  U(-1, 1) x 0.05 per axis in the controller's normalised units, i.e. up to 0.5 mm here; a
   step that would leave the boundary P is ignored, as in any decision. The end point has
-  a standard deviation of about 1.4 cm per axis around home, 5 cm left of the red line;
-- horizon 1000 decisions; the episode ends on success, as under the appendix rules;
-- what stays this project's: decisions at 5 Hz with ``STEP_SIZE`` per unit action and the
-  height held by the controller, so the action is (dx, dy): the authors' 4-d action with
-  dz locked and a gripper dimension that does nothing (SB3's automatic target entropy is
-  then -2 here against their -4).
+  a standard deviation of about 2.9 mm per axis (theirs, measured: about 2 mm);
+- boundary P widened to x in [-0.30, 0.15] so that it holds their start (theirs is the
+  table's edge, tested 15 cm ahead of the action; this Panda reaches no further than
+  x = -0.30 at the gripper's height);
+- horizon ``AUTHORS_REACHING_HORIZON`` = 900 decisions: their env's 1000 counts the 100
+  start steps, which go through its ``step`` (their logs' episode lengths stop at 900);
+  the episode ends on success, as under the appendix rules;
+- what stays this project's: the Panda, the gripper's height held by the controller, so
+  the action is (dx, dy): the authors' 4-d action with dz locked and a gripper dimension
+  that does nothing (SB3's automatic target entropy is then -2 here against their -4).
 
 The reward stays 1 per success in the env; the authors' 100 per success is the learner's
 ``reward_scale`` (``learners.evaluative.config.AUTHORS_REWARD_SCALE``).
@@ -67,10 +81,16 @@ from sim.base import TaskError
 
 REACHING_SCENE_GRAPH_NAMES: list[str] = list(catalog.REACHING_SIM.scene_graph_names)
 EEF_HEIGHT = 0.10
+AUTHORS_STEP_SIZE = 0.01
+"""Metres per decision for a unit action under the authors' rules (their arm's mean speed)."""
+AUTHORS_HOME_XY = (-0.229, 0.001)
+"""Their Sawyer's grip site at its home pose (world x, y; robosuite 1.5.2, their base offset)."""
 AUTHORS_START_STEPS = 100
-AUTHORS_START_NOISE = 0.05 * 0.05
+AUTHORS_START_NOISE = 0.05 * AUTHORS_STEP_SIZE
 """Largest displacement per axis of one start step under the authors' rules (metres):
-their noise strength 0.05 times OSC_POSITION's output_max 0.05 m."""
+their noise strength 0.05 in the controller's normalised units."""
+AUTHORS_REACHING_HORIZON = 900
+"""Decisions per episode under the authors' rules (their 1000 less the 100 start steps)."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +116,20 @@ class ReachingLayout:
 
 
 REACHING_LAYOUT = ReachingLayout()
+AUTHORS_REACHING_LAYOUT = ReachingLayout(workspace_low=(-0.30, -0.30))
+"""The layout under the authors' rules: P widened to hold their start (the module doc)."""
+
+
+def reaching_geometry(rules: str) -> tuple[ReachingLayout, float]:
+    """The layout and the metres per unit action of Reaching-Sim under ``rules``."""
+    return (
+        (AUTHORS_REACHING_LAYOUT, AUTHORS_STEP_SIZE)
+        if rules == "authors"
+        else (
+            REACHING_LAYOUT,
+            STEP_SIZE,
+        )
+    )
 
 
 def reaching_scene_graph(state: np.ndarray, layout: ReachingLayout = REACHING_LAYOUT) -> np.ndarray:
@@ -163,7 +197,7 @@ class ReachingSimEnv(RobotTaskEnv):
     """Reaching-Sim as a gymnasium env (see the module doc for the MDP).
 
     Parameters: those of :class:`sim._robosuite.RobotTaskEnv`; ``rules="authors"`` changes
-    the start and horizon, and ``scene_graph="authors"`` is the same partition here (the
+    the step, the start, the boundary and the horizon (the module doc), and ``scene_graph="authors"`` is the same partition here (the
     authors' one-hot 3 x 3 cells of the post-step position are Table 2's four lines).
     """
 
@@ -172,9 +206,16 @@ class ReachingSimEnv(RobotTaskEnv):
     task_class = ReachingTask
 
     def __init__(self, **options: Any) -> None:
+        rules = options.get("rules", "appendix")
+        layout, step_size = reaching_geometry(rules)
+        options.setdefault("step_size", step_size)
+        if rules == "authors" and options.get("max_episode_steps") is None:
+            options["max_episode_steps"] = AUTHORS_REACHING_HORIZON
         super().__init__(**options)
-        self.home_xy = self.eef_pos()[:2].copy()
-        self.layout = REACHING_LAYOUT
+        self.home_xy = (
+            np.array(AUTHORS_HOME_XY) if rules == "authors" else self.eef_pos()[:2].copy()
+        )
+        self.layout = layout
         self.height = TABLE_TOP_Z + EEF_HEIGHT
         lo = np.asarray(self.layout.workspace_low) - 0.05
         hi = np.asarray(self.layout.workspace_high) + 0.05

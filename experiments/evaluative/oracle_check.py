@@ -205,7 +205,7 @@ def reaching_steps(oracle: Any, episodes: int, rules: str, cap: int = 200) -> di
     taken, optimal, failures = [], [], 0
     for i in range(episodes):
         obs, _ = env.reset(seed=300_000 + i)
-        best, n, info = steps_to_go(obs), 0, {}
+        best, n, info = steps_to_go(obs, env.unwrapped.layout, env.unwrapped.step_size), 0, {}
         while n < cap:
             obs, _, terminated, _, info = env.step(oracle.best_action(obs))
             n += 1

@@ -179,7 +179,8 @@ def make_teacher(spec: RunSpec) -> Any:
     if spec.teacher == "exact":
         if not profile(spec.task).exact_teacher:
             raise ValueError(f"the exact teacher exists for {', '.join(EXACT_TASKS)} only")
-        oracle: Any = ExactReachingTeacher(gamma=config_for(spec).gamma)
+        config = config_for(spec)
+        oracle: Any = ExactReachingTeacher.for_rules(config.task_rules, gamma=config.gamma)
     elif spec.teacher == "oracle":
         rules = config_for(spec).task_rules
         oracle = EFOracle.load(oracle_path(spec.task, rules), rule=spec.oracle_rule, seed=spec.seed)

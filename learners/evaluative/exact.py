@@ -30,7 +30,8 @@ class ExactReachingTeacher(BuiltInTeacher):
     """Evaluative feedback from Reaching-Sim's optimal Q (the module doc gives the model).
 
     gamma: the discount of Q* (the learners' 0.99).
-    step_size / layout: the task's (``sim.reaching`` defaults).
+    step_size / layout: the task's (``sim.reaching``'s under the appendix rules by default;
+        :meth:`for_rules` gives each rules' own).
     """
 
     wants_snapshots = False
@@ -41,6 +42,14 @@ class ExactReachingTeacher(BuiltInTeacher):
         self.gamma = float(gamma)
         self.step_size = float(step_size if step_size is not None else STEP_SIZE)
         self.layout = layout if layout is not None else REACHING_LAYOUT
+
+    @classmethod
+    def for_rules(cls, rules: str, gamma: float = 0.99) -> ExactReachingTeacher:
+        """The exact teacher of Reaching-Sim on ``rules`` (their step and boundary P)."""
+        from sim.reaching import reaching_geometry
+
+        layout, step_size = reaching_geometry(rules)
+        return cls(gamma=gamma, step_size=step_size, layout=layout)
 
     def next_state(self, state: np.ndarray, action: np.ndarray) -> np.ndarray:
         """s': the commanded move from s, or s itself where the boundary P rejects it."""

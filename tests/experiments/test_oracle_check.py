@@ -10,15 +10,15 @@ from experiments.evaluative.oracle_check import LabelledStep, rule_label, score
 from learners.evaluative.exact import ExactReachingTeacher
 from learners.evaluative.tasks import make_env
 from learners.teacher import BAD, GOOD, EvaluativeQuery
-from sim.reaching import REACHING_LAYOUT
+from sim.reaching import AUTHORS_REACHING_LAYOUT, AUTHORS_STEP_SIZE
 
-L = REACHING_LAYOUT
+L = AUTHORS_REACHING_LAYOUT
 
 
 def greedy(obs: np.ndarray) -> np.ndarray:
     """Full steps toward a point 4 mm inside the target area: an optimal policy."""
     goal = np.clip(obs, [L.red_x + 0.004, L.blue_y + 0.004], [L.green_x - 0.004, L.black_y - 0.004])
-    return np.clip((goal - obs) / 0.025, -1.0, 1.0)
+    return np.clip((goal - obs) / AUTHORS_STEP_SIZE, -1.0, 1.0)
 
 
 def test_rule_label_by_hand():
@@ -33,7 +33,7 @@ def test_rule_label_by_hand():
 @pytest.fixture(scope="module")
 def sample():
     env = make_env("reaching-sim", rules="authors")
-    exact = ExactReachingTeacher()
+    exact = ExactReachingTeacher.for_rules("authors")
     records = []
     for i, (x, y) in enumerate([(-0.14, 0.0), (-0.11, 0.05), (0.12, 0.2), (0.0, -0.24)]):
         env.reset(seed=i)

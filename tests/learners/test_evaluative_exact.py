@@ -52,3 +52,15 @@ def test_an_action_the_boundary_rejects_stays_put(teacher):
     assert teacher.next_state(s, np.array([-1.0, 0.0])) == pytest.approx(s)
     assert ask(teacher, s, [-1.0, 0.0]) == BAD
     assert ask(teacher, s, [1.0, 0.0]) == GOOD
+
+
+def test_authors_geometry_by_hand():
+    """The authors' rules: 1 cm per decision, P widened to x >= -0.30."""
+    teacher = ExactReachingTeacher.for_rules("authors", gamma=G)
+    assert teacher.steps_to_go(np.array([-0.229, 0.001])) == 18  # their start: 17.9 cm
+    assert teacher.steps_to_go(np.array([-0.10, 0.0])) == 5
+    # -0.295 - 1 cm leaves P: the action is ignored and the arm stays
+    assert teacher.q_value(np.array([-0.295, 0.0]), np.array([-1.0, 0.0])) == pytest.approx(G**25)
+    assert teacher.best_q(np.array([-0.295, 0.0])) == pytest.approx(G**24)
+    assert ask(teacher, [-0.295, 0.0], [1.0, 0.3]) == GOOD
+    assert ask(teacher, [-0.295, 0.0], [0.4, 0.0]) == BAD  # 24.1 steps left: 25

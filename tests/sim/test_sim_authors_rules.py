@@ -12,7 +12,14 @@ from learners.evaluative.strategies import make_strategy
 from learners.evaluative.tasks import make_env, scene_graph_fn
 from sim.base import TaskError
 from sim.placing import PLACING_LAYOUT, placing_authors_scene_graph
-from sim.reaching import AUTHORS_START_NOISE, AUTHORS_START_STEPS, REACHING_LAYOUT, steps_to_go
+from sim.reaching import (
+    AUTHORS_HOME_XY,
+    AUTHORS_REACHING_LAYOUT,
+    AUTHORS_START_NOISE,
+    AUTHORS_START_STEPS,
+    AUTHORS_STEP_SIZE,
+    steps_to_go,
+)
 
 
 @pytest.fixture(scope="module")
@@ -29,30 +36,46 @@ def placing():
     env.close()
 
 
-def test_reaching_authors_start_is_a_random_walk_around_home(reaching):
-    assert reaching.max_episode_steps == 1000
+def test_reaching_authors_start_is_a_random_walk_around_their_home(reaching):
+    assert reaching.max_episode_steps == 900  # their 1000 less the 100 start steps
+    assert reaching.step_size == AUTHORS_STEP_SIZE == 0.01
     home = reaching.home_xy
-    assert home[0] == pytest.approx(-0.103, abs=0.003) and home[1] == pytest.approx(0.0, abs=1e-3)
+    assert tuple(home) == AUTHORS_HOME_XY
+    assert AUTHORS_REACHING_LAYOUT.red_x - home[0] == pytest.approx(0.179)  # 17.9 cm left
     starts = np.array([reaching.reset(seed=s)[0] for s in range(40)])
-    # a sum of 100 uniform steps of half-width 2.5 mm: sd 2.5 mm * sqrt(100 / 3) = 1.44 cm
+    # a sum of 100 uniform steps of half-width 0.5 mm: sd 0.5 mm * sqrt(100 / 3) = 2.9 mm
     sd = AUTHORS_START_NOISE * np.sqrt(AUTHORS_START_STEPS / 3)
-    assert sd == pytest.approx(0.0144, abs=1e-4)
+    assert sd == pytest.approx(0.00289, abs=1e-5)
     assert np.all(np.abs(starts - home) < 5 * sd + 0.003)  # + the arm's settling error
     assert np.std(starts, axis=0) == pytest.approx([sd, sd], rel=0.35)
-    assert not any(REACHING_LAYOUT.in_target(s) for s in starts)
+    assert not any(AUTHORS_REACHING_LAYOUT.in_target(s) for s in starts)
     again = reaching.reset(seed=7)[0]
     assert again == pytest.approx(starts[7], abs=1e-6)  # seeded
 
 
-def test_reaching_authors_episode_runs_to_1000_and_ends_on_success(reaching):
+def test_reaching_authors_full_speed_takes_18_decisions_as_theirs(reaching):
+    """Their greedy policy needs 18 decisions from their start (their logs' shortest
+    episodes: 18.2-18.8 on average); 17.9 cm at 1 cm per decision here."""
+    for seed in range(3):
+        reaching.reset(seed=seed)
+        n, terminated = 0, False
+        while not terminated and n < 40:
+            _, r, terminated, _, _ = reaching.step([1.0, 0.0])
+            n += 1
+        assert terminated and r == 1.0 and n == 18
+
+
+def test_reaching_authors_episode_runs_to_900_and_ends_on_success(reaching):
     reaching.reset(seed=0)
-    for _ in range(999):
+    for _ in range(899):
         _, r, terminated, truncated, _ = reaching.step([-1.0, 0.0])  # away, then held at P
         assert not terminated and not truncated and r == 0.0
+    # held at P's edge (the arm lags its goal by about 5 mm at the end of its reach)
+    assert reaching.state()[0] == pytest.approx(AUTHORS_REACHING_LAYOUT.workspace_low[0], abs=0.01)
     _, _, terminated, truncated, _ = reaching.step([-1.0, 0.0])
     assert truncated and not terminated
     reaching.reset(seed=0)
-    reaching.place([-0.06, 0.0])
+    reaching.place([-0.055, 0.0])  # 5 mm from the target: one decision
     _, r, terminated, _, info = reaching.step([1.0, 0.0])
     assert r == 1.0 and terminated and info["is_success"]
 
@@ -130,7 +153,7 @@ def test_authors_scale_pays_100_per_success(reaching):
         reward_scale=AUTHORS_REWARD_SCALE["reaching-sim"],
     )
     env.reset(seed=1)
-    reaching.place([-0.06, 0.0])
+    reaching.place([-0.055, 0.0])  # 5 mm from the target: one decision
     env.last_obs = reaching.state()
     _, r, terminated, _, _ = env.step(np.array([1.0, 0.0]))
     assert terminated and r == 100.0
@@ -138,22 +161,22 @@ def test_authors_scale_pays_100_per_success(reaching):
 
 
 @pytest.mark.parametrize(
-    "start", [(-0.14, 0.0), (-0.11, -0.24), (0.12, 0.28), (-0.19, 0.2), (0.0, -0.29)]
+    "start", [(-0.229, 0.0), (-0.14, 0.0), (-0.11, -0.24), (0.12, 0.28), (-0.29, 0.2), (0.0, -0.29)]
 )
 def test_steps_to_go_model_matches_the_env(reaching, start):
     """The point-mass model's fewest decisions equal what the env takes with the greedy
     controller (move each axis by up to one step toward the target area)."""
     reaching.reset(seed=0)
     s = reaching.place(list(start))
-    expected = steps_to_go(s)
-    lay = REACHING_LAYOUT
+    lay, step = AUTHORS_REACHING_LAYOUT, AUTHORS_STEP_SIZE
+    expected = steps_to_go(s, lay, step)
     n = 0
-    while n < 40:
+    while n < 60:
         n += 1
         goal = np.clip(
             s, [lay.red_x + 0.004, lay.blue_y + 0.004], [lay.green_x - 0.004, lay.black_y - 0.004]
         )
-        s, _, terminated, _, _ = reaching.step(np.clip((goal - s) / 0.025, -1, 1))
+        s, _, terminated, _, _ = reaching.step(np.clip((goal - s) / step, -1, 1))
         if terminated:
             break
     assert n == expected
