@@ -49,6 +49,10 @@ TABLE_TOP_Z = 0.8
 CONTROL_FREQ = 5
 STEP_SIZE = 0.025
 """Metres per decision for a unit action of the arm tasks (12.5 cm/s at 5 Hz)."""
+AUTHORS_STEP_SIZE = 0.01
+"""Metres per decision for a unit action under the authors' rules: their arm's mean speed
+(robosuite's OSC_POSITION at control_freq 20, kp 150: about 1.1 cm per 50 ms decision at
+full speed, from 0.46 cm at rest; see ``sim.reaching``)."""
 APPENDIX_HORIZON = 50
 """Decisions per episode under the appendix rules (10 s at 5 Hz)."""
 AUTHORS_HORIZON = 1000

@@ -36,15 +36,37 @@ MDP choices where the appendix is silent:
   -1 otherwise (dropped elsewhere). Horizon: 50 decisions (10 s), ``truncated``.
 
 The authors' rules (``rules="authors"``, their ``ball_basket.py`` in
-misoshiruseijin/robosuite, as their learners ran it):
+misoshiruseijin/robosuite, as their learners ran it: a Sawyer under OSC_POSITION at
+``control_freq=20``, the ball in the hand at the start):
 
+- the gripper opens gradually: their gripper's command moves the fingers by 0.01 of their
+  range per 2 ms substep (0.25 per 50 ms decision) in the command's direction, and the ball
+  comes loose once the fingers have opened past its diameter, about 7 opening decisions in a
+  row from closed (more with the fingers' lag). Here a gripper level starts at +1, moves by
+  ``AUTHORS_GRIP_RATE`` = 0.25 times the sign of each decision's gripper command (clipped to
+  [-1, 1]), and the ball is released on the decision it falls below
+  ``AUTHORS_RELEASE_LEVEL`` = -0.7: 7 opening decisions from closed. The state's gripper
+  dimension is, as theirs, the sign of the last gripper command (+1 closed or none yet;
+  -1 after the release);
+- a decision moves the grip site by up to ``AUTHORS_STEP_SIZE`` = 1 cm per axis (their arm's
+  mean speed, as in Reaching-Sim: ``sim.reaching``);
+- s0: their start, the gripper on the hoop's centre line in y, 1.9 cm above the hoop's top,
+  as far back in x as this Panda reaches (x = -0.22, 19.4 cm from the hoop's footprint; theirs
+  21 cm), moved by 50 random steps of up to 0.05 x 1 cm per axis, each kept only inside P;
+- the no-entry zone reaches 3 cm above the hoop's top (theirs: 3 cm; 6 cm under the
+  appendix rules);
 - success is counted as the ball leaves the hand: a release while the grip site is above
   the hoop's footprint (inside the beams' square, i.e. the hoop's half size in x and y,
   and higher than its top) succeeds, reward +1; there is no ring to pass;
 - a release anywhere else pays 0 (their drop penalty is commented out);
 - the episode ends on success, on a release elsewhere or on a collision, as here;
-  horizon 1000 decisions;
+  horizon 950 decisions (their 1000 counts the 50 start steps, which go through their
+  env's ``step``);
 - the ball still falls for up to 1 s inside the release step, so clips show it.
+
+Kept this project's: the hoop (a 15.2 cm square footprint; theirs 20 cm), the boundary P
+checked on the commanded position (theirs: the measured one plus 7 cm times the action),
+and a held ball touching the hoop ending the episode.
 
 ``scene_graph="authors"`` is their abstract state: one-hot 3 x-cells (left of beam1,
 between, right of beam2) x 3 y-cells (in front of beam3, between, behind beam4) of Table
@@ -73,6 +95,7 @@ from robosuite.models.arenas import TableArena
 
 from sim import catalog
 from sim._robosuite import (
+    AUTHORS_STEP_SIZE,
     TABLE_TOP_Z,
     FreeCamera,
     RobotTaskEnv,
@@ -155,6 +178,17 @@ class PlacingLayout:
 
 
 PLACING_LAYOUT = PlacingLayout()
+AUTHORS_PLACING_LAYOUT = PlacingLayout(zone_clearance=0.03)
+"""The layout under the authors' rules: their no-entry zone's roof (the module doc)."""
+AUTHORS_GRIP_RATE = 0.25
+"""Change of the gripper level per decision under the authors' rules (their 0.01 per substep)."""
+AUTHORS_RELEASE_LEVEL = -0.7
+"""The gripper level below which the ball comes loose under the authors' rules."""
+AUTHORS_PLACING_START_STEPS = 50
+AUTHORS_PLACING_START_HEIGHT = 0.019
+"""Their start's height above the hoop's top (metres)."""
+AUTHORS_PLACING_HORIZON = 950
+"""Decisions per episode under the authors' rules (their 1000 less the 50 start steps)."""
 
 
 def placing_scene_graph(state: np.ndarray, layout: PlacingLayout = PLACING_LAYOUT) -> np.ndarray:
@@ -319,7 +353,8 @@ class PlacingSimEnv(RobotTaskEnv):
     """Placing-Sim as a gymnasium env (see the module doc for the MDP).
 
     Parameters: those of :class:`sim._robosuite.RobotTaskEnv`; ``rules="authors"`` changes
-    success, miss and horizon, ``scene_graph="authors"`` is their 36-cell partition.
+    the gripper, the step, the start, success, miss and horizon (the module doc),
+    ``scene_graph="authors"`` is their 36-cell partition.
     """
 
     name = catalog.PLACING_SIM.name
@@ -328,8 +363,15 @@ class PlacingSimEnv(RobotTaskEnv):
 
     def __init__(self, **options: Any) -> None:
         self.holding = True
+        rules = options.get("rules", "appendix")
+        if rules == "authors":
+            options.setdefault("step_size", AUTHORS_STEP_SIZE)
+            if options.get("max_episode_steps") is None:
+                options["max_episode_steps"] = AUTHORS_PLACING_HORIZON
         super().__init__(**options)
-        self.layout = PLACING_LAYOUT
+        self.layout = AUTHORS_PLACING_LAYOUT if rules == "authors" else PLACING_LAYOUT
+        self.grip_level = 1.0  # the authors' rules: how far the fingers are closed (+1)
+        self.grip_sign = 1.0  # the authors' rules: the sign of the last gripper command
         lo = np.asarray([*self.layout.workspace_low, -1.0]) - [0.05, 0.05, 0.05, 0.0]
         hi = np.asarray([*self.layout.workspace_high, 1.0]) + [0.05, 0.05, 0.05, 0.0]
         self.observation_space = gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
@@ -360,8 +402,9 @@ class PlacingSimEnv(RobotTaskEnv):
 
     # -- state ---------------------------------------------------------------------------
     def state(self) -> np.ndarray:
-        """The low-level state: the measured grip-site (x, y, z) and the gripper (+1 holding)."""
-        g = 1.0 if self.holding else -1.0
+        """The low-level state: the measured grip-site (x, y, z) and the gripper (+1 holding;
+        under the authors' rules the sign of the last gripper command while holding)."""
+        g = (self.grip_sign if self.rules == "authors" else 1.0) if self.holding else -1.0
         return np.array([*self.eef_pos(), g], dtype=np.float32)
 
     def ball_pos(self) -> np.ndarray:
@@ -393,14 +436,39 @@ class PlacingSimEnv(RobotTaskEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.holding = True
-        self._teleport(self.layout.draw_start(self.np_random))
+        self.grip_level, self.grip_sign = 1.0, 1.0
+        start = (
+            self.authors_start()
+            if self.rules == "authors"
+            else self.layout.draw_start(self.np_random)
+        )
+        self._teleport(start)
         self.elapsed_steps = 0
         self.last_action = np.zeros(4)
         return self.state(), {"is_success": False}
 
+    def authors_start(self) -> np.ndarray:
+        """Their s0: on the hoop's centre line in y, 1.9 cm above its top, at P's back edge
+        in x, moved by 50 random steps of up to 0.05 of a step per axis, each kept only
+        inside P."""
+        lay = self.layout
+        p = np.array([lay.workspace_low[0], lay.hoop_centre[1], lay.hoop_top])
+        p[2] += AUTHORS_PLACING_START_HEIGHT
+        steps = self.np_random.uniform(-1.0, 1.0, size=(AUTHORS_PLACING_START_STEPS, 3))
+        for d in steps * 0.05 * self.step_size:
+            if lay.allowed(p + d):
+                p = p + d
+        return p
+
     def step(self, action: Any):
         a = self._next_decision(action)
-        if self.holding and a[3] < 0.0:
+        if self.holding and self.rules == "authors":
+            self.grip_sign = -1.0 if a[3] < 0.0 else 1.0
+            level = self.grip_level + AUTHORS_GRIP_RATE * float(np.sign(a[3]))
+            self.grip_level = float(np.clip(level, -1.0, 1.0))
+            if self.grip_level < AUTHORS_RELEASE_LEVEL:
+                return self._release()
+        elif self.holding and a[3] < 0.0:
             return self._release()
         candidate = self.goal + a[:3] * self.step_size
         blocked = not self.layout.allowed(candidate)
@@ -461,11 +529,16 @@ class PlacingSimEnv(RobotTaskEnv):
     # -- moments -------------------------------------------------------------------------
     def _extra_snapshot(self) -> dict[str, Any]:
         t = self.task
-        return {"holding": self.holding, "relpose": self._model.eq_data[t.grasp_eq].copy()}
+        return {
+            "holding": self.holding,
+            "relpose": self._model.eq_data[t.grasp_eq].copy(),
+            "grip": (self.grip_level, self.grip_sign),
+        }
 
     def _restore_extra(self, extra: dict[str, Any]) -> None:
         t = self.task
         self.holding = bool(extra["holding"])
+        self.grip_level, self.grip_sign = extra.get("grip", (1.0, 1.0))
         self._model.eq_data[t.grasp_eq] = extra["relpose"]
         self._data.eq_active[t.grasp_eq] = 1 if self.holding else 0
 

@@ -71,6 +71,7 @@ from robosuite.models.arenas import TableArena
 
 from sim import catalog
 from sim._robosuite import (
+    AUTHORS_STEP_SIZE,
     STEP_SIZE,
     TABLE_TOP_Z,
     FreeCamera,
@@ -81,8 +82,6 @@ from sim.base import TaskError
 
 REACHING_SCENE_GRAPH_NAMES: list[str] = list(catalog.REACHING_SIM.scene_graph_names)
 EEF_HEIGHT = 0.10
-AUTHORS_STEP_SIZE = 0.01
-"""Metres per decision for a unit action under the authors' rules (their arm's mean speed)."""
 AUTHORS_HOME_XY = (-0.229, 0.001)
 """Their Sawyer's grip site at its home pose (world x, y; robosuite 1.5.2, their base offset)."""
 AUTHORS_START_STEPS = 100

@@ -11,7 +11,11 @@ from learners.evaluative.feedback_env import FeedbackEnv
 from learners.evaluative.strategies import make_strategy
 from learners.evaluative.tasks import make_env, scene_graph_fn
 from sim.base import TaskError
-from sim.placing import PLACING_LAYOUT, placing_authors_scene_graph
+from sim.placing import (
+    AUTHORS_PLACING_LAYOUT,
+    PLACING_LAYOUT,
+    placing_authors_scene_graph,
+)
 from sim.reaching import (
     AUTHORS_HOME_XY,
     AUTHORS_REACHING_LAYOUT,
@@ -80,23 +84,74 @@ def test_reaching_authors_episode_runs_to_900_and_ends_on_success(reaching):
     assert r == 1.0 and terminated and info["is_success"]
 
 
-def test_placing_authors_release_above_the_footprint_succeeds(placing):
-    assert placing.max_episode_steps == 1000
+def open_until_released(env, most: int = 20) -> tuple[int, float, dict]:
+    """Send opening commands with no motion until the episode ends: (decisions, reward, info)."""
+    for n in range(1, most + 1):
+        _, r, terminated, _, info = env.step([0, 0, 0, -1.0])
+        if terminated:
+            return n, r, info
+    raise AssertionError(f"no release after {most} opening decisions")
+
+
+def test_placing_authors_start_step_and_horizon(placing):
+    assert placing.max_episode_steps == 950  # their 1000 less the 50 start steps
+    assert placing.step_size == 0.01
+    lay = AUTHORS_PLACING_LAYOUT
+    starts = np.array([placing.reset(seed=s)[0] for s in range(20)])
+    expected = [lay.workspace_low[0], lay.hoop_centre[1], lay.hoop_top + 0.019]
+    # 50 uniform steps of half-width 0.5 mm (sd 2 mm); in x half of them leave P (ignored)
+    assert np.abs(starts[:, :3] - expected).max() < 0.012
+    assert np.all(starts[:, 3] == 1.0)  # no gripper command yet: closed
+    assert lay.hoop_top + lay.zone_clearance == pytest.approx(1.038)  # their roof: 3 cm
+    # 19.4 cm to the footprint at 1 cm per decision (theirs: 21 cm)
+    assert lay.beams()[0] - lay.workspace_low[0] == pytest.approx(0.194)
+
+
+def test_placing_authors_ball_comes_loose_after_seven_opening_decisions(placing):
     placing.reset(seed=0)
     hx, hy, _ = PLACING_LAYOUT.hoop_centre
     r_out = PLACING_LAYOUT.outer_radius
     # near the footprint's corner, inside it: no ring to pass (the appendix rule needs one)
     placing.place([hx + r_out - 0.01, hy - r_out + 0.01, 1.10])
-    _, r, terminated, _, info = placing.step([0, 0, 0, -1.0])
+    for _ in range(6):  # the level: 1 - 0.25 k > -0.7 for k <= 6
+        s, r, terminated, _, info = placing.step([0, 0, 0, -1.0])
+        assert not terminated and r == 0.0 and s[3] == -1.0  # the last command's sign
+    _, r, terminated, _, info = placing.step([0, 0, 0, -1.0])  # 1 - 1.75 = -0.75: loose
     assert r == 1.0 and terminated and info["is_success"] and info["released"]
+
+
+def test_placing_authors_closing_commands_undo_opening(placing):
+    placing.reset(seed=0)
+    hx, hy, _ = PLACING_LAYOUT.hoop_centre
+    placing.place([hx, hy, 1.10])
+    for _ in range(4):  # the level 1 -> 0
+        placing.step([0, 0, 0, -1.0])
+    s, *_ = placing.step([0, 0, 0, 1.0])  # 0 -> 0.25
+    assert s[3] == 1.0
+    n, r, info = open_until_released(placing)  # 0.25 - 0.25 n < -0.7: n = 4
+    assert n == 4 and r == 1.0 and info["is_success"]
 
 
 def test_placing_authors_release_beside_the_footprint_pays_zero(placing):
     placing.reset(seed=0)
     hx, hy, _ = PLACING_LAYOUT.hoop_centre
     placing.place([hx - PLACING_LAYOUT.outer_radius - 0.06, hy, 1.10])
-    _, r, terminated, _, info = placing.step([0, 0, 0, -1.0])
-    assert r == 0.0 and terminated and not info["is_success"]
+    n, r, info = open_until_released(placing)
+    assert n == 7 and r == 0.0 and not info["is_success"]
+
+
+def test_placing_authors_snapshot_keeps_the_gripper_level(placing):
+    placing.reset(seed=0)
+    hx, hy, _ = PLACING_LAYOUT.hoop_centre
+    placing.place([hx, hy, 1.10])
+    for _ in range(5):
+        placing.step([0, 0, 0, -1.0])
+    snap = placing.snapshot()
+    placing.step([0, 0, 0, 1.0])
+    placing.step([0, 0, 0, 1.0])
+    placing.restore(snap)
+    n, _, _ = open_until_released(placing)  # the level -0.25 again: 2 more
+    assert n == 2
 
 
 def test_placing_appendix_release_beside_pays_minus_one():
