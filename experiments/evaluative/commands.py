@@ -27,6 +27,13 @@ def train_oracle_command(
         help="'appendix' (shaped reward, this project's rules) or 'authors' (their way: sparse "
         "reward, their task rules, 150k steps; resumes from OUT/TASK-authors if stopped).",
     ),
+    wide_starts: float = typer.Option(
+        0.0,
+        min=0.0,
+        max=1.0,
+        help="Reaching-Sim: the share of training episodes started at a uniform point of P "
+        "outside the target (its folder then ends in -wideNN).",
+    ),
 ) -> None:
     """Train the SAC oracle (synthetic human) of a task."""
     import dataclasses
@@ -47,6 +54,11 @@ def train_oracle_command(
         raise typer.BadParameter("--task-rules must be 'appendix' or 'authors'")
     if steps is not None:
         config = dataclasses.replace(config, total_steps=steps)
+    if wide_starts:
+        if task != "reaching-sim":
+            raise typer.BadParameter("--wide-starts exists for reaching-sim only")
+        config = dataclasses.replace(config, wide_starts=wide_starts)
+        folder = folder.with_name(f"{folder.name}-wide{round(wide_starts * 100):02d}")
     result = train_oracle(task, folder, config, seed=seed, resume=resume, ship=ship)
     typer.echo(f"best: {result['best']}")
 

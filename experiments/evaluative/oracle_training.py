@@ -55,6 +55,9 @@ class OracleConfig:
     reward_scale: factor on the task reward while training.
     shaped: add the task's potential-based shaping (False: the sparse task reward alone).
     task_rules: the task rules the oracle trains and is evaluated on (``sim.base.TASK_RULES``).
+    wide_starts: the share of training episodes that start at a uniform point of the
+        boundary P outside the target area instead of the task's own start (Reaching-Sim
+        only; :class:`WideStarts`); evaluations keep the task's start.
     The other fields are SB3 SAC's.
     """
 
@@ -75,6 +78,7 @@ class OracleConfig:
     reward_scale: float = 1.0
     shaped: bool = True
     task_rules: str = "appendix"
+    wide_starts: float = 0.0
 
 
 # The robot tasks' oracles: a faster learning rate, a short warm-up and frequent evaluations.
@@ -189,6 +193,36 @@ class PotentialShaping(gym.Wrapper):
         return obs, shaped, terminated, truncated, info
 
 
+class WideStarts(gym.Wrapper):
+    """Starts a ``share`` of episodes at a uniform point of Reaching-Sim's boundary P outside
+    the target area (the arm placed there at rest), the others at the task's start.
+
+    Why: the authors' start barely varies, so an oracle trained from it sees one corridor
+    from the start to the target, while the learners it labels wander off it early on. The
+    episode is the task's in everything else (reward, horizon, rules)."""
+
+    def __init__(self, env: gym.Env, share: float, seed: int) -> None:
+        super().__init__(env)
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"wide_starts must be within [0, 1], got {share}")
+        if not hasattr(env.unwrapped, "layout") or not hasattr(env.unwrapped.layout, "in_target"):
+            raise ValueError("wide starts exist for Reaching-Sim only")
+        self.share = float(share)
+        self._rng = np.random.default_rng(seed + 7919)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        if self.share and self._rng.random() < self.share:
+            base = self.env.unwrapped
+            lay = base.layout
+            while True:
+                point = self._rng.uniform(lay.workspace_low, lay.workspace_high)
+                if not lay.in_target(point):
+                    break
+            obs = base.place(point)
+        return obs, info
+
+
 def evaluate_oracle(
     model: Any,
     task: str,
@@ -270,6 +304,8 @@ def train_oracle(
 
     def shaped_env() -> gym.Env:
         env = make_env(task, seed=seed, rules=config.task_rules)
+        if config.wide_starts:
+            env = WideStarts(env, config.wide_starts, seed)
         return PotentialShaping(env, task, config.gamma, config.reward_scale, config.shaped)
 
     def make_sac(env: gym.Env) -> Any:

@@ -8,7 +8,11 @@ import gzip
 import json
 import shutil
 
-from experiments.evaluative.oracle_training import AUTHORS_ORACLE_PRESETS, train_oracle
+import numpy as np
+import pytest
+
+from experiments.evaluative.oracle_training import AUTHORS_ORACLE_PRESETS, WideStarts, train_oracle
+from learners.evaluative.tasks import make_env
 
 
 def tiny(total_steps: int):
@@ -47,3 +51,23 @@ def test_a_stopped_run_resumes_with_its_buffer(tmp_path):
     assert second["trained_steps"] == 60
     steps = [json.loads(line)["step"] for line in (out / "log.jsonl").read_text().splitlines()]
     assert steps == [20, 40, 60]
+
+
+def test_wide_starts_spread_over_p_outside_the_target():
+    env = WideStarts(make_env("reaching-sim", rules="authors"), 1.0, seed=0)
+    lay = env.unwrapped.layout
+    starts = np.array([env.reset(seed=i)[0] for i in range(12)])
+    assert all(lay.in_workspace(s) and not lay.in_target(s) for s in starts)
+    assert np.all(np.std(starts, axis=0) > 0.05)  # the task's own start: sd 3 mm
+    narrow = WideStarts(env.env, 0.0, seed=0)
+    own = np.array([narrow.reset(seed=i)[0] for i in range(4)])
+    assert np.all(np.abs(own - env.unwrapped.home_xy) < 0.02)
+    with pytest.raises(ValueError, match="within"):
+        WideStarts(env.env, 1.5, seed=0)
+    env.close()
+
+
+def test_a_wide_start_run_trains(tmp_path):
+    config = dataclasses.replace(tiny(20), wide_starts=0.5)
+    result = train_oracle("reaching-sim", tmp_path / "wide", config, seed=0)
+    assert result["trained_steps"] == 20 and result["config"]["wide_starts"] == 0.5
