@@ -158,6 +158,11 @@ def simulate_command(
         help="Synthetic human: 'oracle' (the shipped SAC oracle of the task rules) or "
         "'exact' (Reaching-Sim's optimal Q).",
     ),
+    oracle_file: Path | None = typer.Option(
+        None,
+        help="An SB3 SAC zip that answers instead of the shipped oracle (--teacher oracle), "
+        "e.g. one oracle-check did not accept; its name goes into summary.csv's teacher.",
+    ),
 ) -> None:
     """Run EF/DREF/SAC against the task's oracle: per-step logs, summary.csv and plots.
 
@@ -183,6 +188,11 @@ def simulate_command(
         raise typer.BadParameter(f"--teacher must be one of {', '.join(TEACHERS)}")
     if teacher == "exact" and task not in EXACT_TASKS:
         raise typer.BadParameter(f"--teacher exact exists for {', '.join(EXACT_TASKS)} only")
+    if oracle_file is not None:
+        if teacher != "oracle":
+            raise typer.BadParameter("--oracle-file answers as --teacher oracle only")
+        if not oracle_file.is_file():
+            raise typer.BadParameter(f"no oracle file at {oracle_file}", param_hint="--oracle-file")
     scale: float | None = None
     if reward_scale == "authors":
         scale = AUTHORS_REWARD_SCALE.get(task)
@@ -251,6 +261,7 @@ def simulate_command(
         checkpoint_every=checkpoint_every,
         oracle_rule=oracle_rule,
         teacher=teacher,
+        oracle_file=None if oracle_file is None else str(oracle_file.resolve()),
     )
     typer.echo(f"summary: {summary}")
 

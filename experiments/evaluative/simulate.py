@@ -112,6 +112,9 @@ class RunSpec:
     query_probability: ``ef-match``'s p (set by :func:`resolve_matched` from the DREF row).
     teacher: ``oracle`` (the task's shipped SAC oracle for the run's task rules) or
         ``exact`` (Reaching-Sim's optimal Q, ``learners.evaluative.exact``).
+    oracle_file: an SB3 SAC zip that answers instead of the shipped oracle (``teacher``
+        ``oracle`` only), e.g. one ``dualguide oracle-check`` did not accept, to measure what
+        its labels do; its file name goes into the summary's ``teacher`` column.
     """
 
     task: str
@@ -128,6 +131,7 @@ class RunSpec:
     oracle_rule: str = "sign-safe"
     query_probability: float | None = None
     teacher: str = "oracle"
+    oracle_file: str | None = None
 
     @property
     def key(self) -> str:
@@ -169,13 +173,15 @@ def make_teacher(spec: RunSpec) -> Any:
     """The run's synthetic human (None for plain SAC), wrapped in a noisy teacher if asked.
 
     ``oracle``: the shipped SAC oracle of the task and of the run's task rules
-    (``oracle_path``); ``exact``: Reaching-Sim's optimal Q.
+    (``oracle_path``), or the run's ``oracle_file``; ``exact``: Reaching-Sim's optimal Q.
     """
     from learners.evaluative.exact import ExactReachingTeacher
     from learners.evaluative.teachers import EFOracle, NoisyTeacher, oracle_path
 
     if not _entry(spec.algo).asks:
         return None
+    if spec.oracle_file and spec.teacher != "oracle":
+        raise ValueError(f"an oracle file answers as the teacher 'oracle', not {spec.teacher!r}")
     if spec.teacher == "exact":
         if not profile(spec.task).exact_teacher:
             raise ValueError(f"the exact teacher exists for {', '.join(EXACT_TASKS)} only")
@@ -183,12 +189,23 @@ def make_teacher(spec: RunSpec) -> Any:
         oracle: Any = ExactReachingTeacher.for_rules(config.task_rules, gamma=config.gamma)
     elif spec.teacher == "oracle":
         rules = config_for(spec).task_rules
-        oracle = EFOracle.load(oracle_path(spec.task, rules), rule=spec.oracle_rule, seed=spec.seed)
+        path = spec.oracle_file or oracle_path(spec.task, rules)
+        oracle = EFOracle.load(path, rule=spec.oracle_rule, seed=spec.seed)
     else:
         raise ValueError(f"unknown teacher {spec.teacher!r}; choose one of {', '.join(TEACHERS)}")
     if spec.mistake_prob or spec.skip_prob:
         return NoisyTeacher(oracle, spec.mistake_prob, spec.skip_prob, seed=spec.seed + 31)
     return oracle
+
+
+def teacher_label(spec: RunSpec) -> str:
+    """The summary's ``teacher`` column: the teacher, its oracle file if not the shipped
+    one, its rule and its noise."""
+    file = f"file={Path(spec.oracle_file).name}, " if spec.oracle_file else ""
+    return (
+        f"{spec.teacher}({file}rule={spec.oracle_rule}, mistake={spec.mistake_prob}, "
+        f"skip={spec.skip_prob})"
+    )
 
 
 def _truncate_log(path: Path, last_step: int) -> None:
@@ -296,10 +313,7 @@ def run_one(spec: RunSpec, progress: Any = None) -> dict[str, Any]:
         "eval_episodes": spec.eval_episodes,
         "preset": spec.preset or spec.task,
         "overrides": json.dumps(spec.overrides, sort_keys=True),
-        "teacher": "none"
-        if teacher is None
-        else f"{spec.teacher}(rule={spec.oracle_rule}, mistake={spec.mistake_prob}, "
-        f"skip={spec.skip_prob})",
+        "teacher": "none" if teacher is None else teacher_label(spec),
         "task_rules": learner.config.task_rules,
         "scene_graph": learner.config.scene_graph,
         "reward_scale": learner.config.reward_scale,

@@ -145,3 +145,60 @@ def test_ef_match_without_a_finished_dref_run_is_refused(tmp_path):
     result = CliRunner().invoke(cli, args)
     assert result.exit_code != 0
     assert "needs the finished DREF run" in str(result.exception)
+
+
+def _tiny_oracle(path):
+    """An untrained SAC of Lunar-Lander's spaces: an oracle no check would accept."""
+    from stable_baselines3 import SAC
+
+    from learners.evaluative.tasks import make_env
+
+    SAC("MlpPolicy", make_env("lunar-lander"), policy_kwargs={"net_arch": [8, 8]}, seed=3).save(
+        path
+    )
+    return path
+
+
+def test_an_oracle_file_answers_instead_of_the_shipped_oracle(tmp_path):
+    import torch as th
+
+    from experiments.evaluative.simulate import make_teacher
+
+    zip_path = _tiny_oracle(tmp_path / "rejected.zip")
+    spec = RunSpec("lunar-lander", "ef-100", 0, 40, str(tmp_path), oracle_file=str(zip_path))
+    mine = make_teacher(spec).model.policy.state_dict()
+    shipped = make_teacher(RunSpec("lunar-lander", "ef-100", 0, 40, str(tmp_path)))
+    assert mine.keys() == shipped.model.policy.state_dict().keys()
+    assert mine["actor.latent_pi.0.weight"].shape == (8, 8)  # the file's [8, 8] nets, not [64, 64]
+    from stable_baselines3 import SAC
+
+    saved = SAC.load(zip_path, device="cpu").policy.state_dict()
+    assert all(th.equal(mine[k], saved[k]) for k in saved)
+
+    args = [
+        "simulate", "--task", "lunar-lander", "--algo", "ef-100", "--seeds", "1",
+        "--steps", "40", "--out", str(tmp_path / "out"), "--preset", "lunar-lander-cpu",
+        "--learning-starts", "20", "--net-arch", "16,16", "--batch-size", "16",
+        "--eval-episodes", "1", "--oracle-rule", "authors", "--oracle-file", str(zip_path),
+    ]  # fmt: skip
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    (row,) = _rows(tmp_path / "out" / "lunar-lander" / "summary.csv")
+    assert row["teacher"] == "oracle(file=rejected.zip, rule=authors, mistake=0.0, skip=0.0)"
+    assert int(row["feedback_count"]) == 40
+
+
+def test_a_missing_oracle_file_or_one_beside_the_exact_teacher_is_refused(tmp_path):
+    base = [
+        "simulate", "--task", "reaching-sim", "--algo", "ef-100", "--seeds", "1",
+        "--steps", "10", "--out", str(tmp_path),
+    ]  # fmt: skip
+    result = CliRunner().invoke(cli, [*base, "--oracle-file", str(tmp_path / "none.zip")])
+    assert result.exit_code != 0 and "no oracle file at" in result.output
+    assert not (tmp_path / "reaching-sim").exists()
+    zip_path = tmp_path / "some.zip"
+    zip_path.write_bytes(b"PK")
+    result = CliRunner().invoke(
+        cli, [*base, "--oracle-file", str(zip_path), "--teacher", "exact"]
+    )
+    assert result.exit_code != 0 and "--teacher oracle only" in result.output
