@@ -198,7 +198,5 @@ def test_a_missing_oracle_file_or_one_beside_the_exact_teacher_is_refused(tmp_pa
     assert not (tmp_path / "reaching-sim").exists()
     zip_path = tmp_path / "some.zip"
     zip_path.write_bytes(b"PK")
-    result = CliRunner().invoke(
-        cli, [*base, "--oracle-file", str(zip_path), "--teacher", "exact"]
-    )
+    result = CliRunner().invoke(cli, [*base, "--oracle-file", str(zip_path), "--teacher", "exact"])
     assert result.exit_code != 0 and "--teacher oracle only" in result.output
