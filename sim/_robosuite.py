@@ -59,6 +59,18 @@ AUTHORS_HORIZON = 1000
 """Decisions per episode under the authors' rules (their robosuite fork's horizon)."""
 
 
+def bounded_random_walk(
+    rng: np.random.Generator, start: np.ndarray, steps: int, scale: float, keep: Any
+) -> np.ndarray:
+    """The authors' start noise: ``steps`` moves of up to ``scale`` per axis (uniform), each
+    kept only where ``keep(point)`` holds (their start steps go through their env's bounds)."""
+    p = np.asarray(start, dtype=float).copy()
+    for d in rng.uniform(-1.0, 1.0, size=(steps, p.size)) * scale:
+        if keep(p + d):
+            p = p + d
+    return p
+
+
 @dataclass(frozen=True)
 class RobotPhysics:
     """How the arm is simulated: physics timestep, OSC stiffness, substeps per OSC update."""

@@ -100,6 +100,7 @@ from sim._robosuite import (
     FreeCamera,
     RobotTaskEnv,
     TabletopTask,
+    bounded_random_walk,
 )
 from sim.base import TaskError
 
@@ -454,11 +455,9 @@ class PlacingSimEnv(RobotTaskEnv):
         lay = self.layout
         p = np.array([lay.workspace_low[0], lay.hoop_centre[1], lay.hoop_top])
         p[2] += AUTHORS_PLACING_START_HEIGHT
-        steps = self.np_random.uniform(-1.0, 1.0, size=(AUTHORS_PLACING_START_STEPS, 3))
-        for d in steps * 0.05 * self.step_size:
-            if lay.allowed(p + d):
-                p = p + d
-        return p
+        return bounded_random_walk(
+            self.np_random, p, AUTHORS_PLACING_START_STEPS, 0.05 * self.step_size, lay.allowed
+        )
 
     def step(self, action: Any):
         a = self._next_decision(action)

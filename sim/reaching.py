@@ -77,6 +77,7 @@ from sim._robosuite import (
     FreeCamera,
     RobotTaskEnv,
     TabletopTask,
+    bounded_random_walk,
 )
 from sim.base import TaskError
 
@@ -243,11 +244,13 @@ class ReachingSimEnv(RobotTaskEnv):
         """The authors' s0: home moved by 100 random steps, each kept only inside P (drawn
         again in the rare case that it ends inside the target)."""
         while True:
-            xy = self.home_xy.copy()
-            steps = self.np_random.uniform(-1.0, 1.0, size=(AUTHORS_START_STEPS, 2))
-            for d in steps * AUTHORS_START_NOISE:
-                if self.layout.in_workspace(xy + d):
-                    xy = xy + d
+            xy = bounded_random_walk(
+                self.np_random,
+                self.home_xy,
+                AUTHORS_START_STEPS,
+                AUTHORS_START_NOISE,
+                self.layout.in_workspace,
+            )
             if not self.layout.in_target(xy):
                 return xy
 
