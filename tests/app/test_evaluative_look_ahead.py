@@ -93,14 +93,19 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     trial_dir = clips / str(rows[0][5])
     assert ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
     assert set(trial_dir.glob("*.mp4")) == {clips / r[3] for r in rows}, server.tail()
-    # where every answer's branch was ready, the web process stored the next query at the
-    # answer (the candidate's clip, app.services.next_query); no candidate is left over
+    # where every answer's branch was ready, the next query was stored at the answer: by
+    # the web process from the candidate (its clip's name, app.services.next_query), or by
+    # the worker, which goes on the moment the answer is committed and can store it first
+    # (the row's unique (trial, seq) settles that race; the clip existed before the answer
+    # either way, checked above). The web process stores some; no candidate is left over.
     promoted = [
         seq
         for seq in range(1, len(rows))
         if rows[seq][3] == f"{rows[0][5]}/{seq:05d}-{_tag(rows[seq - 1][4])}-a.mp4"
     ]
-    assert set(ahead) <= set(promoted), (promoted, ahead, [r[3] for r in rows])
+    own = [seq for seq in range(1, len(rows)) if rows[seq][3] == f"{rows[0][5]}/{seq:05d}-a.mp4"]
+    assert set(ahead) <= set(promoted) | set(own), (promoted, ahead, [r[3] for r in rows])
+    assert set(ahead) & set(promoted), (promoted, ahead, [r[3] for r in rows])
     assert list((trial_dir / "next").glob("*")) == []
 
     # the same queries as the plain learner with this seed and these answers

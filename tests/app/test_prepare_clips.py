@@ -13,12 +13,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.workers.clip_cache import ClipCache, clip_cache_for
 from app.workers.clips import write_clip
 from app.workers.learners import SimClipRenderer, clip_cache_salt
 from app.workers.prepare_clips import (
+    _TrajectoryFrames,
     _write_status,
     clips_to_draw,
     draw_clips,
@@ -92,9 +94,24 @@ def test_each_moment_is_drawn_once_into_the_same_clips(setup, tmp_path):
     moments = {(traj, start + i) for traj, start, ms in clips for i in range(len(ms))}
     shown = sum(len(ms) for _traj, _start, ms in clips)
     assert counting.drawn == len(moments) < shown  # the clips overlap; each frame drawn once
-    for _traj, _start, ms in clips:  # each clip as if drawn on its own
-        alone = write_clip(renderer.frames(ms), tmp_path / "alone.mp4", renderer.fps)
-        assert fresh.path(fresh.key(ms)).read_bytes() == alone.read_bytes()
+    shared = _TrajectoryFrames(renderer)
+    for traj, start, ms in sorted(clips, key=lambda clip: clip[:2]):  # as if drawn on its own
+        own = renderer.frames(ms)
+        assert all(np.array_equal(a, b) for a, b in zip(shared.of(traj, start, ms), own, strict=True))
+        # the cached clip plays those frames (compared decoded: x264's bytes for the same
+        # frames are not the same on every machine, a byte of one frame's size apart)
+        alone = write_clip(own, tmp_path / "alone.mp4", renderer.fps)
+        cached, drawn = _decoded(fresh.path(fresh.key(ms))), _decoded(alone)
+        assert len(cached) == len(drawn) == len(ms)
+        for a, b in zip(cached, drawn, strict=True):
+            assert np.abs(a.astype(int) - b.astype(int)).mean() < 1.0
+
+
+def _decoded(path: Path) -> list[np.ndarray]:
+    import av
+
+    with av.open(str(path)) as container:
+        return [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
 
 
 def test_the_salt_is_known_without_a_renderer():
