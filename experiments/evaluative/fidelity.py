@@ -182,11 +182,18 @@ class PairedTest:
     def sentence(self) -> str:
         """One line for RESULTS.md."""
         n = len(self.seeds)
+        head = f"{label(self.a)} − {label(self.b)} ({self.metric}, {n} paired seeds): "
         if n < 2:
             return f"{label(self.a)} vs {label(self.b)} ({self.metric}): fewer than 2 paired seeds"
+        if not np.isfinite(self.t):  # no spread in the differences: no t statistic
+            if self.mean_difference == 0:
+                return head + "identical on every seed (difference 0); no test"
+            return (
+                head + f"the same difference, {self.mean_difference:+.1f}, on every seed; no test"
+            )
         return (
-            f"{label(self.a)} − {label(self.b)} ({self.metric}, {n} paired seeds): "
-            f"mean difference {self.mean_difference:+.1f}; paired t({n - 1}) = {self.t:.2f}, "
+            head
+            + f"mean difference {self.mean_difference:+.1f}; paired t({n - 1}) = {self.t:.2f}, "
             f"p = {self.p_t:.3f}; Wilcoxon signed-rank p = {self.p_wilcoxon:.3f}"
         )
 

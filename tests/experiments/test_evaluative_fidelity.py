@@ -112,3 +112,17 @@ def test_authors_figures_and_section(task_dir):
     assert "| DREF | 2,500 | 3 | 158.3 ± " in section
     assert "| 18 |" in section  # the authors' DREF at 2.5k
     assert "DREF − EF-match (cumulative_reward, 3 paired seeds)" in section
+
+
+def test_paired_tests_of_runs_with_no_spread_say_so(tmp_path):
+    d = tmp_path / "reaching-sim"
+    for seed in range(3):  # DREF = EF-100 on every seed; EF-match 2,500 / 50 = 50 fewer
+        _write_run(d, "dref", seed, 25, query_every=1)
+        _write_run(d, "ef-100", seed, 25, query_every=1)
+        _write_run(d, "ef-match", seed, 50, query_every=1)
+    curves = read_curves(d)
+    same = paired_test(curves, "dref", "ef-100", 2500, "successes")
+    assert same.mean_difference == 0 and not math.isfinite(same.t)
+    assert same.sentence().endswith("identical on every seed (difference 0); no test")
+    shifted = paired_test(curves, "dref", "ef-match", 2500, "successes").sentence()
+    assert shifted.endswith("the same difference, +50.0, on every seed; no test"), shifted
