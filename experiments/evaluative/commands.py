@@ -6,6 +6,7 @@ Heavy imports (torch, SB3, robosuite) happen inside the commands so ``--help`` s
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -34,33 +35,57 @@ def train_oracle_command(
         help="Reaching-Sim: the share of training episodes started at a uniform point of P "
         "outside the target (its folder then ends in -wideNN).",
     ),
+    full_budget: bool = typer.Option(
+        False,
+        help="Train every step of the budget: no stop at the preset's target return or success "
+        "rate (best.zip is still the best evaluation; the folder then ends in -full).",
+    ),
 ) -> None:
     """Train the SAC oracle (synthetic human) of a task."""
+    from experiments.evaluative.oracle_training import train_oracle
+
+    try:
+        config, folder = oracle_config(task, out, task_rules, steps, wide_starts, full_budget)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    result = train_oracle(task, folder, config, seed=seed, resume=resume, ship=ship)
+    typer.echo(f"best: {result['best']}")
+
+
+def oracle_config(
+    task: str,
+    out: Path,
+    task_rules: str = "appendix",
+    steps: int | None = None,
+    wide_starts: float = 0.0,
+    full_budget: bool = False,
+) -> tuple[Any, Path]:
+    """``train-oracle``'s settings and folder for its options (ValueError: a bad combination)."""
     import dataclasses
 
-    from experiments.evaluative.oracle_training import (
-        AUTHORS_ORACLE_PRESETS,
-        ORACLE_PRESETS,
-        train_oracle,
-    )
+    from experiments.evaluative.oracle_training import AUTHORS_ORACLE_PRESETS, ORACLE_PRESETS
 
     if task_rules == "authors":
         if task not in AUTHORS_ORACLE_PRESETS:
-            raise typer.BadParameter(f"no authors' oracle preset for {task}")
+            raise ValueError(f"no authors' oracle preset for {task}")
         config, folder = AUTHORS_ORACLE_PRESETS[task], out / f"{task}-authors"
     elif task_rules == "appendix":
+        if task not in ORACLE_PRESETS:
+            raise ValueError(f"no oracle preset for {task}")
         config, folder = ORACLE_PRESETS[task], out / task
     else:
-        raise typer.BadParameter("--task-rules must be 'appendix' or 'authors'")
+        raise ValueError("--task-rules must be 'appendix' or 'authors'")
     if steps is not None:
         config = dataclasses.replace(config, total_steps=steps)
     if wide_starts:
         if task != "reaching-sim":
-            raise typer.BadParameter("--wide-starts exists for reaching-sim only")
+            raise ValueError("--wide-starts exists for reaching-sim only")
         config = dataclasses.replace(config, wide_starts=wide_starts)
         folder = folder.with_name(f"{folder.name}-wide{round(wide_starts * 100):02d}")
-    result = train_oracle(task, folder, config, seed=seed, resume=resume, ship=ship)
-    typer.echo(f"best: {result['best']}")
+    if full_budget:
+        config = dataclasses.replace(config, target_return=None, target_success=None)
+        folder = folder.with_name(f"{folder.name}-full")
+    return config, folder
 
 
 @cli.command("eval-oracle")

@@ -71,3 +71,28 @@ def test_a_wide_start_run_trains(tmp_path):
     config = dataclasses.replace(tiny(20), wide_starts=0.5)
     result = train_oracle("reaching-sim", tmp_path / "wide", config, seed=0)
     assert result["trained_steps"] == 20 and result["config"]["wide_starts"] == 0.5
+
+
+def test_full_budget_trains_past_the_target(tmp_path):
+    from experiments.evaluative.commands import oracle_config
+
+    preset, folder = oracle_config("lunar-lander", tmp_path)
+    assert preset.target_return == 250.0 and folder == tmp_path / "lunar-lander"
+    full, folder = oracle_config("lunar-lander", tmp_path, full_budget=True)
+    assert (full.target_return, full.target_success) == (None, None)
+    assert full.total_steps == preset.total_steps and folder == tmp_path / "lunar-lander-full"
+    wide, folder = oracle_config("reaching-sim", tmp_path, "authors", 10, 0.5, True)
+    assert (wide.total_steps, wide.wide_starts) == (10, 0.5)
+    assert folder == tmp_path / "reaching-sim-authors-wide50-full"
+    with pytest.raises(ValueError, match="reaching-sim only"):
+        oracle_config("lunar-lander", tmp_path, wide_starts=0.5)
+    with pytest.raises(ValueError, match="no authors' oracle preset"):
+        oracle_config("lunar-lander", tmp_path, "authors")
+    # a run that stops nowhere trains its whole budget though every evaluation succeeds
+    tiny_full = dataclasses.replace(tiny(40), target_success=0.0)
+    stopped = train_oracle("reaching-sim", tmp_path / "stops", tiny_full, seed=0)
+    assert stopped["trained_steps"] == 20  # the first evaluation reached the target
+    unstopped = dataclasses.replace(tiny_full, target_success=None)
+    assert (
+        train_oracle("reaching-sim", tmp_path / "goes-on", unstopped, seed=0)["trained_steps"] == 40
+    )
