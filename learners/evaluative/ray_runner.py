@@ -52,6 +52,11 @@ class _ActorSink:
     def __call__(self, key: str, steps: int) -> None:
         self.actor.report.remote(key, steps)
 
+    def flush(self) -> None:
+        """Until the actor has every message sent so far (an actor runs one caller's calls
+        in the order they were made, so the answer to a later call means they are in)."""
+        _ray().get(self.actor.ping.remote())
+
 
 class _ProgressLog:
     """Collects progress messages until the driver drains them (a Ray actor)."""
@@ -66,9 +71,16 @@ class _ProgressLog:
         out, self.messages = self.messages, []
         return out
 
+    def ping(self) -> None:
+        """Nothing: its answer tells a caller that its earlier messages are in."""
 
-def _call(fn: Callable[[Any, ProgressSink], Any], item: Any, sink: ProgressSink) -> Any:
-    return fn(item, sink)
+
+def _call(fn: Callable[[Any, ProgressSink], Any], item: Any, sink: _ActorSink) -> Any:
+    """One item's run; its result is returned once its progress messages are in, so the
+    driver's drain after the result has the run's last one."""
+    result = fn(item, sink)
+    sink.flush()
+    return result
 
 
 def init_ray(address: str | None, num_cpus: int | None = None) -> bool:

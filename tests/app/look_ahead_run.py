@@ -77,15 +77,44 @@ def kill_worker(db_file: Path) -> tuple[int, int]:
         con.close()
 
 
+class PausedWorker:
+    """The trial's worker stopped (SIGSTOP) until :meth:`resume`, at the latest after
+    ``limit_s`` (a worker stopped inside a write would hold the database's lock).
+
+    While a worker is stopped, the web process is the only one that can store the next
+    query at an answer: the race between the two writers (settled by the unique
+    (trial, seq) row, ``app.services.next_query``) is decided for the web process.
+    """
+
+    def __init__(self, db_file: Path, limit_s: float = 5.0) -> None:
+        con = sqlite3.connect(db_file, timeout=30)
+        try:
+            (self.pid,) = con.execute("select worker_pid from trial").fetchone()
+        finally:
+            con.close()
+        os.kill(self.pid, signal.SIGSTOP)
+        self._timer = threading.Timer(limit_s, self.resume)
+        self._timer.start()
+
+    def resume(self) -> None:
+        self._timer.cancel()
+        try:
+            os.kill(self.pid, signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+
+
 def answer_each_query(
     server: Any,
     token: str,
     choose: Callable[[dict], str],
     on_start: Callable[[dict], None] | None = None,
+    after_answer: Callable[[dict], None] | None = None,
 ) -> tuple[dict[int, float], list[str]]:
     """Start ``server`` (a bench ``LoopbackServer``), answer each query of the participant's trial with the key
     ``choose`` gives until the trial is over, stop the server: (sent, errors).
-    ``on_start``: called with the Start's reply (the page state)."""
+    ``on_start``: called with the Start's reply (the page state); ``after_answer``: with
+    the query once its answer's request has returned."""
     sent: dict[int, float] = {}
     errors: list[str] = []
 
@@ -111,6 +140,8 @@ def answer_each_query(
                     key = choose(q)
                     sent[q["seq"]] = time.time()
                     http.post(f"{api}/answer", json={"query_id": q["id"], "key": key})
+                    if after_answer is not None:
+                        after_answer(q)
                 errors.append("timed out")
         except Exception as exc:  # noqa: BLE001 (reported by the caller's assertion)
             errors.append(repr(exc))

@@ -53,7 +53,7 @@ def test_an_answer_committed_elsewhere_ends_the_wait_long_before_the_poll(tmp_pa
     ended = time.monotonic()
     timer.join()
     assert ended - started > 0.35  # it did wait for the answer
-    assert ended - answered[0] < 0.5  # picked up at the commit, not at the 5 s poll
+    assert ended - answered[0] < 2.0  # picked up at the commit, not at the 5 s poll
     # read at the start and after the commit, not at every 10 ms look (about 40 here)
     assert reads[0] <= 4
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from app.core.config import Settings
 from app.services.next_query import _tag
 from tests.app.look_ahead_run import (
+    PausedWorker,
     ahead_files,
     answer_each_query,
     kill_worker,
@@ -38,11 +39,11 @@ KEYS = {"u": 1, "t": -1, "y": 0}
 def _wait_until_drawn(folder: Path, seq: int, after: float = 0.0) -> int:
     """Until the worker has left the next query of all three answers to query ``seq`` on
     disk (``app.services.next_query``) made after ``after``, or at least one and no more
-    for 3 s (a spare learner is built once per wait, so the first queries have fewer
+    for 6 s (a spare learner is built once per wait, so the first queries have fewer
     branches; the trial's last steps have no next query): how many."""
     return wait_for_clips(
         folder,
-        lambda n, still_s: n >= 3 or (n >= 1 and still_s > 3.0),
+        lambda n, still_s: n >= 3 or (n >= 1 and still_s > 6.0),
         after,
         timeout=90.0,
         pattern=f"{seq + 1:05d}-*.json",
@@ -62,6 +63,7 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     server = lb.LoopbackServer(data, learner_factory="bench/training_factory.py", env=env)
     drawn: dict[int, int] = {}
     killed: list[tuple[int, int]] = []
+    paused: list[PausedWorker] = []
     keys = list(KEYS)
 
     def choose(q: dict) -> str:
@@ -70,9 +72,15 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
         if q["seq"] == KILL_AT and not killed:
             killed.append(kill_worker(data / "dualguide.db"))
             drawn[q["seq"]] = _wait_until_drawn(folder, q["seq"], after=time.time() - 0.5)
+        if drawn[q["seq"]] >= 3:  # the web process alone may store the next query
+            paused.append(PausedWorker(data / "dualguide.db"))
         return keys[q["seq"] % len(keys)]
 
-    sent, errors = answer_each_query(server, token, choose)
+    def resume(q: dict) -> None:
+        while paused:
+            paused.pop().resume()
+
+    sent, errors = answer_each_query(server, token, choose, after_answer=resume)
     assert not errors, f"{errors}\n{server.tail()}"
     rows, n_queries, (seed, number, position, status, trial_id) = trial_record(
         data / "dualguide.db", "q.seq, q.step, q.info, q.clip_path, r.answer, q.trial_id"
@@ -93,19 +101,16 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     trial_dir = clips / str(rows[0][5])
     assert ahead_files(trial_dir / "ahead") == []  # the branches not chosen: no file left
     assert set(trial_dir.glob("*.mp4")) == {clips / r[3] for r in rows}, server.tail()
-    # where every answer's branch was ready, the next query was stored at the answer: by
-    # the web process from the candidate (its clip's name, app.services.next_query), or by
-    # the worker, which goes on the moment the answer is committed and can store it first
-    # (the row's unique (trial, seq) settles that race; the clip existed before the answer
-    # either way, checked above). The web process stores some; no candidate is left over.
+    # where every answer's branch was ready, the web process stored the next query at the
+    # answer (the candidate's clip, app.services.next_query); no candidate is left over.
+    # (The worker was stopped over those answers: it goes on the moment an answer is
+    # committed and may store the query first, a race the row's unique (trial, seq) settles.)
     promoted = [
         seq
         for seq in range(1, len(rows))
         if rows[seq][3] == f"{rows[0][5]}/{seq:05d}-{_tag(rows[seq - 1][4])}-a.mp4"
     ]
-    own = [seq for seq in range(1, len(rows)) if rows[seq][3] == f"{rows[0][5]}/{seq:05d}-a.mp4"]
-    assert set(ahead) <= set(promoted) | set(own), (promoted, ahead, [r[3] for r in rows])
-    assert set(ahead) & set(promoted), (promoted, ahead, [r[3] for r in rows])
+    assert set(ahead) <= set(promoted), (promoted, ahead, [r[3] for r in rows])
     assert list((trial_dir / "next").glob("*")) == []
 
     # the same queries as the plain learner with this seed and these answers

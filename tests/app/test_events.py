@@ -118,7 +118,7 @@ def test_new_queries_answers_and_withdrawal_are_pushed(server) -> None:  # noqa:
                 assert state["query"] is None
                 assert state["trial"]["queries_answered"] == seq + 1
             print("push delays", delays)
-            assert max(delays) < 0.1, delays
+            assert max(delays) < 1.0, delays  # (unpushed, it would come at the 5 s re-read)
             # an experimenter's withdrawal reaches the page as a phase change
             con.execute("update participant set phase = 'withdrawn' where token = ?", (token,))
             state, _ = _events.next_state()

@@ -97,7 +97,9 @@ def test_each_moment_is_drawn_once_into_the_same_clips(setup, tmp_path):
     shared = _TrajectoryFrames(renderer)
     for traj, start, ms in sorted(clips, key=lambda clip: clip[:2]):  # as if drawn on its own
         own = renderer.frames(ms)
-        assert all(np.array_equal(a, b) for a, b in zip(shared.of(traj, start, ms), own, strict=True))
+        assert all(
+            np.array_equal(a, b) for a, b in zip(shared.of(traj, start, ms), own, strict=True)
+        )
         # the cached clip plays those frames (compared decoded: x264's bytes for the same
         # frames are not the same on every machine, a byte of one frame's size apart)
         alone = write_clip(own, tmp_path / "alone.mp4", renderer.fps)

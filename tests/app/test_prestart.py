@@ -43,9 +43,11 @@ def test_first_and_next_trials_start_ahead_and_time_from_arrival(tmp_path, app_s
         assert first["seq"] == 0
         started_at = _trial(db, token, 0)[2]
         assert started_at is not None
-        from datetime import datetime
+        from datetime import UTC, datetime
 
-        assert datetime.fromisoformat(started_at).timestamp() >= before - 0.05
+        stamp = datetime.fromisoformat(started_at)  # (SQLite keeps UTC without its offset)
+        stamp = stamp if stamp.tzinfo else stamp.replace(tzinfo=UTC)
+        assert stamp.timestamp() >= before - 0.05
 
         # answer trial 1 to its end; trial 2 is asked before "Continue"
         while client.get(f"/p/{token}/api/state").json()["phase"] == "trial":

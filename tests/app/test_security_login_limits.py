@@ -91,21 +91,25 @@ def test_a_username_is_limited_per_address_and_a_lock_ends_no_session(
     owner.close()
 
 
-def _median_seconds(client: httpx.Client, token: str, user: str, n: int = 5) -> float:
-    times = []
+def _median_seconds(
+    client: httpx.Client, token: str, users: tuple[str, ...], n: int = 5
+) -> list[float]:
+    """Each user's median time of ``n`` wrong passwords, the users' tries taken in turn (a
+    change in the machine's load falls on all of them alike)."""
+    times: dict[str, list[float]] = {user: [] for user in users}
     for _ in range(n):
-        start = time.perf_counter()
-        assert _try(client, token, user, "wrong-password").status_code == 401
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        for user in users:
+            start = time.perf_counter()
+            assert _try(client, token, user, "wrong-password").status_code == 401
+            times[user].append(time.perf_counter() - start)
+    return [statistics.median(times[user]) for user in users]
 
 
 def test_unknown_username_costs_the_same_as_a_wrong_password(tmp_path, live_server) -> None:
     server, data = serve(live_server, tmp_path)
     with _client(server.url) as (client, token):
         _try(client, token, "warm-up", "x")
-        known = _median_seconds(client, token, "exp")
-        unknown = _median_seconds(client, token, "nobody-here")
+        known, unknown = _median_seconds(client, token, ("exp", "nobody-here"))
     assert known > 0.005  # an argon2 check, not a dictionary lookup
     assert 0.5 < unknown / known < 2.0, (known, unknown)
 

@@ -77,7 +77,7 @@ def test_simulate_on_local_ray_writes_the_pools_files_and_resumes(tmp_path: Path
 
 RUNNER_AND_PREFERENCE = textwrap.dedent(
     """
-    import json, sys, time
+    import json, sys
     from pathlib import Path
     import ray
     from learners.evaluative.ray_runner import RayRunner, init_ray
@@ -89,8 +89,7 @@ RUNNER_AND_PREFERENCE = textwrap.dedent(
 
     def work(item, progress):
         for step in (1, 2, 3):
-            progress(f"item{item}", step * item)
-        time.sleep(0.2)
+            progress(f"item{item}", step * item)  # (its last one in before the result)
         return (item, ray.get_runtime_context().get_assigned_resources())
 
     results, progress = {}, {}

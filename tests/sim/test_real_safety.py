@@ -97,19 +97,19 @@ def test_steps_hold_200_ms_and_are_never_faster_than_5_hz():
 
 def test_watchdog_fires_once_per_starvation():
     calls = []
-    dog = Watchdog(0.2, lambda: calls.append(time.monotonic()))
+    dog = Watchdog(1.0, lambda: calls.append(time.monotonic()))
     try:
-        time.sleep(0.4)
+        time.sleep(1.2)
         assert calls == []  # not armed before the first step
         fed = time.monotonic()
         dog.feed()
-        time.sleep(0.6)
-        assert len(calls) == 1 and calls[0] - fed >= 0.2
+        time.sleep(2.0)
+        assert len(calls) == 1 and calls[0] - fed >= 1.0
         for _ in range(5):  # steps arriving in time keep it quiet
             dog.feed()
             time.sleep(0.05)
         dog.disarm()
-        time.sleep(0.4)
+        time.sleep(1.2)
         assert len(calls) == 1 and dog.fired == 1
     finally:
         dog.close()
