@@ -185,6 +185,8 @@ class PairedTest:
         head = f"{label(self.a)} − {label(self.b)} ({self.metric}, {n} paired seeds): "
         if n < 2:
             return f"{label(self.a)} vs {label(self.b)} ({self.metric}): fewer than 2 paired seeds"
+        if not np.isfinite(self.mean_difference):
+            return head + "a value is missing (nan); no test"
         if not np.isfinite(self.t):  # no spread in the differences: no t statistic
             if self.mean_difference == 0:
                 return head + "identical on every seed (difference 0); no test"

@@ -135,6 +135,7 @@ class StepClock:
         self._now, self._sleep = now, sleep
         self._start: float | None = None
         self.late = 0  # steps that began after their slot (the learner was slow)
+        self.late_s = 0.0  # by how much, in all
 
     def reset(self) -> None:
         """Forget the previous step (an episode's start): the next one begins at once."""
@@ -150,6 +151,7 @@ class StepClock:
                 now = due
             elif now - due > 0.1 * self.period:
                 self.late += 1
+                self.late_s += now - due
         self._start = now
         return now
 

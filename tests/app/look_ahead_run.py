@@ -79,22 +79,29 @@ def kill_worker(db_file: Path) -> tuple[int, int]:
 
 class PausedWorker:
     """The trial's worker stopped (SIGSTOP) until :meth:`resume`, at the latest after
-    ``limit_s`` (a worker stopped inside a write would hold the database's lock).
+    ``limit_s`` (a worker stopped inside a write would hold the database's lock; under
+    the 30 s of its busy timeout and of the tests' HTTP client).
 
     While a worker is stopped, the web process is the only one that can store the next
     query at an answer: the race between the two writers (settled by the unique
     (trial, seq) row, ``app.services.next_query``) is decided for the web process.
     """
 
-    def __init__(self, db_file: Path, limit_s: float = 5.0) -> None:
+    def __init__(self, db_file: Path, limit_s: float = 20.0) -> None:
         con = sqlite3.connect(db_file, timeout=30)
         try:
             (self.pid,) = con.execute("select worker_pid from trial").fetchone()
         finally:
             con.close()
+        self.expired = False  # resumed by the time limit, not by resume()
         os.kill(self.pid, signal.SIGSTOP)
-        self._timer = threading.Timer(limit_s, self.resume)
+        self._timer = threading.Timer(limit_s, self._expire)
+        self._timer.daemon = True
         self._timer.start()
+
+    def _expire(self) -> None:
+        self.expired = True
+        self.resume()
 
     def resume(self) -> None:
         self._timer.cancel()

@@ -76,12 +76,18 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
             paused.append(PausedWorker(data / "dualguide.db"))
         return keys[q["seq"] % len(keys)]
 
+    expired: list[int] = []  # queries whose answer outlasted the worker's stop
+
     def resume(q: dict) -> None:
         while paused:
-            paused.pop().resume()
+            worker = paused.pop()
+            worker.resume()
+            if worker.expired:
+                expired.append(q["seq"])
 
     sent, errors = answer_each_query(server, token, choose, after_answer=resume)
     assert not errors, f"{errors}\n{server.tail()}"
+    assert not expired, expired  # (then the worker could have stored the next query first)
     rows, n_queries, (seed, number, position, status, trial_id) = trial_record(
         data / "dualguide.db", "q.seq, q.step, q.info, q.clip_path, r.answer, q.trial_id"
     )

@@ -81,13 +81,19 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
                 paused.append(PausedWorker(data / "dualguide.db"))
         return key
 
+    expired: list[int] = []  # queries whose answer outlasted the worker's stop
+
     def resume(q: dict) -> None:
         while paused:
-            paused.pop().resume()
+            worker = paused.pop()
+            worker.resume()
+            if worker.expired:
+                expired.append(q["seq"])
 
     # seq -> time its answer was sent
     sent, errors = answer_each_query(server, token, choose, after_answer=resume)
     assert not errors, f"{errors}\n{server.tail()}"
+    assert not expired, expired  # (then the worker could have stored the next query first)
     rows, n_queries, (seed, number, position, status, _) = trial_record(
         data / "dualguide.db", "q.seq, q.info, q.clip_path, q.clip_path_b, r.answer, q.trial_id"
     )

@@ -117,14 +117,14 @@ def test_a_robot_error_ends_the_episode_and_the_arm_recovers(env):
 
 def test_25_steps_take_5_s(env):
     env.place([0.0, -0.2])
-    late = env.clock.late
+    late_s = env.clock.late_s
     start = time.monotonic()
     for i in range(25):
         env.step([0.0, 0.3 if i % 2 else -0.3])
     took = time.monotonic() - start
     assert took >= 25 * 0.2 - 1e-3  # never faster than 5 Hz
-    # on time, 5 s; a step the machine was too slow for starts late (counted by the clock)
-    assert took <= 6.0 + 0.2 * (env.clock.late - late), (took, env.clock.late - late)
+    # on time, 5 s; a step the machine was too slow for starts late (the clock adds it up)
+    assert took <= 6.0 + (env.clock.late_s - late_s), (took, env.clock.late_s - late_s)
 
 
 def test_reaching_the_target_area_is_rewarded(env):

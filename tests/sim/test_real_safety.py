@@ -86,6 +86,7 @@ def test_steps_hold_200_ms_and_are_never_faster_than_5_hz():
     ft.t += 0.5  # a slow learner: the next step starts at once, and is counted late
     late_start = clock.begin()
     assert late_start == pytest.approx(ft.t) and clock.late == 1
+    assert clock.late_s == pytest.approx(0.5)  # its slot was 0.5 s before it began
     clock.end()
     assert ft.t - late_start == pytest.approx(0.2)
     # a caller that calls begin() twice in a row still waits a full period
