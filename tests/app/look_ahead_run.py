@@ -111,6 +111,27 @@ class PausedWorker:
             pass
 
 
+class WorkerPauses:
+    """The trial's worker stopped over chosen answers: :meth:`pause` in ``choose``,
+    :meth:`resume` as ``answer_each_query``'s ``after_answer``; ``expired``: the queries
+    whose answer outlasted the stop (the worker could then have stored the next one)."""
+
+    def __init__(self, db_file: Path) -> None:
+        self.db_file = db_file
+        self.expired: list[int] = []
+        self._paused: list[PausedWorker] = []
+
+    def pause(self) -> None:
+        self._paused.append(PausedWorker(self.db_file))
+
+    def resume(self, q: dict) -> None:
+        while self._paused:
+            worker = self._paused.pop()
+            worker.resume()
+            if worker.expired:
+                self.expired.append(q["seq"])
+
+
 def answer_each_query(
     server: Any,
     token: str,

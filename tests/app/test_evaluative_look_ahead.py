@@ -22,7 +22,7 @@ from pathlib import Path
 from app.core.config import Settings
 from app.services.next_query import _tag
 from tests.app.look_ahead_run import (
-    PausedWorker,
+    WorkerPauses,
     ahead_files,
     answer_each_query,
     kill_worker,
@@ -63,7 +63,7 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
     server = lb.LoopbackServer(data, learner_factory="bench/training_factory.py", env=env)
     drawn: dict[int, int] = {}
     killed: list[tuple[int, int]] = []
-    paused: list[PausedWorker] = []
+    pauses = WorkerPauses(data / "dualguide.db")
     keys = list(KEYS)
 
     def choose(q: dict) -> str:
@@ -73,21 +73,14 @@ def test_evaluative_look_ahead_prepares_every_answer(tmp_path: Path) -> None:
             killed.append(kill_worker(data / "dualguide.db"))
             drawn[q["seq"]] = _wait_until_drawn(folder, q["seq"], after=time.time() - 0.5)
         if drawn[q["seq"]] >= 3:  # the web process alone may store the next query
-            paused.append(PausedWorker(data / "dualguide.db"))
+            pauses.pause()
         return keys[q["seq"] % len(keys)]
 
-    expired: list[int] = []  # queries whose answer outlasted the worker's stop
-
-    def resume(q: dict) -> None:
-        while paused:
-            worker = paused.pop()
-            worker.resume()
-            if worker.expired:
-                expired.append(q["seq"])
-
-    sent, errors = answer_each_query(server, token, choose, after_answer=resume)
+    sent, errors = answer_each_query(server, token, choose, after_answer=pauses.resume)
     assert not errors, f"{errors}\n{server.tail()}"
-    assert not expired, expired  # (then the worker could have stored the next query first)
+    assert not pauses.expired, (
+        pauses.expired
+    )  # (then the worker could have stored the next query first)
     rows, n_queries, (seed, number, position, status, trial_id) = trial_record(
         data / "dualguide.db", "q.seq, q.step, q.info, q.clip_path, r.answer, q.trial_id"
     )

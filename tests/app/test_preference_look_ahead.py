@@ -21,7 +21,7 @@ import numpy as np
 from app.core.config import Settings
 from app.workers.look_ahead import look_ahead_for
 from tests.app.look_ahead_run import (
-    PausedWorker,
+    WorkerPauses,
     ahead_files,
     answer_each_query,
     kill_worker,
@@ -60,7 +60,7 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
     killed: list[tuple[int, int]] = []
 
     left: list[int] = []  # queries whose candidate was on disk when the answer was sent
-    paused: list[PausedWorker] = []
+    pauses = WorkerPauses(data / "dualguide.db")
 
     def choose(q: dict) -> str:
         key = "1" if q["seq"] % 2 == 0 else "2"
@@ -78,22 +78,15 @@ def test_preference_look_ahead_prepares_both_answers(tmp_path: Path) -> None:
             if candidate.exists():
                 left.append(q["seq"] + 1)
                 # the web process alone may store it (the worker would race it otherwise)
-                paused.append(PausedWorker(data / "dualguide.db"))
+                pauses.pause()
         return key
 
-    expired: list[int] = []  # queries whose answer outlasted the worker's stop
-
-    def resume(q: dict) -> None:
-        while paused:
-            worker = paused.pop()
-            worker.resume()
-            if worker.expired:
-                expired.append(q["seq"])
-
     # seq -> time its answer was sent
-    sent, errors = answer_each_query(server, token, choose, after_answer=resume)
+    sent, errors = answer_each_query(server, token, choose, after_answer=pauses.resume)
     assert not errors, f"{errors}\n{server.tail()}"
-    assert not expired, expired  # (then the worker could have stored the next query first)
+    assert not pauses.expired, (
+        pauses.expired
+    )  # (then the worker could have stored the next query first)
     rows, n_queries, (seed, number, position, status, _) = trial_record(
         data / "dualguide.db", "q.seq, q.info, q.clip_path, q.clip_path_b, r.answer, q.trial_id"
     )
