@@ -3,6 +3,7 @@
 #   scripts/dev.sh serve  [serve options]  starts the study server with a demo study
 #   scripts/dev.sh test   [pytest options] runs the whole test suite
 #   scripts/dev.sh armsim [server options] installs and runs the simulated arm (franky-sim)
+#   scripts/dev.sh setup                   only installs (and draws the preference clips)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -60,6 +61,19 @@ fi
 
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-egl}"
+# The preference clips of every simulated task, drawn into the machine's clip cache once
+# (about 3 minutes on 2 cores; a core per task), so that a preference study made on a
+# fresh machine shows its clips at once; the server draws any that go missing later in
+# the background (app.workers.prepare_clips). Not for the test suite, which draws its own.
+clips_stamp=.venv/.dualguide-clips-drawn
+if [ "$mode" = serve ] || [ "$mode" = setup ]; then
+  if [ ! -f "$clips_stamp" ] || [ pyproject.toml -nt "$clips_stamp" ]; then
+    echo "drawing the preference clips of every simulated task (once per machine)"
+    .venv/bin/dualguide prepare-clips --all
+    touch "$clips_stamp"
+  fi
+fi
+
 case "$mode" in
   setup) ;;
   serve) exec .venv/bin/dualguide serve --demo "$@" ;;

@@ -45,7 +45,14 @@ def encode_mp4(frames: Iterable[np.ndarray], path: str | Path, fps: float, crf: 
                 stream = container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1000))
                 stream.width, stream.height = frame.shape[1], frame.shape[0]
                 stream.pix_fmt = "yuv420p"
-                stream.options = {"crf": str(crf), "preset": "veryfast", "tune": "animation"}
+                # one thread: on clips this short x264's frame threads cost more than they
+                # gain (22.8 against 27.6 ms for 25 frames of 320x240 here)
+                stream.options = {
+                    "crf": str(crf),
+                    "preset": "veryfast",
+                    "tune": "animation",
+                    "threads": "1",
+                }
             elif (frame.shape[1], frame.shape[0]) != (stream.width, stream.height):
                 raise ClipError("all frames of a clip must have the same size")
             for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import typer
@@ -61,6 +62,12 @@ def prepare_clips(
     task: list[str] = typer.Option(
         [REACHING_SIM.name], help="task(s) whose preference clips to draw (repeat the option)"
     ),
+    all_tasks: bool = typer.Option(
+        False, "--all", help=f"every simulated task ({', '.join(TASK_NAMES)}) instead of --task"
+    ),
+    jobs: int = typer.Option(
+        0, min=0, help="tasks drawn at once, each by its own process (0: one per core)"
+    ),
     max_frames: int = typer.Option(
         25, min=1, help="frames per clip (the server's clip_max_frames)"
     ),
@@ -72,29 +79,35 @@ def prepare_clips(
 
     The server does this in the background for its preference studies (niceness 19); run it
     by hand to have the clips ready before the first participant (app.workers.prepare_clips).
-    The pool is the server's (``DUALGUIDE_PREFERENCE_POOL_SIZE``, ``DUALGUIDE_CACHE``).
+    ``scripts/dev.sh serve`` runs it with ``--all`` once per machine, before the server
+    starts. Clips already in the cache are not drawn again. The pool is the server's
+    (``DUALGUIDE_PREFERENCE_POOL_SIZE``, ``DUALGUIDE_CACHE``).
     """
-    from rich.progress import Progress
-
     import sim
     from app.core.config import Settings
-    from app.workers.prepare_clips import prepare, server_config
+    from app.workers.prepare_clips import prepare_tasks
 
     settings = Settings()
-    cache_dir = cache_dir or settings.cache
-
-    for name in task:
+    tasks = list(TASK_NAMES) if all_tasks else list(dict.fromkeys(task))
+    for name in tasks:
         if name not in sim.TASK_NAMES:
             raise typer.BadParameter(
                 f"unknown task {name!r}; one of {', '.join(sim.TASK_NAMES)}", param_hint="--task"
             )
-        with Progress() as progress:
-            bar = progress.add_task(f"{name}: preference clips", total=None)
-            counts = prepare(
-                name,
-                max_frames=max_frames,
-                cache_dir=cache_dir,
-                progress=lambda n, total, bar=bar: progress.update(bar, completed=n, total=total),
-                config=server_config(name, settings.preference_pool_size, cache_dir),
-            )
-        typer.echo(f"{name}: {counts['drawn']} drawn, {counts['cached']} already cached")
+    results = prepare_tasks(
+        tasks,
+        jobs=jobs or (os.cpu_count() or 1),
+        max_frames=max_frames,
+        cache_dir=cache_dir or settings.cache,
+        pool_size=settings.preference_pool_size,
+    )
+    failed = []
+    for name in tasks:
+        counts = results[name]
+        if "error" in counts:
+            failed.append(name)
+            typer.echo(f"{name}: drawing its clips failed: {counts['error']}", err=True)
+        else:
+            typer.echo(f"{name}: {counts['drawn']} drawn, {counts['cached']} already cached")
+    if failed:
+        raise typer.Exit(1)

@@ -35,7 +35,7 @@ def _encode_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
         stream = container.add_stream("libx264", rate=max(1, round(fps)))
         stream.width, stream.height = width, height
         stream.pix_fmt = "yuv420p"
-        stream.options = {"preset": "veryfast", "crf": "23"}
+        stream.options = {"preset": "veryfast", "crf": "23", "threads": "1"}
         for frame in frames:
             image = np.ascontiguousarray(frame[:height, :width, :3], dtype=np.uint8)
             for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):

@@ -10,6 +10,7 @@ clips in all on the robot tasks), random_fragment's every window of the fragment
 who answers as soon as the clips play waits only for the learner's update and choice.
 
     dualguide prepare-clips --task reaching-sim [--task lunar-lander]
+    dualguide prepare-clips --all         # every simulated task, one per core at once
 
 The server runs this in the background (niceness 19) for the task of each preference
 study as soon as the study exists (``Settings.prepare_clips``), and while it runs no trial
@@ -187,6 +188,87 @@ class _TrajectoryFrames:
             for i, frame in zip(todo, drawn, strict=True):
                 self.kept[start + i] = frame
         return [self.kept[start + i] for i in range(len(moments))]
+
+
+def prepare_tasks(
+    tasks: list[str],
+    jobs: int = 1,
+    max_frames: int = 25,
+    cache_dir: Path | None = None,
+    pool_size: int = 0,
+    show: bool = True,
+    configs: dict[str, Any] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """``prepare`` for each of ``tasks`` with the server's pool, ``jobs`` tasks at once (each
+    in a process of its own, so each its own renderer and core), with a progress bar per task.
+
+    configs: a task's preference config instead of the server's (``server_config``).
+    Returns each task's counts (``prepare``'s), or ``{"error": message}`` for a task whose
+    drawing failed (the others are still drawn).
+    """
+    import multiprocessing
+    import queue as queues
+    from concurrent.futures import ProcessPoolExecutor
+
+    from rich.progress import Progress
+
+    jobs = max(1, min(int(jobs), len(tasks)))
+    context = multiprocessing.get_context("spawn")  # (a renderer's GL state never forked)
+    messages = context.Queue()
+    results: dict[str, dict[str, Any]] = {}
+    with Progress(disable=not show) as progress, ProcessPoolExecutor(
+        jobs, mp_context=context, initializer=_set_messages, initargs=(messages,)
+    ) as pool:
+        bars = {t: progress.add_task(f"{t}: preference clips", total=None) for t in tasks}
+        futures = {
+            pool.submit(
+                _prepare_one,
+                t,
+                max_frames,
+                cache_dir,
+                pool_size,
+                (configs or {}).get(t),
+            ): t
+            for t in tasks
+        }
+        while any(not f.done() for f in futures) or not messages.empty():
+            try:
+                task, done, total = messages.get(timeout=0.2)
+            except queues.Empty:
+                continue
+            progress.update(bars[task], completed=done, total=total)
+        for future, task in futures.items():
+            try:
+                results[task] = future.result()
+            except Exception as exc:  # noqa: BLE001 (reported per task; the others are drawn)
+                results[task] = {"error": f"{type(exc).__name__}: {exc}"}
+    return results
+
+
+_messages: Any = None
+
+
+def _set_messages(messages: Any) -> None:
+    global _messages
+    _messages = messages
+
+
+def _prepare_one(
+    task: str, max_frames: int, cache_dir: Path | None, pool_size: int, config: Any
+) -> dict:
+    """One task of ``prepare_tasks``, in its worker process (progress every 10 clips)."""
+
+    def report(done: int, total: int) -> None:
+        if _messages is not None and (done % 10 == 0 or done == total):
+            _messages.put((task, done, total))
+
+    return prepare(
+        task,
+        max_frames=max_frames,
+        cache_dir=cache_dir,
+        progress=report,
+        config=config or server_config(task, pool_size, cache_dir),
+    )
 
 
 def status_path(task: str, cache_dir: Path | None) -> Path:

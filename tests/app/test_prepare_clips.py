@@ -25,6 +25,7 @@ from app.workers.prepare_clips import (
     clips_to_draw,
     draw_clips,
     prepare,
+    prepare_tasks,
     read_status,
     status_path,
 )
@@ -121,6 +122,35 @@ def test_the_salt_is_known_without_a_renderer():
     assert SimClipRenderer(TASK).clip_cache_salt == clip_cache_salt(TASK)
     assert clip_cache_salt("reaching-sim") != clip_cache_salt(TASK)
     assert clip_cache_salt("reaching-real") is None  # a camera's clips: never cached
+
+
+def test_two_tasks_are_drawn_at_once_each_by_its_own_process(tmp_path):
+    """``prepare_tasks`` (``dualguide prepare-clips --all``, as ``scripts/dev.sh serve``
+    runs it): each task's every candidate clip in the cache, drawn by two processes; a
+    task whose drawing fails is reported without stopping the other."""
+    tiny = dict(pool_size=2, pool_horizon=12, fragment_length=6, cache_dir=str(tmp_path))
+    configs = {
+        TASK: preset(TASK).with_(**tiny),
+        "reaching-sim": preset("reaching-sim").with_(**tiny),
+    }
+    results = prepare_tasks(
+        list(configs), jobs=2, max_frames=MAX_FRAMES, cache_dir=tmp_path, show=False,
+        configs=configs,
+    )  # fmt: skip
+    for task, config in configs.items():
+        expected = clips_to_draw(task, max_frames=MAX_FRAMES, cache_dir=tmp_path, config=config)
+        counts = results[task]  # (a clip two methods ask about is drawn once: "cached")
+        assert counts["clips"] == len(expected) and counts["drawn"] > 0
+        assert counts["drawn"] + counts["cached"] == len(expected)
+        cache = clip_cache_for(SimClipRenderer(task), tmp_path)
+        assert all(cache.has(moments) for _, _, moments in expected), task
+        assert read_status(task, tmp_path)["percent"] == 100
+    again = prepare_tasks(
+        ["no-such-task", "reaching-sim"], jobs=2, max_frames=MAX_FRAMES, cache_dir=tmp_path,
+        show=False, configs=configs,
+    )  # fmt: skip
+    assert "no-such-task" in again["no-such-task"]["error"]
+    assert again["reaching-sim"]["drawn"] == 0 and again["reaching-sim"]["cached"] > 0
 
 
 def test_study_prepare_draws_a_preference_studys_clips_before_its_first_queries(tmp_path):
