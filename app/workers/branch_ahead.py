@@ -18,11 +18,12 @@ otherwise share its core with branches it gains nothing from).
    step again with that answer and goes on to its next query, one step per piece. With
    a core to spare (render-ahead's rule: at most half the cores run learners) all three
    answers; otherwise only the most given one, since the others' work would be another
-   participant's wait. Spare learners are built during the trial's first query (its
-   clip is the longest, and a trial started ahead waits there while its person reads the
-   last trial's result), or, for a trial resumed after a crash, when first needed (one
-   per wait, once the query has been shown for ``build_after_s``): building one takes
-   about as long as a trial's learner;
+   participant's wait. Spare learners are built at the trial's first query while its
+   participant has not seen it yet (a trial started ahead waits there while its person
+   reads the last trial's result), and otherwise when first needed, one per wait, once
+   the query has been shown for ``build_after_s``: building one takes about as long as
+   a trial's learner (0.3-1.5 s here) and cannot be interrupted, so an answer that comes
+   meanwhile waits for it;
 2. the clip of each ready branch's next query, drawn (two frames per piece, through the
    worker's renderer and so its frame cache: the branches' moments were handed to it as
    they were recorded) and encoded into ``<clips>/<trial>/ahead/``.
@@ -87,6 +88,7 @@ class BranchAhead(ClipsAhead):
         self.start_after_s = start_after_s
         self._step: int | None = None
         self._since = 0.0
+        self._shown: float | None = None  # when the participant's page showed the query
         self._built_this_wait = False
         self._order: list[int] = []
         self._drawing: Iterator[None] | None = None
@@ -104,7 +106,7 @@ class BranchAhead(ClipsAhead):
         if step is None or self.broken:
             return seconds
         if step != self._step:  # a new query is being asked: plan for its answers
-            self._step, self._since = step, time.monotonic()
+            self._step, self._since, self._shown = step, time.monotonic(), None
             self._built_this_wait, self._drawing = False, None
             self._order = self.branches.order()
         if not self.branches.training and time.monotonic() - self._since < self.start_after_s:
@@ -117,6 +119,11 @@ class BranchAhead(ClipsAhead):
             self.broken = True
             self.branches.drop()
         return max(0.0, deadline - time.monotonic())
+
+    def seen(self, for_s: float) -> None:
+        """The participant's page has shown the pending query for ``for_s`` seconds."""
+        if self._shown is None and self._step is not None:
+            self._shown = time.monotonic() - for_s
 
     def finish(self, answer: int) -> None:
         """The answer came (the trial's run adopts its branch; nothing to finish here)."""
@@ -148,17 +155,17 @@ class BranchAhead(ClipsAhead):
         """One piece of work; False when there is nothing left to do for this query."""
         branches = self.branches
         answers = self._order if self._has_spare_core() else self._order[:1]
-        if branches.first_query and branches.built < len(answers):
-            # the trial's first query: its clip is the longest (every step since the start)
-            # and a trial started ahead waits here while its person reads the last result,
-            # so the spare learners are built now rather than during later waits
+        if branches.first_query and branches.built < len(answers) and self._shown is None:
+            # the trial's first query, not yet shown: a trial started ahead waits here while
+            # its person reads the last result, so the spare learners are built now rather
+            # than during later waits (once it is shown, an answer could wait for a build)
             branches.make_spare()
             return True
         for answer in answers:
             if answer not in branches.branches:
                 if branches.start(answer):
                     return True
-                waited = time.monotonic() - self._since
+                waited = time.monotonic() - (self._since if self._shown is None else self._shown)
                 if (
                     branches.spare_needed()
                     and not self._built_this_wait

@@ -216,9 +216,12 @@ def prepare_tasks(
     context = multiprocessing.get_context("spawn")  # (a renderer's GL state never forked)
     messages = context.Queue()
     results: dict[str, dict[str, Any]] = {}
-    with Progress(disable=not show) as progress, ProcessPoolExecutor(
-        jobs, mp_context=context, initializer=_set_messages, initargs=(messages,)
-    ) as pool:
+    with (
+        Progress(disable=not show) as progress,
+        ProcessPoolExecutor(
+            jobs, mp_context=context, initializer=_set_messages, initargs=(messages,)
+        ) as pool,
+    ):
         bars = {t: progress.add_task(f"{t}: preference clips", total=None) for t in tasks}
         futures = {
             pool.submit(

@@ -49,7 +49,7 @@ from app import guidance
 from app.contracts.spec import ClipRenderer
 from app.core.errors import Invalid
 from app.core.version import sha256_of
-from app.models import Query, Trial, utcnow
+from app.models import Query, Trial, as_utc, utcnow
 from app.services import next_query
 from app.status import TrialStatus
 from app.workers.clip_cache import ClipCache, clip_cache_for, clip_folder
@@ -430,6 +430,8 @@ class WebTeacher(AskingTeacher):
                     row = db.get(Query, query_id)
                     if row is not None and row.response is not None:
                         return self._answered(row.response.answer, look_ahead)
+                    if row is not None and row.shown_at is not None and look_ahead:
+                        self._seen(row.shown_at)
                     checks += 1
                     if inbox is not None or checks % 10 == 0:
                         self.check_lease(db)
@@ -450,6 +452,13 @@ class WebTeacher(AskingTeacher):
                 inbox.wait(query_id, left)
             elif left > 0:
                 time.sleep(left)
+
+    def _seen(self, shown_at: Any) -> None:
+        """Tell the look-ahead since when its participant watches the query (``shown_at``:
+        when their page first showed it), for the work it should not start meanwhile."""
+        seen = getattr(self.look_ahead, "seen", None)
+        if seen is not None:
+            seen(max(0.0, (utcnow() - as_utc(shown_at)).total_seconds()))
 
     def _leave_next(self, seq: int) -> None:
         """Leave each next query the look-ahead has drawn on disk (:mod:`app.services.next_query`).

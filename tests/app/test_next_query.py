@@ -252,3 +252,33 @@ def test_before_the_learner_trains_the_branches_wait_for_a_look(tmp_path: Path) 
     branches.pending_step, branches.built, branches.spares_made = 6, 0, 0
     ahead.work(0.05)
     assert branches.spares_made >= 1
+
+
+def test_no_spare_learner_is_built_at_a_first_query_its_participant_watches(
+    tmp_path: Path,
+) -> None:
+    """Building a spare learner cannot be interrupted (0.3-1.5 s): at a trial's first query
+    the spares are built while its page has not shown it (a trial started ahead), and once
+    shown only one per wait, after ``build_after_s`` of watching."""
+    from app.workers.branch_ahead import BranchAhead
+
+    class Needing(PlainBranches):
+        training = True  # (no look-first gate: the build rule alone)
+
+        def spare_needed(self) -> bool:
+            return self.built < 3
+
+    unseen = Needing()
+    BranchAhead(unseen, DotRenderer(), tmp_path / "a", build_after_s=0.3).work(0.05)
+    assert unseen.spares_made >= 1  # nobody watches yet: built at once
+
+    watched = Needing()
+    ahead = BranchAhead(watched, DotRenderer(), tmp_path / "b", build_after_s=0.3)
+    ahead.work(0.0)  # (the query's wait begins)
+    ahead.seen(0.05)  # the page showed it 50 ms ago
+    ahead.work(0.05)
+    assert watched.spares_made == 0  # an answer now would wait for a build
+    time.sleep(0.3)
+    ahead.work(0.05)
+    ahead.work(0.05)
+    assert watched.spares_made == 1  # watched long enough: one build in this wait
