@@ -53,6 +53,20 @@ for _name in (
     "sim",
     "learners.evaluative",
     "learners.preference",
+    # what a worker imports on its way to its first query (its trial's spec, the web
+    # teacher, the look-aheads): 0.2 s here on an idle machine, paid by every worker else
+    "app.db",
+    "app.services.studies",
+    "app.services.flow",
+    "app.services.next_query",
+    "app.workers.web_teacher",
+    "app.workers.look_ahead",
+    "app.workers.branch_ahead",
+    "app.workers.factory",
+    "learners.evaluative.branching",
+    "sim.clips",
+    "sqlalchemy.dialects.sqlite",
+    "torch.utils.serialization",
 ):
     try:
         importlib.import_module(_name)
