@@ -44,9 +44,12 @@ makes the evaluative learners train from step N (``bench/training_factory.py``):
 human-study trial trains after every step from its 500th, which these short trials never
 reach otherwise.
 
-The warm settings run on a machine whose preference clip cache has been filled (what the
-server does in the background for its preference studies, once per machine:
-``app.workers.prepare_clips``; the bench fills it first unless ``--no-prepare``).
+The warm settings run on a machine whose preference clip cache has been filled, as the
+README's first command (``scripts/dev.sh serve``) fills it at set-up, once per machine
+(``dualguide prepare-clips --all``; the server does it in the background otherwise:
+``app.workers.prepare_clips``; the bench fills Reaching-Sim's first unless
+``--no-prepare``). Each run has a fresh data folder, its study made just before its server
+starts and tried at once.
 
 Settings: each guidance type with 1 and with 4 concurrent participants (each its own
 browser context, each a trial worker), three trials each (the study's conditions).
