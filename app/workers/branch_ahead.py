@@ -18,12 +18,12 @@ otherwise share its core with branches it gains nothing from).
    step again with that answer and goes on to its next query, one step per piece. With
    a core to spare (render-ahead's rule: at most half the cores run learners) all three
    answers; otherwise only the most given one, since the others' work would be another
-   participant's wait. Spare learners are built at the trial's first query while its
-   participant has not seen it yet (a trial started ahead waits there while its person
-   reads the last trial's result), and otherwise when first needed, one per wait, once
-   the query has been shown for ``build_after_s``: building one takes about as long as
-   a trial's learner (0.3-1.5 s here) and cannot be interrupted, so an answer that comes
-   meanwhile waits for it;
+   participant's wait. Spare learners are built at the trial's first query (its clip is
+   the longest, and a trial started ahead waits there while its person reads the last
+   trial's result) before its participant's page shows it or once it has been shown for
+   ``build_after_s``, and otherwise when first needed, one per wait, once the query has
+   been shown that long: building one takes about as long as a trial's learner (0.3-1.5 s
+   here) and cannot be interrupted, so an answer that comes meanwhile waits for it;
 2. the clip of each ready branch's next query, drawn (two frames per piece, through the
    worker's renderer and so its frame cache: the branches' moments were handed to it as
    they were recorded) and encoded into ``<clips>/<trial>/ahead/``.
@@ -155,10 +155,17 @@ class BranchAhead(ClipsAhead):
         """One piece of work; False when there is nothing left to do for this query."""
         branches = self.branches
         answers = self._order if self._has_spare_core() else self._order[:1]
-        if branches.first_query and branches.built < len(answers) and self._shown is None:
-            # the trial's first query, not yet shown: a trial started ahead waits here while
-            # its person reads the last result, so the spare learners are built now rather
-            # than during later waits (once it is shown, an answer could wait for a build)
+        watched = None if self._shown is None else time.monotonic() - self._shown
+        if (
+            branches.first_query
+            and branches.built < len(answers)
+            and (watched is None or watched >= self.build_after_s)
+        ):
+            # the trial's first query: a trial started ahead waits here while its person
+            # reads the last result, and its clip is the longest (every step since the
+            # start), so the spare learners are built now rather than during later waits;
+            # but not in a participant's first moments of watching: a key pressed at once
+            # would wait for the build
             branches.make_spare()
             return True
         for answer in answers:

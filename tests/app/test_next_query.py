@@ -258,8 +258,8 @@ def test_no_spare_learner_is_built_at_a_first_query_its_participant_watches(
     tmp_path: Path,
 ) -> None:
     """Building a spare learner cannot be interrupted (0.3-1.5 s): at a trial's first query
-    the spares are built while its page has not shown it (a trial started ahead), and once
-    shown only one per wait, after ``build_after_s`` of watching."""
+    the spares are built while its page has not shown it (a trial started ahead), or once
+    it has been watched ``build_after_s`` (a key pressed at once waits for no build)."""
     from app.workers.branch_ahead import BranchAhead
 
     class Needing(PlainBranches):
@@ -280,5 +280,4 @@ def test_no_spare_learner_is_built_at_a_first_query_its_participant_watches(
     assert watched.spares_made == 0  # an answer now would wait for a build
     time.sleep(0.3)
     ahead.work(0.05)
-    ahead.work(0.05)
-    assert watched.spares_made == 1  # watched long enough: one build in this wait
+    assert watched.spares_made == 3  # watched long enough: all of them (the longest clip)
