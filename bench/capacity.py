@@ -53,6 +53,7 @@ from bench.browser_wait import (  # noqa: E402
     cpu_cell,
     p95,
     participant,
+    pooled,
     wait_ready,
 )
 from bench.http11 import Connection, event_stream  # noqa: E402
@@ -154,6 +155,13 @@ def main() -> None:
     parser.add_argument("--queries", type=int, default=6, help="preference trial budget")
     parser.add_argument("--nice", type=int, default=0, help="niceness of the server")
     parser.add_argument("--no-write", action="store_true", help="print only")
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="run each guidance type this many times (a fresh server each) and pool the "
+        "answers: one run's p95 of 15 preference answers is their largest",
+    )
     args = parser.parse_args()
     header = [
         "| guidance | Chromium answers | key -> next clip p50 (s) | p95 (s) | max (s) "
@@ -163,18 +171,22 @@ def main() -> None:
     ]
     rows, results = [], {"capacity_p95_s": {}}
     for guidance in args.only or ["evaluative", "preference"]:
-        waits, others, load, average = asyncio.run(run(guidance, args))
+        runs = [asyncio.run(run(guidance, args)) for _ in range(max(1, args.repeat))]
+        waits = pooled([w for w, _, _, _ in runs])
+        others = [x for _, o, _, _ in runs for x in o]
+        errors = [e for _, _, lo, _ in runs for e in lo.errors]
+        average = max(avg for _, _, _, avg in runs)
         a = waits.answers
         results["capacity_p95_s"][guidance] = p95(a) if a else None
         scripted_cell = f"{statistics.median(others):.3f} / {p95(others):.3f}" if others else "-"
         rows.append(
             f"| {guidance} | {len(a)} | {statistics.median(a):.3f} | {p95(a):.3f} | "
-            f"{max(a):.3f} | {len(others)} | {scripted_cell} | {len(load.errors)} | "
+            f"{max(a):.3f} | {len(others)} | {scripted_cell} | {len(errors)} | "
             f"{average:.1f} | {cpu_cell(Waits(answers=a + others, cpu=waits.cpu))} |"
         )
         print(rows[-1], flush=True)
-        if load.errors:
-            print("  errors:", load.errors[:5], flush=True)
+        if errors:
+            print("  errors:", errors[:5], flush=True)
     print("\n".join(header + rows))
     print(results)
     if not args.no_write:
@@ -182,6 +194,8 @@ def main() -> None:
 
         update_results(results)
         command = "nice -n 5 .venv/bin/python -m bench.capacity"
+        if args.repeat > 1:
+            command += f" --repeat {args.repeat}"
         write_rows("capacity", [f"\n**Capacity at a human pace** (`{command}`)\n", *header, *rows])
 
 
