@@ -46,7 +46,8 @@ def encode_mp4(frames: Iterable[np.ndarray], path: str | Path, fps: float, crf: 
                 stream.width, stream.height = frame.shape[1], frame.shape[0]
                 stream.pix_fmt = "yuv420p"
                 # one thread: on clips this short x264's frame threads cost more than they
-                # gain (22.8 against 27.6 ms for 25 frames of 320x240 here)
+                # gain (25 against 33 ms for 25 rendered Reaching-Sim frames of 320x240 on
+                # the 2-core machine, median of 30 encodes each)
                 stream.options = {
                     "crf": str(crf),
                     "preset": "veryfast",

@@ -172,7 +172,7 @@ class BranchAhead(ClipsAhead):
             if answer not in branches.branches:
                 if branches.start(answer):
                     return True
-                waited = time.monotonic() - (self._since if self._shown is None else self._shown)
+                waited = time.monotonic() - self._since if watched is None else watched
                 if (
                     branches.spare_needed()
                     and not self._built_this_wait
