@@ -54,6 +54,7 @@ from bench.browser_wait import (  # noqa: E402
     p95,
     participant,
     pooled,
+    trace_table,
     wait_ready,
 )
 from bench.http11 import Connection, event_stream  # noqa: E402
@@ -135,7 +136,13 @@ async def run(guidance: str, args: argparse.Namespace) -> tuple[Waits, list[floa
                 split.start()
                 await asyncio.gather(
                     participant(
-                        browser, server.url, tokens[0], guidance, waits, look_through=AFTER_S
+                        browser,
+                        server.url,
+                        tokens[0],
+                        guidance,
+                        waits,
+                        look_through=AFTER_S,
+                        trace=args.trace_lines,
                     ),
                     *(scripted(t, (host, int(port)), load, scripted_waits) for t in tokens[1:]),
                 )
@@ -162,7 +169,14 @@ def main() -> None:
         help="run each guidance type this many times (a fresh server each) and pool the "
         "answers: one run's p95 of 15 preference answers is their largest",
     )
+    parser.add_argument(
+        "--trace",
+        action="store_true",
+        help="also print, per Chromium answer, when its answer was stored, the next query "
+        "pushed and its clip loaded and playing (bench.browser_wait's trace)",
+    )
     args = parser.parse_args()
+    args.trace_lines = [] if args.trace else None
     header = [
         "| guidance | Chromium answers | key -> next clip p50 (s) | p95 (s) | max (s) "
         "| scripted answers | answer -> next clips received p50 / p95 (s) | errors | load "
@@ -188,6 +202,8 @@ def main() -> None:
         if errors:
             print("  errors:", errors[:5], flush=True)
     print("\n".join(header + rows))
+    if args.trace_lines:
+        print("\n".join(trace_table(args.trace_lines)))
     print(results)
     if not args.no_write:
         from bench.report import update_results, write_rows

@@ -18,11 +18,12 @@ otherwise share its core with branches it gains nothing from).
    step again with that answer and goes on to its next query, one step per piece. With
    a core to spare (render-ahead's rule: at most half the cores run learners) all three
    answers; otherwise only the most given one, since the others' work would be another
-   participant's wait. Spare learners are built at the trial's first query (its clip is
-   the longest, and a trial started ahead waits there while its person reads the last
-   trial's result) before its participant's page shows it or once it has been shown for
-   ``build_after_s``, and otherwise when first needed, one per wait, once the query has
-   been shown that long: building one takes about as long as a trial's learner (0.3-1.5 s
+   participant's wait (before the learner trains, an answer without a branch of its own
+   still finds its clip drawn: below). Spare learners are built at the trial's first
+   query (its clip is the longest, and a trial started ahead waits there while its
+   person reads the last trial's result) before its participant's page shows it or once
+   it has been shown for ``build_after_s``, and otherwise when first needed, one per
+   wait, once the query has been shown that long: building one takes about as long as a trial's learner (0.3-1.5 s
    here) and cannot be interrupted, so an answer that comes meanwhile waits for it;
 2. the clip of each ready branch's next query, drawn (two frames per piece, through the
    worker's renderer and so its frame cache: the branches' moments were handed to it as
@@ -32,8 +33,12 @@ When the answer comes, the trial's run adopts that answer's branch
 (:func:`learners.evaluative.branching.learn_with_branches`): its next query is asked at
 once, and the web teacher moves its ready clip into place (:meth:`take`). A branch still
 computing is adopted as it is and goes on from there; without a branch the learner
-takes the answer as before. Nothing of a branch not taken reaches the database or a
-checkpoint; the clip files are scratch (the folder is emptied when a worker starts).
+takes the answer as before. Clips and frames go by what their moments show (the
+snapshots' content, for a simulated scene), so an answer without a branch of its own
+still finds the clip, or the frames, of another answer's branch that took the same
+steps: before the learner trains, every answer's next steps are the same random ones.
+Nothing of a branch not taken reaches the database or a checkpoint; the clip files are
+scratch (the folder is emptied when a worker starts).
 
 The server setting ``look_ahead`` "0" turns it off; "both" runs every answer's branch
 even without a spare core.
@@ -51,7 +56,7 @@ import numpy as np
 
 from app.contracts.spec import ClipRenderer
 from app.workers.clips import write_clip
-from app.workers.render_ahead import ClipsAhead
+from app.workers.render_ahead import ClipsAhead, MomentKeys
 
 log = logging.getLogger("dualguide.worker")
 
@@ -94,6 +99,7 @@ class BranchAhead(ClipsAhead):
         self._drawing: Iterator[None] | None = None
         self._ready: dict[tuple[int, ...], tuple[Path, list[Any]]] = {}
         self._made = 0
+        self._keys: MomentKeys | None = None
         self.broken = False
         self.clips = 0  # clips encoded ahead (for the benchmark and tests)
         self.taken = 0  # ready clips used for a query
@@ -127,6 +133,15 @@ class BranchAhead(ClipsAhead):
 
     def finish(self, answer: int) -> None:
         """The answer came (the trial's run adopts its branch; nothing to finish here)."""
+
+    def key(self, snapshots: list[Any]) -> tuple[Any, ...]:
+        """What identifies a clip: its moments by content where the renderer draws the same
+        from the same content (the worker's frame cache's keys), so a branch's clip serves
+        any answer whose next steps show the same moments."""
+        if self._keys is None:
+            renderer = self.renderer
+            self._keys = getattr(renderer, "moment_key", None) or MomentKeys.of(renderer)
+        return tuple(self._keys(s) for s in list(snapshots)[-self.max_frames :])
 
     def take(self, snapshots: list[Any]) -> Path | None:
         """The ready clip file of these moments (the caller moves it), or None."""

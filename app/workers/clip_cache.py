@@ -71,6 +71,17 @@ def _feed(digest: Any, value: Any) -> None:
         raise TypeError(f"not read as content: {type(value).__name__}")
 
 
+def moment_key(snapshot: Any) -> bytes | None:
+    """A snapshot's content digest (a renderer with a ``clip_cache_salt`` draws the same
+    frame from the same content), or None if it cannot be read as content."""
+    digest = hashlib.blake2b(digest_size=16)
+    try:
+        _feed(digest, snapshot)
+    except TypeError:
+        return None
+    return digest.digest()
+
+
 def salt_of(renderer: Any) -> str | None:
     """The renderer's cache salt (through render-ahead's wrapper), or None: not cacheable."""
     for candidate in (renderer, getattr(renderer, "inner", None)):

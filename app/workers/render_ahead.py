@@ -4,10 +4,13 @@ A worker's web teacher renders a query's clip when the learner asks, and the
 participant waits for it. ``RenderAhead`` wraps the worker's clip renderer to take
 that work off the wait:
 
-- a frame cache keyed by the snapshot object itself (identity; the cache holds a
-  reference, so an id cannot be reused while its entry lives). An evaluative clip starts
-  with the moment the previous clip ended on, and preference segments are fragments of
-  the same pooled trajectories: those frames are never rendered twice;
+- a frame cache keyed by what a moment shows (:class:`MomentKeys`): its snapshot's
+  content where the renderer draws the same frame from the same content (a simulated
+  scene: its ``clip_cache_salt``), else the snapshot object itself. An evaluative clip
+  starts with the moment the previous clip ended on, preference segments are fragments
+  of the same pooled trajectories, and before an evaluative learner trains every
+  answer's look-ahead branch takes the same steps as the learner would after any other
+  answer (:mod:`app.workers.branch_ahead`): those frames are never rendered twice;
 - drawing as moments are recorded (``draw_soon``): an evaluative clip shows the steps
   since the previous query, and each step's moment is handed over as the learner takes
   it; a background thread draws it while the learner goes on (MuJoCo's rendering leaves
@@ -48,8 +51,49 @@ import numpy as np
 
 from app.contracts.spec import ClipRenderer, OffersMoments
 from app.status import Phase, TrialStatus
+from app.workers.clip_cache import moment_key, salt_of
 
 log = logging.getLogger("dualguide.worker")
+
+
+class MomentKeys:
+    """The key of a moment's frame: its snapshot's content digest, or the object itself.
+
+    by_content: the renderer draws the same frame from snapshots of the same content (a
+        simulated scene; :func:`app.workers.clip_cache.salt_of`); otherwise, and for a
+        snapshot that cannot be read as content, the key is the object's identity.
+    capacity: digests remembered per snapshot object (computing one takes some tens of
+        microseconds); each entry holds its snapshot, so an id is not reused meanwhile.
+
+    Thread-safe (render-ahead's background thread asks too).
+    """
+
+    def __init__(self, by_content: bool, capacity: int = 4096) -> None:
+        self.by_content = by_content
+        self.capacity = capacity
+        self._memo: OrderedDict[int, tuple[Any, Any]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, snapshot: Any) -> Any:
+        if not self.by_content:
+            return id(snapshot)
+        with self._lock:
+            hit = self._memo.get(id(snapshot))
+            if hit is not None and hit[0] is snapshot:
+                self._memo.move_to_end(id(snapshot))
+                return hit[1]
+        digest = moment_key(snapshot)
+        key = digest if digest is not None else id(snapshot)  # (bytes never equal an int)
+        with self._lock:
+            self._memo[id(snapshot)] = (snapshot, key)
+            while len(self._memo) > self.capacity:
+                self._memo.popitem(last=False)
+        return key
+
+    @classmethod
+    def of(cls, renderer: Any) -> MomentKeys:
+        """The keys a renderer's frames go by (by content if it declares a cache salt)."""
+        return cls(by_content=salt_of(renderer) is not None)
 
 
 class SpareCoreGate:
@@ -120,6 +164,7 @@ class RenderAhead(SpareCoreGate):
     ) -> None:
         self.inner = inner
         self._init_spare(spare)
+        self.moment_key = MomentKeys.of(inner)  # what the frame cache goes by
         self.fps = inner.fps
         self.capacity = capacity
         self._cache: OrderedDict[int, tuple[Any, np.ndarray]] = OrderedDict()
@@ -145,19 +190,23 @@ class RenderAhead(SpareCoreGate):
         A frame the draw_soon thread is drawing at the moment is waited for (one frame at
         most); the moments it has not reached yet are drawn here.
         """
+        keys = [self.moment_key(s) for s in snapshots]
         with self._lock:
-            have = {id(s): self._cache[id(s)][1] for s in snapshots if id(s) in self._cache}
-            self.hits += sum(1 for s in snapshots if id(s) in have)
-            unique = list({id(s): s for s in snapshots if id(s) not in have}.values())
+            have = {k: self._cache[k][1] for k in keys if k in self._cache}
+            self.hits += sum(1 for k in keys if k in have)
+            unique = list(
+                {k: s for k, s in zip(keys, snapshots, strict=True) if k not in have}.items()
+            )
             if unique:
-                for snap, frame in zip(unique, self.inner.frames(unique), strict=True):
-                    have[id(snap)] = frame
-                    self._store(snap, frame)
+                drawn = self.inner.frames([s for _, s in unique])
+                for (key, snap), frame in zip(unique, drawn, strict=True):
+                    have[key] = frame
+                    self._store(key, snap, frame)
                 self.rendered += len(unique)
             for key in have:
                 if key in self._cache:
                     self._cache.move_to_end(key)
-            return [have[id(s)] for s in snapshots]
+            return [have[k] for k in keys]
 
     def draw_soon(self, snapshot: Any, keep: int = 0) -> None:
         """Draw ``snapshot``'s frame now, in a background thread, for a clip asked soon.
@@ -194,8 +243,9 @@ class RenderAhead(SpareCoreGate):
                 if self._closed:
                     return
                 snap = self._soon.popleft()
+            key = self.moment_key(snap)
             with self._lock:
-                if id(snap) in self._cache:
+                if key in self._cache:
                     continue
                 try:
                     frame = self.inner.frames([snap])[0]
@@ -204,7 +254,7 @@ class RenderAhead(SpareCoreGate):
                         log.exception("drawing a frame ahead failed; the query draws it")
                     self.failed += 1
                     continue
-                self._store(snap, frame)
+                self._store(key, snap, frame)
                 self.rendered += 1
                 self.soon += 1
 
@@ -220,9 +270,9 @@ class RenderAhead(SpareCoreGate):
     # -- rendering ahead -------------------------------------------------------------------
     def prefetch(self, snapshots: Iterable[Any], first: bool = False) -> None:
         """Queue moments to draw in idle time (``first``: before everything queued)."""
+        keyed = [(self.moment_key(s), s) for s in snapshots]
         with self._lock:
-            for snap in snapshots:
-                key = id(snap)
+            for key, snap in keyed:
                 if key in self._cache:
                     continue
                 self._queue[key] = snap
@@ -241,33 +291,36 @@ class RenderAhead(SpareCoreGate):
                 todo = self._next_batch(batch)
                 if not todo:
                     break
-                for snap, frame in zip(todo, self.inner.frames(todo), strict=True):
-                    self._store(snap, frame)
+                drawn = self.inner.frames([s for _, s in todo])
+                for (key, snap), frame in zip(todo, drawn, strict=True):
+                    self._store(key, snap, frame)
                 self.rendered += len(todo)
                 self.ahead += len(todo)
         left = deadline - time.monotonic()
         if left > 0:
             time.sleep(left)
 
-    def _next_batch(self, n: int) -> list[Any]:
-        out: list[Any] = []
+    def _next_batch(self, n: int) -> list[tuple[Any, Any]]:
+        """Up to ``n`` (key, snapshot) pairs not drawn yet: the queue's, then the source's."""
+        out: list[tuple[Any, Any]] = []
         while len(out) < n and self._queue:
             key, snap = self._queue.popitem(last=False)
             if key not in self._cache:
-                out.append(snap)
+                out.append((key, snap))
         while len(out) < n and self._source is not None and len(self._cache) < self.capacity:
             try:
                 snap = next(self._source)
             except StopIteration:
                 self._source = None
                 break
-            if id(snap) not in self._cache:
-                out.append(snap)
+            key = self.moment_key(snap)
+            if key not in self._cache and all(key != k for k, _ in out):
+                out.append((key, snap))
         return out
 
-    def _store(self, snap: Any, frame: np.ndarray) -> None:
-        self._cache[id(snap)] = (snap, frame)
-        self._cache.move_to_end(id(snap))
+    def _store(self, key: Any, snap: Any, frame: np.ndarray) -> None:
+        self._cache[key] = (snap, frame)
+        self._cache.move_to_end(key)
         while len(self._cache) > self.capacity:
             self._cache.popitem(last=False)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -44,6 +45,37 @@ def test_render_ahead_draws_each_moment_once() -> None:
     # equal values but other objects are other moments: drawn, not confused
     ahead.frames([Snap(0)])
     assert inner.drawn[-1] == 0 and len(inner.drawn) == 6
+
+
+@dataclass
+class Moment:
+    """A snapshot read as content (as a simulated scene's are)."""
+
+    value: int
+
+
+class SceneRenderer(CountingRenderer):
+    """Draws the same frame from the same content (it declares a clip cache salt)."""
+
+    clip_cache_salt = "test-scene"
+
+
+def test_a_scene_renderer_draws_moments_of_the_same_content_once() -> None:
+    inner = SceneRenderer()
+    ahead = RenderAhead(inner)
+    ahead.frames([Moment(1), Moment(2)])
+    # other objects of the same content (another look-ahead branch's steps): not drawn again
+    frames = ahead.frames([Moment(2), Moment(3)])
+    assert [f[0, 0, 0] for f in frames] == [2, 3]
+    assert inner.drawn == [1, 2, 3] and ahead.hits == 1
+    ahead.idle(0.0)
+    ahead.prefetch([Moment(1), Moment(4)])  # only 4 is left to draw ahead
+    ahead.idle(0.2)
+    assert inner.drawn == [1, 2, 3, 4]
+    # a snapshot that cannot be read as content goes by the object
+    ahead.frames([Snap(5)])
+    ahead.frames([Snap(5)])
+    assert inner.drawn == [1, 2, 3, 4, 5, 5]
 
 
 def test_render_ahead_uses_idle_time_for_the_pool() -> None:
