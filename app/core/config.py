@@ -52,8 +52,9 @@ class Settings(BaseSettings):
         its checkpoint (as after a crash; a done trial's final evaluation is not watched).
     look_ahead: the next query prepared for each answer while the person watches
         (preference: ``app.workers.look_ahead``; evaluative: ``app.workers.branch_ahead``):
-        "1" on (the less likely answers' branches only with a spare core), "both" (every
-        answer always), "0" off.
+        "1" on (without a spare core: the evaluative less likely answers' branches not
+        computed, the preference other answer's clips not drawn), "both" (every answer
+        always), "0" off.
     render_ahead: draw clip frames in the participant's idle time (``app.workers.render_ahead``).
     clip_cache: keep encoded preference clips by content in ``<cache>/clips`` for every
         trial on the machine (``app.workers.clip_cache``; ``DUALGUIDE_CLIP_CACHE=0``: off).

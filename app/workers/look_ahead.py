@@ -6,19 +6,24 @@ While the web teacher waits for the answer to query t, :class:`LookAhead` does t
 work ahead, for each possible answer, in small pieces between the teacher's answer
 polls (the worker's own thread, so the GL context never changes threads):
 
-1. the branches: while the server has a core to spare (``spare``, as render-ahead's
-   rule: at most half the cores run learners), both answers' at once
-   (``PreferenceLearner.look_ahead_both_pieces``: each learns its answer on a copy and
-   chooses query t+1; their MH chains run in lockstep on the same random numbers, one
-   NumPy operation per step for both, about the cost of one chain); otherwise only the
-   more likely answer's (the belief's P(first preferred);
-   ``PreferenceLearner.look_ahead_pieces``), since with more learners than that the
-   other answer's work would be another participant's wait. Either way in pieces of
-   about 5 ms (the chains pause every 100 steps), so that the teacher sees an answer
-   committed meanwhile at once, not after a whole chain;
-2. the two clips of each branch's next query, the likely answer's first, drawn (two
-   frames per piece, through the worker's renderer and so its frame cache) and encoded
-   into ``<clips>/<trial>/ahead/``.
+1. the branches: both answers' at once (``PreferenceLearner.look_ahead_both_pieces``:
+   each learns its answer on a copy and chooses query t+1; their MH chains run in
+   lockstep on the same random numbers, one NumPy operation per step for both, about
+   the cost of one chain), in pieces of about 5 ms (the chains pause every 100 steps),
+   so that the teacher sees an answer committed meanwhile at once, not after a whole
+   chain;
+2. the two clips of each branch's next query, the likely answer's (the belief's
+   P(first preferred)) first, drawn (two frames per piece, through the worker's renderer
+   and so its frame cache) and encoded into ``<clips>/<trial>/ahead/``, or copied from
+   the machine's clip cache. The other answer's are drawn only while the server has a
+   core to spare (``spare``, as render-ahead's rule: at most half the cores run
+   learners), since with more learners than that drawing them would be another
+   participant's wait; otherwise only those the clip cache has are made ready (a copy).
+
+Measured with four participants on two cores (``bench.capacity``, 3 runs each): the
+other answer's branch computed too, its clips from the cache, the slowest answers
+waited 0.19 s (p95) where only the likely answer's branch was computed they waited
+0.31 s, with less of the server's CPU per answer (0.60 against 0.66 s).
 
 When the answer arrives and its branch is being computed, the teacher finishes it first
 (:meth:`LookAhead.finish`: only the rest of its chain; of chains run together, the rest
@@ -34,9 +39,8 @@ lose: its files are scratch (the folder is emptied when a worker starts) and com
 answers and checkpoints are written exactly as without it.
 
 The server setting ``look_ahead`` (``DUALGUIDE_LOOK_AHEAD``) "0" turns it off (the baseline
-rows of ``bench/participant_wait.py``, "look-ahead off"); "both" prepares both answers even
-without a spare core (with four participants on 2 cores it waited no less than the
-default).
+rows of ``bench/participant_wait.py``, "look-ahead off"); "both" also draws the other
+answer's clips without a spare core.
 """
 
 from __future__ import annotations
@@ -163,26 +167,24 @@ class LookAhead(ClipsAhead):
     def _pieces(self, k: int) -> Iterator[None]:
         p0 = self.learner.first_preferred_probability()
         order = (0, 1) if p0 is None or p0 >= 0.5 else (1, 0)
-        if self._has_spare_core():  # both answers' chains in lockstep (about one's cost)
-            self._computing = BOTH
-            made = yield from self.learner.look_ahead_both_pieces(lambda: self._answered)
-            self._computing = None
-            self.branches += len(made)
-            branches = [made.get(answer) for answer in order]
-        else:  # the likely answer's only: the other's would be another participant's wait
-            self._computing = order[0]
-            branches = [(yield from self.learner.look_ahead_pieces(order[0]))]
-            self._computing = None
-            self.branches += 1
+        self._computing = BOTH  # both answers' chains in lockstep (about one's cost)
+        made = yield from self.learner.look_ahead_both_pieces(lambda: self._answered)
+        self._computing = None
+        self.branches += len(made)
         yield
-        for answer, branch in zip(order, branches, strict=False):
+        for answer in order:
+            branch = made.get(answer)
             if branch is None or branch.next_segments is None:
                 continue
+            # the other answer's clips are drawn only with a core to spare (the clip cache's
+            # are copied either way)
+            draw = answer == order[0] or self._has_spare_core()
             for segment in branch.next_segments:
-                yield from self._clip(k + 1, list(segment.snapshots or []))
+                yield from self._clip(k + 1, list(segment.snapshots or []), draw)
             self._next[answer] = branch
 
-    def _clip(self, seq: int, snapshots: list[Any]) -> Iterator[None]:
+    def _clip(self, seq: int, snapshots: list[Any], draw: bool = True) -> Iterator[None]:
+        """Make the clip of ``snapshots`` ready: from the clip cache, else drawn (if ``draw``)."""
         moments = snapshots[-self.max_frames :]
         key = self.key(moments)
         if key in self._ready:  # both branches chose this fragment: one file serves both
@@ -193,6 +195,8 @@ class LookAhead(ClipsAhead):
         if cache is not None and cache.copy_to(moments, path):  # drawn once before
             self._ready[key] = path
             yield
+            return
+        if not draw:
             return
         frames: list[np.ndarray] = []
         for i in range(0, len(moments), FRAMES_PER_PIECE):

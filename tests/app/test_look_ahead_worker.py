@@ -1,4 +1,4 @@
-"""The worker's look-ahead in pieces: likely answer first, the other only with a spare core.
+"""The worker's look-ahead in pieces: both answers, the other's clips drawn only with a spare core.
 
 The real DRPL learner (a tiny Lunar-Lander pool) asks a teacher that behaves like the
 web teacher: it takes ready clips for the query it is shown, drops the rest, then gives
@@ -109,48 +109,47 @@ def test_look_ahead_with_a_spare_core_prepares_both_answers(pool, tmp_path):
     assert ahead.clips == sum(e["ready"] for e in log)
 
 
-def test_look_ahead_without_a_spare_core_prepares_the_likely_answer_only(pool, tmp_path):
+def test_look_ahead_without_a_spare_core_draws_the_likely_answers_clips_only(pool, tmp_path):
+    """Both answers' branches are computed (their chains in lockstep cost about one), but
+    without a spare core only the likely answer's clips are drawn (here no clip cache has
+    the other's)."""
     learner, log, ahead, renderer = run(pool, tmp_path / "ahead", spare=False)
-    assert [e["branches"] for e in log] == [1] * 6
+    assert [e["branches"] for e in log] == [2] * 6
     assert all(e["ready"] <= 2 for e in log)
     answers = [a["answer"] for a in learner.answers]
+    other = []
     for k, e in enumerate(log[1:], start=1):  # ready when the likely answer came
         likely = 0 if log[k - 1]["p0"] >= 0.5 else 1
         if answers[k - 1] == likely:
             assert e["taken"] == 2, (k, e, answers)
+        else:
+            other.append(e["taken"])
+    # the other answer's query: only a clip it shares with the likely one's was ready
+    assert other and min(other) < 2, (other, answers)
     assert renderer.drawn > 0
+    assert ahead.clips == sum(e["ready"] for e in log)
 
 
 class AnsweringMidBranchTeacher(PreferenceOracle):
-    """Works the look-ahead until a branch is part way, then answers (as the web teacher's
-    ``_wait`` does: ``finish`` before the answer is returned).
+    """Works the look-ahead until its branches are part way, then answers (as the web
+    teacher's ``_wait`` does: ``finish`` before the answer is returned)."""
 
-    which: "same" answers with the answer whose branch is in progress (the oracle's answer
-    decides which branch is let run); "other" lets the other answer's branch run; "both":
-    both answers' branches run together (a spare core).
-    """
-
-    def __init__(self, theta, box: list, which: str) -> None:
+    def __init__(self, theta, box: list) -> None:
         super().__init__(theta)
-        self.box, self.which = box, which
+        self.box = box
         self.log: list[dict] = []
 
     def compare(self, a, b):
         learner, ahead = self.box[0], self.box[1]
         ahead.discard()  # as the web teacher's _store, once the query is stored
         answer = super().compare(a, b)
-        p0 = learner.first_preferred_probability()
-        likely = 0 if p0 is None or p0 >= 0.5 else 1
-        # alone, the likely answer's branch is computed: answer it, or the other one
-        wanted = {"same": answer, "other": 1 - answer}.get(self.which, likely)
-        if likely == wanted:
-            ahead.work(0.0)  # plans the pending query's answers (no piece in no time)
-            for _ in range(50):
-                if ahead._computing is not None:
-                    break
-                next(ahead._plan)  # one piece
-            for _ in range(2):  # part way into the chain
-                next(ahead._plan)
+        ahead.work(0.0)  # plans the pending query's answers (no piece in no time)
+        for _ in range(50):
+            if ahead._computing is not None:
+                break
+            next(ahead._plan)  # one piece
+        for _ in range(2):  # part way into the chains
+            next(ahead._plan)
         in_progress = ahead._computing
         branches = ahead.branches
         ahead.finish(answer)
@@ -165,18 +164,17 @@ class AnsweringMidBranchTeacher(PreferenceOracle):
         return answer
 
 
-@pytest.mark.parametrize("which", ["same", "other", "both"])
-def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
-    pool, tmp_path, monkeypatch, which
+@pytest.mark.parametrize("spare", [True, False])
+def test_an_answer_finishes_the_branches_in_progress_and_keeps_its_own(
+    pool, tmp_path, monkeypatch, spare
 ):
     from learners.preference import belief_models
 
     monkeypatch.setattr(belief_models, "MH_STEPS_PER_PIECE", 5)
     theta = np.ones(pool.dim) / np.sqrt(pool.dim)
     box: list = []
-    teacher = AnsweringMidBranchTeacher(theta, box, which)
+    teacher = AnsweringMidBranchTeacher(theta, box)
     learner = PreferenceLearner(TASK, "drpl", teacher, config(), seed=5, pool=pool)
-    spare = which == "both"
     box += [learner, LookAhead(learner, CountingRenderer(), tmp_path / "a", spare=lambda: spare)]
     learner.run()
     plain = PreferenceLearner(TASK, "drpl", PreferenceOracle(theta), config(), seed=5, pool=pool)
@@ -185,16 +183,7 @@ def test_an_answer_finishes_its_branch_in_progress_and_drops_the_other(
     assert np.array_equal(learner.belief.samples, plain.belief.samples)
     assert learner.rng.bit_generator.state == plain.rng.bit_generator.state
     mid = [e for e in teacher.log if e["in_progress"] is not None]
-    assert mid, "some answer must come while a branch is being computed"
-    if which == "both":  # (alone, a branch is let run only when the likely one is wanted)
-        assert len(mid) == len(teacher.log)
-    for e in mid:
-        if e["in_progress"] == BOTH:  # the lockstep chains finished, then only the
-            assert e["finished"] == 1 and e["kept"] == [e["answer"]]  # answer's query chosen
-        elif e["in_progress"] == e["answer"]:  # finished: the rest of its chain, then kept
-            assert e["finished"] == 1 and e["kept"] == [e["answer"]]
-        else:  # the other answer's branch: not finished for this answer, nothing kept
-            assert e["finished"] == 0 and e["answer"] not in e["kept"]
-    expected = {"same": lambda e: e["answer"], "other": lambda e: 1 - e["answer"]}
-    for e in mid:
-        assert e["in_progress"] == expected.get(which, lambda e: BOTH)(e)
+    assert len(mid) == len(teacher.log), "every answer came while the branches ran"
+    for e in mid:  # the lockstep chains finished, then only the answer's query chosen
+        assert e["in_progress"] == BOTH
+        assert e["finished"] == 1 and e["kept"] == [e["answer"]]
