@@ -87,14 +87,22 @@ def load_results() -> dict[str, Any]:
 
 
 def update_results(values: dict[str, Any]) -> dict[str, Any]:
-    """Merge ``values`` into bench/results.json (objects are merged one level deep); every
-    figure object written carries ``host_speed`` (``bench.host_speed``, timed once per run)."""
+    """Merge ``values`` into bench/results.json (objects are merged one level deep).
+
+    Every figure written carries the host's speed (``bench.host_speed``, timed once per
+    run): a figure object in its own ``host_speed`` entry, a figure that is a plain number
+    under its name in the top-level ``host_speed`` object (``host_speed[name]``)."""
     from bench.host_speed import once
 
     data = load_results()
     for key, value in values.items():
-        if isinstance(value, dict) and not key.startswith("_"):
+        if key.startswith("_") or key == "host_speed":
+            pass
+        elif isinstance(value, dict):
             value = {**value, "host_speed": once()}
+        else:
+            speeds = data.get("host_speed")
+            data["host_speed"] = {**(speeds if isinstance(speeds, dict) else {}), key: once()}
         if isinstance(value, dict) and isinstance(data.get(key), dict) and not key.startswith("_"):
             data[key] = {**data[key], **value}
         else:

@@ -20,10 +20,11 @@ polls (the worker's own thread, so the GL context never changes threads):
    learners), since with more learners than that drawing them would be another
    participant's wait; otherwise only those the clip cache has are made ready (a copy).
 
-Measured with four participants on two cores (``bench.capacity``, 3 runs each): the
-other answer's branch computed too, its clips from the cache, the slowest answers
-waited 0.19 s (p95) where only the likely answer's branch was computed they waited
-0.31 s, with less of the server's CPU per answer (0.60 against 0.66 s).
+Measured with four participants on two cores (``bench.capacity``, 3 runs each): with
+the other answer's branch computed too and its clips from the cache, the answers waited
+p95 0.23 s; with only the likely answer's branch computed, 0.31 s. The server's CPU per
+answer went down (0.62 against 0.66 s): the other answer's chain costs little beside the
+likely one's, and its next query is not computed after the answer.
 
 When the answer arrives and its branch is being computed, the teacher finishes it first
 (:meth:`LookAhead.finish`: only the rest of its chain; of chains run together, the rest
