@@ -74,9 +74,17 @@ for _name in (
         pass
 
 
-#: Envs built ahead per simulated arm task: an evaluative trial's worker makes three (its
-#: learner's, its clip renderer's and its final evaluation's).
-PREBUILT = 3
+#: Envs built ahead per simulated arm task. An evaluative trial's worker makes its learner's
+#: and its clip renderer's before its first query, then the look-ahead's spare learners'
+#: (up to three, one per answer: ``app.workers.branch_ahead``), and its final evaluation's
+#: after the last answer. A spare learner's build cannot be interrupted, so an answer that
+#: comes meanwhile waits for it: with an env built here it takes 0.3 s, without one up to
+#: 1.5 s. Each env costs the fork server about 115 MB (shared with its workers until they
+#: write to it) and 0.2-0.3 s of its start. Measured back to back on 2 cores
+#: (``bench.browser_wait --only evaluative-1 --repeat 3 --no-cold``, two runs each): key ->
+#: next clip p95 0.28 / 0.24 s with five, 0.26 / 0.32 s with three; the slowest answer
+#: 0.44 / 0.35 s against 0.74 / 0.39 s.
+PREBUILT = 5
 
 
 def _warm_up() -> None:
