@@ -96,13 +96,11 @@ def update_results(values: dict[str, Any]) -> dict[str, Any]:
 
     data = load_results()
     for key, value in values.items():
-        if key.startswith("_") or key == "host_speed":
-            pass
-        elif isinstance(value, dict):
+        figure = not key.startswith("_") and key != "host_speed"
+        if figure and isinstance(value, dict):
             value = {**value, "host_speed": once()}
-        else:
-            speeds = data.get("host_speed")
-            data["host_speed"] = {**(speeds if isinstance(speeds, dict) else {}), key: once()}
+        elif figure:
+            data.setdefault("host_speed", {})[key] = once()
         if isinstance(value, dict) and isinstance(data.get(key), dict) and not key.startswith("_"):
             data[key] = {**data[key], **value}
         else:

@@ -23,8 +23,10 @@ otherwise share its core with branches it gains nothing from).
    query (its clip is the longest, and a trial started ahead waits there while its
    person reads the last trial's result) before its participant's page shows it or once
    it has been shown for ``build_after_s``, and otherwise when first needed, one per
-   wait, once the query has been shown that long: building one takes about as long as a trial's learner (0.3-1.5 s
-   here) and cannot be interrupted, so an answer that comes meanwhile waits for it;
+   wait, once the query has been shown that long: building one takes about as long as
+   a trial's learner (0.3 s here with an env built ahead, ``app.workers.preload``; up
+   to 1.5 s without) and cannot be interrupted, so an answer that comes meanwhile waits
+   for it;
 2. the clip of each ready branch's next query, drawn (two frames per piece, through the
    worker's renderer and so its frame cache: the branches' moments were handed to it as
    they were recorded) and encoded into ``<clips>/<trial>/ahead/``.

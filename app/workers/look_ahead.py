@@ -90,7 +90,7 @@ class LookAhead(ClipsAhead):
         self._init_drawing(renderer, folder, max_frames, spare)
         self._k: int | None = None
         self._plan: Iterator[None] | None = None
-        self._computing: int | None = None  # the answer whose branch is in progress
+        self._computing: int | None = None  # BOTH while the branches are in progress
         self._answered: int | None = None  # the answer, once ``finish`` was told it
         self._ready: dict[tuple[int, ...], Path] = {}
         self._next: dict[int, Any] = {}  # answer -> its branch (its next query chosen)
@@ -125,7 +125,7 @@ class LookAhead(ClipsAhead):
         if self._k is None or self._k != self.learner.pending_index():
             return  # a plan for an earlier query (dropped at the next piece)
         self._answered = answer  # (both branches in progress: only this one's query chosen)
-        while self._plan is not None and self._computing in (answer, BOTH):
+        while self._plan is not None and self._computing is not None:
             try:
                 next(self._plan)
             except StopIteration:
